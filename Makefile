@@ -1,0 +1,30 @@
+# hydroleg: `make run` and `make test` are all a new user needs (see README.md).
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+OUT    ?= out
+
+.PHONY: env build run test bench clean
+
+$(STAMP): pyproject.toml
+	python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[test]'
+	touch $(STAMP)
+
+env: $(STAMP)
+
+build: env
+	$(PY) -m fmus.build
+
+run: build
+	$(VENV)/bin/hydroleg run all --out $(OUT)
+
+test: build
+	$(PY) -m pytest -q tests
+
+bench: build
+	$(VENV)/bin/hydroleg bench --out $(OUT)
+
+clean:
+	rm -rf build $(OUT)

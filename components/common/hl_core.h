@@ -1,0 +1,81 @@
+/*
+ * hl_core.h -- the C API every hydroleg component core implements.
+ *
+ * Pure C: no Python, no FMI. One instance = one heap struct, no globals, so a
+ * core can be driven from the shared pythonfmu base slave (ctypes) or from a
+ * plain C FMI wrapper alike.  Life cycle:
+ *
+ *   hl_check_param(i, v)   -> 0 or error text naming the variable and range
+ *   hl_create(params)      -> instance (parameters validated, state at t0)
+ *   hl_step(c, t, h, u, y) -> advance from t to t+h with inputs u held,
+ *                             write outputs y at t+h; non-zero = error
+ *   hl_outputs(c, u, y)    -> outputs at the current time for inputs u
+ *   hl_state_size / hl_get_state / hl_set_state -> copy and restore the full
+ *                             internal state (integrator memory included)
+ *   hl_free(c)
+ *
+ * Status codes returned by hl_step / hl_outputs.
+ */
+#ifndef HL_CORE_H
+#define HL_CORE_H
+
+#include <stddef.h>
+
+#define HL_OK 0
+#define HL_ERR_INPUT 1    /* a non-finite input                              */
+#define HL_ERR_SOLVER 2   /* non-finite or non-physical state                */
+#define HL_ERR_PARAM 3    /* parameter out of its valid range                */
+
+#define HL_ERRLEN 320
+
+typedef struct {
+    const char *name;
+    const char *unit;
+    double lo, hi;      /* valid range                                      */
+    int lo_open, hi_open; /* 1 = bound excluded                             */
+} hl_var_info;
+
+typedef struct hl_core hl_core;
+
+/* implemented by every component core */
+int hl_num_params(void);
+int hl_num_inputs(void);
+int hl_num_outputs(void);
+int hl_check_param(int index, double value, char *err, size_t errlen);
+hl_core *hl_create(const double *params, char *err, size_t errlen);
+void hl_free(hl_core *c);
+int hl_step(hl_core *c, double t, double h, const double *u, double *y);
+int hl_outputs(hl_core *c, const double *u, double *y);
+const char *hl_last_error(const hl_core *c);
+size_t hl_state_size(void);
+void hl_get_state(const hl_core *c, void *buf);
+void hl_set_state(hl_core *c, const void *buf);
+
+/* shared helpers (hl_common.c) */
+int hl_range_check(const hl_var_info *info, double value, char *err, size_t errlen);
+int hl_check_all(const hl_var_info *info, int n, const double *values, char *err, size_t errlen);
+int hl_inputs_finite(const hl_var_info *info, int n, const double *u, char *err, size_t errlen);
+void hl_format_range(const hl_var_info *info, char *buf, size_t n);
+
+/*
+ * The part of the API that is the same for every core, written once.  A core
+ * defines `struct hl_core` with a POD member `st` (its full state: ODE
+ * states, integrator memory, sample-and-hold values) and `char err[HL_ERRLEN]`,
+ * includes its generated <Model>_vars.h, then says HL_STANDARD_API.
+ */
+#include <string.h>
+#define HL_STANDARD_API                                                        \
+    int hl_num_params(void) { return NP; }                                     \
+    int hl_num_inputs(void) { return NU; }                                     \
+    int hl_num_outputs(void) { return NY; }                                    \
+    int hl_check_param(int i, double v, char *err, size_t errlen)              \
+    {                                                                          \
+        if (i < 0 || i >= NP) return HL_ERR_PARAM;                             \
+        return hl_range_check(&PARAM_INFO[i], v, err, errlen);                 \
+    }                                                                          \
+    const char *hl_last_error(const hl_core *c) { return c->err; }             \
+    size_t hl_state_size(void) { return sizeof(((hl_core *)0)->st); }          \
+    void hl_get_state(const hl_core *c, void *buf) { memcpy(buf, &c->st, sizeof c->st); } \
+    void hl_set_state(hl_core *c, const void *buf) { memcpy(&c->st, buf, sizeof c->st); }
+
+#endif

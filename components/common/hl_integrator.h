@@ -1,0 +1,46 @@
+/*
+ * hl_integrator.h -- the one ODE integrator shared by every component core.
+ *
+ * Sub-steps inside a communication step [t, t+dt] with inputs held.
+ * Default scheme: Bogacki-Shampine 3(2), explicit, embedded error estimate,
+ * FSAL, adaptive sub-step bounded by h_max and carried over from one
+ * communication step to the next (it is part of the saved state).
+ * Optional: classical RK4 with a fixed sub-step (h_fixed > 0).
+ *
+ * Why this scheme for hydraulics: the HDU's fastest eigenvalues (damper on
+ * the piston mass, B/m_t ~ 4e4..9e4 1/s; hydraulic resonance ~4e3 rad/s;
+ * valve 1.3e3 rad/s) make a fixed explicit step either unstable or wasteful.
+ * With error control an instability can never go unnoticed: a growing mode
+ * makes the local error estimate exceed the tolerance and the step is
+ * rejected and shrunk, so the sub-step settles just inside the stability
+ * region (|lambda h| ~ 2.5 for BS23) where the problem is stiff and is set by
+ * accuracy (rtol, atol) and h_max where it is not.  See
+ * components/common/README.md for the measured step counts.
+ */
+#ifndef HL_INTEGRATOR_H
+#define HL_INTEGRATOR_H
+
+#define HL_ODE_MAX 24
+
+typedef void (*hl_rhs)(void *model, double t, const double *x, double *dx);
+
+typedef struct {
+    /* settings */
+    int n;                   /* number of states                          */
+    double rtol;             /* relative tolerance                        */
+    double atol[HL_ODE_MAX]; /* absolute tolerance per state (its scale)  */
+    double h_max;            /* largest sub-step [s]                      */
+    double h_min;            /* smallest sub-step before giving up [s]    */
+    double h_fixed;          /* > 0: fixed-step RK4 with this sub-step    */
+    /* memory (saved with the state) */
+    double h;                /* next proposed sub-step [s]                */
+    double n_steps, n_rejected, n_evals;  /* statistics (doubles: POD state) */
+} hl_ode;
+
+void hl_ode_init(hl_ode *o, int n, double rtol, double h_max);
+
+/* Advance x from t to t+dt. Returns 0, or HL_ERR_SOLVER when the state
+ * becomes non-finite or the step size falls below h_min. */
+int hl_ode_advance(hl_ode *o, hl_rhs f, void *model, double t, double dt, double *x);
+
+#endif

@@ -1,0 +1,71 @@
+/*
+ * servo_valve.c -- the valve of hl_valve.h as a component of its own.
+ * States: y1, xv, vv (spool). Flows are algebraic in the spool position and
+ * the port pressures (inputs), evaluated at the communication points.
+ */
+#include "ServoValve_vars.h"
+#include "hl_integrator.h"
+#include "hl_valve.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+
+struct hl_core {
+    double p[NP];
+    hl_valve_params valve;
+    double u;
+    struct { double x[HL_VALVE_NSTATES]; hl_ode ode; } st;
+    char err[HL_ERRLEN];
+};
+
+HL_STANDARD_API
+
+static void rhs(void *model, double t, const double *s, double *ds)
+{
+    (void)t;
+    const hl_core *c = model;
+    hl_valve_derivs(&c->valve, c->u, s, ds);
+}
+
+hl_core *hl_create(const double *params, char *err, size_t errlen)
+{
+    if (hl_check_all(PARAM_INFO, NP, params, err, errlen)) return NULL;
+    if (!(params[P_ps] > params[P_p0])) {
+        snprintf(err, errlen, "parameter ps = %g Pa must be above p0 = %g Pa (valid range (p0, inf))",
+                 params[P_ps], params[P_p0]);
+        return NULL;
+    }
+    hl_core *c = calloc(1, sizeof *c);
+    if (!c) { snprintf(err, errlen, "out of memory"); return NULL; }
+    memcpy(c->p, params, sizeof c->p);
+    c->valve = (hl_valve_params){params[P_Ka], params[P_Kxv], params[P_Kvf], params[P_omega_mf],
+                                 params[P_zeta_mf], params[P_xv_max], params[P_Kd], params[P_ps],
+                                 params[P_p0], params[P_dp_lam]};
+    hl_ode_init(&c->st.ode, HL_VALVE_NSTATES, params[P_solver_rtol], params[P_solver_h_max]);
+    const double sc = params[P_xv_max] * 1e-3;
+    c->st.ode.atol[0] = c->st.ode.atol[1] = sc;
+    c->st.ode.atol[2] = sc * params[P_omega_mf];
+    return c;
+}
+
+void hl_free(hl_core *c) { free(c); }
+
+int hl_outputs(hl_core *c, const double *u, double *y)
+{
+    y[Y_xv] = hl_valve_limit(&c->valve, c->st.x[1]);
+    hl_valve_flows(&c->valve, c->st.x[1], u[U_pA], u[U_pB], &y[Y_qA], &y[Y_qB]);
+    return HL_OK;
+}
+
+int hl_step(hl_core *c, double t, double h, const double *u, double *y)
+{
+    int rc = hl_inputs_finite(INPUT_INFO, NU, u, c->err, sizeof c->err);
+    if (rc) return rc;
+    c->u = u[U_u];
+    if (hl_ode_advance(&c->st.ode, rhs, c, t, h, c->st.x)) {
+        snprintf(c->err, sizeof c->err, "solver diverged at t = %.9g s (spool state not finite)", t + h);
+        return HL_ERR_SOLVER;
+    }
+    return hl_outputs(c, u, y);
+}

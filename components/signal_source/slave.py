@@ -1,0 +1,11 @@
+"""pythonfmu slave of SignalSource: glue only, the equations are in the C core next to it.
+
+Variables, value references, units and ranges come from SignalSource.toml; all FMI and
+ctypes plumbing is in fmus/slave_base.py (shipped into the FMU under a hashed
+module name by fmus/build.py).
+"""
+from fmus.slave_base import CoreSlave as Fmi2Slave
+
+
+class SignalSource(Fmi2Slave):
+    description = "Step / ramp / sine reference signal."

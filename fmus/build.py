@@ -1,0 +1,160 @@
+"""Build every component into an FMI 2.0 co-simulation FMU, and pack the SSP systems.
+
+For each folder under components/ (with a <Model>.toml, a C core and slave.py):
+  1. generate the C header from the table and compile the core (system cc);
+  2. write <Model>.json (the table for the slave) next to it;
+  3. build the FMU with pythonfmu: the slave script and the shared base slave
+     get content-hashed module names (no clash between FMUs of different
+     hydroleg versions in one interpreter);
+  4. post-process the archive: units, ranges and descriptions into the
+     modelDescription; binaries/linux64/<Model>.so becomes the FMI shim
+     (fmus/shim/fmi2_shim.c) with pythonfmu's library beside it; platforms
+     whose C core was not built (win64) are not shipped.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+from . import ccompile, table as tbl
+
+ROOT = ccompile.ROOT
+COMPONENTS = ROOT / "components"
+BUILD = ROOT / "build"
+FMU_DIR = BUILD / "fmus"
+SSP_DIR = BUILD / "ssp"
+HERE = Path(__file__).resolve().parent
+
+
+def component_dirs() -> list[Path]:
+    return sorted(p for p in COMPONENTS.iterdir() if p.is_dir() and (p / "slave.py").exists())
+
+
+def _digest(*paths: Path) -> str:
+    h = hashlib.sha256()
+    for p in paths:
+        h.update(p.read_bytes())
+    return h.hexdigest()[:10]
+
+
+def _fmpy_include() -> str:
+    import fmpy
+    return os.path.join(os.path.dirname(fmpy.__file__), "c-code")
+
+
+def build_shim(out: Path) -> Path:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    subprocess.run([ccompile.compiler(), "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror",
+                    f"-I{_fmpy_include()}", str(HERE / "shim" / "fmi2_shim.c"), "-o", str(out), "-ldl"],
+                   check=True)
+    return out
+
+
+def _spec_json(table: tbl.Table, core_name: str) -> str:
+    vs = [dict(name=v.name, section=v.section, index=v.index, type=v.type, start=v.start,
+               unit=v.unit, description=v.description) for v in table.variables]
+    return json.dumps({"model": table.model, "core": core_name, "variables": vs}, indent=1)
+
+
+def _annotate_model_description(xml_bytes: bytes, table: tbl.Table) -> bytes:
+    """Add units, ranges and descriptions from the table to pythonfmu's modelDescription."""
+    root = ET.fromstring(xml_bytes)
+    by_name = table.by_name()
+    units = sorted({v.unit for v in table.variables if v.type == "Real"})
+    # UnitDefinitions must come before ModelVariables (after LogCategories/DefaultExperiment order
+    # rules of the FMI 2.0 schema: UnitDefinitions, TypeDefinitions, LogCategories, DefaultExperiment)
+    ud = ET.Element("UnitDefinitions")
+    for u in units:
+        ET.SubElement(ud, "Unit", name=u)
+    children = list(root)
+    first = next(i for i, el in enumerate(children) if el.tag in ("LogCategories", "DefaultExperiment", "ModelVariables"))
+    root.insert(first, ud)
+    for sv in root.iter("ScalarVariable"):
+        v = by_name[sv.get("name")]
+        sv.set("description", v.description)
+        real = sv.find("Real")
+        if real is not None:
+            real.set("unit", v.unit)
+            if v.section == "parameters":
+                import math
+                if math.isfinite(v.lo):
+                    real.set("min", repr(v.lo))
+                if math.isfinite(v.hi):
+                    real.set("max", repr(v.hi))
+    ET.indent(root)
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
+
+
+def build_fmu(component_dir: Path, out_dir: Path = FMU_DIR, shim: Path | None = None) -> Path:
+    from pythonfmu.builder import FmuBuilder
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="hydroleg_build_") as td:
+        work = Path(td)
+        lib, table = ccompile.compile_core(component_dir, work / "core")
+        model = table.model
+        base_src = HERE / "slave_base.py"
+        digest = _digest(base_src, component_dir / "slave.py", lib, *component_dir.glob("*.toml"))
+        base_mod = f"hlbase_{_digest(base_src)}"
+        stage = work / "stage"
+        stage.mkdir()
+        (stage / f"{base_mod}.py").write_text(base_src.read_text())
+        core_name = f"{model}_core_{digest}.so"
+        shutil.copy2(lib, stage / core_name)
+        (stage / f"{model}.json").write_text(_spec_json(table, core_name))
+        slave_text = (component_dir / "slave.py").read_text()
+        if "from fmus.slave_base import" not in slave_text:
+            raise RuntimeError(f"{component_dir}/slave.py must import its base from fmus.slave_base")
+        script = work / f"{model}_{digest}.py"
+        script.write_text(slave_text.replace("from fmus.slave_base import", f"from {base_mod} import"))
+        sys.path.insert(0, str(stage))
+        try:
+            fmu = FmuBuilder.build_FMU(script, dest=work, project_files=sorted(stage.iterdir()),
+                                       needsExecutionTool=False, canGetAndSetFMUstate=True,
+                                       canSerializeFMUstate=True)
+        finally:
+            sys.path.remove(str(stage))
+            for name in (base_mod, script.stem):
+                sys.modules.pop(name, None)
+        shim = shim or build_shim(work / "shim.so")
+        target = out_dir / f"{model}.fmu"
+        with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as zout:
+            for info in zin.infolist():
+                name = info.filename
+                if name.startswith("binaries/") and not name.startswith("binaries/linux64/"):
+                    continue  # no C core for that platform: do not ship it
+                data = zin.read(name)
+                if name == "modelDescription.xml":
+                    data = _annotate_model_description(data, table)
+                if name == f"binaries/linux64/{model}.so":
+                    zout.writestr(f"binaries/linux64/{model}_pythonfmu.so", data)
+                    zout.write(shim, f"binaries/linux64/{model}.so")
+                    continue
+                zout.writestr(name, data)
+    return target
+
+
+def build_all(out_dir: Path = FMU_DIR) -> list[Path]:
+    with tempfile.TemporaryDirectory(prefix="hydroleg_shim_") as td:
+        shim = build_shim(Path(td) / "shim.so")
+        return [build_fmu(d, out_dir, shim) for d in component_dirs()]
+
+
+def main() -> None:
+    for p in build_all():
+        print(f"built {p.relative_to(ROOT)}")
+    from ssp import systems
+    for p in systems.pack_all():
+        print(f"packed {p.relative_to(ROOT)}")
+
+
+if __name__ == "__main__":
+    main()

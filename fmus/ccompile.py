@@ -1,0 +1,43 @@
+"""Compile a component's C core with the system C compiler."""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+from . import table as tbl
+
+ROOT = Path(__file__).resolve().parent.parent
+COMMON = ROOT / "components" / "common"
+COMMON_SOURCES = ("hl_common.c", "hl_integrator.c", "hl_valve.c")
+CFLAGS = ["-O2", "-std=c99", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror",
+          "-fno-fast-math", "-D_POSIX_C_SOURCE=200809L"]
+
+
+def compiler() -> str:
+    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if not cc:
+        raise RuntimeError("no C compiler found: install gcc (Debian: apt-get install gcc)")
+    return cc
+
+
+def compile_core(component_dir: Path, out_dir: Path) -> tuple[Path, tbl.Table]:
+    """Generate <Model>_vars.h and build <Model>_core.so into out_dir."""
+    component_dir = Path(component_dir)
+    tables = list(component_dir.glob("*.toml"))
+    if len(tables) != 1:
+        raise RuntimeError(f"{component_dir}: expected exactly one parameter table (*.toml)")
+    table = tbl.load(tables[0])
+    out_dir.mkdir(parents=True, exist_ok=True)
+    gen = out_dir / "include"
+    gen.mkdir(exist_ok=True)
+    (gen / f"{table.model}_vars.h").write_text(tbl.c_header(table))
+    sources = sorted(p for p in component_dir.glob("*.c"))
+    if not sources:
+        raise RuntimeError(f"{component_dir}: no C core (*.c)")
+    lib = out_dir / f"{table.model}_core.so"
+    cmd = [compiler(), *CFLAGS, f"-I{gen}", f"-I{COMMON}", *map(str, sources),
+           *(str(COMMON / s) for s in COMMON_SOURCES), "-o", str(lib), "-lm"]
+    subprocess.run(cmd, check=True)
+    return lib, table

@@ -1,0 +1,179 @@
+/*
+ * fmi2_shim.c -- the FMI 2.0 entry points of every hydroleg FMU.
+ *
+ * pythonfmu's wrapper can only answer fmi2OK, fmi2Discard (do_step returned
+ * False) or fmi2Fatal (a Python exception, which also destroys the Python
+ * instance).  FMI wants fmi2Error for a bad parameter or input, with the
+ * instance still alive.  This shim is the binary the importer loads
+ * (binaries/<platform>/<Model>.so); it loads pythonfmu's library, renamed
+ * <Model>_pythonfmu.so next to it, forwards every call, and watches the log
+ * messages: when the slave logged a message with status >= fmi2Error during
+ * a call, the call returns fmi2Error (never less).  pythonfmu forwards log
+ * messages only with debug logging on, so the inner instance always has it
+ * on; the shim passes warnings and errors to the importer always and the rest
+ * only when the importer enabled logging.  The text is handed over already
+ * formatted, with '%' doubled, so loggers that format and loggers that do not
+ * (fmpy's) both show it right.
+ */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+
+typedef struct {
+    void *inner;                       /* pythonfmu's fmi2Component */
+    fmi2CallbackFunctions user;        /* the importer's callbacks  */
+    fmi2CallbackFunctions mine;        /* what pythonfmu gets       */
+    int error;                         /* an error was logged        */
+    int user_logging;                  /* importer asked for debug logs */
+} Shim;
+
+static void *lib_handle = NULL;
+
+#define INNER(name) ((name##TYPE *)resolve(#name))
+
+static void *resolve(const char *name)
+{
+    if (!lib_handle) {
+        Dl_info info;
+        if (!dladdr((void *)&resolve, &info) || !info.dli_fname) return NULL;
+        char path[4096];
+        size_t n = strlen(info.dli_fname);
+        if (n < 3 || n + 16 > sizeof path) return NULL;
+        memcpy(path, info.dli_fname, n - 3); /* strip ".so" */
+        strcpy(path + n - 3, "_pythonfmu.so");
+        lib_handle = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+        if (!lib_handle) return NULL;
+    }
+    return dlsym(lib_handle, name);
+}
+
+__attribute__((destructor)) static void shim_unload(void)
+{
+    if (lib_handle) dlclose(lib_handle);
+    lib_handle = NULL;
+}
+
+static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
+                        fmi2String category, fmi2String message, ...)
+{
+    Shim *s = (Shim *)env;
+    char buf[2048];
+    va_list ap;
+    va_start(ap, message);
+    vsnprintf(buf, sizeof buf, message ? message : "", ap);
+    va_end(ap);
+    if (status >= fmi2Error) s->error = 1;
+    if (!s->user.logger || (status < fmi2Warning && !s->user_logging)) return;
+    char esc[4096];
+    size_t j = 0;
+    for (size_t i = 0; buf[i] && j + 2 < sizeof esc; ++i) {
+        if (buf[i] == '%') esc[j++] = '%';
+        esc[j++] = buf[i];
+    }
+    esc[j] = '\0';
+    s->user.logger(s->user.componentEnvironment, instance, status, category, esc);
+}
+
+static fmi2Status result(Shim *s, fmi2Status st)
+{
+    if (s->error && st < fmi2Error) return fmi2Error;
+    return st;
+}
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String resources,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible, fmi2Boolean loggingOn)
+{
+    fmi2InstantiateTYPE *f = INNER(fmi2Instantiate);
+    if (!f) {
+        if (functions && functions->logger)
+            functions->logger(functions->componentEnvironment, name, fmi2Fatal, "logStatusFatal",
+                              "cannot load the pythonfmu library next to this FMU's binary: %s", dlerror());
+        return NULL;
+    }
+    if (!functions) return NULL;
+    Shim *s = calloc(1, sizeof *s);
+    if (!s) return NULL;
+    s->user = *functions;
+    s->mine = *functions;
+    s->mine.logger = shim_logger;
+    s->mine.componentEnvironment = s;
+    s->user_logging = loggingOn;
+    s->inner = f(name, type, guid, resources, &s->mine, visible, fmi2True);
+    if (!s->inner) { free(s); return NULL; }
+    return s;
+}
+
+void fmi2FreeInstance(fmi2Component c)
+{
+    if (!c) return;
+    Shim *s = c;
+    fmi2FreeInstanceTYPE *f = INNER(fmi2FreeInstance);
+    if (f) f(s->inner);
+    free(s);
+}
+
+/* Forwarders: each one clears nothing, calls pythonfmu, maps the status. */
+#define FWD(name, params, args)                                  \
+    fmi2Status name params                                       \
+    {                                                            \
+        if (!c) return fmi2Error;                                \
+        Shim *s = c;                                             \
+        name##TYPE *f = INNER(name);                             \
+        if (!f) return fmi2Error;                                \
+        return result(s, f args);                                \
+    }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[])
+{
+    if (!c) return fmi2Error;
+    Shim *s = c;
+    s->user_logging = on;
+    (void)n; (void)cat;  /* the inner instance keeps logging everything; the shim filters */
+    return s->error ? fmi2Error : fmi2OK;
+}
+FWD(fmi2SetupExperiment, (fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd, fmi2Real t1), (s->inner, td, tol, t0, sd, t1))
+FWD(fmi2EnterInitializationMode, (fmi2Component c), (s->inner))
+FWD(fmi2ExitInitializationMode, (fmi2Component c), (s->inner))
+FWD(fmi2Terminate, (fmi2Component c), (s->inner))
+FWD(fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]), (s->inner, vr, n, v))
+FWD(fmi2GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]), (s->inner, vr, n, v))
+FWD(fmi2GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]), (s->inner, vr, n, v))
+FWD(fmi2GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]), (s->inner, vr, n, v))
+FWD(fmi2SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]), (s->inner, vr, n, v))
+FWD(fmi2SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]), (s->inner, vr, n, v))
+FWD(fmi2SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]), (s->inner, vr, n, v))
+FWD(fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]), (s->inner, vr, n, v))
+FWD(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *st), (s->inner, st))
+FWD(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate st), (s->inner, st))
+FWD(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *st), (s->inner, st))
+FWD(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate st, size_t *n), (s->inner, st, n))
+FWD(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate st, fmi2Byte b[], size_t n), (s->inner, st, b, n))
+FWD(fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *st), (s->inner, b, n, st))
+FWD(fmi2GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference k[], size_t nk, const fmi2Real dk[], fmi2Real du[]), (s->inner, u, nu, k, nk, dk, du))
+FWD(fmi2SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[], const fmi2Real v[]), (s->inner, vr, n, o, v))
+FWD(fmi2GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[], fmi2Real v[]), (s->inner, vr, n, o, v))
+FWD(fmi2DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean nsp), (s->inner, t, h, nsp))
+FWD(fmi2CancelStep, (fmi2Component c), (s->inner))
+FWD(fmi2GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v), (s->inner, k, v))
+FWD(fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Real *v), (s->inner, k, v))
+FWD(fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Integer *v), (s->inner, k, v))
+FWD(fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v), (s->inner, k, v))
+FWD(fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind k, fmi2String *v), (s->inner, k, v))
+
+fmi2Status fmi2Reset(fmi2Component c)
+{
+    if (!c) return fmi2Error;
+    Shim *s = c;
+    fmi2ResetTYPE *f = INNER(fmi2Reset);
+    if (!f) return fmi2Error;
+    s->error = 0;
+    return result(s, f(s->inner));
+}

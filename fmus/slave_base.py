@@ -1,0 +1,283 @@
+"""The shared base slave of every hydroleg FMU: all FMI/ctypes plumbing, once.
+
+Shipped into each FMU's resources/ under a content-hashed module name (see
+fmus/build.py), so FMUs built from different versions of hydroleg never share
+a stale copy inside one interpreter.  Depends on the standard library and
+pythonfmu only.
+
+A component slave is glue only::
+
+    class VariableLoadHDU(Fmi2Slave):      # Fmi2Slave is CoreSlave, renamed
+        description = "..."
+
+The variables, their value references and their ranges come from the
+component's table (``<Model>.json`` next to this file, generated from the
+TOML); the equations live in ``<Model>_core.so``.
+
+Error policy: nothing raises into pythonfmu (an exception there becomes
+fmi2Fatal and destroys the instance).  A bad parameter or input is logged
+with status fmi2Error naming the variable and its valid range; the FMI shim
+wrapped around pythonfmu's library (components/common/fmi2_shim.c) turns
+that into the fmi2Error return code of the call.
+"""
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import base64
+from typing import Any
+
+from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
+from pythonfmu.fmi2slave import Fmi2Slave as _PyFmi2Slave
+from pythonfmu.variables import Boolean, Integer, Real
+
+_c_double_p = ctypes.POINTER(ctypes.c_double)
+
+
+class CoreError(RuntimeError):
+    """The C core refused a parameter, an input or diverged."""
+
+
+class CCore:
+    """ctypes binding of one component core (the API of components/common/hl_core.h)."""
+
+    def __init__(self, lib_path: str):
+        self.lib = lib = ctypes.CDLL(os.path.abspath(lib_path))
+        lib.hl_num_params.restype = ctypes.c_int
+        lib.hl_num_inputs.restype = ctypes.c_int
+        lib.hl_num_outputs.restype = ctypes.c_int
+        lib.hl_check_param.argtypes = [ctypes.c_int, ctypes.c_double, ctypes.c_char_p, ctypes.c_size_t]
+        lib.hl_check_param.restype = ctypes.c_int
+        lib.hl_create.argtypes = [_c_double_p, ctypes.c_char_p, ctypes.c_size_t]
+        lib.hl_create.restype = ctypes.c_void_p
+        lib.hl_free.argtypes = [ctypes.c_void_p]
+        lib.hl_free.restype = None
+        lib.hl_step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, _c_double_p, _c_double_p]
+        lib.hl_step.restype = ctypes.c_int
+        lib.hl_outputs.argtypes = [ctypes.c_void_p, _c_double_p, _c_double_p]
+        lib.hl_outputs.restype = ctypes.c_int
+        lib.hl_last_error.argtypes = [ctypes.c_void_p]
+        lib.hl_last_error.restype = ctypes.c_char_p
+        lib.hl_state_size.restype = ctypes.c_size_t
+        lib.hl_get_state.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        lib.hl_get_state.restype = None
+        lib.hl_set_state.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        lib.hl_set_state.restype = None
+        self.np, self.nu, self.ny = lib.hl_num_params(), lib.hl_num_inputs(), lib.hl_num_outputs()
+        self.p = (ctypes.c_double * max(self.np, 1))()
+        self.u = (ctypes.c_double * max(self.nu, 1))()
+        self.y = (ctypes.c_double * max(self.ny, 1))()
+        self._p_ptr = ctypes.cast(self.p, _c_double_p)
+        self._u_ptr = ctypes.cast(self.u, _c_double_p)
+        self._y_ptr = ctypes.cast(self.y, _c_double_p)
+        self._err = ctypes.create_string_buffer(320)
+        self.handle = None
+        self._state_size = lib.hl_state_size()
+        self._step = lib.hl_step
+
+    def check_param(self, index: int, value: float) -> str | None:
+        if self.lib.hl_check_param(index, value, self._err, len(self._err)):
+            return self._err.value.decode()
+        return None
+
+    def create(self) -> str | None:
+        self.free()
+        h = self.lib.hl_create(self._p_ptr, self._err, len(self._err))
+        if not h:
+            return self._err.value.decode()
+        self.handle = h
+        self.lib.hl_outputs(h, self._u_ptr, self._y_ptr)
+        return None
+
+    def step(self, t: float, h: float) -> int:
+        return self._step(self.handle, t, h, self._u_ptr, self._y_ptr)
+
+    def refresh_outputs(self) -> None:
+        self.lib.hl_outputs(self.handle, self._u_ptr, self._y_ptr)
+
+    def last_error(self) -> str:
+        return self.lib.hl_last_error(self.handle).decode()
+
+    def get_state(self) -> bytes:
+        buf = ctypes.create_string_buffer(self._state_size)
+        self.lib.hl_get_state(self.handle, buf)
+        return buf.raw
+
+    def set_state(self, raw: bytes) -> None:
+        if len(raw) != self._state_size:
+            raise CoreError(f"state of {len(raw)} bytes, core expects {self._state_size}")
+        buf = ctypes.create_string_buffer(raw, self._state_size)
+        self.lib.hl_set_state(self.handle, buf)
+
+    def free(self) -> None:
+        if self.handle:
+            self.lib.hl_free(self.handle)
+            self.handle = None
+
+    def __del__(self):
+        try:
+            self.free()
+        except Exception:
+            pass
+
+
+_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
+_CAUSALITY = {"parameters": Fmi2Causality.parameter, "inputs": Fmi2Causality.input,
+              "outputs": Fmi2Causality.output, "calculated": Fmi2Causality.calculatedParameter}
+
+
+class CoreSlave(_PyFmi2Slave):
+    """Base of every hydroleg slave. Subclasses set only ``description``."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        model = type(self).__name__
+        self.modelName = model
+        here = self.resources or os.path.dirname(os.path.abspath(__file__))
+        with open(os.path.join(here, f"{model}.json")) as f:
+            spec = json.load(f)
+        self.core = CCore(os.path.join(here, spec["core"]))
+        self._spec = spec["variables"]
+        self._failed = False
+        self._initialized = False
+        # vr -> (array, index, name, type); arrays are the core's ctypes buffers
+        self._loc: list[tuple[Any, int, str, str]] = []
+        arrays = {"parameters": self.core.p, "inputs": self.core.u,
+                  "outputs": self.core.y, "calculated": self.core.y}
+        for v in self._spec:
+            arr = arrays[v["section"]]
+            if v["section"] in ("parameters", "inputs"):
+                arr[v["index"]] = v["start"]
+            cls = _TYPES[v["type"]]
+            kw = dict(causality=_CAUSALITY[v["section"]], description=v["description"])
+            if v["section"] == "parameters":
+                kw["variability"] = Fmi2Variability.fixed
+            elif v["section"] == "calculated":
+                kw.update(variability=Fmi2Variability.fixed, initial=Fmi2Initial.calculated)
+            elif v["section"] == "inputs":
+                kw["variability"] = Fmi2Variability.continuous
+            else:
+                kw["variability"] = Fmi2Variability.continuous
+            conv = bool if v["type"] == "Boolean" else (int if v["type"] == "Integer" else float)
+            var = cls(v["name"], getter=self._getter(arr, v["index"], conv),
+                      setter=self._setter(arr, v["index"]), **kw)
+            if v["section"] in ("outputs", "calculated"):
+                var.setter = None
+            self.register_variable(var, nested=False)
+            self._loc.append((arr, v["index"], v["name"], v["section"]))
+        self._y = self.core.y
+        self._u = self.core.u
+        self._in_vr = {vr: idx for vr, (a, idx, n, s) in enumerate(self._loc) if s == "inputs"}
+
+    # -- variable access -------------------------------------------------
+    @staticmethod
+    def _getter(arr, i, conv):
+        return lambda: conv(arr[i])
+
+    @staticmethod
+    def _setter(arr, i):
+        def set_(v):
+            arr[i] = float(v)
+        return set_
+
+    def _error(self, msg: str) -> None:
+        self._failed = True
+        self.log(msg.replace("%", "%%"), Fmi2Status.error)
+
+    def get_real(self, vrs):
+        loc = self._loc
+        return [loc[vr][0][loc[vr][1]] for vr in vrs]
+
+    def set_real(self, vrs, values):
+        u, in_vr = self._u, self._in_vr
+        for vr, value in zip(vrs, values):
+            i = in_vr.get(vr)
+            if i is not None:
+                u[i] = value
+            else:
+                self._set_other(vr, value)
+
+    def set_integer(self, vrs, values):
+        for vr, value in zip(vrs, values):
+            self._set_other(vr, float(value))
+
+    def set_boolean(self, vrs, values):
+        for vr, value in zip(vrs, values):
+            self._set_other(vr, 1.0 if value else 0.0)
+
+    def _set_other(self, vr, value):
+        if not 0 <= vr < len(self._loc):
+            self._error(f"{self.modelName}: no variable with value reference {vr}")
+            return
+        arr, i, name, section = self._loc[vr]
+        if section == "parameters":
+            if self._initialized:
+                self._error(f"{self.modelName}: parameter {name} is fixed after initialisation")
+                return
+            msg = self.core.check_param(i, value)
+            if msg:
+                self._error(f"{self.modelName}: {msg}")
+                return
+            arr[i] = value
+        elif section == "inputs":
+            arr[i] = value
+        else:
+            self._error(f"{self.modelName}: variable {name} is an output and cannot be set")
+
+    # -- life cycle --------------------------------------------------------
+    def exit_initialization_mode(self):
+        if self._failed:
+            return
+        msg = self.core.create()
+        if msg:
+            self._error(f"{self.modelName}: {msg}")
+            return
+        self._initialized = True
+
+    def do_step(self, current_time, step_size):
+        if self._failed or not self._initialized:
+            if not self._failed:
+                self._error(f"{self.modelName}: doStep before initialisation")
+            return False
+        rc = self.core.step(current_time, step_size)
+        if rc:
+            self._error(f"{self.modelName}: {self.core.last_error()}")
+            return False
+        return True
+
+    def terminate(self):
+        self.core.free()
+        self._initialized = False
+
+    # -- FMU state: the core's full state plus the inputs and parameters ---
+    def _get_fmu_state(self):
+        core_state = self.core.get_state() if self.core.handle else b""
+        return {"p": bytes(self.core.p), "u": bytes(self.core.u), "y": bytes(self.core.y),
+                "core": core_state, "init": self._initialized, "failed": self._failed}
+
+    def _set_fmu_state(self, state):
+        ctypes.memmove(self.core.p, state["p"], len(state["p"]))
+        ctypes.memmove(self.core.u, state["u"], len(state["u"]))
+        ctypes.memmove(self.core.y, state["y"], len(state["y"]))
+        if state["core"]:
+            if not self.core.handle:
+                msg = self.core.create()
+                if msg:
+                    self._error(f"{self.modelName}: {msg}")
+                    return
+            self.core.set_state(state["core"])
+        self._initialized, self._failed = state["init"], state["failed"]
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        enc = {k: base64.b64encode(v).decode() if isinstance(v, bytes) else v for k, v in state.items()}
+        return json.dumps(enc).encode()
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes):
+        raw = json.loads(data.decode())
+        if not isinstance(raw, dict) or set(raw) != {"p", "u", "y", "core", "init", "failed"}:
+            raise ValueError("not a hydroleg FMU state")
+        return {k: base64.b64decode(v) if k in ("p", "u", "y", "core") else bool(v) for k, v in raw.items()}
+
