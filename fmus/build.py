@@ -28,7 +28,7 @@ from . import ccompile, table as tbl
 
 ROOT = ccompile.ROOT
 COMPONENTS = ROOT / "components"
-BUILD = ROOT / "build"
+BUILD = Path(os.environ.get("HYDROLEG_BUILD", ROOT / "build"))
 FMU_DIR = BUILD / "fmus"
 SSP_DIR = BUILD / "ssp"
 HERE = Path(__file__).resolve().parent
@@ -53,7 +53,7 @@ def _fmpy_include() -> str:
 def build_shim(out: Path) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
     subprocess.run([ccompile.compiler(), "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror",
-                    f"-I{_fmpy_include()}", str(HERE / "shim" / "fmi2_shim.c"), "-o", str(out), "-ldl"],
+                    f"-I{_fmpy_include()}", str(HERE / "shim" / "fmi2_shim.c"), "-o", str(out), "-ldl", "-Wl,-z,nodelete"],
                    check=True)
     return out
 
@@ -93,6 +93,26 @@ def _annotate_model_description(xml_bytes: bytes, table: tbl.Table) -> bytes:
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
 
 
+IMPORT_LINE = "from fmus.slave_base import CoreSlave as Fmi2Slave"
+
+
+def slave_module(slave_py: Path) -> str:
+    """One self-contained module: the shared base slave, then the component's glue.
+
+    pythonfmu (0.7.0) corrupts reference counts when the slave class derives
+    from a class imported from another module of the FMU's resources (seen
+    as a crash in a later garbage collection of the host), so the base is
+    inlined, not imported.  The module name carries a content hash: FMUs of
+    different hydroleg versions never share a module in one interpreter.
+    """
+    text = slave_py.read_text()
+    if IMPORT_LINE not in text:
+        raise RuntimeError(f"{slave_py} must say `{IMPORT_LINE}`")
+    base = (HERE / "slave_base.py").read_text()
+    return base + "\n\n# ---- component glue: " + slave_py.parent.name + "/slave.py ----\n" + \
+        text.replace(IMPORT_LINE, "Fmi2Slave = CoreSlave")
+
+
 def build_fmu(component_dir: Path, out_dir: Path = FMU_DIR, shim: Path | None = None) -> Path:
     from pythonfmu.builder import FmuBuilder
 
@@ -103,27 +123,19 @@ def build_fmu(component_dir: Path, out_dir: Path = FMU_DIR, shim: Path | None = 
         model = table.model
         base_src = HERE / "slave_base.py"
         digest = _digest(base_src, component_dir / "slave.py", lib, *component_dir.glob("*.toml"))
-        base_mod = f"hlbase_{_digest(base_src)}"
         stage = work / "stage"
         stage.mkdir()
-        (stage / f"{base_mod}.py").write_text(base_src.read_text())
         core_name = f"{model}_core_{digest}.so"
         shutil.copy2(lib, stage / core_name)
         (stage / f"{model}.json").write_text(_spec_json(table, core_name))
-        slave_text = (component_dir / "slave.py").read_text()
-        if "from fmus.slave_base import" not in slave_text:
-            raise RuntimeError(f"{component_dir}/slave.py must import its base from fmus.slave_base")
         script = work / f"{model}_{digest}.py"
-        script.write_text(slave_text.replace("from fmus.slave_base import", f"from {base_mod} import"))
-        sys.path.insert(0, str(stage))
+        script.write_text(slave_module(component_dir / "slave.py"))
         try:
             fmu = FmuBuilder.build_FMU(script, dest=work, project_files=sorted(stage.iterdir()),
                                        needsExecutionTool=False, canGetAndSetFMUstate=True,
                                        canSerializeFMUstate=True)
         finally:
-            sys.path.remove(str(stage))
-            for name in (base_mod, script.stem):
-                sys.modules.pop(name, None)
+            sys.modules.pop(script.stem, None)
         shim = shim or build_shim(work / "shim.so")
         target = out_dir / f"{model}.fmu"
         with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as zout:

@@ -46,16 +46,12 @@ static void *resolve(const char *name)
         if (n < 3 || n + 16 > sizeof path) return NULL;
         memcpy(path, info.dli_fname, n - 3); /* strip ".so" */
         strcpy(path + n - 3, "_pythonfmu.so");
-        lib_handle = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+        /* never unloaded: pythonfmu's library owns the embedded interpreter
+         * state and must outlive every Python object it created */
+        lib_handle = dlopen(path, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE);
         if (!lib_handle) return NULL;
     }
     return dlsym(lib_handle, name);
-}
-
-__attribute__((destructor)) static void shim_unload(void)
-{
-    if (lib_handle) dlclose(lib_handle);
-    lib_handle = NULL;
 }
 
 static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,

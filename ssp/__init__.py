@@ -1,0 +1,1 @@
+"""SSP co-simulation orchestration."""

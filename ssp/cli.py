@@ -1,0 +1,160 @@
+"""The `hydroleg` command line (stable contract: see README.md, "Command line").
+
+  hydroleg list
+  hydroleg build
+  hydroleg run NAME|all [--out DIR] [--master M] [--step H]
+  hydroleg simulate SYSTEM.ssp --stop T --step H [--master M] [--out results.csv]
+                                [--param component.variable=value ...]
+  hydroleg bench [--out DIR]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+MASTERS = ("jacobi", "gauss-seidel")
+
+
+def _experiments():
+    from .experiments.hdu import EXPERIMENTS
+    return EXPERIMENTS
+
+
+def _parse_value(text: str):
+    low = text.strip().lower()
+    if low in ("true", "false"):
+        return low == "true"
+    return float(text)
+
+
+def cmd_list(args) -> int:
+    for name, fn in _experiments().items():
+        doc = (fn.__doc__ or "").strip().splitlines()
+        print(f"{name:20s} {doc[0] if doc else ''}")
+    return 0
+
+
+def cmd_build(args) -> int:
+    from fmus.build import main
+    main()
+    return 0
+
+
+def _ensure_built() -> None:
+    from . import systems
+    if not all(systems.ssp_path(n).exists() for n in systems.names()):
+        from fmus.build import main
+        main()
+
+
+def print_table(outcomes) -> None:
+    rows = [("experiment", "metric", "paper", "ours", "ratio", "check")]
+    for o in outcomes:
+        for k, v in o.metrics.items():
+            p = o.paper.get(k)
+            tol = o.tolerance.get(k)
+            ratio = f"{v / p:.3f}" if p not in (None, 0) else "-"
+            check = "-" if tol is None else ("ok" if tol[0] <= v <= tol[1] else "FAIL")
+            rows.append((o.name, k, "-" if p is None else f"{p:g}", f"{v:.4g}", ratio, check))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    for i, r in enumerate(rows):
+        print("  ".join(c.ljust(w) for c, w in zip(r, widths)))
+        if i == 0:
+            print("  ".join("-" * w for w in widths))
+
+
+def cmd_run(args) -> int:
+    from .master import CosimError
+    exps = _experiments()
+    names = list(exps) if args.name == "all" else [args.name]
+    for n in names:
+        if n not in exps:
+            print(f"hydroleg: unknown experiment {n!r}; `hydroleg list` shows them", file=sys.stderr)
+            return 2
+    _ensure_built()
+    out = Path(args.out)
+    outcomes, failed = [], []
+    for n in names:
+        try:
+            o = exps[n](out / n, master=args.master, step=args.step)
+        except CosimError as e:
+            print(f"hydroleg: {n}: {e}", file=sys.stderr)
+            return 1
+        o.write(out / n)
+        outcomes.append(o)
+        failed += [f"{n}: {f}" for f in o.failures()]
+        print(f"{n}: wrote {out / n}/summary.json ({o.wall_time_s:.2f} s wall for {o.simulated_time_s:g} s simulated)")
+    print()
+    print_table(outcomes)
+    if failed:
+        print("\nmetrics outside their tolerance:\n  " + "\n  ".join(failed))
+    return 0
+
+
+def cmd_simulate(args) -> int:
+    from .master import CosimError, simulate_ssp
+    params = {}
+    for item in args.param or []:
+        if "=" not in item:
+            print(f"hydroleg: --param wants component.variable=value, got {item!r}", file=sys.stderr)
+            return 2
+        k, v = item.split("=", 1)
+        try:
+            params[k.strip()] = _parse_value(v)
+        except ValueError:
+            print(f"hydroleg: --param {k}: {v!r} is not a number or true/false", file=sys.stderr)
+            return 2
+    try:
+        result = simulate_ssp(args.system, stop_time=args.stop, step_size=args.step, master=args.master,
+                              parameters=params, out_csv=args.out)
+    except CosimError as e:
+        print(f"hydroleg: {e}", file=sys.stderr)
+        partial = getattr(e, "result", None)
+        if partial is not None and args.out:
+            partial.to_csv(args.out)
+            print(f"hydroleg: wrote the {len(partial.time)} rows recorded before the error to {args.out}", file=sys.stderr)
+        return 1
+    except (ValueError, FileNotFoundError, OSError) as e:
+        print(f"hydroleg: {e}", file=sys.stderr)
+        return 2
+    print(f"simulated {result.time[-1] - result.time[0]:g} s in {result.wall_time_s:.3f} s wall; "
+          f"{len(result.columns)} connectors{' -> ' + args.out if args.out else ''}")
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from .bench import main
+    _ensure_built()
+    return main(Path(args.out))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="hydroleg", description="hydroleg: FMI co-simulation of hydraulic legged-robot actuators")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    sub.add_parser("list", help="list the experiments").set_defaults(fn=cmd_list)
+    sub.add_parser("build", help="build every FMU and SSP archive into build/").set_defaults(fn=cmd_build)
+    r = sub.add_parser("run", help="run an experiment (or all)")
+    r.add_argument("name")
+    r.add_argument("--out", default="out")
+    r.add_argument("--master", choices=MASTERS, default="jacobi")
+    r.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
+    r.set_defaults(fn=cmd_run)
+    s = sub.add_parser("simulate", help="run any SSP archive")
+    s.add_argument("system")
+    s.add_argument("--stop", type=float, required=True)
+    s.add_argument("--step", type=float, required=True)
+    s.add_argument("--master", choices=MASTERS, default="jacobi")
+    s.add_argument("--out", default=None, help="CSV file for the recorded connectors")
+    s.add_argument("--param", action="append", help="component.variable=value (after the SSP's bindings)")
+    s.set_defaults(fn=cmd_simulate)
+    b = sub.add_parser("bench", help="benchmarks; writes OUT/bench.json")
+    b.add_argument("--out", default="out")
+    b.set_defaults(fn=cmd_bench)
+    args = ap.parse_args(argv)
+    return args.fn(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

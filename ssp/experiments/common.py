@@ -1,0 +1,141 @@
+"""Shared pieces of the experiments: running a packed system, metrics, the output contract.
+
+Every experiment writes DIR/NAME/results.csv, DIR/NAME/*.png and
+DIR/NAME/summary.json = {"experiment", "metrics", "paper", "tolerance",
+"master", "step_s", "wall_time_s", "simulated_time_s"} (tolerance: the band
+each metric is checked against, or null).
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..archive import open_ssp
+from ..master import Simulation
+from ..reader import read_ssd
+from .. import systems
+
+
+@dataclass
+class Run:
+    """One simulation of a packed system: what was asked and what came out."""
+    system: str
+    overrides: dict
+    stop: float
+    step: float
+    master: str
+    result: object = None
+    wall_time_s: float = 0.0
+
+
+def simulate(system: str, overrides: dict, stop: float, step: float, master: str):
+    path = systems.ssp_path(system)
+    if not path.exists():
+        raise FileNotFoundError(f"{path} is not built: run `make build` (or `hydroleg build`)")
+    t0 = time.perf_counter()
+    with open_ssp(path) as folder:
+        sim = Simulation(read_ssd(folder), parameters=overrides)
+        result = sim.run(stop, step, master=master)
+    return Run(system, overrides, stop, step, master, result, time.perf_counter() - t0)
+
+
+def crossing_time(t: np.ndarray, y: np.ndarray, level: float, start: int = 0) -> float:
+    """First time y reaches level (linear interpolation between samples)."""
+    above = np.nonzero(y[start:] >= level)[0]
+    if len(above) == 0:
+        return math.nan
+    i = start + above[0]
+    if i == 0:
+        return float(t[0])
+    return float(t[i - 1] + (level - y[i - 1]) / (y[i] - y[i - 1]) * (t[i] - t[i - 1]))
+
+
+def step_metrics(t, y, t_step: float, ref: float, tail_s: float = 0.05) -> dict:
+    """Rise time 10-90 % [ms], overshoot [%] and steady-state error [%] of a step to ref."""
+    i0 = int(np.searchsorted(t, t_step - 1e-12))
+    t10 = crossing_time(t, y, 0.1 * ref, i0)
+    t90 = crossing_time(t, y, 0.9 * ref, i0)
+    tail = y[t >= t[-1] - tail_s]
+    return {
+        "rise_time_ms": (t90 - t10) * 1e3,
+        "overshoot_pct": max(0.0, (float(np.max(y[i0:])) - ref) / ref * 100.0),
+        "steady_state_error_pct": (float(np.mean(tail)) - ref) / ref * 100.0,
+    }
+
+
+def nrmse_pct(y, y_ref) -> float:
+    """RMS of the difference / peak-to-peak of the reference response x 100."""
+    y, y_ref = np.asarray(y), np.asarray(y_ref)
+    return float(np.sqrt(np.mean((y - y_ref) ** 2)) / np.ptp(y_ref) * 100.0)
+
+
+@dataclass
+class Outcome:
+    name: str
+    metrics: dict
+    paper: dict
+    tolerance: dict
+    master: str
+    step_s: float
+    wall_time_s: float
+    simulated_time_s: float
+    notes: dict = field(default_factory=dict)
+
+    def failures(self) -> list[str]:
+        bad = []
+        for k, tol in self.tolerance.items():
+            if tol is None:
+                continue
+            lo, hi = tol
+            v = self.metrics.get(k)
+            if v is None or not (lo <= v <= hi):
+                bad.append(f"{k} = {v} outside [{lo:g}, {hi:g}]")
+        return bad
+
+    def write(self, out_dir: Path) -> Path:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        summary = {"experiment": self.name, "metrics": self.metrics, "paper": self.paper,
+                   "tolerance": self.tolerance, "master": self.master, "step_s": self.step_s,
+                   "wall_time_s": self.wall_time_s, "simulated_time_s": self.simulated_time_s,
+                   "notes": self.notes}
+        path = out_dir / "summary.json"
+        path.write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
+        return path
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    raise TypeError(type(o))
+
+
+def write_columns_csv(path: Path, time_s: np.ndarray, columns: dict[str, np.ndarray]) -> None:
+    names = list(columns)
+    data = np.column_stack([time_s] + [np.asarray(columns[n]) for n in names])
+    header = ",".join(["time"] + names)
+    np.savetxt(path, data, delimiter=",", header=header, comments="", fmt="%.17g")
+
+
+def plot(path: Path, time_s, series: list[tuple[str, dict[str, np.ndarray], str]], title: str) -> None:
+    """series: (axis label, {legend: y}, unit scale label) per subplot."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(series), 1, figsize=(8, 2.6 * len(series)), sharex=True, squeeze=False)
+    for ax, (label, lines, _) in zip(axes[:, 0], series):
+        for name, y in lines.items():
+            ax.plot(time_s, y, label=name, lw=1.2)
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

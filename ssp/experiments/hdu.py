@@ -1,0 +1,175 @@
+"""The HDU experiments of paper 002 (force control with variable load)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import brentq
+
+from .common import Outcome, nrmse_pct, plot, simulate, step_metrics, write_columns_csv
+
+STEP_TIME = 0.01          # s: the force step starts here (the plots show the rest state first)
+DESIRED = (1.0e6, 5.0e4)  # K_D [N/m], B_pD [N s/m] (paper 002, section 7)
+LOADS = {"soft": (5.0e5, 2.5e4), "stiff": (2.0e6, 1.0e5)}
+INPUTS = {"step": None, "sine1hz": 1.0, "sine3hz": 3.0, "sine5hz": 5.0}
+
+
+def _reference(kind_freq):
+    """SignalSource overrides: 1000 N step, or 1000 +/- 500 N sine, both from STEP_TIME."""
+    ref = {"reference.step_height": 1000.0, "reference.step_time": STEP_TIME}
+    if kind_freq is not None:
+        ref.update({"reference.sine_amplitude": 500.0, "reference.sine_freq": kind_freq,
+                    "reference.sine_start": STEP_TIME})
+    return ref
+
+
+def hdu_step(out: Path, master: str = "jacobi", step: float = 1e-3) -> Outcome:
+    """1000 N force step against the desired load (paper: rise 9.63 ms, overshoot 4.4 %)."""
+    stop = 0.3
+    run = simulate("hdu-step", {}, stop, step, master)
+    r = run.result
+    t, F, ref = r.time, r["hdu.F_out"], r["reference.y"]
+    m = step_metrics(t, F, STEP_TIME, 1000.0)
+    out.mkdir(parents=True, exist_ok=True)
+    r.to_csv(out / "results.csv")
+    plot(out / "force_step.png", t, [
+        ("force [N]", {"F_ref": ref, "F_out": F}, ""),
+        ("spool [mm]", {"xv": r["hdu.xv"] * 1e3}, ""),
+        ("pressure [MPa]", {"p1": r["hdu.p1"] / 1e6, "p2": r["hdu.p2"] / 1e6}, ""),
+    ], "hdu-step: 1000 N step, desired load K = 1e6 N/m, Bp = 5e4 N s/m")
+    return Outcome(
+        "hdu-step", m,
+        paper={"rise_time_ms": 9.63, "overshoot_pct": 4.4, "steady_state_error_pct": None},
+        tolerance={"rise_time_ms": (9.63 * 0.85, 9.63 * 1.15), "overshoot_pct": (2.4, 6.4),
+                   "steady_state_error_pct": (-1.0, 1.0)},
+        master=master, step_s=step, wall_time_s=run.wall_time_s, simulated_time_s=stop,
+        notes={"controller": "Kp = 0.6 V/V, Ki = 1.2 1/s, T_out = 0.04 s (see components/force_controller/README.md)"})
+
+
+def hdu_compensation(out: Path, master: str = "jacobi", step: float = 1e-3) -> Outcome:
+    """Soft / stiff loads, step and 1-5 Hz sines, with and without the load compensator."""
+    stop = 2.0
+    wall = 0.0
+    columns: dict[str, np.ndarray] = {}
+    metrics, paper, tol = {}, {}, {}
+    t = None
+
+    def go(name, K, B, comp_on, kind):
+        nonlocal wall, t
+        ov = _reference(INPUTS[kind])
+        ov.update({"hdu.K0": K, "hdu.Bp0": B, "hdu.variable_load": False,
+                   "compensator.K": K, "compensator.Bp": B,
+                   "compensator.K_D": DESIRED[0], "compensator.B_pD": DESIRED[1],
+                   "compensator.enabled": comp_on})
+        run = simulate("hdu-compensation", ov, stop, step, master)
+        wall += run.wall_time_s
+        t = run.result.time
+        columns[f"{name}.F_out"] = run.result["hdu.F_out"]
+        columns.setdefault(f"{kind}.F_ref", run.result["reference.y"])
+        return run.result["hdu.F_out"]
+
+    for kind in INPUTS:
+        desired = go(f"desired_{kind}", *DESIRED, False, kind)
+        for load, (K, B) in LOADS.items():
+            unc = go(f"{load}_{kind}_uncompensated", K, B, False, kind)
+            com = go(f"{load}_{kind}_compensated", K, B, True, kind)
+            mu, mc = f"{load}_{kind}_uncompensated_nrmse_pct", f"{load}_{kind}_compensated_nrmse_pct"
+            metrics[mu] = nrmse_pct(unc, desired)
+            metrics[mc] = nrmse_pct(com, desired)
+            metrics[f"{load}_{kind}_compensated_over_uncompensated"] = metrics[mc] / metrics[mu]
+            paper[mu] = paper[mc] = None
+            tol[f"{load}_{kind}_compensated_over_uncompensated"] = (0.0, 0.30)
+    out.mkdir(parents=True, exist_ok=True)
+    write_columns_csv(out / "results.csv", t, columns)
+    for kind in INPUTS:
+        sel = t <= (0.15 if kind == "step" else stop)
+        plot(out / f"compensation_{kind}.png", t[sel], [
+            (f"{load} load: force [N]", {
+                "desired load": columns[f"desired_{kind}.F_out"][sel],
+                "uncompensated": columns[f"{load}_{kind}_uncompensated.F_out"][sel],
+                "compensated": columns[f"{load}_{kind}_compensated.F_out"][sel]}, "")
+            for load in LOADS], f"hdu-compensation: {kind}")
+    return Outcome("hdu-compensation", metrics, paper, tol, master, step, wall, stop * 20,
+                   notes={"nrmse": "RMS(F - F_desired_load) / peak-to-peak(F_desired_load) x 100 over 0..2 s",
+                          "loads": {"desired": DESIRED, **LOADS}})
+
+
+def static_displacement(F: float, K0: float = 1e6, M: float = 1e15) -> float:
+    """Root of K0 x + M x^4 = F (static displacement of the variable load) [m]."""
+    return brentq(lambda x: K0 * x + M * x ** 4 - F, 0.0, F / K0)
+
+
+def hdu_variable_load(out: Path, master: str = "jacobi", step: float = 1e-3) -> Outcome:
+    """Variable vs constant load characteristics under ramp + step and sine load forces."""
+    wall = 0.0
+    metrics: dict[str, float] = {}
+    cols: dict[str, np.ndarray] = {}
+    char = {"variable": {"hdu.variable_load": True}, "constant": {"hdu.variable_load": False}}
+    # 1. ramp + step load force (the SSP's own parameter set), then release
+    stop_rs = 4.0
+    for c, ov in char.items():
+        run = simulate("hdu-variable-load", ov, stop_rs, step, master)
+        wall += run.wall_time_s
+        r = run.result
+        t_rs = r.time
+        x = r["hdu.x_piston"]
+        cols[f"ramp_step_{c}.x_piston"], cols[f"ramp_step_{c}.F_out"] = x, r["hdu.F_out"]
+        cols.setdefault("ramp_step.F_ref", r["reference.y"])
+        hold = (t_rs >= 2.8) & (t_rs < 3.0)
+        x_ss = float(np.mean(x[hold]))
+        metrics[f"steady_displacement_{c}_mm"] = x_ss * 1e3
+        after = t_rs >= 1.5
+        inside = np.abs(x[after] - x_ss) <= 0.02 * x_ss
+        outside = np.nonzero(~inside & (t_rs[after] < 3.0))[0]
+        settle = t_rs[after][outside[-1] + 1] - 1.5 if len(outside) else 0.0
+        metrics[f"settling_time_{c}_ms"] = float(settle) * 1e3
+    metrics["steady_displacement_variable_static_root_mm"] = static_displacement(1000.0) * 1e3
+    # 2. 1000 +/- 500 N sines, mean displacement over the last 2 s (integer periods)
+    stop_s = 3.0
+    sines = {}
+    for f in (1, 3, 5):
+        for c, ov in char.items():
+            ovs = dict(ov)
+            ovs.update({"reference.ramp_height": 0.0, "reference.step_height": 1000.0, "reference.step_time": 0.0,
+                        "reference.end_time": 0.0, "reference.sine_amplitude": 500.0,
+                        "reference.sine_freq": float(f), "reference.sine_start": 0.0})
+            run = simulate("hdu-variable-load", ovs, stop_s, step, master)
+            wall += run.wall_time_s
+            r = run.result
+            t_s = r.time
+            x = r["hdu.x_piston"]
+            cols_key = f"sine{f}hz_{c}.x_piston"
+            sines[cols_key] = x
+            win = t_s >= stop_s - 2.0
+            metrics[f"sine{f}hz_mean_{c}_mm"] = float(np.mean(x[win])) * 1e3
+            metrics[f"sine{f}hz_peak_{c}_mm"] = float(np.max(x[win])) * 1e3
+            metrics[f"sine{f}hz_valley_{c}_mm"] = float(np.min(x[win])) * 1e3
+        metrics[f"sine{f}hz_peak_difference_mm"] = metrics[f"sine{f}hz_peak_constant_mm"] - metrics[f"sine{f}hz_peak_variable_mm"]
+        metrics[f"sine{f}hz_valley_difference_mm"] = metrics[f"sine{f}hz_valley_constant_mm"] - metrics[f"sine{f}hz_valley_variable_mm"]
+    paper = {"steady_displacement_variable_mm": 0.72, "steady_displacement_constant_mm": 0.95,
+             "settling_time_variable_ms": 531.0, "settling_time_constant_ms": 1077.0,
+             "sine1hz_mean_variable_mm": 0.64, "sine3hz_mean_variable_mm": 0.67, "sine5hz_mean_variable_mm": 0.704,
+             "sine1hz_mean_constant_mm": 0.925, "sine3hz_mean_constant_mm": 0.934, "sine5hz_mean_constant_mm": 0.942,
+             "sine1hz_peak_difference_mm": 0.083, "sine3hz_peak_difference_mm": 0.117, "sine5hz_peak_difference_mm": 0.152,
+             "sine1hz_valley_difference_mm": 0.47, "sine3hz_valley_difference_mm": 0.37, "sine5hz_valley_difference_mm": 0.16}
+    tol = {k: ((0.9 * v, 1.1 * v) if ("displacement" in k or "mean" in k) and "difference" not in k else None)
+           for k, v in paper.items()}
+    out.mkdir(parents=True, exist_ok=True)
+    write_columns_csv(out / "results.csv", t_rs, cols)
+    write_columns_csv(out / "results_sine.csv", t_s, sines)
+    plot(out / "ramp_step.png", t_rs, [
+        ("load force [N]", {"F_ref": cols["ramp_step.F_ref"], "F (variable)": cols["ramp_step_variable.F_out"],
+                            "F (constant)": cols["ramp_step_constant.F_out"]}, ""),
+        ("displacement [mm]", {"variable": cols["ramp_step_variable.x_piston"] * 1e3,
+                               "constant": cols["ramp_step_constant.x_piston"] * 1e3}, "")],
+        "hdu-variable-load: ramp + step load force")
+    plot(out / "sines.png", t_s, [
+        (f"{f} Hz: x [mm]", {"variable": sines[f"sine{f}hz_variable.x_piston"] * 1e3,
+                             "constant": sines[f"sine{f}hz_constant.x_piston"] * 1e3}, "") for f in (1, 3, 5)],
+        "hdu-variable-load: 1000 +/- 500 N sines")
+    return Outcome("hdu-variable-load", metrics, paper, tol, master, step, wall, 2 * stop_rs + 6 * stop_s,
+                   notes={"ramp_step": "ramp 0 -> 500 N over 0.1..1.0 s, +500 N step at 1.5 s, released at 3.0 s (assumed: Fig. 12a lost)",
+                          "steady_window_s": [2.8, 3.0], "sine_window_s": [1.0, 3.0]})
+
+
+EXPERIMENTS = {"hdu-step": hdu_step, "hdu-compensation": hdu_compensation, "hdu-variable-load": hdu_variable_load}

@@ -1,0 +1,604 @@
+"""Fixed-step Jacobi / Gauss-Seidel co-simulation master for FMI 2.0 CS FMUs."""
+
+from __future__ import annotations
+
+import collections
+import ctypes
+import math
+import tempfile
+import time as _time
+from ctypes import POINTER, byref, c_double
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import fmpy
+from fmpy import read_model_description
+from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE,
+                       fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                       fmi2CallbackLoggerTYPE, fmi2Integer, fmi2Real, fmi2String,
+                       fmi2ValueReference)
+from fmpy.fmi1 import calloc, free
+
+from .archive import check_archive, open_ssp
+from .reader import Component, SSPError, System, component_path, read_ssd
+from .recorder import Recorder, Result
+
+STATUS_NAMES = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
+_FMI2_WARNING = 1
+_FMI2_ERROR = 3
+_LOG_KEEP = 20
+_REAL = "Real"
+_INT_TYPES = ("Integer", "Enumeration")
+_RECORDED_KINDS = ("input", "output")
+_SOURCE_KINDS = ("output", "parameter", "calculatedParameter")
+_STATUS_CATEGORIES = ("logStatusWarning", "logStatusDiscard", "logStatusError", "logStatusFatal")
+
+try:  # native proxy that formats the variadic logger arguments
+    from fmpy.logging import addLoggerProxy as _addLoggerProxy
+except Exception:  # pragma: no cover
+    _addLoggerProxy = None
+
+
+class CosimError(RuntimeError):
+    """Co-simulation failure; ``result`` holds the rows recorded before the failure."""
+
+    def __init__(self, message: str, result: Result | None = None, component: str | None = None,
+                 function: str | None = None, status: int | None = None, time: float | None = None,
+                 log: list[str] | None = None):
+        super().__init__(message)
+        self.result = result
+        self.component = component
+        self.function = function
+        self.status = status
+        self.time = time
+        self.log = list(log or [])
+
+
+def status_name(status: int) -> str:
+    return STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else f"status {status}"
+
+
+class _Unit:
+    """Runtime state of one FMU instance."""
+
+    def __init__(self, comp: Component, md, fmu_path: Path):
+        self.comp = comp
+        self.name = comp.name
+        self.md = md
+        self.fmu_path = fmu_path
+        self.vars = {v.name: v for v in md.modelVariables}
+        self.fmu: FMU2Slave | None = None
+        self.handle = None
+        self.logs: collections.deque[str] = collections.deque(maxlen=_LOG_KEEP)
+        self.instantiated = False
+        self.initialized = False
+        self.failed_hard = False  # returned Error/Fatal: no fmi2Terminate
+        self.conn_types: dict[str, str] = {}
+
+
+def _split_override(key: str, names: list[str]) -> tuple[str, str]:
+    best = None
+    for n in names:
+        if key.startswith(n + ".") and (best is None or len(n) > len(best)):
+            best = n
+    if best is None:
+        raise SSPError(f"parameter override {key!r}: expected '<component>.<variable>' with a known component")
+    return best, key[len(best) + 1:]
+
+
+class Simulation:
+    """Fixed-step co-simulation of a flat SSP :class:`System`."""
+
+    def __init__(self, system: System, parameters: dict[str, float] | None = None,
+                 logger: Callable[[str, int, str, str], None] | None = None):
+        self.system = system
+        self.logger = logger
+        names = [c.name for c in system.components]
+        if len(set(names)) != len(names):
+            raise SSPError("duplicate component names")
+        if not names:
+            raise SSPError(f"system {system.name!r} has no components")
+        self.units: list[_Unit] = []
+        md_cache: dict[Path, object] = {}
+        for comp in system.components:
+            path = component_path(system, comp)
+            if path not in md_cache:
+                try:
+                    md_cache[path] = read_model_description(str(path), validate=False)
+                except Exception as e:
+                    raise SSPError(f"component {comp.name!r}: cannot read modelDescription of "
+                                   f"{comp.source}: {e}") from e
+            md = md_cache[path]
+            if md.fmiVersion != "2.0":
+                raise SSPError(f"component {comp.name!r}: FMI version {md.fmiVersion} is not supported")
+            if md.coSimulation is None:
+                raise SSPError(f"component {comp.name!r}: FMU does not support co-simulation")
+            self.units.append(_Unit(comp, md, path))
+        self._by_name = {u.name: u for u in self.units}
+
+        # resolve connector types against the model descriptions
+        for u in self.units:
+            for c in u.comp.connectors:
+                v = u.vars.get(c.name)
+                if v is None:
+                    raise SSPError(f"component {u.name!r}: connector {c.name!r} is not a variable of "
+                                   f"the FMU {u.comp.source}")
+                vtype = "Integer" if v.type == "Enumeration" else v.type
+                ctype = "Integer" if c.type == "Enumeration" else c.type
+                if ctype is not None and ctype != vtype:
+                    raise SSPError(f"component {u.name!r}: connector {c.name!r} declared {c.type} "
+                                   f"but the FMU variable is {v.type}")
+                u.conn_types[c.name] = vtype
+        for conn in system.connections:
+            a = self._by_name[conn.start_element].conn_types[conn.start_connector]
+            b = self._by_name[conn.end_element].conn_types[conn.end_connector]
+            if a != b:
+                raise SSPError(f"connection {conn}: type mismatch ({a} -> {b})")
+            if a == "String":
+                raise SSPError(f"connection {conn}: String connections are not supported")
+
+        # parameter values: SSD bindings, then overrides
+        self.parameter_values: dict[str, dict[str, object]] = {
+            u.name: dict(u.comp.parameter_values) for u in self.units}
+        for key, value in (parameters or {}).items():
+            cname, vname = _split_override(key, names)
+            self.parameter_values[cname][vname] = value
+        for u in self.units:
+            for vname, value in self.parameter_values[u.name].items():
+                self._check_parameter(u, vname, value)
+
+        self.order: list[str] = self.topological_order()
+
+    # ------------------------------------------------------------------ helpers
+    def _check_parameter(self, u: _Unit, vname: str, value):
+        v = u.vars.get(vname)
+        if v is None:
+            raise SSPError(f"component {u.name!r}: unknown variable {vname!r} in parameter binding")
+        if v.variability == "constant":
+            raise SSPError(f"component {u.name!r}: variable {vname!r} is a constant and cannot be set")
+        if v.type == "Real":
+            if isinstance(value, str):
+                raise SSPError(f"component {u.name!r}: variable {vname!r} is Real, got {value!r}")
+        elif v.type in _INT_TYPES:
+            if isinstance(value, str) or (isinstance(value, float) and not value.is_integer()):
+                raise SSPError(f"component {u.name!r}: variable {vname!r} is {v.type}, got {value!r}")
+        elif v.type == "Boolean":
+            if not isinstance(value, (bool, int)) or value not in (0, 1, True, False):
+                raise SSPError(f"component {u.name!r}: variable {vname!r} is Boolean, got {value!r}")
+        elif v.type == "String":
+            if not isinstance(value, str):
+                raise SSPError(f"component {u.name!r}: variable {vname!r} is String, got {value!r}")
+
+    def topological_order(self) -> list[str]:
+        """Kahn's algorithm over the component graph; cycles are broken by SSD order."""
+        names = [u.name for u in self.units]
+        pos = {n: i for i, n in enumerate(names)}
+        succ: dict[str, set[str]] = {n: set() for n in names}
+        for conn in self.system.connections:
+            src = self._by_name[conn.start_element].comp.connector(conn.start_connector)
+            if src.kind != "output":
+                continue  # parameters are constant after initialization
+            if conn.start_element != conn.end_element:
+                succ[conn.start_element].add(conn.end_element)
+        indeg = {n: 0 for n in names}
+        for a in names:
+            for b in succ[a]:
+                indeg[b] += 1
+        remaining = set(names)
+        order: list[str] = []
+        while remaining:
+            ready = [n for n in remaining if indeg[n] == 0]
+            pick = min(ready or remaining, key=pos.__getitem__)
+            remaining.discard(pick)
+            order.append(pick)
+            for b in succ[pick]:
+                if b in remaining:
+                    indeg[b] -= 1
+        return order
+
+    def _make_callbacks(self, u: _Unit) -> fmi2CallbackFunctions:
+        user_logger = self.logger
+
+        def log(component_environment, instance_name, status, category, message):
+            try:
+                msg = message.decode("utf-8", "replace") if message else ""
+                cat = category.decode("utf-8", "replace") if category else ""
+                u.logs.append(f"[{status_name(status)}] {cat}: {msg}" if cat else
+                              f"[{status_name(status)}] {msg}")
+                if user_logger is not None:
+                    user_logger(u.name, status, cat, msg)
+            except Exception:  # never propagate into the FMU
+                pass
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(log)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        if _addLoggerProxy is not None:
+            _addLoggerProxy(byref(cb))
+        u._log_fn = log  # keep alive
+        return cb
+
+    def _enable_status_logging(self, u: _Unit, t: float, result_fn):
+        """Instances are created with loggingOn=False; if the FMU declares the standard
+        per-status log categories (logStatusWarning/Discard/Error/Fatal) enable just those,
+        so that error messages reach the callback without any chatty debug output."""
+        cats = [c.name for c in (u.md.logCategories or []) if c.name in _STATUS_CATEGORIES]
+        if not cats:
+            return
+        arr = (fmi2String * len(cats))(*[c.encode("utf-8") for c in cats])
+        st = u.fmu._functions["fmi2SetDebugLogging"](u.handle, 1, len(cats), arr)
+        self._check(u, "fmi2SetDebugLogging", st, t, result_fn)
+
+    def _fail(self, u: _Unit, function: str, status: int, t: float, result_fn) -> CosimError:
+        if status >= _FMI2_ERROR:
+            u.failed_hard = True
+        log = list(u.logs)
+        msg = f"component {u.name!r}: {function} returned {status_name(status)} at t={t!r}"
+        if log:
+            msg += "; last FMU log messages:\n  " + "\n  ".join(log)
+        return CosimError(msg, result=result_fn(), component=u.name, function=function,
+                          status=status, time=t, log=log)
+
+    def _check(self, u: _Unit, function: str, status: int, t: float, result_fn):
+        if status > _FMI2_WARNING:
+            raise self._fail(u, function, status, t, result_fn)
+
+    def _set_parameter(self, u: _Unit, vname: str, value, t: float, result_fn):
+        v = u.vars[vname]
+        vr = (fmi2ValueReference * 1)(v.valueReference)
+        f = u.fmu._functions
+        if v.type == "Real":
+            fn, st = "fmi2SetReal", f["fmi2SetReal"](u.handle, vr, 1, (fmi2Real * 1)(float(value)))
+        elif v.type in _INT_TYPES:
+            fn, st = "fmi2SetInteger", f["fmi2SetInteger"](u.handle, vr, 1, (fmi2Integer * 1)(int(value)))
+        elif v.type == "Boolean":
+            fn, st = "fmi2SetBoolean", f["fmi2SetBoolean"](u.handle, vr, 1, (fmi2Boolean * 1)(1 if value else 0))
+        else:
+            fn, st = "fmi2SetString", f["fmi2SetString"](u.handle, vr, 1,
+                                                          (fmi2String * 1)(str(value).encode("utf-8")))
+        if st > _FMI2_WARNING:
+            err = self._fail(u, fn, st, t, result_fn)
+            raise CosimError(f"{err} (setting parameter {u.name}.{vname} = {value!r})",
+                             result=err.result, component=u.name, function=fn, status=st, time=t,
+                             log=err.log)
+
+    # ---------------------------------------------------------------------- run
+    def run(self, stop_time: float, step_size: float, master: str = "jacobi", start_time: float = 0.0,
+            recorder: Recorder | None = None, order: list[str] | None = None) -> Result:
+        master = master.lower().replace("_", "-")
+        if master in ("gs", "gaussseidel"):
+            master = "gauss-seidel"
+        if master not in ("jacobi", "gauss-seidel"):
+            raise ValueError(f"unknown master algorithm {master!r} (use 'jacobi' or 'gauss-seidel')")
+        if not (step_size > 0 and math.isfinite(step_size)):
+            raise ValueError(f"step_size must be positive and finite, got {step_size!r}")
+        if not (math.isfinite(start_time) and math.isfinite(stop_time)) or stop_time < start_time:
+            raise ValueError(f"invalid time range [{start_time!r}, {stop_time!r}]")
+        n_steps = int(round((stop_time - start_time) / step_size))
+        if abs(start_time + n_steps * step_size - stop_time) > 1e-9 * max(1.0, abs(stop_time)):
+            raise ValueError(f"(stop_time - start_time) = {stop_time - start_time!r} is not a multiple "
+                             f"of step_size {step_size!r}")
+        names = [u.name for u in self.units]
+        if master == "jacobi":
+            run_order = list(names) if order is None else list(order)
+        else:
+            run_order = self.topological_order() if order is None else list(order)
+        if sorted(run_order) != sorted(names) or len(set(run_order)) != len(names):
+            raise ValueError(f"order must be a permutation of the component names {names}, got {run_order}")
+        self.order = run_order
+        units = [self._by_name[n] for n in run_order]
+        recorder = recorder or Recorder()
+
+        # ---------------------------------------------------------- signal layout
+        # signals = [outputs of all FMUs | inputs of all FMUs]; per FMU the Real
+        # outputs (and Real connected inputs) are contiguous so that fmi2GetReal /
+        # fmi2SetReal can read/write the numpy memory directly.
+        slot: dict[tuple[str, str], int] = {}
+        n = 0
+        for u in self.units:  # outputs, SSD order
+            c_out = [c for c in u.comp.connectors if c.kind == "output"]
+            u.real_out = [c.name for c in c_out if u.conn_types[c.name] == _REAL]
+            u.other_out = [c.name for c in c_out if u.conn_types[c.name] in _INT_TYPES + ("Boolean",)]
+            u.out_start = n
+            for cname in u.real_out + u.other_out:
+                slot[(u.name, cname)] = n
+                n += 1
+        # constant sources (parameter / calculatedParameter connectors feeding inputs)
+        const_src: dict[str, list[str]] = {u.name: [] for u in self.units}
+        for conn in self.system.connections:
+            k = (conn.start_element, conn.start_connector)
+            if k not in slot:
+                slot[k] = n
+                n += 1
+                const_src[conn.start_element].append(conn.start_connector)
+        n_out_region = n
+        feeds = {(c.end_element, c.end_connector): (c.start_element, c.start_connector)
+                 for c in self.system.connections}
+        for u in self.units:  # inputs
+            c_in = [c.name for c in u.comp.connectors if c.kind == "input"
+                    and u.conn_types[c.name] != "String"]
+            conn_in = [c for c in c_in if (u.name, c) in feeds]
+            u.real_in = [c for c in conn_in if u.conn_types[c] == _REAL]
+            u.other_in = [c for c in conn_in if u.conn_types[c] != _REAL]
+            u.free_in = [c for c in c_in if (u.name, c) not in feeds]
+            u.in_start = n
+            for cname in u.real_in + u.other_in + u.free_in:
+                slot[(u.name, cname)] = n
+                n += 1
+        n_signals = n
+        columns, perm = [], []
+        for u in self.units:
+            for c in u.comp.connectors:
+                if c.kind in _RECORDED_KINDS and u.conn_types[c.name] != "String":
+                    columns.append(f"{u.name}.{c.name}")
+                    perm.append(slot[(u.name, c.name)])
+        perm_a = np.asarray(perm, dtype=np.intp)
+
+        signals = np.zeros(max(n_signals, 1), dtype=np.float64)
+        out_region = signals[:max(n_out_region, 1)]
+        base = signals.ctypes.data
+        dptr = POINTER(c_double)
+
+        def vr_array(u, cnames):
+            return (fmi2ValueReference * max(len(cnames), 1))(*[u.vars[c].valueReference for c in cnames])
+
+        for u in self.units:
+            u.n_real_out = len(u.real_out)
+            u.out_vr = vr_array(u, u.real_out)
+            u.out_ptr = ctypes.cast(base + 8 * u.out_start, dptr)
+            u.out_view = signals[u.out_start:u.out_start + u.n_real_out]
+            u.out_zero = np.zeros(u.n_real_out)
+            u.n_real_in = len(u.real_in)
+            u.in_vr = vr_array(u, u.real_in)
+            u.in_idx = np.asarray([slot[feeds[(u.name, c)]] for c in u.real_in], dtype=np.intp)
+            u.in_buf = signals[u.in_start:u.in_start + u.n_real_in]
+            u.in_ptr = ctypes.cast(base + 8 * u.in_start, dptr)
+            # slow paths (Integer / Boolean, constant sources, unconnected inputs)
+            u.other_out_spec = [(c, u.vars[c], slot[(u.name, c)]) for c in u.other_out]
+            u.other_in_spec = [(c, u.vars[c], slot[(u.name, c)], slot[feeds[(u.name, c)]])
+                               for c in u.other_in]
+            u.const_spec = [(c, u.vars[c], slot[(u.name, c)]) for c in const_src[u.name]]
+            u.free_in_spec = [(c, u.vars[c], slot[(u.name, c)]) for c in u.free_in]
+        if any(np.shares_memory(out_region, u.in_buf) for u in self.units if u.n_real_in):
+            raise AssertionError("internal error: signal layout overlap")  # pragma: no cover
+
+        rec = recorder.allocate(columns, n_steps + 1)
+        rows_done = [0]
+
+        def result_fn():
+            recorder.n_rows = rows_done[0]
+            return recorder.result(rows_done[0], _time.perf_counter() - t_wall0)
+
+        def record(k, t):
+            row = rec[k]
+            row[0] = t
+            np.take(signals, perm_a, out=row[1:], mode="clip")
+            rows_done[0] = k + 1
+
+        def get_slow(u, spec, t, fn_real="fmi2GetReal"):
+            f = u.fmu._functions
+            for cname, v, s in spec:
+                vr = (fmi2ValueReference * 1)(v.valueReference)
+                if v.type == _REAL:
+                    buf, fn = (fmi2Real * 1)(), "fmi2GetReal"
+                elif v.type == "Boolean":
+                    buf, fn = (fmi2Boolean * 1)(), "fmi2GetBoolean"
+                else:
+                    buf, fn = (fmi2Integer * 1)(), "fmi2GetInteger"
+                st = f[fn](u.handle, vr, 1, buf)
+                if st > _FMI2_WARNING:
+                    raise self._fail(u, fn, st, t, result_fn)
+                val = float(buf[0])
+                if not math.isfinite(val):
+                    raise nonfinite(u, cname, val, t)
+                signals[s] = val
+
+        def set_slow(u, t):
+            f = u.fmu._functions
+            for cname, v, s, src in u.other_in_spec:
+                val = signals[src]
+                signals[s] = val
+                vr = (fmi2ValueReference * 1)(v.valueReference)
+                if v.type == "Boolean":
+                    st, fn = f["fmi2SetBoolean"](u.handle, vr, 1, (fmi2Boolean * 1)(1 if val else 0)), "fmi2SetBoolean"
+                else:
+                    st, fn = f["fmi2SetInteger"](u.handle, vr, 1, (fmi2Integer * 1)(int(val))), "fmi2SetInteger"
+                if st > _FMI2_WARNING:
+                    raise self._fail(u, fn, st, t, result_fn)
+
+        def nonfinite(u, cname, val, t):
+            return CosimError(f"component {u.name!r}: output {u.name}.{cname} is {val!r} at t={t!r}",
+                              result=result_fn(), component=u.name, function="fmi2GetReal",
+                              status=None, time=t, log=list(u.logs))
+
+        def check_outputs(u, t):
+            if u.n_real_out and u.out_view.dot(u.out_zero) != 0.0:
+                for cname, val in zip(u.real_out, u.out_view.tolist()):
+                    if not math.isfinite(val):
+                        raise nonfinite(u, cname, val, t)
+
+        def get_outputs(u, t):
+            if u.n_real_out:
+                st = u.fmu._functions["fmi2GetReal"](u.handle, u.out_vr, u.n_real_out, u.out_ptr)
+                if st > _FMI2_WARNING:
+                    raise self._fail(u, "fmi2GetReal", st, t, result_fn)
+                check_outputs(u, t)
+            if u.other_out_spec:
+                get_slow(u, u.other_out_spec, t)
+
+        def set_inputs(u, t):
+            if u.n_real_in:
+                np.take(out_region, u.in_idx, out=u.in_buf, mode="clip")
+                st = u.fmu._functions["fmi2SetReal"](u.handle, u.in_vr, u.n_real_in, u.in_ptr)
+                if st > _FMI2_WARNING:
+                    raise self._fail(u, "fmi2SetReal", st, t, result_fn)
+            if u.other_in_spec:
+                set_slow(u, t)
+
+        t_wall0 = _time.perf_counter()
+        tmp = tempfile.TemporaryDirectory(prefix="ssp_fmus_")
+        t = start_time
+        try:
+            # ------------------------------------------------------ instantiate
+            for i, u in enumerate(self.units):
+                u.logs.clear()
+                u.instantiated = u.initialized = u.failed_hard = False
+                unzipdir = Path(tmp.name) / f"{i:03d}"
+                try:
+                    check_archive(u.fmu_path)  # FMUs inside the SSP are untrusted too
+                    fmpy.extract(str(u.fmu_path), unzipdir=str(unzipdir))
+                    u.fmu = FMU2Slave(guid=u.md.guid, unzipDirectory=str(unzipdir),
+                                      modelIdentifier=u.md.coSimulation.modelIdentifier,
+                                      instanceName=u.name)
+                except Exception as e:
+                    u.fmu = None
+                    raise CosimError(f"component {u.name!r}: cannot load FMU {u.comp.source}: {e}",
+                                     result=result_fn(), component=u.name) from e
+                try:
+                    u.fmu.instantiate(loggingOn=False, callbacks=self._make_callbacks(u))
+                except Exception as e:
+                    raise CosimError(f"component {u.name!r}: fmi2Instantiate failed: {e}"
+                                     + ("; last FMU log messages:\n  " + "\n  ".join(u.logs) if u.logs else ""),
+                                     result=result_fn(), component=u.name, function="fmi2Instantiate",
+                                     time=t, log=list(u.logs)) from e
+                u.handle = u.fmu.component
+                u.instantiated = True
+                self._enable_status_logging(u, t, result_fn)
+            # --------------------------------------------------- initialization
+            for u in self.units:
+                f = u.fmu._functions
+                self._check(u, "fmi2SetupExperiment",
+                            f["fmi2SetupExperiment"](u.handle, 0, 0.0, float(start_time), 0, 0.0), t, result_fn)
+                self._check(u, "fmi2EnterInitializationMode",
+                            f["fmi2EnterInitializationMode"](u.handle), t, result_fn)
+                for vname, value in self.parameter_values[u.name].items():
+                    self._set_parameter(u, vname, value, t, result_fn)
+            for u in self.units:
+                self._check(u, "fmi2ExitInitializationMode",
+                            u.fmu._functions["fmi2ExitInitializationMode"](u.handle), t, result_fn)
+                u.initialized = True
+            for u in self.units:
+                get_outputs(u, t)
+                get_slow(u, u.const_spec, t)
+                get_slow(u, u.free_in_spec, t)
+            for u in units:
+                set_inputs(u, t)
+            record(0, t)
+
+            # ---------------------------------------------------------- hot loop
+            plan = [(u, u.handle, u.fmu._functions["fmi2SetReal"], u.fmu._functions["fmi2DoStep"],
+                     u.fmu._functions["fmi2GetReal"], u.n_real_in, u.in_idx, u.in_buf, u.in_vr, u.in_ptr,
+                     u.n_real_out, u.out_vr, u.out_ptr, u.out_view, u.out_zero,
+                     bool(u.other_in_spec), bool(u.other_out_spec)) for u in units]
+            take = np.take
+            h = float(step_size)
+            gs = master == "gauss-seidel"
+            for k in range(n_steps):
+                t = start_time + k * h
+                if gs:
+                    for (u, c, setr, dostep, getr, nin, idx, ibuf, ivr, iptr,
+                         nout, ovr, optr, oview, ozero, slow_in, slow_out) in plan:
+                        if nin:
+                            take(out_region, idx, out=ibuf, mode="clip")
+                            st = setr(c, ivr, nin, iptr)
+                            if st > 1:
+                                raise self._fail(u, "fmi2SetReal", st, t, result_fn)
+                        if slow_in:
+                            set_slow(u, t)
+                        st = dostep(c, t, h, 1)
+                        if st > 1:
+                            raise self._fail(u, "fmi2DoStep", st, t, result_fn)
+                        if nout:
+                            st = getr(c, ovr, nout, optr)
+                            if st > 1:
+                                raise self._fail(u, "fmi2GetReal", st, t + h, result_fn)
+                            if oview.dot(ozero) != 0.0:
+                                check_outputs(u, t + h)
+                        if slow_out:
+                            get_slow(u, u.other_out_spec, t + h)
+                else:
+                    for (u, c, setr, dostep, getr, nin, idx, ibuf, ivr, iptr,
+                         nout, ovr, optr, oview, ozero, slow_in, slow_out) in plan:
+                        if nin:
+                            take(out_region, idx, out=ibuf, mode="clip")
+                            st = setr(c, ivr, nin, iptr)
+                            if st > 1:
+                                raise self._fail(u, "fmi2SetReal", st, t, result_fn)
+                        if slow_in:
+                            set_slow(u, t)
+                    for p in plan:
+                        st = p[3](p[1], t, h, 1)
+                        if st > 1:
+                            raise self._fail(p[0], "fmi2DoStep", st, t, result_fn)
+                    for (u, c, setr, dostep, getr, nin, idx, ibuf, ivr, iptr,
+                         nout, ovr, optr, oview, ozero, slow_in, slow_out) in plan:
+                        if nout:
+                            st = getr(c, ovr, nout, optr)
+                            if st > 1:
+                                raise self._fail(u, "fmi2GetReal", st, t + h, result_fn)
+                            if oview.dot(ozero) != 0.0:
+                                check_outputs(u, t + h)
+                        if slow_out:
+                            get_slow(u, u.other_out_spec, t + h)
+                record(k + 1, start_time + (k + 1) * h)
+            t = stop_time
+            wall = _time.perf_counter() - t_wall0
+            recorder.n_rows = rows_done[0]
+            return recorder.result(rows_done[0], wall)
+        finally:
+            self._free_all()
+            try:
+                tmp.cleanup()
+            except OSError:
+                pass
+
+    def _free_all(self):
+        for u in reversed(self.units):
+            fmu = u.fmu
+            if fmu is None:
+                continue
+            try:
+                if u.instantiated:
+                    if u.initialized and not u.failed_hard:
+                        try:
+                            fmu._functions["fmi2Terminate"](u.handle)
+                        except Exception:
+                            pass
+                    try:
+                        fmu._functions["fmi2FreeInstance"](u.handle)
+                    except Exception:
+                        pass
+                try:
+                    fmu.freeLibrary()
+                except Exception:
+                    pass
+            finally:
+                u.fmu = None
+                u.handle = None
+                u.instantiated = u.initialized = False
+
+
+def simulate_ssp(path, stop_time: float | None = None, step_size: float | None = None,
+                 master: str = "jacobi", parameters: dict[str, float] | None = None,
+                 out_csv=None, start_time: float | None = None, logger=None) -> Result:
+    """Extract ``path`` (.ssp), read the SSD, run the co-simulation, optionally write CSV."""
+    with open_ssp(path) as folder:
+        system = read_ssd(folder)
+        de = system.default_experiment
+        if start_time is None:
+            start_time = de.get("startTime", 0.0)
+        if stop_time is None:
+            if "stopTime" not in de:
+                raise ValueError("stop_time not given and no ssd:DefaultExperiment stopTime")
+            stop_time = de["stopTime"]
+        if step_size is None:
+            if "stepSize" not in de:
+                raise ValueError("step_size not given and no stepSize in ssd:DefaultExperiment")
+            step_size = de["stepSize"]
+        sim = Simulation(system, parameters=parameters, logger=logger)
+        result = sim.run(stop_time, step_size, master=master, start_time=start_time)
+    if out_csv is not None:
+        result.to_csv(out_csv)
+    return result

@@ -1,0 +1,292 @@
+"""Parse SSP 1.0 SystemStructure.ssd and .ssv files into dataclasses."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Union
+
+from .archive import parse_xml
+
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+}
+_SSD = "{%s}" % NS["ssd"]
+_SSC = "{%s}" % NS["ssc"]
+_SSV = "{%s}" % NS["ssv"]
+
+CONNECTOR_KINDS = ("input", "output", "parameter", "calculatedParameter", "inout")
+CONNECTOR_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")
+SOURCE_KINDS = ("output", "calculatedParameter", "parameter")
+
+Value = Union[float, int, bool, str]
+
+
+class SSPError(ValueError):
+    """Raised for invalid or unsupported SSP content."""
+
+
+@dataclass
+class Connector:
+    name: str
+    kind: str
+    type: str | None  # None when the SSD does not declare a type
+
+
+@dataclass
+class Component:
+    name: str
+    source: str
+    connectors: list[Connector] = field(default_factory=list)
+    parameter_values: dict[str, Value] = field(default_factory=dict)
+
+    def connector(self, name: str) -> Connector | None:
+        for c in self.connectors:
+            if c.name == name:
+                return c
+        return None
+
+
+@dataclass
+class Connection:
+    start_element: str
+    start_connector: str
+    end_element: str
+    end_connector: str
+
+    def __str__(self) -> str:
+        return (f"{self.start_element}.{self.start_connector} -> "
+                f"{self.end_element}.{self.end_connector}")
+
+
+@dataclass
+class System:
+    name: str
+    components: list[Component]
+    connections: list[Connection]
+    default_experiment: dict[str, float]
+    root: Path
+
+    def component(self, name: str) -> Component:
+        for c in self.components:
+            if c.name == name:
+                return c
+        raise KeyError(name)
+
+
+def _parse(path: Path):
+    # ArchiveError (DOCTYPE, malformed XML) propagates unchanged
+    return parse_xml(path)
+
+
+def _resolve_in_root(root: Path, rel: str, what: str) -> Path:
+    if not rel:
+        raise SSPError(f"{what}: empty source attribute")
+    if rel.startswith("file:"):
+        rel = rel[5:]
+    if "\\" in rel or rel.startswith("/") or "://" in rel:
+        raise SSPError(f"{what}: unsupported source {rel!r} (must be a relative path inside the archive)")
+    p = Path(root, *[x for x in rel.split("/") if x not in ("", ".")])
+    root_r = root.resolve()
+    pr = p.resolve()
+    if os.path.commonpath([str(root_r), str(pr)]) != str(root_r):
+        raise SSPError(f"{what}: source {rel!r} points outside the archive")
+    if not pr.is_file():
+        raise SSPError(f"{what}: source file {rel!r} not found in the archive")
+    return pr
+
+
+def _parse_value(param_name: str, el, where: str) -> Value:
+    for child in el:
+        if not isinstance(child.tag, str) or not child.tag.startswith(_SSV):
+            continue
+        kind = child.tag[len(_SSV):]
+        v = child.get("value")
+        if v is None:
+            raise SSPError(f"{where}: parameter {param_name!r} has no value attribute")
+        try:
+            if kind == "Real":
+                return float(v)
+            if kind in ("Integer", "Enumeration"):
+                return int(v)
+            if kind == "Boolean":
+                vl = v.strip().lower()
+                if vl in ("true", "1"):
+                    return True
+                if vl in ("false", "0"):
+                    return False
+                raise ValueError(v)
+            if kind == "String":
+                return v
+        except ValueError:
+            raise SSPError(f"{where}: parameter {param_name!r}: invalid {kind} value {v!r}") from None
+        raise SSPError(f"{where}: parameter {param_name!r}: unsupported type ssv:{kind}")
+    raise SSPError(f"{where}: parameter {param_name!r} has no value element")
+
+
+def _parse_parameter_set(pset, where: str, prefix: str) -> dict[str, Value]:
+    if pset.tag != _SSV + "ParameterSet":
+        raise SSPError(f"{where}: expected ssv:ParameterSet, found {pset.tag}")
+    values: dict[str, Value] = {}
+    for p in pset.iterfind("ssv:Parameters/ssv:Parameter", NS):
+        name = p.get("name")
+        if not name:
+            raise SSPError(f"{where}: ssv:Parameter without name")
+        if prefix:
+            if not name.startswith(prefix):
+                # not meant for this component
+                continue
+            name = name[len(prefix):]
+        if name in values:
+            raise SSPError(f"{where}: parameter {name!r} defined twice")
+        values[name] = _parse_value(name, p, where)
+    return values
+
+
+def read_ssv(path) -> dict[str, Value]:
+    """Read a stand-alone .ssv parameter file."""
+    path = Path(path)
+    return _parse_parameter_set(_parse(path).getroot(), path.name, "")
+
+
+def _parse_bindings(comp_el, comp_name: str, root: Path) -> dict[str, Value]:
+    values: dict[str, Value] = {}
+    for b in comp_el.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+        prefix = b.get("prefix", "") or ""
+        src = b.get("source")
+        where = f"component {comp_name!r} parameter binding"
+        if src:
+            src = src.split("#", 1)[0]
+            p = _resolve_in_root(root, src, where)
+            pset = _parse(p).getroot()
+            where = f"{where} ({src})"
+        else:
+            pv = b.find("ssd:ParameterValues", NS)
+            if pv is None:
+                raise SSPError(f"{where}: neither source nor ssd:ParameterValues given")
+            psets = [c for c in pv if isinstance(c.tag, str)]
+            if len(psets) != 1:
+                raise SSPError(f"{where}: ssd:ParameterValues must contain exactly one ssv:ParameterSet")
+            pset = psets[0]
+        # later bindings override earlier ones
+        values.update(_parse_parameter_set(pset, where, prefix))
+    return values
+
+
+def _connector_type(conn_el) -> str | None:
+    for child in conn_el:
+        if isinstance(child.tag, str) and child.tag.startswith(_SSC):
+            t = child.tag[len(_SSC):]
+            if t in CONNECTOR_TYPES:
+                return t
+    return None
+
+
+def component_path(system: System, comp: Component) -> Path:
+    """Absolute path of a component's FMU inside the extracted archive."""
+    return _resolve_in_root(system.root, comp.source, f"component {comp.name!r}")
+
+
+def read_ssd(folder) -> System:
+    """Parse ``folder/SystemStructure.ssd`` of an extracted SSP into a :class:`System`."""
+    root = Path(folder)
+    ssd_path = root / "SystemStructure.ssd"
+    if not ssd_path.is_file():
+        raise SSPError(f"SystemStructure.ssd not found in {root}")
+    doc = _parse(ssd_path).getroot()
+    if doc.tag != _SSD + "SystemStructureDescription":
+        raise SSPError(f"SystemStructure.ssd: root element is {doc.tag}, "
+                       "expected ssd:SystemStructureDescription (SSP 1.0)")
+    sys_el = doc.find("ssd:System", NS)
+    if sys_el is None:
+        raise SSPError("SystemStructure.ssd: no ssd:System element")
+    sys_name = sys_el.get("name") or doc.get("name") or "system"
+
+    components: list[Component] = []
+    by_name: dict[str, Component] = {}
+    elements = sys_el.find("ssd:Elements", NS)
+    for el in (elements if elements is not None else []):
+        if not isinstance(el.tag, str):
+            continue
+        if el.tag == _SSD + "System":
+            raise SSPError(f"nested system {el.get('name')!r}: only flat systems are supported")
+        if el.tag == _SSD + "SignalDictionaryReference":
+            raise SSPError("signal dictionaries are not supported")
+        if el.tag != _SSD + "Component":
+            continue
+        name = el.get("name")
+        if not name:
+            raise SSPError("ssd:Component without name attribute")
+        if name in by_name:
+            raise SSPError(f"duplicate component name {name!r}")
+        ctype = el.get("type", "application/x-fmu-sharedlibrary")
+        if ctype != "application/x-fmu-sharedlibrary":
+            raise SSPError(f"component {name!r}: unsupported component type {ctype!r}")
+        source = el.get("source") or ""
+        _resolve_in_root(root, source, f"component {name!r}")
+        connectors: list[Connector] = []
+        seen = set()
+        for c in el.iterfind("ssd:Connectors/ssd:Connector", NS):
+            cname = c.get("name")
+            if not cname:
+                raise SSPError(f"component {name!r}: connector without name")
+            if cname in seen:
+                raise SSPError(f"component {name!r}: duplicate connector name {cname!r}")
+            seen.add(cname)
+            kind = c.get("kind")
+            if kind not in CONNECTOR_KINDS:
+                raise SSPError(f"component {name!r}: connector {cname!r} has invalid kind {kind!r}")
+            connectors.append(Connector(cname, kind, _connector_type(c)))
+        comp = Component(name, source, connectors, _parse_bindings(el, name, root))
+        components.append(comp)
+        by_name[name] = comp
+
+    connections: list[Connection] = []
+    connected_inputs: dict[tuple[str, str], Connection] = {}
+    for c in sys_el.iterfind("ssd:Connections/ssd:Connection", NS):
+        conn = Connection(c.get("startElement") or "", c.get("startConnector") or "",
+                          c.get("endElement") or "", c.get("endConnector") or "")
+        ends = []
+        for role, elem, cname in (("start", conn.start_element, conn.start_connector),
+                                  ("end", conn.end_element, conn.end_connector)):
+            if not elem:
+                raise SSPError(f"connection {conn}: {role} refers to a system-level connector "
+                               "(only flat systems are supported)")
+            comp = by_name.get(elem)
+            if comp is None:
+                raise SSPError(f"connection {conn}: unknown {role} element {elem!r}")
+            k = comp.connector(cname)
+            if k is None:
+                raise SSPError(f"connection {conn}: unknown {role} connector {cname!r} "
+                               f"of component {elem!r}")
+            ends.append(k)
+        start, end = ends
+        if start.type and end.type and start.type != end.type:
+            raise SSPError(f"connection {conn}: type mismatch ({start.type} -> {end.type})")
+        if start.kind not in SOURCE_KINDS:
+            raise SSPError(f"connection {conn}: start connector is of kind {start.kind!r}, "
+                           "expected output, parameter or calculatedParameter")
+        if end.kind != "input":
+            raise SSPError(f"connection {conn}: end connector is of kind {end.kind!r}, expected input")
+        key = (conn.end_element, conn.end_connector)
+        if key in connected_inputs:
+            raise SSPError(f"input {conn.end_element}.{conn.end_connector} is connected twice "
+                           f"({connected_inputs[key]} and {conn})")
+        connected_inputs[key] = conn
+        connections.append(conn)
+
+    default_experiment: dict[str, float] = {}
+    de = doc.find("ssd:DefaultExperiment", NS)
+    if de is not None:
+        for attr in ("startTime", "stopTime", "stepSize"):
+            v = de.get(attr)
+            if v is not None:
+                try:
+                    default_experiment[attr] = float(v)
+                except ValueError:
+                    raise SSPError(f"ssd:DefaultExperiment: invalid {attr} {v!r}") from None
+
+    return System(sys_name, components, connections, default_experiment, root)

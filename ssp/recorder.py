@@ -1,0 +1,89 @@
+"""Result storage and CSV output."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass
+class Result:
+    """Recorded co-simulation results.
+
+    ``time`` has shape (n,), ``data`` has shape (n, len(columns)); column ``i`` of
+    ``data`` holds the signal named ``columns[i]``.
+    """
+
+    time: np.ndarray
+    columns: list[str]
+    data: np.ndarray
+    wall_time_s: float = 0.0
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self._index = {c: i for i, c in enumerate(self.columns)}
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name == "time":
+            return self.time
+        try:
+            return self.data[:, self._index[name]]
+        except KeyError:
+            raise KeyError(f"no column {name!r} in result") from None
+
+    def __contains__(self, name: str) -> bool:
+        return name == "time" or name in self._index
+
+    def __len__(self) -> int:
+        return len(self.time)
+
+    def to_csv(self, path) -> Path:
+        return write_csv(path, self.time, self.columns, self.data)
+
+
+def write_csv(path, time: np.ndarray, columns: list[str], data: np.ndarray) -> Path:
+    """Write ``time,<columns>`` CSV with shortest round-trip (repr) float formatting."""
+    path = Path(path)
+    for c in columns:
+        if "," in c or "\n" in c or '"' in c:
+            raise ValueError(f"column name {c!r} cannot be written to CSV")
+    table = np.column_stack([np.asarray(time, dtype=np.float64),
+                             np.asarray(data, dtype=np.float64).reshape(len(time), len(columns))])
+    with open(path, "w", newline="\n", encoding="utf-8") as f:
+        f.write(",".join(["time", *columns]) + "\n")
+        for row in table.tolist():
+            f.write(",".join(map(repr, row)) + "\n")
+    return path
+
+
+def read_csv(path) -> Result:
+    """Read a CSV written by :func:`write_csv` back into a :class:`Result`."""
+    path = Path(path)
+    with open(path, encoding="utf-8") as f:
+        header = f.readline().rstrip("\n").split(",")
+    if not header or header[0] != "time":
+        raise ValueError(f"{path}: first column must be 'time'")
+    table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, dtype=np.float64)
+    return Result(table[:, 0].copy(), header[1:], table[:, 1:].copy())
+
+
+class Recorder:
+    """Preallocated in-memory recorder: row ``k`` = [time, signals...]."""
+
+    def __init__(self):
+        self.columns: list[str] = []
+        self.buffer: np.ndarray | None = None
+        self.n_rows = 0
+
+    def allocate(self, columns: list[str], n_rows: int) -> np.ndarray:
+        self.columns = list(columns)
+        self.buffer = np.full((n_rows, 1 + len(columns)), np.nan, dtype=np.float64)
+        self.n_rows = 0
+        return self.buffer
+
+    def result(self, n_rows: int | None = None, wall_time_s: float = 0.0) -> Result:
+        n = self.n_rows if n_rows is None else n_rows
+        buf = self.buffer[:n]
+        return Result(buf[:, 0], list(self.columns), buf[:, 1:], wall_time_s)
