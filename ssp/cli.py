@@ -22,6 +22,11 @@ def _experiments():
     return EXPERIMENTS
 
 
+def _default_master(name: str) -> str:
+    from .experiments.hdu import DEFAULT_MASTER
+    return DEFAULT_MASTER.get(name, "jacobi")
+
+
 def _parse_value(text: str):
     low = text.strip().lower()
     if low in ("true", "false"):
@@ -78,7 +83,7 @@ def cmd_run(args) -> int:
     outcomes, failed = [], []
     for n in names:
         try:
-            o = exps[n](out / n, master=args.master, step=args.step)
+            o = exps[n](out / n, master=args.master or _default_master(n), step=args.step)
         except CosimError as e:
             print(f"hydroleg: {n}: {e}", file=sys.stderr)
             return 1
@@ -138,7 +143,8 @@ def main(argv=None) -> int:
     r = sub.add_parser("run", help="run an experiment (or all)")
     r.add_argument("name")
     r.add_argument("--out", default="out")
-    r.add_argument("--master", choices=MASTERS, default="jacobi")
+    r.add_argument("--master", choices=MASTERS, default=None,
+                   help="co-simulation master (default: the experiment's own, see README)")
     r.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
     r.set_defaults(fn=cmd_run)
     s = sub.add_parser("simulate", help="run any SSP archive")

@@ -10,7 +10,9 @@
  * needed for its units).  The full form multiplies by the valve inverse
  * (s/Kvf + 1)(s^2/w^2 + 2 z s/w + 1) and, to stay proper, by 1/(tau_f s + 1)^3.
  * The voltage is u_c = q_c / (Ka Kxv Kq) with the flow gain of the valve
- * model at the load pressure pL = F/Ap:  Kq = Kd sqrt((ps - p0 - |pL|)/2)
+ * model at the load pressure pL = F/Ap:  Kq = Kd sqrt((ps - p0 - pL)/2) when
+ * the valve command u_in + u_c opens it towards extension (eq. 2's form), and
+ * Kd sqrt((ps - p0 + pL)/2) towards retraction when direction_aware is true
  * (the 1/2 comes from the valve's edge equations, hl_valve.h; the drop is
  * floored at 5 % of ps - p0).  The filter is discretised by Tustin at Ts and
  * run as a direct-form-II-transposed difference equation.
@@ -107,19 +109,33 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
 
 void hl_free(hl_core *c) { free(c); }
 
-static void sample(hl_core *c, double F)
+static double flow_gain(const hl_core *c, double F, int extending)
+{
+    const double *p = c->p;
+    const double pL = F / p[P_Ap];
+    double drop = p[P_ps] - p[P_p0] + (extending ? -pL : pL);
+    const double drop_min = 0.05 * (p[P_ps] - p[P_p0]);
+    if (drop < drop_min) drop = drop_min;
+    return p[P_Kd] * sqrt(drop / 2.0);
+}
+
+static void sample(hl_core *c, double F, double u_in)
 {
     const double *p = c->p;
     /* DF-II-T: y = b0 x + z0; z_i = b_{i+1} x - a_{i+1} y + z_{i+1} */
     const double q = c->b[0] * F + c->st.z[0];
     for (int i = 0; i < c->n; ++i)
         c->st.z[i] = c->b[i + 1] * F - c->a[i + 1] * q + (i + 1 < c->n ? c->st.z[i + 1] : 0.0);
-    const double drop_min = 0.05 * (p[P_ps] - p[P_p0]);
-    double drop = p[P_ps] - p[P_p0] - fabs(F) / p[P_Ap];
-    if (drop < drop_min) drop = drop_min;
-    c->st.Kq = p[P_Kd] * sqrt(drop / 2.0);
+    const double k_u = p[P_Ka] * p[P_Kxv];
+    double Kq = flow_gain(c, F, 1);
+    if (p[P_direction_aware] != 0.0 && u_in + q / (k_u * Kq) < 0.0) {
+        /* the valve opens towards retraction: P->B and A->T edges, whose
+         * drops are (ps - p0 + pL)/2 */
+        Kq = flow_gain(c, F, 0);
+    }
+    c->st.Kq = Kq;
     c->st.q = q;
-    c->st.uc = p[P_enabled] != 0.0 ? q / (p[P_Ka] * p[P_Kxv] * c->st.Kq) : 0.0;
+    c->st.uc = p[P_enabled] != 0.0 ? q / (k_u * Kq) : 0.0;
 }
 
 static void outputs(const hl_core *c, const double *u, double *y)
@@ -143,7 +159,7 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     const double Ts = c->p[P_Ts];
     if (!c->st.started) { c->st.t0 = t; c->st.k = 0.0; c->st.started = 1; }
     while (c->st.t0 + c->st.k * Ts < t + h - 1e-6 * Ts) {
-        sample(c, u[U_F_meas]);
+        sample(c, u[U_F_meas], u[U_u_in]);
         c->st.k += 1.0;
     }
     outputs(c, u, y);

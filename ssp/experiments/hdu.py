@@ -46,21 +46,27 @@ def hdu_step(out: Path, master: str = "jacobi", step: float = 1e-3) -> Outcome:
         notes={"controller": "Kp = 0.6 V/V, Ki = 1.2 1/s, T_out = 0.04 s (see components/force_controller/README.md)"})
 
 
-def hdu_compensation(out: Path, master: str = "jacobi", step: float = 1e-3) -> Outcome:
-    """Soft / stiff loads, step and 1-5 Hz sines, with and without the load compensator."""
+def hdu_compensation(out: Path, master: str = "gauss-seidel", step: float = 1e-3) -> Outcome:
+    """Soft / stiff loads, step and 1-5 Hz sines, with and without the load compensator.
+
+    Default master: Gauss-Seidel.  controller -> compensator -> valve is a
+    chain of direct feedthrough (u_out = u_in + u_c) that one real-time task
+    computes in one sample; Jacobi would add a communication step of delay at
+    each link and test the delay, not the compensator.
+    """
     stop = 2.0
     wall = 0.0
     columns: dict[str, np.ndarray] = {}
     metrics, paper, tol = {}, {}, {}
     t = None
 
-    def go(name, K, B, comp_on, kind):
+    def go(name, K, B, comp_on, kind, full_form=False):
         nonlocal wall, t
         ov = _reference(INPUTS[kind])
         ov.update({"hdu.K0": K, "hdu.Bp0": B, "hdu.variable_load": False,
                    "compensator.K": K, "compensator.Bp": B,
                    "compensator.K_D": DESIRED[0], "compensator.B_pD": DESIRED[1],
-                   "compensator.enabled": comp_on})
+                   "compensator.enabled": comp_on, "compensator.full_form": full_form})
         run = simulate("hdu-compensation", ov, stop, step, master)
         wall += run.wall_time_s
         t = run.result.time
@@ -72,12 +78,16 @@ def hdu_compensation(out: Path, master: str = "jacobi", step: float = 1e-3) -> O
         desired = go(f"desired_{kind}", *DESIRED, False, kind)
         for load, (K, B) in LOADS.items():
             unc = go(f"{load}_{kind}_uncompensated", K, B, False, kind)
-            com = go(f"{load}_{kind}_compensated", K, B, True, kind)
+            com = go(f"{load}_{kind}_compensated", K, B, True, kind, full_form=True)
+            sim = go(f"{load}_{kind}_compensated_simplified", K, B, True, kind, full_form=False)
             mu, mc = f"{load}_{kind}_uncompensated_nrmse_pct", f"{load}_{kind}_compensated_nrmse_pct"
+            ms = f"{load}_{kind}_compensated_simplified_nrmse_pct"
             metrics[mu] = nrmse_pct(unc, desired)
             metrics[mc] = nrmse_pct(com, desired)
+            metrics[ms] = nrmse_pct(sim, desired)
             metrics[f"{load}_{kind}_compensated_over_uncompensated"] = metrics[mc] / metrics[mu]
-            paper[mu] = paper[mc] = None
+            metrics[f"{load}_{kind}_compensated_simplified_over_uncompensated"] = metrics[ms] / metrics[mu]
+            paper[mu] = paper[mc] = paper[ms] = None
             tol[f"{load}_{kind}_compensated_over_uncompensated"] = (0.0, 0.30)
     out.mkdir(parents=True, exist_ok=True)
     write_columns_csv(out / "results.csv", t, columns)
@@ -87,10 +97,13 @@ def hdu_compensation(out: Path, master: str = "jacobi", step: float = 1e-3) -> O
             (f"{load} load: force [N]", {
                 "desired load": columns[f"desired_{kind}.F_out"][sel],
                 "uncompensated": columns[f"{load}_{kind}_uncompensated.F_out"][sel],
-                "compensated": columns[f"{load}_{kind}_compensated.F_out"][sel]}, "")
+                "compensated (simplified, Fig. 6)": columns[f"{load}_{kind}_compensated_simplified.F_out"][sel],
+                "compensated (full, eq. 2)": columns[f"{load}_{kind}_compensated.F_out"][sel]}, "")
             for load in LOADS], f"hdu-compensation: {kind}")
-    return Outcome("hdu-compensation", metrics, paper, tol, master, step, wall, stop * 20,
+    return Outcome("hdu-compensation", metrics, paper, tol, master, step, wall, stop * 28,
                    notes={"nrmse": "RMS(F - F_desired_load) / peak-to-peak(F_desired_load) x 100 over 0..2 s",
+                          "compensated": "full form of eq. 2 (valve-dynamics inverse, tau_f = 0.2 ms roll-off); "
+                                         "compensated_simplified: Fig. 6 form (valve dynamics dropped)",
                           "loads": {"desired": DESIRED, **LOADS}})
 
 
@@ -171,5 +184,7 @@ def hdu_variable_load(out: Path, master: str = "jacobi", step: float = 1e-3) -> 
                    notes={"ramp_step": "ramp 0 -> 500 N over 0.1..1.0 s, +500 N step at 1.5 s, released at 3.0 s (assumed: Fig. 12a lost)",
                           "steady_window_s": [2.8, 3.0], "sine_window_s": [1.0, 3.0]})
 
+
+DEFAULT_MASTER = {"hdu-step": "jacobi", "hdu-compensation": "gauss-seidel", "hdu-variable-load": "jacobi"}
 
 EXPERIMENTS = {"hdu-step": hdu_step, "hdu-compensation": hdu_compensation, "hdu-variable-load": hdu_variable_load}
