@@ -440,6 +440,8 @@ class Simulation:
         t_wall0 = _time.perf_counter()
         tmp = tempfile.TemporaryDirectory(prefix="ssp_fmus_")
         t = start_time
+        # inf * 0 in the finiteness probe is meant to give nan: no warning for it
+        np_err = np.seterr(invalid="ignore")
         try:
             # ------------------------------------------------------ instantiate
             for i, u in enumerate(self.units):
@@ -548,6 +550,7 @@ class Simulation:
             recorder.n_rows = rows_done[0]
             return recorder.result(rows_done[0], wall)
         finally:
+            np.seterr(**np_err)
             self._free_all()
             try:
                 tmp.cleanup()

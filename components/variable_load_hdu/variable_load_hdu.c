@@ -92,7 +92,7 @@ static void outputs(const hl_core *c, double *y)
     y[Y_p2] = s[S_P2];
     y[Y_pL] = s[S_P1] - s[S_P2];
     y[Y_Q1] = qA;
-    y[Y_Q2] = -qB;
+    y[Y_Q2] = 0.0 - qB; /* +0.0, not -0.0, when the valve is closed */
     y[Y_xv] = hl_valve_limit(&c->valve, s[S_XV]);
     y[Y_K_load] = K;
     y[Y_B_load] = B;

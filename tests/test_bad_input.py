@@ -1,0 +1,107 @@
+"""Bad input: fmi2Error with a log line naming the variable and its range; nothing crashes."""
+import math
+import subprocess
+import sys
+
+import pytest
+
+from fmus import build
+from ssp import systems
+
+FMI_ERROR = 3
+
+BAD_PARAMETERS = [
+    ("VariableLoadHDU", "Vg1", 0.0, "(0, inf)"),
+    ("VariableLoadHDU", "Vg2", -1e-7, "(0, inf)"),
+    ("VariableLoadHDU", "Ap", -3e-4, "(0, inf)"),
+    ("VariableLoadHDU", "m_t", 0.0, "(0, inf)"),
+    ("VariableLoadHDU", "beta_e", -8e8, "(0, inf)"),
+    ("VariableLoadHDU", "K0", -1e6, "[0, inf)"),
+    ("VariableLoadHDU", "M", -1.0, "[0, inf)"),
+    ("VariableLoadHDU", "ps", math.nan, "(0, inf)"),
+    ("ServoValve", "Kd", -1.0, "(0, inf)"),
+    ("ForceController", "Ts", 0.0, "(0, 1]"),
+    ("LoadCompensator", "Bp", 0.0, "(0, inf)"),
+    ("LoadCompensator", "K", -5.0, "[0, inf)"),
+]
+
+
+@pytest.mark.parametrize("model,name,value,rng", BAD_PARAMETERS)
+def test_out_of_range_parameter_is_fmi2Error_naming_variable_and_range(raw_fmu, model, name, value, rng):
+    f = raw_fmu(model, init=False)
+    assert f.set(name, value) == FMI_ERROR
+    msgs = [m for s, m in f.log if s == FMI_ERROR]
+    assert msgs and name in msgs[-1] and rng in msgs[-1], f.log
+    # the instance is alive and keeps answering with fmi2Error (not Fatal, no crash)
+    assert f.f["fmi2ExitInitializationMode"](f.c) == FMI_ERROR
+    assert f.step(1e-3) == FMI_ERROR
+
+
+@pytest.mark.parametrize("model,params,needle", [
+    ("VariableLoadHDU", {"ps": 0.4e6, "p0": 0.5e6}, "ps"),
+    ("ServoValve", {"ps": 1e6, "p0": 1e6}, "ps"),
+    ("VariableLoadHDU", {"L0": 0.06}, "L0"),
+    ("ForceController", {"u_min": 0.0, "u_max": 0.0}, "u_max"),
+])
+def test_inconsistent_parameters_fail_at_initialisation(raw_fmu, model, params, needle):
+    f = raw_fmu(model, params)
+    assert f.status == FMI_ERROR
+    assert any(needle in m for s, m in f.log if s == FMI_ERROR), f.log
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+@pytest.mark.parametrize("model,inp", [("VariableLoadHDU", "u"), ("ForceController", "F_meas"),
+                                       ("LoadCompensator", "F_meas"), ("ServoValve", "pA")])
+def test_non_finite_input_is_fmi2Error_naming_the_input(raw_fmu, model, inp, value):
+    f = raw_fmu(model)
+    assert f.step(1e-3) == 0
+    assert f.set(inp, value) == 0
+    assert f.step(1e-3) == FMI_ERROR
+    msg = [m for s, m in f.log if s == FMI_ERROR][-1]
+    assert f"input {inp}" in msg and "not finite" in msg
+
+
+def test_a_good_instance_is_not_affected_by_a_bad_one(raw_fmu):
+    bad = raw_fmu("VariableLoadHDU", {"Ap": -1.0}, instance="bad")
+    good = raw_fmu("VariableLoadHDU", instance="good")
+    assert bad.status == FMI_ERROR and good.status == 0
+    assert good.step(1e-3) == 0
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "ssp.cli", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_master_stops_and_prints_the_fmu_line(tmp_path):
+    out = tmp_path / "r.csv"
+    p = _cli("simulate", str(systems.ssp_path("hdu-step")), "--stop", "0.05", "--step", "1e-3",
+             "--param", "hdu.beta_e=-8e8", "--out", str(out))
+    assert p.returncode != 0
+    assert "beta_e" in p.stderr and "(0, inf)" in p.stderr and "hdu" in p.stderr, p.stderr
+
+
+def test_master_reports_an_infinite_value_on_a_connection(tmp_path):
+    """Finite parameters whose sum overflows: the reference output becomes inf at t = 0.02 s."""
+    out = tmp_path / "r.csv"
+    p = _cli("simulate", str(systems.ssp_path("hdu-step")), "--stop", "0.1", "--step", "1e-3",
+             "--param", "reference.step_height=1e308", "--param", "reference.ramp_height=1e308",
+             "--param", "reference.ramp_start=0", "--param", "reference.ramp_duration=0.01",
+             "--param", "reference.step_time=0.02", "--out", str(out))
+    assert p.returncode != 0
+    assert "reference.y" in p.stderr and "0.02" in p.stderr, p.stderr
+    rows = out.read_text().splitlines()
+    assert rows[0].startswith("time,") and 5 < len(rows) < 30   # what was recorded before the stop
+
+
+def test_solver_divergence_is_fmi2Error(raw_fmu):
+    """An end stop so stiff that the state overflows: the core reports it instead of returning inf."""
+    f = raw_fmu("VariableLoadHDU", {"L0": 0.0, "k_endstop": 1e300})
+    st = 0
+    for _ in range(50):
+        f.set("u", -10.0)
+        st = f.step(1e-3)
+        if st:
+            break
+    assert st == FMI_ERROR
+    msg = [m for s, m in f.log if s == FMI_ERROR][-1]
+    assert "diverged" in msg and "x_piston" in msg
