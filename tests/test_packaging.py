@@ -1,0 +1,98 @@
+"""What a user's tool sees: schema-valid modelDescriptions with units and ranges, sane archives."""
+import math
+import os
+import zipfile
+from pathlib import Path
+
+import fmpy
+import pytest
+from fmpy import read_model_description
+from lxml import etree
+
+from fmus import build, table
+from ssp import systems
+from ssp.archive import open_ssp
+from ssp.reader import read_ssd
+
+MODELS = [(d, next(d.glob("*.toml"))) for d in build.component_dirs()]
+FMI2_XSD = Path(fmpy.__file__).parent / "schema" / "fmi2" / "fmi2ModelDescription.xsd"
+SSP_XSD = Path(fmpy.__file__).parent / "ssp" / "schema"
+
+
+@pytest.mark.parametrize("comp,toml", MODELS, ids=[m[1].stem for m in MODELS])
+def test_model_description_is_valid_and_carries_the_table(comp, toml):
+    t = table.load(toml)
+    fmu = build.FMU_DIR / f"{t.model}.fmu"
+    with zipfile.ZipFile(fmu) as z:
+        xml = z.read("modelDescription.xml")
+        names = z.namelist()
+    schema = etree.XMLSchema(etree.parse(str(FMI2_XSD)))
+    doc = etree.fromstring(xml)
+    assert schema.validate(doc), schema.error_log
+    md = read_model_description(fmu, validate=True)
+    assert md.coSimulation.modelIdentifier == t.model
+    assert md.coSimulation.canGetAndSetFMUstate and not md.coSimulation.needsExecutionTool
+    units = {u.name for u in md.unitDefinitions}
+    mvars = {v.name: v for v in md.modelVariables}
+    for v in t.variables:
+        mv = mvars[v.name]
+        assert mv.description == v.description
+        assert mv.causality == {"parameters": "parameter", "inputs": "input", "outputs": "output",
+                                "calculated": "calculatedParameter"}[v.section]
+        if v.type == "Real":
+            assert mv.unit == v.unit and v.unit in units
+            if v.section == "parameters":
+                assert float(mv.start) == v.start
+                if math.isfinite(v.lo):
+                    assert float(mv.min) == v.lo
+    # one binary per shipped platform, the C core in resources, no platform without its core
+    assert f"binaries/linux64/{t.model}.so" in names and f"binaries/linux64/{t.model}_pythonfmu.so" in names
+    assert not any(n.startswith("binaries/win64") for n in names)
+    assert any(n.startswith(f"resources/{t.model}_core_") and n.endswith(".so") for n in names)
+
+
+def test_every_table_parameter_has_unit_range_and_description():
+    for _, toml in MODELS:
+        for v in table.load(toml).parameters:
+            assert v.unit and v.description and v.range_text and v.in_range(v.start), (toml, v.name)
+
+
+def test_table_rejects_bad_entries(tmp_path):
+    bad = tmp_path / "Bad.toml"
+    bad.write_text('model = "Bad"\n[parameters]\nx = { start = -1.0, unit = "m", range = "(0, inf)", description = "d" }\n')
+    with pytest.raises(ValueError, match="outside"):
+        table.load(bad)
+    bad.write_text('model = "Bad"\n[parameters]\nx = { start = 1.0, unit = "m", range = "0..1", description = "d" }\n')
+    with pytest.raises(ValueError, match="bad range"):
+        table.load(bad)
+    bad.write_text('model = "Bad"\n[parameters]\nx = { start = 1.0, range = "[0, 1]", description = "d" }\n')
+    with pytest.raises(ValueError, match="unit"):
+        table.load(bad)
+
+
+@pytest.mark.parametrize("name", systems.names())
+def test_ssp_sources_validate_and_match_the_fmus(name):
+    ssd_schema = etree.XMLSchema(etree.parse(str(SSP_XSD / "SystemStructureDescription.xsd")))
+    ssv_schema = etree.XMLSchema(etree.parse(str(SSP_XSD / "SystemStructureParameterValues.xsd")))
+    src = systems.SOURCES / name
+    assert ssd_schema.validate(etree.parse(str(src / "SystemStructure.ssd"))), ssd_schema.error_log
+    for ssv in src.glob("*.ssv"):
+        assert ssv_schema.validate(etree.parse(str(ssv))), (ssv, ssv_schema.error_log)
+    with open_ssp(systems.ssp_path(name)) as folder:
+        system = read_ssd(folder)
+        connected = {(c.end_element, c.end_connector) for c in system.connections}
+        for comp in system.components:
+            md = read_model_description(str(Path(folder) / comp.source))
+            mvars = {v.name: v for v in md.modelVariables}
+            for k in comp.connectors:
+                assert mvars[k.name].causality == k.kind, (comp.name, k.name)
+                if k.kind == "input":
+                    assert (comp.name, k.name) in connected   # every input connected
+            for p in comp.parameter_values:
+                assert mvars[p].causality == "parameter", (comp.name, p)
+
+
+def test_fmpy_runs_our_fmus_on_their_own():
+    r = fmpy.simulate_fmu(str(build.FMU_DIR / "VariableLoadHDU.fmu"), stop_time=0.05, output_interval=1e-3,
+                          start_values={"u": 0.5, "variable_load": False}, output=["F_out", "x_piston"])
+    assert r["F_out"][-1] > 100.0
