@@ -8,6 +8,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+# Bind the installed pythonfmu before any FMU runs in this process: pythonfmu's
+# wrapper puts each FMU's resources/ (which holds a copy of pythonfmu without
+# its binaries) first on sys.path, and a later `import pythonfmu.builder`
+# would pick that copy and build FMUs without binaries.
+import pythonfmu.builder  # noqa: F401
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real, fmi2ValueReference)
