@@ -59,6 +59,9 @@ class CCore:
         lib.hl_outputs.restype = ctypes.c_int
         lib.hl_last_error.argtypes = [ctypes.c_void_p]
         lib.hl_last_error.restype = ctypes.c_char_p
+        lib.hl_step_series.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int,
+                                       _c_double_p, _c_double_p]
+        lib.hl_step_series.restype = ctypes.c_int
         lib.hl_state_size.restype = ctypes.c_size_t
         lib.hl_get_state.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
         lib.hl_get_state.restype = None
@@ -92,6 +95,12 @@ class CCore:
 
     def step(self, t: float, h: float) -> int:
         return self._step(self.handle, t, h, self._u_ptr, self._y_ptr)
+
+    def step_series(self, t0: float, h: float, inputs) -> int:
+        """n steps in one call; inputs: C-contiguous float64 array of shape (n, nu)."""
+        n = len(inputs)
+        ptr = inputs.ctypes.data_as(_c_double_p) if inputs.size else self._u_ptr
+        return self.lib.hl_step_series(self.handle, t0, h, n, ptr, self._y_ptr)
 
     def refresh_outputs(self) -> None:
         self.lib.hl_outputs(self.handle, self._u_ptr, self._y_ptr)

@@ -48,6 +48,9 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y);
 int hl_outputs(hl_core *c, const double *u, double *y);
 const char *hl_last_error(const hl_core *c);
 size_t hl_state_size(void);
+/* n steps of size h from t0, inputs u[k*NU .. k*NU+NU-1] held over step k,
+ * outputs of the last step in y (offline runs, benchmarks, C drivers) */
+int hl_step_series(hl_core *c, double t0, double h, int n, const double *u, double *y);
 void hl_get_state(const hl_core *c, void *buf);
 void hl_set_state(hl_core *c, const void *buf);
 
@@ -76,6 +79,14 @@ void hl_format_range(const hl_var_info *info, char *buf, size_t n);
     const char *hl_last_error(const hl_core *c) { return c->err; }             \
     size_t hl_state_size(void) { return sizeof(((hl_core *)0)->st); }          \
     void hl_get_state(const hl_core *c, void *buf) { memcpy(buf, &c->st, sizeof c->st); } \
-    void hl_set_state(hl_core *c, const void *buf) { memcpy(&c->st, buf, sizeof c->st); }
+    void hl_set_state(hl_core *c, const void *buf) { memcpy(&c->st, buf, sizeof c->st); } \
+    int hl_step_series(hl_core *c, double t0, double h, int n, const double *u, double *y) \
+    {                                                                          \
+        for (int k = 0; k < n; ++k) {                                          \
+            int rc = hl_step(c, t0 + k * h, h, u + (size_t)k * NU, y);          \
+            if (rc) return rc;                                                 \
+        }                                                                      \
+        return HL_OK;                                                          \
+    }
 
 #endif

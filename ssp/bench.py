@@ -1,0 +1,193 @@
+"""`hydroleg bench` / `make bench`: speed figures, measured in one run, written to OUT/bench.json.
+
+Never a test: it prints what it measured and exits 0.  Figures (hdu-step,
+Jacobi, 1 kHz communication step, 10 s simulated):
+  hdu_wall_s_per_sim_s, hdu_realtime_factor (loop only) and
+  hdu_realtime_factor_with_setup (instantiation and archive extraction too);
+  per macro step: total, spent in the C cores, in the FMI calls (pythonfmu
+  glue + C), in the master (the rest); hdu_c_share_pct;
+  hdu_c_vs_python_speedup: the same HDU equations, the same integrator and
+  tolerances, in pure Python (numpy) vs the C core, on the input sequence the
+  co-simulation produced (ratio of times per step, one process, one run).
+"""
+from __future__ import annotations
+
+import json
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fmus import build, table
+from fmus.reference.hdu import PythonHDU
+from fmus.slave_base import CCore
+
+from . import systems
+from .archive import open_ssp
+from .master import Simulation
+from .reader import read_ssd
+
+SIM_S = 10.0
+STEP = 1e-3
+
+
+_LIBS: dict[str, tuple] = {}
+
+
+def _core(model: str, params: dict) -> tuple[CCore, table.Table]:
+    if model not in _LIBS:
+        comp = next(d for d in build.component_dirs() if (d / f"{model}.toml").exists())
+        _LIBS[model] = build.ccompile.compile_core(comp, build.BUILD / "bench" / model)
+    lib, t = _LIBS[model]
+    c = CCore(str(lib))
+    for v in t.parameters:
+        c.p[v.index] = params.get(v.name, v.start)
+    msg = c.create()
+    if msg:
+        raise RuntimeError(msg)
+    return c, t
+
+
+def _ssv_params(system: str, component: str) -> dict:
+    with open_ssp(systems.ssp_path(system)) as folder:
+        s = read_ssd(folder)
+        return dict(next(c for c in s.components if c.name == component).parameter_values)
+
+
+def measure_cosim() -> tuple[dict, object]:
+    """Best of REPEAT runs of the whole co-simulation (loop alone, and with setup)."""
+    best = None
+    for _ in range(REPEAT):
+        t0 = time.perf_counter()
+        with open_ssp(systems.ssp_path("hdu-step")) as folder:
+            sim = Simulation(read_ssd(folder))
+            r = sim.run(SIM_S, STEP, master="jacobi")
+        total = time.perf_counter() - t0
+        if best is None or r.wall_time_s < best[0]["loop_s"]:
+            best = ({"loop_s": r.wall_time_s, "with_setup_s": total}, r)
+    return best
+
+
+REPEAT = 3  # each timing is the best of REPEAT runs (the machine is shared and noisy)
+
+
+def best_of(fn) -> float:
+    return min(fn() for _ in range(REPEAT))
+
+
+def time_core_steps(make, inputs: np.ndarray, h: float) -> float:
+    """Seconds per step spent in a C core: all recorded inputs in one hl_step_series call."""
+    inputs = np.ascontiguousarray(inputs, dtype=float)
+
+    def once():
+        c = make()
+        t0 = time.perf_counter()
+        rc = c.step_series(0.0, h, inputs)
+        dt = time.perf_counter() - t0
+        if rc:
+            raise RuntimeError(c.last_error())
+        return dt / len(inputs)
+    return best_of(once)
+
+
+def time_fmi_calls(r, n_steps: int = 5000) -> dict:
+    """The FMI calls alone (setReal + doStep + getReal per FMU, as the master makes them)."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
+    per = {}
+    for model, ins, outs in (("SignalSource", [], ["y"]),
+                             ("ForceController", ["F_ref", "F_meas"], ["u", "e_V", "u_int"]),
+                             ("VariableLoadHDU", ["u"], ["F_out", "x_piston", "v_piston", "p1", "p2", "pL",
+                                                         "Q1", "Q2", "xv", "K_load", "B_load"])):
+        path = build.FMU_DIR / f"{model}.fmu"
+        md = read_model_description(path)
+        d = extract(path)
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=model, instanceName="b")
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        ivr = (fmi2ValueReference * max(len(ins), 1))(*[vr[i] for i in ins])
+        ovr = (fmi2ValueReference * len(outs))(*[vr[o] for o in outs])
+        ival = (fmi2Real * max(len(ins), 1))()
+        oval = (fmi2Real * len(outs))()
+        f = fmu._functions
+        setr, dostep, getr, c = f["fmi2SetReal"], f["fmi2DoStep"], f["fmi2GetReal"], fmu.component
+        series = {"ForceController": ["controller.F_ref", "controller.F_meas"], "VariableLoadHDU": ["hdu.u"]}
+        data = np.column_stack([r[s] for s in series.get(model, [])]) if ins else None
+        def once():
+            t0 = time.perf_counter()
+            for k in range(n_steps):
+                if ins:
+                    for j in range(len(ins)):
+                        ival[j] = data[k % len(data), j]
+                    setr(c, ivr, len(ins), ival)
+                dostep(c, k * STEP, STEP, 1)
+                getr(c, ovr, len(outs), oval)
+            return (time.perf_counter() - t0) / n_steps
+        per[model] = best_of(once)
+        fmu.terminate()
+        fmu.freeInstance()
+    return per
+
+
+def main(out: Path) -> int:
+    out.mkdir(parents=True, exist_ok=True)
+    cos, r = measure_cosim()
+    n = int(round(SIM_S / STEP))
+    per_step = cos["loop_s"] / n
+    # C cores with the recorded inputs of the same run
+    hdu_params = _ssv_params("hdu-step", "hdu")
+    ctl_params = _ssv_params("hdu-step", "controller")
+    src_params = _ssv_params("hdu-step", "reference")
+    _, t_hdu = _core("VariableLoadHDU", hdu_params)
+    u_hdu = r["hdu.u"][1:].reshape(-1, 1)
+    u_ctl = np.column_stack([r["controller.F_ref"][1:], r["controller.F_meas"][1:]])
+    c_hdu_s = time_core_steps(lambda: _core("VariableLoadHDU", hdu_params)[0], u_hdu, STEP)
+    c_ctl_s = time_core_steps(lambda: _core("ForceController", ctl_params)[0], u_ctl, STEP)
+    c_src_s = time_core_steps(lambda: _core("SignalSource", src_params)[0], np.zeros((n, 0)), STEP)
+    c_total = c_hdu_s + c_ctl_s + c_src_s
+    # pure Python port of the HDU core: same equations, integrator, tolerances and inputs
+    n_py = 300
+    p = {v.name: float(hdu_params.get(v.name, v.start)) for v in t_hdu.parameters}
+
+    def python_once():
+        py = PythonHDU(p)
+        t0 = time.perf_counter()
+        for k in range(n_py):
+            py.step(k * STEP, STEP, float(u_hdu[k, 0]))
+        return (time.perf_counter() - t0) / n_py
+    py_s = best_of(python_once)
+    c_first_s = time_core_steps(lambda: _core("VariableLoadHDU", hdu_params)[0], u_hdu[:n_py], STEP)
+    fmi = time_fmi_calls(r)
+    fmi_total = sum(fmi.values())
+    res = {
+        "system": "hdu-step", "master": "jacobi", "step_s": STEP, "simulated_s": SIM_S,
+        "hdu_wall_s_per_sim_s": cos["loop_s"] / SIM_S,
+        "hdu_realtime_factor": SIM_S / cos["loop_s"],
+        "hdu_realtime_factor_with_setup": SIM_S / cos["with_setup_s"],
+        "macro_step_us": per_step * 1e6,
+        "c_cores_us_per_step": c_total * 1e6,
+        "c_hdu_us_per_step": c_hdu_s * 1e6,
+        "fmi_calls_us_per_step": fmi_total * 1e6,
+        "fmi_calls_us_per_step_by_fmu": {k: v * 1e6 for k, v in fmi.items()},
+        "pythonfmu_glue_us_per_step": (fmi_total - c_total) * 1e6,
+        "master_us_per_step": (per_step - fmi_total) * 1e6,
+        "hdu_c_share_pct": c_total / per_step * 100.0,
+        "python_hdu_us_per_step": py_s * 1e6,
+        "c_hdu_first_300_steps_us_per_step": c_first_s * 1e6,
+        "hdu_c_vs_python_speedup": py_s / c_first_s,
+        "machine": f"{platform.machine()} {platform.python_implementation()} {platform.python_version()}",
+    }
+    (out / "bench.json").write_text(json.dumps(res, indent=2) + "\n")
+    w = max(len(k) for k in res)
+    for k, v in res.items():
+        if isinstance(v, dict):
+            v = ", ".join(f"{a} {b:.2f}" for a, b in v.items())
+        elif isinstance(v, float):
+            v = f"{v:.4g}"
+        print(f"{k.ljust(w)}  {v}")
+    print(f"\nwrote {out / 'bench.json'}")
+    return 0
