@@ -497,53 +497,48 @@ class Simulation:
             take = np.take
             h = float(step_size)
             gs = master == "gauss-seidel"
+
+            def set_inputs(p, t):
+                u, c, setr, nin, idx, ibuf, ivr, iptr, slow_in = p[0], p[1], p[2], p[5], p[6], p[7], p[8], p[9], p[15]
+                if nin:
+                    take(out_region, idx, out=ibuf, mode="clip")
+                    st = setr(c, ivr, nin, iptr)
+                    if st > 1:
+                        raise self._fail(u, "fmi2SetReal", st, t, result_fn)
+                if slow_in:
+                    set_slow(u, t)
+
+            def do_step(p, t):
+                st = p[3](p[1], t, h, 1)
+                if st > 1:
+                    raise self._fail(p[0], "fmi2DoStep", st, t, result_fn)
+
+            def get_outputs(p, t):
+                u, c, getr, nout, ovr, optr, oview, ozero, slow_out = (p[0], p[1], p[4], p[10], p[11], p[12],
+                                                                     p[13], p[14], p[16])
+                if nout:
+                    st = getr(c, ovr, nout, optr)
+                    if st > 1:
+                        raise self._fail(u, "fmi2GetReal", st, t, result_fn)
+                    if oview.dot(ozero) != 0.0:
+                        check_outputs(u, t)
+                if slow_out:
+                    get_slow(u, u.other_out_spec, t)
+
             for k in range(n_steps):
                 t = start_time + k * h
-                if gs:
-                    for (u, c, setr, dostep, getr, nin, idx, ibuf, ivr, iptr,
-                         nout, ovr, optr, oview, ozero, slow_in, slow_out) in plan:
-                        if nin:
-                            take(out_region, idx, out=ibuf, mode="clip")
-                            st = setr(c, ivr, nin, iptr)
-                            if st > 1:
-                                raise self._fail(u, "fmi2SetReal", st, t, result_fn)
-                        if slow_in:
-                            set_slow(u, t)
-                        st = dostep(c, t, h, 1)
-                        if st > 1:
-                            raise self._fail(u, "fmi2DoStep", st, t, result_fn)
-                        if nout:
-                            st = getr(c, ovr, nout, optr)
-                            if st > 1:
-                                raise self._fail(u, "fmi2GetReal", st, t + h, result_fn)
-                            if oview.dot(ozero) != 0.0:
-                                check_outputs(u, t + h)
-                        if slow_out:
-                            get_slow(u, u.other_out_spec, t + h)
-                else:
-                    for (u, c, setr, dostep, getr, nin, idx, ibuf, ivr, iptr,
-                         nout, ovr, optr, oview, ozero, slow_in, slow_out) in plan:
-                        if nin:
-                            take(out_region, idx, out=ibuf, mode="clip")
-                            st = setr(c, ivr, nin, iptr)
-                            if st > 1:
-                                raise self._fail(u, "fmi2SetReal", st, t, result_fn)
-                        if slow_in:
-                            set_slow(u, t)
+                if gs:   # each FMU sees the outputs its predecessors computed in this step
                     for p in plan:
-                        st = p[3](p[1], t, h, 1)
-                        if st > 1:
-                            raise self._fail(p[0], "fmi2DoStep", st, t, result_fn)
-                    for (u, c, setr, dostep, getr, nin, idx, ibuf, ivr, iptr,
-                         nout, ovr, optr, oview, ozero, slow_in, slow_out) in plan:
-                        if nout:
-                            st = getr(c, ovr, nout, optr)
-                            if st > 1:
-                                raise self._fail(u, "fmi2GetReal", st, t + h, result_fn)
-                            if oview.dot(ozero) != 0.0:
-                                check_outputs(u, t + h)
-                        if slow_out:
-                            get_slow(u, u.other_out_spec, t + h)
+                        set_inputs(p, t)
+                        do_step(p, t)
+                        get_outputs(p, t + h)
+                else:    # Jacobi: every FMU sees the outputs of the previous communication point
+                    for p in plan:
+                        set_inputs(p, t)
+                    for p in plan:
+                        do_step(p, t)
+                    for p in plan:
+                        get_outputs(p, t + h)
                 record(k + 1, start_time + (k + 1) * h)
             t = stop_time
             wall = _time.perf_counter() - t_wall0
