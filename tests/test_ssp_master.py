@@ -327,8 +327,10 @@ def test_zip_slip_refused(tmp_path):
     assert list(dest.iterdir()) == []  # checked before anything was written
 
 
-@pytest.mark.parametrize("name", ["/tmp/sspwork_abs_escape.txt", "a\\..\\..\\esc.txt",
-                                  "ok/../../esc2.txt"])
+ABS_ESCAPE = str(Path(tempfile.gettempdir()) / "sspwork_abs_escape.txt")
+
+
+@pytest.mark.parametrize("name", [ABS_ESCAPE, "a\\..\\..\\esc.txt", "ok/../../esc2.txt"])
 def test_bad_entry_names_refused(tmp_path, name):
     bad = tmp_path / "bad.ssp"
     with zipfile.ZipFile(bad, "w") as zf:
@@ -337,7 +339,7 @@ def test_bad_entry_names_refused(tmp_path, name):
     with pytest.raises(ArchiveError):
         extract_archive(bad, dest)
     assert list(dest.iterdir()) == []
-    assert not Path("/tmp/sspwork_abs_escape.txt").exists()
+    assert not Path(ABS_ESCAPE).exists()
 
 
 def test_symlink_entry_refused(tmp_path):
