@@ -3,9 +3,9 @@
 For each folder under components/ (with a <Model>.toml, a C core and slave.py):
   1. generate the C header from the table and compile the core (system cc);
   2. write <Model>.json (the table for the slave) next to it;
-  3. build the FMU with pythonfmu: the slave script and the shared base slave
-     get content-hashed module names (no clash between FMUs of different
-     hydroleg versions in one interpreter);
+  3. build the FMU with pythonfmu from one self-contained slave module (the
+     shared base slave followed by the component's glue) whose name carries
+     a content hash (see slave_module);
   4. post-process the archive: units, ranges and descriptions into the
      modelDescription; binaries/linux64/<Model>.so becomes the FMI shim
      (fmus/shim/fmi2_shim.c) with pythonfmu's library beside it; platforms
@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -69,8 +70,7 @@ def _annotate_model_description(xml_bytes: bytes, table: tbl.Table) -> bytes:
     root = ET.fromstring(xml_bytes)
     by_name = table.by_name()
     units = sorted({v.unit for v in table.variables if v.type == "Real"})
-    # UnitDefinitions must come before ModelVariables (after LogCategories/DefaultExperiment order
-    # rules of the FMI 2.0 schema: UnitDefinitions, TypeDefinitions, LogCategories, DefaultExperiment)
+    # FMI 2.0 element order: UnitDefinitions, TypeDefinitions, LogCategories, DefaultExperiment, ModelVariables
     ud = ET.Element("UnitDefinitions")
     for u in units:
         ET.SubElement(ud, "Unit", name=u)
@@ -84,7 +84,6 @@ def _annotate_model_description(xml_bytes: bytes, table: tbl.Table) -> bytes:
         if real is not None:
             real.set("unit", v.unit)
             if v.section == "parameters":
-                import math
                 if math.isfinite(v.lo):
                     real.set("min", repr(v.lo))
                 if math.isfinite(v.hi):

@@ -1,13 +1,14 @@
 """The shared base slave of every hydroleg FMU: all FMI/ctypes plumbing, once.
 
-Shipped into each FMU's resources/ under a content-hashed module name (see
-fmus/build.py), so FMUs built from different versions of hydroleg never share
-a stale copy inside one interpreter.  Depends on the standard library and
-pythonfmu only.
+Inlined by fmus/build.py into each FMU's slave module (content-hashed name),
+so FMUs built from different versions of hydroleg never share a stale copy in
+one interpreter.  Depends on the standard library and pythonfmu only.
 
 A component slave is glue only::
 
-    class VariableLoadHDU(Fmi2Slave):      # Fmi2Slave is CoreSlave, renamed
+    from fmus.slave_base import CoreSlave as Fmi2Slave
+
+    class VariableLoadHDU(Fmi2Slave):
         description = "..."
 
 The variables, their value references and their ranges come from the
@@ -134,6 +135,8 @@ class CCore:
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 _CAUSALITY = {"parameters": Fmi2Causality.parameter, "inputs": Fmi2Causality.input,
               "outputs": Fmi2Causality.output, "calculated": Fmi2Causality.calculatedParameter}
+_VARIABILITY = {"parameters": Fmi2Variability.fixed, "inputs": Fmi2Variability.continuous,
+                "outputs": Fmi2Variability.continuous, "calculated": Fmi2Variability.fixed}
 
 
 class CoreSlave(_PyFmi2Slave):
@@ -159,23 +162,18 @@ class CoreSlave(_PyFmi2Slave):
             if v["section"] in ("parameters", "inputs"):
                 arr[v["index"]] = v["start"]
             cls = _TYPES[v["type"]]
-            kw = dict(causality=_CAUSALITY[v["section"]], description=v["description"])
-            if v["section"] == "parameters":
-                kw["variability"] = Fmi2Variability.fixed
-            elif v["section"] == "calculated":
-                kw.update(variability=Fmi2Variability.fixed, initial=Fmi2Initial.calculated)
-            elif v["section"] == "inputs":
-                kw["variability"] = Fmi2Variability.continuous
-            else:
-                kw["variability"] = Fmi2Variability.continuous
+            kw = dict(causality=_CAUSALITY[v["section"]], description=v["description"],
+                      variability=_VARIABILITY[v["section"]])
+            if v["section"] == "calculated":
+                kw["initial"] = Fmi2Initial.calculated
             conv = bool if v["type"] == "Boolean" else (int if v["type"] == "Integer" else float)
+            settable = v["section"] in ("parameters", "inputs")
             var = cls(v["name"], getter=self._getter(arr, v["index"], conv),
-                      setter=self._setter(arr, v["index"]), **kw)
-            if v["section"] in ("outputs", "calculated"):
-                var.setter = None
+                      setter=self._setter(arr, v["index"]) if settable else None, **kw)
             self.register_variable(var, nested=False)
+            if not settable:
+                var.setter = None
             self._loc.append((arr, v["index"], v["name"], v["section"]))
-        self._y = self.core.y
         self._u = self.core.u
         self._in_vr = {vr: idx for vr, (a, idx, n, s) in enumerate(self._loc) if s == "inputs"}
 

@@ -1,9 +1,7 @@
 """Shared fixtures: the built FMUs/SSPs and a thin raw-FMI driver over fmpy."""
 from __future__ import annotations
 
-import ctypes
 import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np

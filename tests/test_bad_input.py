@@ -5,7 +5,6 @@ import sys
 
 import pytest
 
-from fmus import build
 from ssp import systems
 
 FMI_ERROR = 3

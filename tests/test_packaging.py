@@ -1,6 +1,5 @@
 """What a user's tool sees: schema-valid modelDescriptions with units and ranges, sane archives."""
 import math
-import os
 import zipfile
 from pathlib import Path
 

@@ -59,7 +59,7 @@ def test_closed_valve_holds_the_chambers_without_leakage(raw_fmu):
 def test_closed_valve_loses_pressure_only_through_leakage(raw_fmu):
     hdu = raw_fmu("VariableLoadHDU", {"variable_load": False, "K0": 1e7, "Bp0": 1e3})
     r = _push_then_close(hdu)
-    t, F, x, v, p1, p2, Q1 = r[:, 0], r[:, 1], r[:, 2], r[:, 3], r[:, 4], r[:, 5], r[:, 6]
+    t, F, x, p1, p2, Q1 = r[:, 0], r[:, 1], r[:, 2], r[:, 4], r[:, 5], r[:, 6]
     leak_flow = P["Cip"] * (p1[0] - p2[0])
     assert leak_flow > 1e-7
     assert np.max(np.abs(Q1)) < 1e-3 * leak_flow                 # valve closed: flow far below leakage
