@@ -7,6 +7,9 @@ OUT    ?= out
 .PHONY: env build run test bench clean
 
 $(STAMP): pyproject.toml
+	@# OSP libcosim (libcosimpy, used by the interoperability tests) needs Debian's libtbb12
+	@ldconfig -p | grep -q 'libtbb.so.12' || (apt-get update -qq && apt-get install -y -qq libtbb12) || \
+		echo "warning: libtbb12 missing and not installable here; the libcosim tests will be skipped"
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e '.[test]'

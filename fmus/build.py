@@ -88,6 +88,25 @@ def _annotate_model_description(xml_bytes: bytes, table: tbl.Table) -> bytes:
                     real.set("min", repr(v.lo))
                 if math.isfinite(v.hi):
                     real.set("max", repr(v.hi))
+    # ModelStructure: outputs change only in doStep (no direct feedthrough: an
+    # input set at t reaches the outputs at t + h), so their dependencies are
+    # empty; InitialUnknowns lists every output and calculated parameter
+    # (dependencies omitted: they depend on all parameters) as FMI 2.0 asks.
+    ms = root.find("ModelStructure")
+    for old in list(ms):
+        ms.remove(old)
+    svs = list(root.find("ModelVariables"))
+    index = {sv.get("name"): i + 1 for i, sv in enumerate(svs)}
+    outputs = [sv.get("name") for sv in svs if sv.get("causality") == "output"]
+    calculated = [sv.get("name") for sv in svs if sv.get("causality") == "calculatedParameter"]
+    if outputs:
+        out_el = ET.SubElement(ms, "Outputs")
+        for n in outputs:
+            ET.SubElement(out_el, "Unknown", index=str(index[n]), dependencies="")
+    if outputs or calculated:
+        init_el = ET.SubElement(ms, "InitialUnknowns")
+        for n in sorted(outputs + calculated, key=index.get):
+            ET.SubElement(init_el, "Unknown", index=str(index[n]))
     ET.indent(root)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
 

@@ -44,7 +44,9 @@ class CCore:
     """ctypes binding of one component core (the API of components/common/hl_core.h)."""
 
     def __init__(self, lib_path: str):
-        self.lib = lib = ctypes.CDLL(os.path.abspath(lib_path))
+        # PyDLL keeps the GIL during core calls: engines such as libcosim step FMUs from
+        # several threads, and pythonfmu assumes the GIL is held while its slave runs
+        self.lib = lib = ctypes.PyDLL(os.path.abspath(lib_path))
         lib.hl_num_params.restype = ctypes.c_int
         lib.hl_num_inputs.restype = ctypes.c_int
         lib.hl_num_outputs.restype = ctypes.c_int

@@ -1,6 +1,10 @@
 """Shared fixtures: the built FMUs/SSPs and a thin raw-FMI driver over fmpy."""
 from __future__ import annotations
 
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: see ssp/__init__.py
+
 import shutil
 from pathlib import Path
 

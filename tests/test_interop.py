@@ -1,0 +1,146 @@
+"""Interoperability: validators, independent instances and versions, reset, other SSP engines."""
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+
+import numpy as np
+import pytest
+from fmpy.validation import validate_fmu
+from lxml import etree
+
+from conftest import RawFMU
+from fmus import build
+from ssp import systems
+from ssp.interop import run_fmpy_ssp
+from ssp.master import simulate_ssp
+from ssp.recorder import read_csv
+
+MODELS = [next(d.glob("*.toml")).stem for d in build.component_dirs()]
+STOP = {"hdu-step": 0.3, "hdu-compensation": 0.3, "hdu-variable-load": 2.0}
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_fmpy_validate_finds_no_problem(model):
+    assert validate_fmu(str(build.FMU_DIR / f"{model}.fmu")) == []
+
+
+def test_two_instances_side_by_side_stay_independent(raw_fmu):
+    soft = raw_fmu("VariableLoadHDU", {"variable_load": False, "K0": 5e5}, instance="soft")
+    stiff = raw_fmu("VariableLoadHDU", {"variable_load": False, "K0": 2e6}, instance="stiff")
+    for _ in range(200):
+        for f in (soft, stiff):
+            f.set("u", 0.3)
+            assert f.step(1e-3) == 0
+    alone = raw_fmu("VariableLoadHDU", {"variable_load": False, "K0": 5e5}, instance="alone")
+    alone.run({"u": 0.3}, 0.2, 1e-3)
+    assert soft.get("F_out") == alone.get("F_out")        # bit for bit: nothing shared
+    assert soft.get("x_piston") > 1.5 * stiff.get("x_piston")
+
+
+def test_fmus_of_different_versions_run_their_own_code(tmp_path, raw_fmu):
+    """A SignalSource built from patched C (its output + 1000) beside ours, in one process."""
+    comp = tmp_path / "signal_source"
+    shutil.copytree(next(d for d in build.component_dirs() if d.name == "signal_source"), comp)
+    c = comp / "signal_source.c"
+    c.write_text(c.read_text().replace("    y[Y_y] = value(c, c->st.t);\n    return HL_OK;\n}\n\nint hl_step",
+                                       "    y[Y_y] = value(c, c->st.t) + 1000.0;\n    return HL_OK;\n}\n\nint hl_step")
+                 .replace("    y[Y_y] = value(c, c->st.t);\n    return HL_OK;\n}\n",
+                          "    y[Y_y] = value(c, c->st.t) + 1000.0;\n    return HL_OK;\n}\n"))
+    variant = build.build_fmu(comp, tmp_path / "fmus")
+    with zipfile.ZipFile(variant) as z, zipfile.ZipFile(build.FMU_DIR / "SignalSource.fmu") as z0:
+        mods = {n for n in z.namelist() if n.startswith("resources/SignalSource_")}
+        mods0 = {n for n in z0.namelist() if n.startswith("resources/SignalSource_")}
+        assert mods and mods0 and not (mods & mods0)      # version-unique module and core names
+    ours = raw_fmu("SignalSource", instance="ours")
+    import conftest
+    orig = conftest.build.FMU_DIR
+    try:
+        conftest.build.FMU_DIR = tmp_path / "fmus"
+        theirs = raw_fmu("SignalSource", instance="theirs")
+    finally:
+        conftest.build.FMU_DIR = orig
+    for f in (ours, theirs):
+        assert f.step(1e-3) == 0
+    assert ours.get("y") == 0.0 and theirs.get("y") == 1000.0
+    again = raw_fmu("SignalSource", instance="ours-again")   # loaded after the variant: still ours
+    assert again.step(1e-3) == 0 and again.get("y") == 0.0
+
+
+def test_reset_returns_to_start_values(raw_fmu):
+    f = raw_fmu("VariableLoadHDU", {"K0": 2e6})
+    first = f.run({"u": 0.5}, 0.05, 1e-3, record=("F_out", "p1"))
+    assert f.f["fmi2Reset"](f.c) == 0
+    assert f.get("K0") == pytest.approx(1e6)                  # the table's start value again
+    assert f.f["fmi2SetupExperiment"](f.c, 0, 0.0, 0.0, 0, 0.0) == 0
+    assert f.f["fmi2EnterInitializationMode"](f.c) == 0
+    assert f.set("K0", 2e6) == 0
+    assert f.f["fmi2ExitInitializationMode"](f.c) == 0
+    f.t = 0.0
+    second = f.run({"u": 0.5}, 0.05, 1e-3, record=("F_out", "p1"))
+    assert np.array_equal(first, second)
+
+
+def test_reset_clears_an_error(raw_fmu):
+    f = raw_fmu("VariableLoadHDU", {"Ap": -1.0})
+    assert f.status == 3
+    assert f.f["fmi2Reset"](f.c) == 0
+    assert f.f["fmi2SetupExperiment"](f.c, 0, 0.0, 0.0, 0, 0.0) == 0
+    assert f.f["fmi2EnterInitializationMode"](f.c) == 0
+    assert f.f["fmi2ExitInitializationMode"](f.c) == 0
+    assert f.step(1e-3) == 0
+
+
+@pytest.mark.parametrize("name", systems.names())
+def test_packed_archive_validates(name):
+    import fmpy
+    from pathlib import Path
+    xsd = Path(fmpy.__file__).parent / "ssp" / "schema" / "SystemStructureDescription.xsd"
+    schema = etree.XMLSchema(etree.parse(str(xsd)))
+    with zipfile.ZipFile(systems.ssp_path(name)) as z:
+        doc = etree.fromstring(z.read("SystemStructure.ssd"))
+    assert schema.validate(doc), schema.error_log
+
+
+def _outputs(name):
+    from ssp.archive import open_ssp
+    from ssp.reader import read_ssd
+    with open_ssp(systems.ssp_path(name)) as folder:
+        return [f"{c.name}.{k.name}" for c in read_ssd(folder).components for k in c.connectors
+                if k.kind == "output"]
+
+
+def _nrmse_by_column(other, ours, columns):
+    """Outputs only: engines differ in when they label an input (before or after the exchange)."""
+    out = {}
+    for c in columns:
+        o = np.interp(other.time, ours.time, ours[c])
+        scale = np.ptp(o) or max(abs(o).max(), 1.0)
+        out[c] = float(np.sqrt(np.mean((other[c] - o) ** 2)) / scale * 100)
+    return out
+
+
+@pytest.mark.parametrize("name", systems.names())
+def test_fmpy_ssp_runs_our_archives_with_bindings_passed(name):
+    ours = simulate_ssp(str(systems.ssp_path(name)), STOP[name], 1e-3)
+    theirs = run_fmpy_ssp(systems.ssp_path(name), STOP[name], 1e-3)
+    err = _nrmse_by_column(theirs, ours, _outputs(name))
+    assert max(err.values()) <= 1.0, err
+    assert theirs["reference.y"].max() > 0      # the bindings were applied
+
+
+@pytest.mark.parametrize("name", systems.names())
+def test_libcosim_runs_our_archives_unchanged(tmp_path, name):
+    pytest.importorskip("libcosimpy")
+    out = tmp_path / "lc.csv"
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}   # see ssp/interop.py
+    p = subprocess.run([sys.executable, "-m", "ssp.interop", "libcosim", str(systems.ssp_path(name)),
+                        "--stop", str(STOP[name]), "--step", "1e-3", "--out", str(out)],
+                       capture_output=True, text=True, timeout=300, env=env)
+    assert p.returncode == 0, p.stderr[-2000:]
+    theirs = read_csv(out)
+    ours = simulate_ssp(str(systems.ssp_path(name)), STOP[name], 1e-3)
+    err = _nrmse_by_column(theirs, ours, _outputs(name))
+    assert len(err) >= 10 and max(err.values()) <= 1.0, err
+    assert theirs["reference.y"].max() > 0      # libcosim applied the .ssv bindings itself
