@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 OUT    ?= out
 
-.PHONY: env build run test bench clean
+.PHONY: env build run test bench soak clean
 
 $(STAMP): pyproject.toml
 	@# OSP libcosim (libcosimpy, used by the interoperability tests) needs Debian's libtbb12
@@ -28,6 +28,9 @@ test: build
 
 bench: build
 	$(VENV)/bin/hydroleg bench --out $(OUT)
+
+soak: build
+	$(VENV)/bin/hydroleg soak --out $(OUT)
 
 clean:
 	rm -rf build $(OUT)

@@ -6,6 +6,7 @@
   hydroleg simulate SYSTEM.ssp --stop T --step H [--master M] [--out results.csv]
                                 [--param component.variable=value ...]
   hydroleg bench [--out DIR]
+  hydroleg soak [--system NAME] [--minutes M] [--out DIR]
 """
 from __future__ import annotations
 
@@ -134,6 +135,12 @@ def cmd_bench(args) -> int:
     return main(Path(args.out))
 
 
+def cmd_soak(args) -> int:
+    from .soak import main
+    _ensure_built()
+    return main(Path(args.out), system=args.system, minutes=args.minutes)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="hydroleg", description="hydroleg: FMI co-simulation of hydraulic legged-robot actuators")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -157,6 +164,11 @@ def main(argv=None) -> int:
     b = sub.add_parser("bench", help="benchmarks; writes OUT/bench.json")
     b.add_argument("--out", default="out")
     b.set_defaults(fn=cmd_bench)
+    k = sub.add_parser("soak", help="one long run with memory watched; writes OUT/soak.json")
+    k.add_argument("--system", default="hdu-step")
+    k.add_argument("--minutes", type=float, default=60.0, help="simulated minutes")
+    k.add_argument("--out", default="out")
+    k.set_defaults(fn=cmd_soak)
     args = ap.parse_args(argv)
     return args.fn(args)
 

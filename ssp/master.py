@@ -364,7 +364,9 @@ class Simulation:
         if any(np.shares_memory(out_region, u.in_buf) for u in self.units if u.n_real_in):
             raise AssertionError("internal error: signal layout overlap")  # pragma: no cover
 
-        rec = recorder.allocate(columns, n_steps + 1)
+        every = max(1, int(getattr(recorder, "every", 1)))
+        on_row = getattr(recorder, "on_row", None)
+        rec = recorder.allocate(columns, n_steps // every + 1)
         rows_done = [0]
 
         def result_fn():
@@ -372,10 +374,14 @@ class Simulation:
             return recorder.result(rows_done[0], _time.perf_counter() - t_wall0)
 
         def record(k, t):
-            row = rec[k]
+            if k % every:
+                return
+            row = rec[k // every]
             row[0] = t
             np.take(signals, perm_a, out=row[1:], mode="clip")
-            rows_done[0] = k + 1
+            rows_done[0] = k // every + 1
+            if on_row is not None:
+                on_row(t, row)
 
         def get_slow(u, spec, t, fn_real="fmi2GetReal"):
             f = u.fmu._functions

@@ -70,9 +70,14 @@ def read_csv(path) -> Result:
 
 
 class Recorder:
-    """Preallocated in-memory recorder: row ``k`` = [time, signals...]."""
+    """Preallocated in-memory recorder: row ``k`` = [time, signals...] of communication
+    point ``k * every`` (every = 1: all of them; larger for long runs, e.g. soaks)."""
 
-    def __init__(self):
+    def __init__(self, every: int = 1, on_row=None):
+        if every < 1:
+            raise ValueError("every must be >= 1")
+        self.every = int(every)
+        self.on_row = on_row          # called as on_row(time, row) after each recorded row
         self.columns: list[str] = []
         self.buffer: np.ndarray | None = None
         self.n_rows = 0

@@ -69,3 +69,14 @@ def test_runs_are_bitwise_reproducible(tmp_path):
     a.to_csv(tmp_path / "a.csv")
     b.to_csv(tmp_path / "b.csv")
     assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+
+
+def test_decimated_recording_keeps_the_same_values():
+    from ssp.recorder import Recorder
+    full = run("hdu-step", stop=0.1)
+    seen = []
+    rec = Recorder(every=10, on_row=lambda t, row: seen.append(t))
+    with open_ssp(systems.ssp_path("hdu-step")) as folder:
+        dec = Simulation(read_ssd(folder)).run(0.1, 1e-3, recorder=rec)
+    assert len(dec.time) == 11 and seen == list(dec.time)
+    assert np.array_equal(dec.data, full.data[::10])
