@@ -5,6 +5,7 @@ import sys
 
 import pytest
 
+from fmus import build
 from ssp import systems
 
 FMI_ERROR = 3
@@ -104,3 +105,34 @@ def test_solver_divergence_is_fmi2Error(raw_fmu):
     assert st == FMI_ERROR
     msg = [m for s, m in f.log if s == FMI_ERROR][-1]
     assert "diverged" in msg and "x_piston" in msg
+
+
+def test_master_stops_when_a_solver_diverges(tmp_path):
+    """Retract into an end stop that is far too stiff: the HDU core diverges, the master names it."""
+    out = tmp_path / "r.csv"
+    p = _cli("simulate", str(systems.ssp_path("hdu-step")), "--stop", "0.5", "--step", "1e-3",
+             "--param", "hdu.L0=0", "--param", "hdu.k_endstop=1e300",
+             "--param", "reference.step_height=-1000", "--out", str(out))
+    assert p.returncode == 1
+    assert "hdu" in p.stderr and "fmi2DoStep" in p.stderr and "diverged" in p.stderr, p.stderr
+    assert len(out.read_text().splitlines()) > 2
+
+
+def test_hostile_fmu_inside_an_archive_is_refused_before_extraction(tmp_path):
+    """An SSP whose FMU carries a zip-slip entry: refused, nothing written outside the temp folder."""
+    import zipfile
+    from ssp.master import CosimError, simulate_ssp
+    evil_fmu = tmp_path / "evil.fmu"
+    with zipfile.ZipFile(evil_fmu, "w") as z:
+        with zipfile.ZipFile(build.FMU_DIR / "SignalSource.fmu") as good:
+            for n in good.namelist():
+                z.writestr(n, good.read(n))
+        z.writestr("../../hydroleg_escaped.txt", "x")
+    ssp = tmp_path / "evil.ssp"
+    with zipfile.ZipFile(systems.ssp_path("hdu-step")) as src, zipfile.ZipFile(ssp, "w") as dst:
+        for n in src.namelist():
+            dst.writestr(n, evil_fmu.read_bytes() if n == "resources/SignalSource.fmu" else src.read(n))
+    with pytest.raises(CosimError, match=r"reference.*hydroleg_escaped.*'\.\.' path component"):
+        simulate_ssp(str(ssp), 0.01, 1e-3)
+    assert not (tmp_path.parent / "hydroleg_escaped.txt").exists()
+    assert not any(p.name == "hydroleg_escaped.txt" for p in tmp_path.parent.parent.glob("*"))
