@@ -88,14 +88,56 @@ def run_libcosim(path, stop_time: float, step_size: float) -> Result:
         return Result(time=time, columns=[s[0] for s in series], data=np.column_stack(cols), wall_time_s=0.0)
 
 
+def output_columns(path) -> list[str]:
+    with open_ssp(path) as folder:
+        return [f"{c.name}.{k.name}" for c in read_ssd(folder).components for k in c.connectors
+                if k.kind == "output"]
+
+
+def nrmse_by_column(other: Result, ours: Result, columns) -> dict[str, float]:
+    """Per output: RMS difference / peak-to-peak of ours x 100 (ours interpolated on their times).
+    Outputs only: engines label an input before or after the exchange differently."""
+    out = {}
+    for c in columns:
+        o = np.interp(other.time, ours.time, ours[c])
+        scale = np.ptp(o) or max(float(np.abs(o).max()), 1.0)
+        out[c] = float(np.sqrt(np.mean((other[c] - o) ** 2)) / scale * 100)
+    return out
+
+
+def compare(path, stop_time: float, step_size: float) -> dict[str, dict[str, float]]:
+    """Our Jacobi master vs fmpy.ssp (in this process) and libcosim (its own process)."""
+    import os
+    import subprocess
+    from .master import simulate_ssp
+    from .recorder import read_csv
+    ours = simulate_ssp(str(path), stop_time, step_size)
+    cols = output_columns(path)
+    res = {"fmpy": nrmse_by_column(run_fmpy_ssp(path, stop_time, step_size), ours, cols)}
+    with tempfile.TemporaryDirectory() as td:
+        csv = Path(td) / "lc.csv"
+        subprocess.run([sys.executable, "-m", "ssp.interop", "libcosim", str(path), "--stop", str(stop_time),
+                        "--step", str(step_size), "--out", str(csv)], check=True, capture_output=True,
+                       env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
+        res["libcosim"] = nrmse_by_column(read_csv(csv), ours, cols)
+    return res
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m ssp.interop")
-    ap.add_argument("engine", choices=["libcosim", "fmpy"])
+    ap.add_argument("engine", choices=["libcosim", "fmpy", "compare"])
     ap.add_argument("system")
     ap.add_argument("--stop", type=float, required=True)
     ap.add_argument("--step", type=float, required=True)
-    ap.add_argument("--out", required=True)
+    ap.add_argument("--out", help="CSV of the engine's outputs (libcosim, fmpy)")
     a = ap.parse_args(argv)
+    if a.engine == "compare":
+        for engine, err in compare(a.system, a.stop, a.step).items():
+            worst = max(err, key=err.get)
+            print(f"{engine:9s} vs ours (jacobi): max NRMSE {err[worst]:.3g} % ({worst}) over {len(err)} outputs")
+        return 0
+    if not a.out:
+        ap.error("--out is required for libcosim and fmpy")
     run = run_libcosim if a.engine == "libcosim" else run_fmpy_ssp
     r = run(a.system, a.stop, a.step)
     write_csv(a.out, r.time, r.columns, r.data)

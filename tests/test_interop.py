@@ -13,7 +13,7 @@ from lxml import etree
 from conftest import RawFMU
 from fmus import build
 from ssp import systems
-from ssp.interop import run_fmpy_ssp
+from ssp.interop import nrmse_by_column, output_columns, run_fmpy_ssp
 from ssp.master import simulate_ssp
 from ssp.recorder import read_csv
 
@@ -104,21 +104,11 @@ def test_packed_archive_validates(name):
 
 
 def _outputs(name):
-    from ssp.archive import open_ssp
-    from ssp.reader import read_ssd
-    with open_ssp(systems.ssp_path(name)) as folder:
-        return [f"{c.name}.{k.name}" for c in read_ssd(folder).components for k in c.connectors
-                if k.kind == "output"]
+    return output_columns(systems.ssp_path(name))
 
 
 def _nrmse_by_column(other, ours, columns):
-    """Outputs only: engines differ in when they label an input (before or after the exchange)."""
-    out = {}
-    for c in columns:
-        o = np.interp(other.time, ours.time, ours[c])
-        scale = np.ptp(o) or max(abs(o).max(), 1.0)
-        out[c] = float(np.sqrt(np.mean((other[c] - o) ** 2)) / scale * 100)
-    return out
+    return nrmse_by_column(other, ours, columns)
 
 
 @pytest.mark.parametrize("name", systems.names())
