@@ -133,6 +133,35 @@ def time_fmi_calls(r, n_steps: int = 5000) -> dict:
     return per
 
 
+def other_engines(sim_s: float = 5.0) -> dict:
+    """Wall seconds per simulated second of the same archive in fmpy.ssp and libcosim (loop only).
+
+    fmpy.ssp's time includes its setup, so it is taken as the difference of a
+    (1 + sim_s) s and a 1 s run; libcosim times its simulate_until call alone, in
+    its own process (see ssp/interop.py for why)."""
+    import os
+    import subprocess
+    import sys
+    import tempfile
+    from .interop import run_fmpy_ssp
+    path = systems.ssp_path("hdu-step")
+    res = {}
+    f1 = best_of(lambda: run_fmpy_ssp(path, 1.0, STEP).wall_time_s)
+    f2 = best_of(lambda: run_fmpy_ssp(path, 1.0 + sim_s, STEP).wall_time_s)
+    res["fmpy_ssp_wall_s_per_sim_s"] = (f2 - f1) / sim_s
+    try:
+        def lc():
+            with tempfile.TemporaryDirectory() as td:
+                p = subprocess.run([sys.executable, "-m", "ssp.interop", "libcosim", str(path), "--stop", str(sim_s),
+                                    "--step", str(STEP), "--out", str(Path(td) / "lc.csv")], capture_output=True,
+                                   text=True, check=True, env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
+                return float(p.stdout.strip().rsplit("wall_time_s=", 1)[1])
+        res["libcosim_wall_s_per_sim_s"] = best_of(lc) / sim_s
+    except (subprocess.CalledProcessError, ImportError, IndexError, ValueError) as e:
+        res["libcosim_error"] = str(e)[:200]
+    return res
+
+
 def main(out: Path) -> int:
     out.mkdir(parents=True, exist_ok=True)
     cos, r = measure_cosim()
@@ -163,6 +192,8 @@ def main(out: Path) -> int:
     c_first_s = time_core_steps(lambda: _core("VariableLoadHDU", hdu_params)[0], u_hdu[:n_py], STEP)
     fmi = time_fmi_calls(r)
     fmi_total = sum(fmi.values())
+    engines = other_engines()
+    ours_s = cos["loop_s"] / SIM_S
     res = {
         "system": "hdu-step", "master": "jacobi", "step_s": STEP, "simulated_s": SIM_S,
         "hdu_wall_s_per_sim_s": cos["loop_s"] / SIM_S,
@@ -175,6 +206,11 @@ def main(out: Path) -> int:
         "fmi_calls_us_per_step_by_fmu": {k: v * 1e6 for k, v in fmi.items()},
         "pythonfmu_glue_us_per_step": (fmi_total - c_total) * 1e6,
         "master_us_per_step": (per_step - fmi_total) * 1e6,
+        "master_overhead_us_per_fmu_step": (per_step - fmi_total) * 1e6 / 3,
+        "hdu_fmpy_ssp_over_ours": engines["fmpy_ssp_wall_s_per_sim_s"] / ours_s,
+        "hdu_libcosim_over_ours": (engines["libcosim_wall_s_per_sim_s"] / ours_s
+                                   if "libcosim_wall_s_per_sim_s" in engines else None),
+        "engines_wall_s_per_sim_s": {"ours": ours_s, **{k: v for k, v in engines.items() if k.endswith("sim_s")}},
         "hdu_c_share_pct": c_total / per_step * 100.0,
         "python_hdu_us_per_step": py_s * 1e6,
         "c_hdu_first_300_steps_us_per_step": c_first_s * 1e6,
@@ -185,7 +221,7 @@ def main(out: Path) -> int:
     w = max(len(k) for k in res)
     for k, v in res.items():
         if isinstance(v, dict):
-            v = ", ".join(f"{a} {b:.2f}" for a, b in v.items())
+            v = ", ".join(f"{a} {b:.4g}" for a, b in v.items())
         elif isinstance(v, float):
             v = f"{v:.4g}"
         print(f"{k.ljust(w)}  {v}")

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -46,10 +47,13 @@ def run_fmpy_ssp(path, stop_time: float, step_size: float) -> Result:
     fmpy labels each row with the start time of the step whose outputs it
     holds; the result is relabelled with the end time, as ours."""
     from fmpy.ssp.simulation import simulate_ssp
-    r = simulate_ssp(str(path), stop_time=stop_time, step_size=step_size, parameter_set=fmpy_parameter_set(path))
+    pset = fmpy_parameter_set(path)
+    t_wall = time.perf_counter()
+    r = simulate_ssp(str(path), stop_time=stop_time, step_size=step_size, parameter_set=pset)
+    wall = time.perf_counter() - t_wall
     names = [n for n in r.dtype.names if n != "time"]
     data = np.column_stack([r[n].astype(float) for n in names])
-    return Result(time=r["time"] + step_size, columns=names, data=data, wall_time_s=0.0)
+    return Result(time=r["time"] + step_size, columns=names, data=data, wall_time_s=wall)
 
 
 def run_libcosim(path, stop_time: float, step_size: float) -> Result:
@@ -78,14 +82,16 @@ def run_libcosim(path, stop_time: float, step_size: float) -> Result:
                 if k.kind == "output" and k.type == "Real":
                     obs.start_time_series(idx, refs[k.name], CosimVariableType.REAL)
                     series.append((f"{comp.name}.{k.name}", idx, refs[k.name]))
+        t_wall = time.perf_counter()
         if not ex.simulate_until(int(round(stop_time * 1e9))):
             raise RuntimeError(f"libcosim failed to simulate {path}")
-        cols, time = [], None
+        wall = time.perf_counter() - t_wall
+        cols, time_s = [], None
         for name, idx, ref in series:
             t_ns, _, vals = obs.time_series_real_samples(idx, ref, 1, n_steps)
             cols.append(np.asarray(vals, float))
-            time = np.asarray(t_ns, float) / 1e9 if time is None else time
-        return Result(time=time, columns=[s[0] for s in series], data=np.column_stack(cols), wall_time_s=0.0)
+            time_s = np.asarray(t_ns, float) / 1e9 if time_s is None else time_s
+        return Result(time=time_s, columns=[s[0] for s in series], data=np.column_stack(cols), wall_time_s=wall)
 
 
 def output_columns(path) -> list[str]:
@@ -141,7 +147,7 @@ def main(argv=None) -> int:
     run = run_libcosim if a.engine == "libcosim" else run_fmpy_ssp
     r = run(a.system, a.stop, a.step)
     write_csv(a.out, r.time, r.columns, r.data)
-    print(f"{a.engine}: {len(r.time)} rows, {len(r.columns)} outputs -> {a.out}")
+    print(f"{a.engine}: {len(r.time)} rows, {len(r.columns)} outputs -> {a.out}; wall_time_s={r.wall_time_s!r}")
     return 0
 
 
