@@ -26,6 +26,7 @@ import zipfile
 from pathlib import Path
 
 from . import ccompile, table as tbl
+from .units import BASE, base_unit
 
 ROOT = ccompile.ROOT
 COMPONENTS = ROOT / "components"
@@ -73,7 +74,10 @@ def _annotate_model_description(xml_bytes: bytes, table: tbl.Table) -> bytes:
     # FMI 2.0 element order: UnitDefinitions, TypeDefinitions, LogCategories, DefaultExperiment, ModelVariables
     ud = ET.Element("UnitDefinitions")
     for u in units:
-        ET.SubElement(ud, "Unit", name=u)
+        unit_el = ET.SubElement(ud, "Unit", name=u)
+        exps = base_unit(u)
+        if exps is not None:   # None: a fractional exponent, which FMI cannot express
+            ET.SubElement(unit_el, "BaseUnit", {k: str(exps[k]) for k in BASE if k in exps})
     children = list(root)
     first = next(i for i, el in enumerate(children) if el.tag in ("LogCategories", "DefaultExperiment", "ModelVariables"))
     root.insert(first, ud)

@@ -15,6 +15,8 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from .units import base_unit
+
 SECTIONS = ("parameters", "inputs", "outputs", "calculated")
 _RANGE = re.compile(r"^\s*([\[(])\s*([^,]+?)\s*,\s*([^,]+?)\s*([\])])\s*$")
 
@@ -100,6 +102,10 @@ def load(path: str | Path) -> Table:
             seen.add(name)
             if "description" not in spec or "unit" not in spec:
                 raise ValueError(f"{path}: {name} needs a unit and a description")
+            try:
+                base_unit(spec["unit"])
+            except ValueError as e:
+                raise ValueError(f"{path}: {name}: {e}") from None
             vtype = spec.get("type", "Real")
             start = spec.get("start", 0.0)
             start = float(start) if not isinstance(start, bool) else float(start)

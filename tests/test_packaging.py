@@ -44,6 +44,14 @@ def test_model_description_is_valid_and_carries_the_table(comp, toml):
                 assert float(mv.start) == v.start
                 if math.isfinite(v.lo):
                     assert float(mv.min) == v.lo
+    # SI base units where FMI can say them (integer exponents)
+    for u in md.unitDefinitions:
+        from fmus.units import base_unit
+        exps = base_unit(u.name)
+        if exps is not None:
+            assert u.baseUnit is not None, u.name
+            for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"):
+                assert getattr(u.baseUnit, k) == exps.get(k, 0), (u.name, k)
     # one binary per shipped platform, the C core in resources, no platform without its core
     assert f"binaries/linux64/{t.model}.so" in names and f"binaries/linux64/{t.model}_pythonfmu.so" in names
     assert not any(n.startswith("binaries/win64") for n in names)
@@ -54,6 +62,18 @@ def test_every_table_parameter_has_unit_range_and_description():
     for _, toml in MODELS:
         for v in table.load(toml).parameters:
             assert v.unit and v.description and v.range_text and v.in_range(v.start), (toml, v.name)
+
+
+def test_unit_strings_map_to_si_base_units():
+    from fmus.units import base_unit
+    assert base_unit("Pa") == {"kg": 1, "m": -1, "s": -2}
+    assert base_unit("N.s/m") == {"kg": 1, "s": -1}
+    assert base_unit("m3/(s.Pa)") == {"m": 4, "s": 1, "kg": -1}
+    assert base_unit("V/N") == {"m": 1, "s": -1, "A": -1}
+    assert base_unit("1") == {} and base_unit("V/V") == {}
+    assert base_unit("m2/(s.Pa0.5)") is None          # fractional: named only
+    with pytest.raises(ValueError, match="unknown symbol"):
+        base_unit("furlong/s")
 
 
 def test_table_rejects_bad_entries(tmp_path):
