@@ -1,29 +1,44 @@
 /*
- * hl_valve.h -- servo valve physics shared by the ServoValve and
- * VariableLoadHDU cores (paper 002, Fig. 3 and eq. 2).
+ * hl_valve.h -- servo / proportional valve physics shared by the ServoValve
+ * and VariableLoadHDU cores (paper 002, Fig. 3 and eq. 2; paper 001, sec. III).
  *
  * Command path:  u [V] --Ka--> i [A] --Kxv--> x_cmd [m], limited to +-xv_max,
+ *   optional solenoid lag  di/dt = (Ka u - i) / T_sol   (state i, A; T_sol > 0)
+ *     (T_sol = 0: no lag, i = Ka u algebraically, 3 states as before)
  *   first-order stage  Kvf/(s + Kvf)           (state y1, m)
  *   second-order stage w^2/(s^2 + 2 z w s + w^2) (states xv, vv)
- * Flow at the four metering edges of a critically lapped 4-way spool
- * (sliding-valve / orifice equation, Kd = Cd W sqrt(2/rho)):
- *   qA = Kd (xv+ sq(ps - pA) - xv- sq(pA - p0))
- *   qB = Kd (xv- sq(ps - pB) - xv+ sq(pB - p0))
- * with xv+ = max(xv, 0), xv- = max(-xv, 0) (xv limited to +-xv_max) and the
- * regularised square root  sq(dp) = dp / (dp^2 + dp_lam^2)^(1/4):  laminar
- * (linear in dp) for |dp| << dp_lam, turbulent sqrt(|dp|) sign(dp) for
- * |dp| >> dp_lam, smooth everywhere.  qA, qB are positive INTO the ports.
+ * Flow at the four metering edges of a 4-way spool with overlap (dead band)
+ * ov+ = overlap_pos on positive travel and ov- = overlap_neg on negative
+ * travel (both 0: critically lapped), sliding-valve / orifice equation,
+ * Kd = Cd W sqrt(2/rho):
+ *   openings  a+ = max(x - ov+, 0)   (edges P->A and B->T)
+ *             a- = max(-x - ov-, 0)  (edges P->B and A->T)
+ *   qA = Kd (a+ sq(ps - pA) - a- sq(pA - p0))
+ *   qB = Kd (a- sq(ps - pB) - a+ sq(pB - p0))
+ * with x = xv limited to +-xv_max and the regularised square root
+ * sq(dp) = dp / (dp^2 + dp_lam^2)^(1/4):  laminar (linear in dp) for
+ * |dp| << dp_lam, turbulent sqrt(|dp|) sign(dp) for |dp| >> dp_lam, smooth
+ * everywhere.  qA, qB are positive INTO the ports.
+ *
+ * State layout used by hl_valve_derivs: s[0] = y1, s[1] = xv, s[2] = vv and,
+ * only when T_sol > 0, s[3] = solenoid current i.  hl_valve_nstates(v) says
+ * how many (3 or 4).  With T_sol = 0 and zero overlaps the arithmetic is the
+ * one of the critically lapped valve without lag, bit for bit.
  */
 #ifndef HL_VALVE_H
 #define HL_VALVE_H
 
 typedef struct {
     double Ka, Kxv, Kvf, omega, zeta, xv_max, Kd, ps, p0, dp_lam;
+    double T_sol;                   /* solenoid time constant [s], 0 = no lag */
+    double overlap_pos, overlap_neg; /* dead band of the metering edges [m]    */
 } hl_valve_params;
 
-#define HL_VALVE_NSTATES 3 /* y1, xv, vv */
+#define HL_VALVE_NSTATES 3     /* y1, xv, vv (no solenoid lag)           */
+#define HL_VALVE_NSTATES_MAX 4 /* y1, xv, vv, i (with solenoid lag)      */
 
 double hl_sqrt_reg(double dp, double dp_lam);
+int hl_valve_nstates(const hl_valve_params *v);
 void hl_valve_derivs(const hl_valve_params *v, double u, const double *s, double *ds);
 void hl_valve_flows(const hl_valve_params *v, double xv, double pA, double pB, double *qA, double *qB);
 double hl_valve_limit(const hl_valve_params *v, double xv);

@@ -1,7 +1,10 @@
 /*
  * servo_valve.c -- the valve of hl_valve.h as a component of its own.
- * States: y1, xv, vv (spool). Flows are algebraic in the spool position and
- * the port pressures (inputs), evaluated at the communication points.
+ * States: y1, xv, vv (spool) and, when T_sol > 0, the solenoid current i.
+ * Flows are algebraic in the spool position and the port pressures (inputs),
+ * evaluated at the communication points.  With T_sol = 0 the integrator sees
+ * the same 3 states as before the solenoid lag existed (bit-for-bit the same
+ * steps); the overlaps enter only the flow law.
  */
 #include "ServoValve_vars.h"
 #include "hl_integrator.h"
@@ -15,7 +18,7 @@ struct hl_core {
     double p[NP];
     hl_valve_params valve;
     double u;
-    struct { double x[HL_VALVE_NSTATES]; hl_ode ode; } st;
+    struct { double x[HL_VALVE_NSTATES_MAX]; hl_ode ode; } st;
     char err[HL_ERRLEN];
 };
 
@@ -36,16 +39,28 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
                  params[P_ps], params[P_p0]);
         return NULL;
     }
+    if (!(params[P_overlap_pos] < params[P_xv_max])) {
+        snprintf(err, errlen, "parameter overlap_pos = %g m must be below xv_max = %g m (valid range [0, xv_max))",
+                 params[P_overlap_pos], params[P_xv_max]);
+        return NULL;
+    }
+    if (!(params[P_overlap_neg] < params[P_xv_max])) {
+        snprintf(err, errlen, "parameter overlap_neg = %g m must be below xv_max = %g m (valid range [0, xv_max))",
+                 params[P_overlap_neg], params[P_xv_max]);
+        return NULL;
+    }
     hl_core *c = calloc(1, sizeof *c);
     if (!c) { snprintf(err, errlen, "out of memory"); return NULL; }
     memcpy(c->p, params, sizeof c->p);
     c->valve = (hl_valve_params){params[P_Ka], params[P_Kxv], params[P_Kvf], params[P_omega_mf],
                                  params[P_zeta_mf], params[P_xv_max], params[P_Kd], params[P_ps],
-                                 params[P_p0], params[P_dp_lam]};
-    hl_ode_init(&c->st.ode, HL_VALVE_NSTATES, params[P_solver_rtol], params[P_solver_h_max]);
+                                 params[P_p0], params[P_dp_lam],
+                                 params[P_T_sol], params[P_overlap_pos], params[P_overlap_neg]};
+    hl_ode_init(&c->st.ode, hl_valve_nstates(&c->valve), params[P_solver_rtol], params[P_solver_h_max]);
     const double sc = params[P_xv_max] * 1e-3;
     c->st.ode.atol[0] = c->st.ode.atol[1] = sc;
     c->st.ode.atol[2] = sc * params[P_omega_mf];
+    c->st.ode.atol[3] = sc / params[P_Kxv]; /* solenoid current (used only when T_sol > 0) */
     return c;
 }
 

@@ -122,7 +122,8 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
     memcpy(c->p, params, sizeof c->p);
     c->valve = (hl_valve_params){params[P_Ka], params[P_Kxv], params[P_Kvf], params[P_omega_mf],
                                  params[P_zeta_mf], params[P_xv_max], params[P_Kd], params[P_ps],
-                                 params[P_p0], params[P_dp_lam]};
+                                 params[P_p0], params[P_dp_lam],
+                                 0.0, 0.0, 0.0 /* no solenoid lag, no overlap */};
     hl_ode_init(&c->st.ode, NS, params[P_solver_rtol], params[P_solver_h_max]);
     const double xv_scale = params[P_xv_max] * 1e-3;
     c->st.ode.atol[S_Y1] = xv_scale;

@@ -1,0 +1,182 @@
+/*
+ * asymmetric_cylinder.c -- double-acting unequal-area cylinder (paper 001, eq. 1-2).
+ *
+ * States (2): chamber pressures pA (cap side), pB (rod side), absolute.
+ * Inputs, held over a communication step [t0, t0 + h]: qA, qB (flows INTO
+ * the chambers), x_piston, v_piston (imposed by the mechanics).  Inside the
+ * step the rod moves as x(t) = x_piston + v_piston (t - t0) (first-order hold,
+ * consistent with v), so the chamber volumes follow the velocity.
+ *   Ap = pi/4 D_bore^2, alpha = (D_bore^2 - d_rod^2)/D_bore^2
+ *   VA = V_hoseA + V_deadA + Ap xc, VB = V_hoseB + V_deadB + alpha Ap (stroke - xc),
+ *        xc = x clamped to [0, stroke]
+ *   QL = C_leak (pA - pB)                      (A -> B)
+ *   dpA/dt = beta_A/VA (qA - QL - Ap v)
+ *   dpB/dt = beta_B/VB (qB + QL + alpha Ap v)
+ *   beta_i = beta_eff                         when the net flow into i >= 0
+ *          = beta_eff tanh((p_i - p_min)/dp_cav) when it is < 0 (emptying):
+ *     the chamber's stiffness vanishes at p_min (air release / cavitation),
+ *     so an emptying chamber approaches p_min from above and never crosses it
+ *     (below p_min the factor is negative and pushes the pressure back up).
+ *     Continuous in the flow (the factor multiplies a flow that is zero at the
+ *     switch).  After each step a pressure below p_min (an overshoot at the
+ *     level of the tolerance) is set to p_min.
+ * Outputs: F_piston = Ap pA - alpha Ap pB - F_friction(v) + F_endstop(x, v),
+ *   F_friction = (F_c + (F_s - F_c) exp(-(v/v_s)^2)) tanh(v/v_tanh) + b_v v,
+ *   F_endstop  = max(-k x - d v, 0) for x < 0, min(-k (x - stroke) - d v, 0)
+ *                for x > stroke, else 0 (pushes only).
+ */
+#include "AsymmetricCylinder_vars.h"
+#include "hl_integrator.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+
+enum { S_PA, S_PB, NS };
+
+struct hl_core {
+    double p[NP];
+    double Ap, alpha;
+    double u[NU];   /* inputs held over the step */
+    double t0;      /* start of the current step */
+    struct {
+        double t;
+        double x[NS];
+        hl_ode ode;
+    } st;
+    char err[HL_ERRLEN];
+};
+
+static double clamp_stroke(const hl_core *c, double x)
+{
+    if (x < 0.0) return 0.0;
+    if (x > c->p[P_stroke]) return c->p[P_stroke];
+    return x;
+}
+
+static void volumes(const hl_core *c, double x, double *VA, double *VB)
+{
+    const double *p = c->p;
+    const double xc = clamp_stroke(c, x);
+    *VA = p[P_V_hoseA] + p[P_V_deadA] + c->Ap * xc;
+    *VB = p[P_V_hoseB] + p[P_V_deadB] + c->alpha * c->Ap * (p[P_stroke] - xc);
+}
+
+/* bulk modulus of a chamber with net inflow q at pressure pr */
+static double beta_of(const hl_core *c, double pr, double q)
+{
+    const double b = c->p[P_beta_eff];
+    if (q >= 0.0) return b;
+    return b * tanh((pr - c->p[P_p_min]) / c->p[P_dp_cav]);
+}
+
+static void rhs(void *model, double t, const double *s, double *ds)
+{
+    const hl_core *c = model;
+    const double v = c->u[U_v_piston];
+    const double x = c->u[U_x_piston] + v * (t - c->t0);
+    double VA, VB;
+    volumes(c, x, &VA, &VB);
+    const double QL = c->p[P_C_leak] * (s[S_PA] - s[S_PB]);
+    const double netA = c->u[U_qA] - QL - c->Ap * v;
+    const double netB = c->u[U_qB] + QL + c->alpha * c->Ap * v;
+    ds[S_PA] = beta_of(c, s[S_PA], netA) / VA * netA;
+    ds[S_PB] = beta_of(c, s[S_PB], netB) / VB * netB;
+}
+
+static double friction(const hl_core *c, double v)
+{
+    const double *p = c->p;
+    const double r = v / p[P_v_s];
+    return (p[P_F_c] + (p[P_F_s] - p[P_F_c]) * exp(-r * r)) * tanh(v / p[P_v_tanh]) + p[P_b_v] * v;
+}
+
+static double endstop(const hl_core *c, double x, double v)
+{
+    const double *p = c->p;
+    if (x < 0.0) return fmax(-p[P_k_endstop] * x - p[P_d_endstop] * v, 0.0);
+    if (x > p[P_stroke]) return fmin(-p[P_k_endstop] * (x - p[P_stroke]) - p[P_d_endstop] * v, 0.0);
+    return 0.0;
+}
+
+/* outputs with the rod at x moving at v */
+static void outputs(const hl_core *c, double x, double v, double *y)
+{
+    const double pA = c->st.x[S_PA], pB = c->st.x[S_PB];
+    const double AA = c->Ap, AB = c->alpha * c->Ap;
+    const double F_hyd = AA * pA - AB * pB;
+    const double F_fr = friction(c, v);
+    const double F_end = endstop(c, x, v);
+    double VA, VB;
+    volumes(c, x, &VA, &VB);
+    y[Y_pA] = pA;
+    y[Y_pB] = pB;
+    y[Y_F_hydraulic] = F_hyd;
+    y[Y_F_friction] = F_fr;
+    y[Y_F_endstop] = F_end;
+    y[Y_F_piston] = F_hyd - F_fr + F_end;
+    y[Y_QL] = c->p[P_C_leak] * (pA - pB);
+    y[Y_VA] = VA;
+    y[Y_VB] = VB;
+    y[Y_solver_steps] = c->st.ode.n_steps;
+    y[Y_Ap] = c->Ap;
+    y[Y_alpha] = c->alpha;
+}
+
+HL_STANDARD_API
+
+hl_core *hl_create(const double *params, char *err, size_t errlen)
+{
+    if (hl_check_all(PARAM_INFO, NP, params, err, errlen)) return NULL;
+    const double D = params[P_D_bore], d = params[P_d_rod];
+    if (!(d < D)) {
+        snprintf(err, errlen, "parameter d_rod = %g m must be below D_bore = %g m (valid range [0, D_bore)): "
+                 "the annulus area alpha Ap must be positive", d, D);
+        return NULL;
+    }
+    if (params[P_pA_start] < params[P_p_min] || params[P_pB_start] < params[P_p_min]) {
+        const int a = params[P_pA_start] < params[P_p_min];
+        snprintf(err, errlen, "parameter %s = %g Pa must not be below p_min = %g Pa (valid range [p_min, inf))",
+                 a ? "pA_start" : "pB_start", a ? params[P_pA_start] : params[P_pB_start], params[P_p_min]);
+        return NULL;
+    }
+    hl_core *c = calloc(1, sizeof *c);
+    if (!c) { snprintf(err, errlen, "out of memory"); return NULL; }
+    memcpy(c->p, params, sizeof c->p);
+    c->Ap = 0.25 * 3.14159265358979323846 * D * D;
+    c->alpha = (D * D - d * d) / (D * D);
+    hl_ode_init(&c->st.ode, NS, params[P_solver_rtol], params[P_solver_h_max]);
+    const double p_scale = fmax(fmax(params[P_pA_start], params[P_pB_start]), 1e6);
+    c->st.ode.atol[S_PA] = c->st.ode.atol[S_PB] = p_scale * 1e-6;
+    c->st.x[S_PA] = params[P_pA_start];
+    c->st.x[S_PB] = params[P_pB_start];
+    return c;
+}
+
+void hl_free(hl_core *c) { free(c); }
+
+int hl_outputs(hl_core *c, const double *u, double *y)
+{
+    outputs(c, u[U_x_piston], u[U_v_piston], y);
+    return HL_OK;
+}
+
+int hl_step(hl_core *c, double t, double h, const double *u, double *y)
+{
+    int rc = hl_inputs_finite(INPUT_INFO, NU, u, c->err, sizeof c->err);
+    if (rc) return rc;
+    memcpy(c->u, u, sizeof c->u);
+    c->t0 = t;
+    rc = hl_ode_advance(&c->st.ode, rhs, c, t, h, c->st.x);
+    if (rc) {
+        snprintf(c->err, sizeof c->err,
+                 "solver diverged at t = %.9g s: pA = %g Pa, pB = %g Pa, x_piston = %g m",
+                 t + h, c->st.x[S_PA], c->st.x[S_PB], u[U_x_piston]);
+        return HL_ERR_SOLVER;
+    }
+    for (int i = S_PA; i <= S_PB; ++i)
+        if (c->st.x[i] < c->p[P_p_min]) c->st.x[i] = c->p[P_p_min];
+    c->st.t = t + h;
+    outputs(c, u[U_x_piston] + u[U_v_piston] * h, u[U_v_piston], y);
+    return HL_OK;
+}
