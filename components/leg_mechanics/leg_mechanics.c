@@ -1,0 +1,260 @@
+/*
+ * leg_mechanics.c -- the planar 2-DOF HyQ leg of paper 001 (eq. 9) on a fixed hip.
+ *
+ * States (4): q1 = q_hip, q2 = q_knee, w1 = dq_hip, w2 = dq_knee.
+ *   frame: x forward, y up, hip at the origin; q1 from the downward vertical
+ *   (positive swings the foot to +x), q2 of the tibia relative to the femur.
+ *   links: lengths l1, l2; COM at d1 = c_femur l1, d2 = c_tibia l2 on the
+ *   link axis; masses m1, m2; inertias I1, I2 about the COM.
+ *   B(q) = [ I1 + m1 d1^2 + I2 + m2 (l1^2 + d2^2 + 2 l1 d2 cos q2),  I2 + m2 (d2^2 + l1 d2 cos q2) ;
+ *            I2 + m2 (d2^2 + l1 d2 cos q2),                          I2 + m2 d2^2 ]
+ *   C(q, qd) qd = [ -h (2 w1 w2 + w2^2) ; h w1^2 ],  h = m2 l1 d2 sin q2
+ *   G(q) = [ g (m1 d1 + m2 l1) sin q1 + g m2 d2 sin(q1 + q2) ; g m2 d2 sin(q1 + q2) ]
+ *   B qdd + C qd + G = tau,  tau_i = F_i r_i(q_i) - damp_i w_i + tau_lim_i
+ *   cylinder i: phi = q_i + theta0_i, L = sqrt(a^2 + b^2 - 2 a b cos phi),
+ *               r = dL/dq = a b sin phi / L,  x = L - L_retracted, v = r w
+ *   joint limits: tau_lim = max(0, k (q_min - q) - d w) below q_min,
+ *                 min(0, k (q_max - q) - d w) above q_max (pushes only).
+ */
+#include "LegMechanics_vars.h"
+#include "hl_integrator.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+
+enum { S_Q1, S_Q2, S_W1, S_W2, NS };
+
+static const double HL_PI = 3.14159265358979323846;
+
+typedef struct {
+    double a, b, theta0, L_ret, stroke, q_min, q_max, damp;
+    const char *name;  /* "hip" / "knee" */
+} joint;
+
+struct hl_core {
+    double p[NP];
+    joint j[2];
+    double F[2];              /* inputs held over the step */
+    struct {
+        double t;
+        double x[NS];
+        hl_ode ode;
+    } st;
+    char err[HL_ERRLEN];
+};
+
+static double cyl_length(const joint *jt, double q)
+{
+    const double phi = q + jt->theta0;
+    return sqrt(jt->a * jt->a + jt->b * jt->b - 2.0 * jt->a * jt->b * cos(phi));
+}
+
+static double cyl_lever(const joint *jt, double q)
+{
+    const double phi = q + jt->theta0;
+    return jt->a * jt->b * sin(phi) / cyl_length(jt, q);
+}
+
+static double limit_torque(const hl_core *c, const joint *jt, double q, double w)
+{
+    const double k = c->p[P_k_limit], d = c->p[P_d_limit];
+    if (q < jt->q_min) return fmax(0.0, k * (jt->q_min - q) - d * w);
+    if (q > jt->q_max) return fmin(0.0, k * (jt->q_max - q) - d * w);
+    return 0.0;
+}
+
+static double limit_energy(const hl_core *c, const joint *jt, double q)
+{
+    double pen = 0.0;
+    if (q < jt->q_min) pen = jt->q_min - q;
+    else if (q > jt->q_max) pen = q - jt->q_max;
+    return 0.5 * c->p[P_k_limit] * pen * pen;
+}
+
+/* B(q), the Coriolis/centrifugal vector C(q, qd) qd and G(q) */
+static void dynamics(const hl_core *c, const double *s, double B[3], double cq[2], double G[2])
+{
+    const double *p = c->p;
+    const double l1 = p[P_l_femur], m1 = p[P_m_femur], m2 = p[P_m_tibia];
+    const double d1 = p[P_c_femur] * l1, d2 = p[P_c_tibia] * p[P_l_tibia];
+    const double I1 = p[P_I_femur], I2 = p[P_I_tibia], g = p[P_g];
+    const double q1 = s[S_Q1], q2 = s[S_Q2], w1 = s[S_W1], w2 = s[S_W2];
+    const double c2 = cos(q2), h = m2 * l1 * d2 * sin(q2);
+    B[0] = I1 + m1 * d1 * d1 + I2 + m2 * (l1 * l1 + d2 * d2 + 2.0 * l1 * d2 * c2);
+    B[1] = I2 + m2 * (d2 * d2 + l1 * d2 * c2);
+    B[2] = I2 + m2 * d2 * d2;
+    cq[0] = -h * (2.0 * w1 * w2 + w2 * w2);
+    cq[1] = h * w1 * w1;
+    const double s12 = sin(q1 + q2);
+    G[0] = g * (m1 * d1 + m2 * l1) * sin(q1) + g * m2 * d2 * s12;
+    G[1] = g * m2 * d2 * s12;
+}
+
+static void rhs(void *model, double t, const double *s, double *ds)
+{
+    (void)t;
+    const hl_core *c = model;
+    double B[3], cq[2], G[2], tau[2];
+    dynamics(c, s, B, cq, G);
+    for (int i = 0; i < 2; ++i) {
+        const double q = s[S_Q1 + i], w = s[S_W1 + i];
+        tau[i] = c->F[i] * cyl_lever(&c->j[i], q) - c->j[i].damp * w + limit_torque(c, &c->j[i], q, w)
+                 - cq[i] - G[i];
+    }
+    const double det = B[0] * B[2] - B[1] * B[1]; /* > 0: B is positive definite */
+    ds[S_Q1] = s[S_W1];
+    ds[S_Q2] = s[S_W2];
+    ds[S_W1] = (B[2] * tau[0] - B[1] * tau[1]) / det;
+    ds[S_W2] = (B[0] * tau[1] - B[1] * tau[0]) / det;
+}
+
+static void lever_range(const joint *jt, double *rmin, double *rmax)
+{
+    enum { N = 2000 };
+    *rmin = HUGE_VAL;
+    *rmax = -HUGE_VAL;
+    for (int k = 0; k <= N; ++k) {
+        const double r = cyl_lever(jt, jt->q_min + (jt->q_max - jt->q_min) * k / N);
+        if (r < *rmin) *rmin = r;
+        if (r > *rmax) *rmax = r;
+    }
+}
+
+static void outputs(const hl_core *c, double *y)
+{
+    const double *s = c->st.x, *p = c->p;
+    double B[3], cq[2], G[2];
+    dynamics(c, s, B, cq, G);
+    const double q1 = s[S_Q1], q2 = s[S_Q2], w1 = s[S_W1], w2 = s[S_W2];
+    const double l1 = p[P_l_femur], l2 = p[P_l_tibia];
+    const double d1 = p[P_c_femur] * l1, d2 = p[P_c_tibia] * l2;
+    y[Y_q_hip] = q1;
+    y[Y_q_knee] = q2;
+    y[Y_dq_hip] = w1;
+    y[Y_dq_knee] = w2;
+    const double r1 = cyl_lever(&c->j[0], q1), r2 = cyl_lever(&c->j[1], q2);
+    y[Y_x_hip] = cyl_length(&c->j[0], q1) - c->j[0].L_ret;
+    y[Y_x_knee] = cyl_length(&c->j[1], q2) - c->j[1].L_ret;
+    y[Y_v_hip] = r1 * w1;
+    y[Y_v_knee] = r2 * w2;
+    y[Y_lever_hip] = r1;
+    y[Y_lever_knee] = r2;
+    y[Y_foot_x] = l1 * sin(q1) + l2 * sin(q1 + q2);
+    y[Y_foot_y] = -l1 * cos(q1) - l2 * cos(q1 + q2);
+    y[Y_tau_gravity_hip] = G[0];
+    y[Y_tau_gravity_knee] = G[1];
+    const double T = 0.5 * (B[0] * w1 * w1 + 2.0 * B[1] * w1 * w2 + B[2] * w2 * w2);
+    const double V = -p[P_g] * (p[P_m_femur] * d1 * cos(q1) + p[P_m_tibia] * (l1 * cos(q1) + d2 * cos(q1 + q2)));
+    y[Y_E_total] = T + V + limit_energy(c, &c->j[0], q1) + limit_energy(c, &c->j[1], q2);
+    y[Y_solver_steps] = c->st.ode.n_steps;
+    lever_range(&c->j[0], &y[Y_lever_hip_min], &y[Y_lever_hip_max]);
+    lever_range(&c->j[1], &y[Y_lever_knee_min], &y[Y_lever_knee_max]);
+}
+
+HL_STANDARD_API
+
+/* geometry of one joint: range ordered, triangle closes with a non-zero lever
+ * arm over the whole range, range inside the stroke, start angle inside */
+static int check_joint(const double *p, const joint *jt, int i_min, int i_max, int i_theta0,
+                       int i_Lret, int i_stroke, int i_start, char *err, size_t errlen)
+{
+    const char *n = jt->name;
+    if (!(jt->q_min < jt->q_max)) {
+        snprintf(err, errlen, "parameter %s = %g rad must be below %s = %g rad (valid range (-3.1416, %g))",
+                 PARAM_INFO[i_min].name, jt->q_min, PARAM_INFO[i_max].name, jt->q_max, jt->q_max);
+        return HL_ERR_PARAM;
+    }
+    const double phi_lo = jt->q_min + jt->theta0, phi_hi = jt->q_max + jt->theta0;
+    if (!(phi_lo > 0.0 && phi_hi < HL_PI)) {
+        snprintf(err, errlen,
+                 "parameter %s = %g rad: the %s mounting triangle cannot close with a non-zero lever "
+                 "arm, %s + %s = %g rad and %s + %s = %g rad must lie in (0, pi); valid range (%g, %g) rad",
+                 PARAM_INFO[i_theta0].name, jt->theta0, n, PARAM_INFO[i_min].name, PARAM_INFO[i_theta0].name,
+                 phi_lo, PARAM_INFO[i_max].name, PARAM_INFO[i_theta0].name, phi_hi, -jt->q_min, HL_PI - jt->q_max);
+        return HL_ERR_PARAM;
+    }
+    const double L_lo = cyl_length(jt, jt->q_min), L_hi = cyl_length(jt, jt->q_max);
+    if (L_hi - L_lo > jt->stroke) {
+        snprintf(err, errlen,
+                 "parameter %s = %g m is shorter than the %s joint range needs: L(%s) - L(%s) = %g m "
+                 "(valid range [%g, 10] m with this geometry)",
+                 PARAM_INFO[i_stroke].name, jt->stroke, n, PARAM_INFO[i_max].name, PARAM_INFO[i_min].name,
+                 L_hi - L_lo, L_hi - L_lo);
+        return HL_ERR_PARAM;
+    }
+    if (jt->L_ret > L_lo || L_hi > jt->L_ret + jt->stroke) {
+        snprintf(err, errlen,
+                 "parameter %s = %g m puts the %s joint range outside the stroke: the cylinder spans "
+                 "[%g, %g] m over [%s, %s] (valid range [%g, %g] m)",
+                 PARAM_INFO[i_Lret].name, jt->L_ret, n, L_lo, L_hi, PARAM_INFO[i_min].name,
+                 PARAM_INFO[i_max].name, L_hi - jt->stroke, L_lo);
+        return HL_ERR_PARAM;
+    }
+    const double q0 = p[i_start];
+    if (q0 < jt->q_min || q0 > jt->q_max) {
+        snprintf(err, errlen, "parameter %s = %g rad is outside the joint range [%s, %s] = [%g, %g] rad",
+                 PARAM_INFO[i_start].name, q0, PARAM_INFO[i_min].name, PARAM_INFO[i_max].name,
+                 jt->q_min, jt->q_max);
+        return HL_ERR_PARAM;
+    }
+    return HL_OK;
+}
+
+hl_core *hl_create(const double *params, char *err, size_t errlen)
+{
+    if (hl_check_all(PARAM_INFO, NP, params, err, errlen)) return NULL;
+    const double *p = params;
+    joint j[2] = {
+        {p[P_a_hip], p[P_b_hip], p[P_theta0_hip], p[P_L_retracted_hip], p[P_stroke_hip],
+         p[P_q_hip_min], p[P_q_hip_max], p[P_damp_hip], "hip"},
+        {p[P_a_knee], p[P_b_knee], p[P_theta0_knee], p[P_L_retracted_knee], p[P_stroke_knee],
+         p[P_q_knee_min], p[P_q_knee_max], p[P_damp_knee], "knee"},
+    };
+    if (check_joint(p, &j[0], P_q_hip_min, P_q_hip_max, P_theta0_hip, P_L_retracted_hip, P_stroke_hip,
+                    P_q_hip_start, err, errlen))
+        return NULL;
+    if (check_joint(p, &j[1], P_q_knee_min, P_q_knee_max, P_theta0_knee, P_L_retracted_knee, P_stroke_knee,
+                    P_q_knee_start, err, errlen))
+        return NULL;
+    hl_core *c = calloc(1, sizeof *c);
+    if (!c) { snprintf(err, errlen, "out of memory"); return NULL; }
+    memcpy(c->p, params, sizeof c->p);
+    memcpy(c->j, j, sizeof c->j);
+    hl_ode_init(&c->st.ode, NS, p[P_solver_rtol], p[P_solver_h_max]);
+    c->st.ode.atol[S_Q1] = c->st.ode.atol[S_Q2] = 1e-9;
+    c->st.ode.atol[S_W1] = c->st.ode.atol[S_W2] = 1e-8;
+    c->st.x[S_Q1] = p[P_q_hip_start];
+    c->st.x[S_Q2] = p[P_q_knee_start];
+    c->st.x[S_W1] = p[P_dq_hip_start];
+    c->st.x[S_W2] = p[P_dq_knee_start];
+    return c;
+}
+
+void hl_free(hl_core *c) { free(c); }
+
+int hl_outputs(hl_core *c, const double *u, double *y)
+{
+    (void)u;
+    outputs(c, y);
+    return HL_OK;
+}
+
+int hl_step(hl_core *c, double t, double h, const double *u, double *y)
+{
+    int rc = hl_inputs_finite(INPUT_INFO, NU, u, c->err, sizeof c->err);
+    if (rc) return rc;
+    c->F[0] = u[U_F_hip];
+    c->F[1] = u[U_F_knee];
+    rc = hl_ode_advance(&c->st.ode, rhs, c, t, h, c->st.x);
+    if (rc) {
+        snprintf(c->err, sizeof c->err,
+                 "solver diverged at t = %.9g s: q_hip = %g rad, q_knee = %g rad, dq_hip = %g rad/s, "
+                 "dq_knee = %g rad/s (non-finite state or step size below 1e-12 s)",
+                 t + h, c->st.x[S_Q1], c->st.x[S_Q2], c->st.x[S_W1], c->st.x[S_W2]);
+        return HL_ERR_SOLVER;
+    }
+    c->st.t = t + h;
+    outputs(c, y);
+    return HL_OK;
+}
