@@ -39,8 +39,12 @@ struct hl_core {
     double Ap, alpha;
     double u[NU];   /* inputs held over the step */
     double t0;      /* start of the current step */
+    double h;       /* its length */
+    double t_eval;  /* time of the current right-hand-side evaluation */
     struct {
         double t;
+        double tlm_live;   /* 0 until the first step: the lines start at rest */
+        double cA_prev, cB_prev; /* TLM waves received one step earlier */
         double x[NS];
         hl_ode ode;
     } st;
@@ -70,16 +74,43 @@ static double beta_of(const hl_core *c, double pr, double q)
     return b * tanh((pr - c->p[P_p_min]) / c->p[P_dp_cav]);
 }
 
+/* flow entering each chamber: the valve's flow (plain) or the far end of the
+ * transmission line (TLM): p = c - Zc q with the wave c = p_port + Zc q_port
+ * sent from the valve end one communication step (the line delay) earlier */
+static void inflows(const hl_core *c, double pA, double pB, double *qA, double *qB)
+{
+    if (c->p[P_tlm] != 0.0 && c->st.tlm_live == 0.0) {
+        /* lines at rest until the first exchange: the valve's first outputs come
+         * from its start values, not from a wave that travelled the line */
+        *qA = *qB = 0.0;
+    } else if (c->p[P_tlm] != 0.0) {
+        /* the wave sent at t' - T arrives at t' (T = the step): between the one
+         * received a step ago and the one received now, linearly */
+        const double w = c->h > 0.0 ? (c->t_eval - c->t0) / c->h : 1.0;
+        const double cA_now = c->u[U_pA_port] + c->p[P_Zc_A] * c->u[U_qA];
+        const double cB_now = c->u[U_pB_port] + c->p[P_Zc_B] * c->u[U_qB];
+        const double cA = c->st.cA_prev + (cA_now - c->st.cA_prev) * w;
+        const double cB = c->st.cB_prev + (cB_now - c->st.cB_prev) * w;
+        *qA = (cA - pA) / c->p[P_Zc_A];
+        *qB = (cB - pB) / c->p[P_Zc_B];
+    } else {
+        *qA = c->u[U_qA];
+        *qB = c->u[U_qB];
+    }
+}
+
 static void rhs(void *model, double t, const double *s, double *ds)
 {
-    const hl_core *c = model;
+    hl_core *c = model;
+    c->t_eval = t;
     const double v = c->u[U_v_piston];
     const double x = c->u[U_x_piston] + v * (t - c->t0);
-    double VA, VB;
+    double VA, VB, qA, qB;
     volumes(c, x, &VA, &VB);
+    inflows(c, s[S_PA], s[S_PB], &qA, &qB);
     const double QL = c->p[P_C_leak] * (s[S_PA] - s[S_PB]);
-    const double netA = c->u[U_qA] - QL - c->Ap * v;
-    const double netB = c->u[U_qB] + QL + c->alpha * c->Ap * v;
+    const double netA = qA - QL - c->Ap * v;
+    const double netB = qB + QL + c->alpha * c->Ap * v;
     ds[S_PA] = beta_of(c, s[S_PA], netA) / VA * netA;
     ds[S_PB] = beta_of(c, s[S_PB], netB) / VB * netB;
 }
@@ -118,6 +149,7 @@ static void outputs(const hl_core *c, double x, double v, double *y)
     y[Y_QL] = c->p[P_C_leak] * (pA - pB);
     y[Y_VA] = VA;
     y[Y_VB] = VB;
+    inflows(c, pA, pB, &y[Y_qA_line], &y[Y_qB_line]);
     y[Y_solver_steps] = c->st.ode.n_steps;
     y[Y_Ap] = c->Ap;
     y[Y_alpha] = c->alpha;
@@ -157,6 +189,7 @@ void hl_free(hl_core *c) { free(c); }
 
 int hl_outputs(hl_core *c, const double *u, double *y)
 {
+    memcpy(c->u, u, sizeof c->u);
     outputs(c, u[U_x_piston], u[U_v_piston], y);
     return HL_OK;
 }
@@ -167,7 +200,12 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     if (rc) return rc;
     memcpy(c->u, u, sizeof c->u);
     c->t0 = t;
+    c->h = h;
     rc = hl_ode_advance(&c->st.ode, rhs, c, t, h, c->st.x);
+    c->st.tlm_live = 1.0;
+    c->st.cA_prev = u[U_pA_port] + c->p[P_Zc_A] * u[U_qA];
+    c->st.cB_prev = u[U_pB_port] + c->p[P_Zc_B] * u[U_qB];
+    c->t_eval = t + h;
     if (rc) {
         snprintf(c->err, sizeof c->err,
                  "solver diverged at t = %.9g s: pA = %g Pa, pB = %g Pa, x_piston = %g m",

@@ -45,3 +45,42 @@ void hl_valve_flows(const hl_valve_params *v, double xv, double pA, double pB, d
     *qA = v->Kd * (xp * hl_sqrt_reg(v->ps - pA, v->dp_lam) - xn * hl_sqrt_reg(pA - v->p0, v->dp_lam));
     *qB = v->Kd * (xn * hl_sqrt_reg(v->ps - pB, v->dp_lam) - xp * hl_sqrt_reg(pB - v->p0, v->dp_lam));
 }
+
+/* flow into one port at pressure pr, and its derivative d(flow)/d(pr) <= 0 */
+static double port_flow(const hl_valve_params *v, double xv, int port, double pr, double *dq)
+{
+    const double x = hl_valve_limit(v, xv);
+    const double ap = x - v->overlap_pos > 0.0 ? x - v->overlap_pos : 0.0;  /* P->A, B->T */
+    const double an = -x - v->overlap_neg > 0.0 ? -x - v->overlap_neg : 0.0; /* P->B, A->T */
+    const double in = port == 0 ? ap : an;   /* edge from supply into this port */
+    const double out = port == 0 ? an : ap;  /* edge from this port to tank    */
+    const double d2 = v->dp_lam * v->dp_lam;
+    const double x1 = v->ps - pr, x2 = pr - v->p0;
+    const double r1 = x1 * x1 + d2, r2 = x2 * x2 + d2;
+    /* d sq(x)/dx = (x^2/2 + d^2) / (x^2 + d^2)^(5/4) */
+    const double s1 = (0.5 * x1 * x1 + d2) / (r1 * sqrt(sqrt(r1)));
+    const double s2 = (0.5 * x2 * x2 + d2) / (r2 * sqrt(sqrt(r2)));
+    *dq = -v->Kd * (in * s1 + out * s2);
+    return v->Kd * (in * hl_sqrt_reg(x1, v->dp_lam) - out * hl_sqrt_reg(x2, v->dp_lam));
+}
+
+double hl_valve_tlm_flow(const hl_valve_params *v, double xv, int port, double c, double Zc, double *p)
+{
+    double dq;
+    const double q0 = port_flow(v, xv, port, c, &dq);
+    /* g(q) = q - q_port(c + Zc q) rises with q; its root lies between 0 and q0 */
+    double lo = q0 < 0.0 ? q0 : 0.0, hi = q0 < 0.0 ? 0.0 : q0;
+    double q = 0.5 * (lo + hi);
+    for (int it = 0; it < 60; ++it) {
+        const double f = port_flow(v, xv, port, c + Zc * q, &dq);
+        const double g = q - f;
+        if (g > 0.0) hi = q; else lo = q;
+        const double gp = 1.0 - dq * Zc;   /* >= 1 */
+        double qn = q - g / gp;
+        if (!(qn > lo && qn < hi)) qn = 0.5 * (lo + hi);  /* keep Newton inside the bracket */
+        if (fabs(qn - q) <= 1e-14 * (fabs(q) + 1e-12)) { q = qn; break; }
+        q = qn;
+    }
+    *p = c + Zc * q;
+    return q;
+}

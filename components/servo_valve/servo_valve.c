@@ -69,7 +69,18 @@ void hl_free(hl_core *c) { free(c); }
 int hl_outputs(hl_core *c, const double *u, double *y)
 {
     y[Y_xv] = hl_valve_limit(&c->valve, c->st.x[1]);
-    hl_valve_flows(&c->valve, c->st.x[1], u[U_pA], u[U_pB], &y[Y_qA], &y[Y_qB]);
+    if (c->p[P_tlm] != 0.0) {
+        /* wave arriving from the chamber end: c = p_far - Zc q_far (both from the
+         * previous communication point, i.e. delayed by the line delay) */
+        const double cA = u[U_pA] - c->p[P_Zc_A] * u[U_qA_line];
+        const double cB = u[U_pB] - c->p[P_Zc_B] * u[U_qB_line];
+        y[Y_qA] = hl_valve_tlm_flow(&c->valve, c->st.x[1], 0, cA, c->p[P_Zc_A], &y[Y_pA_port]);
+        y[Y_qB] = hl_valve_tlm_flow(&c->valve, c->st.x[1], 1, cB, c->p[P_Zc_B], &y[Y_pB_port]);
+    } else {
+        hl_valve_flows(&c->valve, c->st.x[1], u[U_pA], u[U_pB], &y[Y_qA], &y[Y_qB]);
+        y[Y_pA_port] = u[U_pA];
+        y[Y_pB_port] = u[U_pB];
+    }
     return HL_OK;
 }
 
