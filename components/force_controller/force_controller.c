@@ -13,9 +13,11 @@
  * i.e. the zero-order-hold discretisation of
  *   C(s) = (Kp + Ki/s + Kd s/(Td_f s + 1)) / (T_out s + 1)
  * (integral: forward Euler = ZOH of Ki/s; filters: exact exponentials).
- * The output is held between samples.
+ * The output is held between samples.  The PID arithmetic and the sample
+ * clock are the shared ones of components/common/hl_pid.c.
  */
 #include "ForceController_vars.h"
+#include "hl_pid.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -23,11 +25,10 @@
 
 struct hl_core {
     double p[NP];
-    double a_d, a_o;
+    hl_pid pid;
     struct {
-        double t0, k;   /* first sample time, samples taken so far */
-        double I, w, f, u, e;
-        int started;
+        hl_sampler clk;
+        hl_pid_state pid;
     } st;
     char err[HL_ERRLEN];
 };
@@ -44,36 +45,28 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
     hl_core *c = calloc(1, sizeof *c);
     if (!c) { snprintf(err, errlen, "out of memory"); return NULL; }
     memcpy(c->p, params, sizeof c->p);
-    c->a_d = exp(-params[P_Ts] / params[P_Td_f]);
-    c->a_o = params[P_T_out] > 0.0 ? exp(-params[P_Ts] / params[P_T_out]) : 0.0;
+    hl_pid *pid = &c->pid;
+    pid->Kp = params[P_Kp];
+    pid->Ki = params[P_Ki];
+    pid->Kd = params[P_Kd];
+    pid->Td_f = params[P_Td_f];
+    pid->T_out = params[P_T_out];
+    pid->u_min = params[P_u_min];
+    pid->u_max = params[P_u_max];
+    pid->Ts = params[P_Ts];
+    pid->anti_windup = params[P_anti_windup] != 0.0;
+    pid->d_mode = HL_PID_D_ERROR;
+    hl_pid_init(pid, &c->st.pid);
     return c;
 }
 
 void hl_free(hl_core *c) { free(c); }
 
-static void sample(hl_core *c, const double *u)
-{
-    const double *p = c->p;
-    const double e = p[P_K_F] * (u[U_F_ref] - u[U_F_meas]);
-    const double d = p[P_Kd] / p[P_Td_f] * (e - c->st.w);
-    const double v = p[P_Kp] * e + c->st.I + d;
-    const double f = c->a_o * c->st.f + (1.0 - c->a_o) * v;
-    double out = f;
-    if (out > p[P_u_max]) out = p[P_u_max];
-    if (out < p[P_u_min]) out = p[P_u_min];
-    const int pushing_out = (f > p[P_u_max] && e > 0.0) || (f < p[P_u_min] && e < 0.0);
-    if (!(p[P_anti_windup] != 0.0 && pushing_out)) c->st.I += p[P_Ki] * p[P_Ts] * e;
-    c->st.w = c->a_d * c->st.w + (1.0 - c->a_d) * e;
-    c->st.f = f;
-    c->st.u = out;
-    c->st.e = e;
-}
-
 static void outputs(const hl_core *c, double *y)
 {
-    y[Y_u] = c->st.u;
-    y[Y_e_V] = c->st.e;
-    y[Y_u_int] = c->st.I;
+    y[Y_u] = c->st.pid.u;
+    y[Y_e_V] = c->st.pid.e;
+    y[Y_u_int] = c->st.pid.I;
 }
 
 int hl_outputs(hl_core *c, const double *u, double *y)
@@ -87,12 +80,10 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
 {
     int rc = hl_inputs_finite(INPUT_INFO, NU, u, c->err, sizeof c->err);
     if (rc) return rc;
-    const double Ts = c->p[P_Ts];
-    if (!c->st.started) { c->st.t0 = t; c->st.k = 0.0; c->st.started = 1; }
-    /* every sample instant t0 + k Ts in [t, t+h) (tolerance: 1e-6 Ts) */
-    while (c->st.t0 + c->st.k * Ts < t + h - 1e-6 * Ts) {
-        sample(c, u);
-        c->st.k += 1.0;
+    /* every sample instant t0 + k Ts in [t, t+h) */
+    while (hl_sampler_due(&c->st.clk, t, h, c->pid.Ts)) {
+        const double e = c->p[P_K_F] * (u[U_F_ref] - u[U_F_meas]);
+        hl_pid_sample(&c->pid, &c->st.pid, e, 0.0);
     }
     outputs(c, y);
     return HL_OK;

@@ -1,0 +1,42 @@
+/*
+ * hl_pid.c -- the sampled PID shared by ForceController and PID; equations in hl_pid.h.
+ */
+#include "hl_pid.h"
+
+#include <math.h>
+#include <string.h>
+
+void hl_pid_init(hl_pid *p, hl_pid_state *s)
+{
+    p->a_d = p->d_mode == HL_PID_D_ERROR ? exp(-p->Ts / p->Td_f) : 0.0;
+    p->a_o = p->T_out > 0.0 ? exp(-p->Ts / p->T_out) : 0.0;
+    if (s) memset(s, 0, sizeof *s);
+}
+
+double hl_pid_sample(const hl_pid *p, hl_pid_state *s, double e, double r)
+{
+    /* operation order as in the former ForceController code (bit-for-bit) */
+    const double d = p->d_mode == HL_PID_D_ERROR ? p->Kd / p->Td_f * (e - s->w) : p->Kd * r;
+    const double v = p->Kp * e + s->I + d;
+    const double f = p->a_o * s->f + (1.0 - p->a_o) * v;
+    double out = f;
+    if (out > p->u_max) out = p->u_max;
+    if (out < p->u_min) out = p->u_min;
+    const int pushing_out = (f > p->u_max && e > 0.0) || (f < p->u_min && e < 0.0);
+    if (!(p->anti_windup && pushing_out)) s->I += p->Ki * p->Ts * e;
+    if (p->d_mode == HL_PID_D_ERROR) s->w = p->a_d * s->w + (1.0 - p->a_d) * e;
+    s->f = f;
+    s->u = out;
+    s->e = e;
+    return out;
+}
+
+int hl_sampler_due(hl_sampler *c, double t, double h, double Ts)
+{
+    if (!c->started) { c->t0 = t; c->k = 0.0; c->started = 1; }
+    if (c->t0 + c->k * Ts < t + h - 1e-6 * Ts) {
+        c->k += 1.0;
+        return 1;
+    }
+    return 0;
+}
