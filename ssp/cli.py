@@ -18,13 +18,18 @@ MASTERS = ("jacobi", "gauss-seidel")
 
 
 def _experiments():
-    from .experiments.hdu import EXPERIMENTS
+    from .experiments import EXPERIMENTS
     return EXPERIMENTS
 
 
 def _default_master(name: str) -> str:
-    from .experiments.hdu import DEFAULT_MASTER
+    from .experiments import DEFAULT_MASTER
     return DEFAULT_MASTER.get(name, "jacobi")
+
+
+def _default_step(name: str) -> float:
+    from .experiments import DEFAULT_STEP
+    return DEFAULT_STEP.get(name, 1e-3)
 
 
 def _parse_value(text: str):
@@ -60,9 +65,10 @@ def print_table(outcomes) -> None:
         for k, v in o.metrics.items():
             p = o.paper.get(k)
             tol = o.tolerance.get(k)
-            ratio = f"{v / p:.3f}" if p not in (None, 0) else "-"
-            check = "-" if tol is None else ("ok" if tol[0] <= v <= tol[1] else "FAIL")
-            rows.append((o.name, k, "-" if p is None else f"{p:g}", f"{v:.4g}", ratio, check))
+            ratio = f"{v / p:.3f}" if p not in (None, 0) and v is not None else "-"
+            check = "-" if tol is None else ("ok" if v is not None and tol[0] <= v <= tol[1] else "FAIL")
+            rows.append((o.name, k, "-" if p is None else f"{p:g}", "never" if v is None else f"{v:.4g}",
+                         ratio, check))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     for i, r in enumerate(rows):
         print("  ".join(c.ljust(w) for c, w in zip(r, widths)))
@@ -83,7 +89,7 @@ def cmd_run(args) -> int:
     outcomes, failed = [], []
     for n in names:
         try:
-            o = exps[n](out / n, master=args.master or _default_master(n), step=args.step)
+            o = exps[n](out / n, master=args.master or _default_master(n), step=args.step or _default_step(n))
         except CosimError as e:
             print(f"hydroleg: {n}: {e}", file=sys.stderr)
             return 1
@@ -151,7 +157,8 @@ def main(argv=None) -> int:
     r.add_argument("--out", default="out")
     r.add_argument("--master", choices=MASTERS, default=None,
                    help="co-simulation master (default: the experiment's own, see README)")
-    r.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
+    r.add_argument("--step", type=float, default=None,
+                   help="communication step [s] (default: the experiment's own, see README)")
     r.set_defaults(fn=cmd_run)
     s = sub.add_parser("simulate", help="run any SSP archive")
     s.add_argument("system")

@@ -3,14 +3,14 @@ import json
 
 import pytest
 
-from ssp.experiments.hdu import DEFAULT_MASTER, EXPERIMENTS
+from ssp.experiments import DEFAULT_MASTER, DEFAULT_STEP, EXPERIMENTS
 
 KEYS = {"experiment", "metrics", "paper", "master", "step_s", "wall_time_s", "simulated_time_s"}
 
 
 @pytest.mark.parametrize("name", list(EXPERIMENTS))
 def test_experiment_metrics_within_tolerance(tmp_path, name):
-    o = EXPERIMENTS[name](tmp_path / name, master=DEFAULT_MASTER[name], step=1e-3)
+    o = EXPERIMENTS[name](tmp_path / name, master=DEFAULT_MASTER[name], step=DEFAULT_STEP[name])
     path = o.write(tmp_path / name)
     assert o.failures() == []
     summary = json.loads(path.read_text())

@@ -20,7 +20,8 @@
  * Initial state: at the first sample both sections are put at rest at the
  * first input value x_0 (the steady state of a constant input x_0), so a
  * constant input passes without start-up transient and dy starts at 0.
- * Outputs are held between samples (0 before the first doStep).
+ * Outputs are held between samples; before the first sample they are the
+ * parameters y1_start, y2_start (the signals' expected start values, default 0).
  */
 #include "ButterworthFilter_vars.h"
 #include "hl_pid.h"   /* hl_sampler: the shared sample clock */
@@ -77,6 +78,9 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
     c->A1 = 2.0 * (K2 - 1.0) / D;
     c->A2 = (1.0 - K + K2) / D;
     c->a_der = params[P_T_der] > 0.0 ? exp(-Ts / params[P_T_der]) : 0.0;
+    /* outputs before the first sample: the signals' expected start values */
+    c->st.y[0] = params[P_y1_start];
+    c->st.y[1] = params[P_y2_start];
     return c;
 }
 

@@ -1,0 +1,6 @@
+"""All experiments: name -> function(out_dir, master=..., step=...) -> Outcome."""
+from . import hdu, leg
+
+EXPERIMENTS = {**hdu.EXPERIMENTS, **leg.EXPERIMENTS}
+DEFAULT_MASTER = {**hdu.DEFAULT_MASTER, **leg.DEFAULT_MASTER}
+DEFAULT_STEP = {**{n: 1e-3 for n in hdu.EXPERIMENTS}, **leg.DEFAULT_STEP}

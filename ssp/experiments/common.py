@@ -98,13 +98,15 @@ class Outcome:
         return bad
 
     def write(self, out_dir: Path) -> Path:
+        """summary.json; a metric that is not finite (e.g. a settling time never reached) is null."""
         out_dir.mkdir(parents=True, exist_ok=True)
-        summary = {"experiment": self.name, "metrics": self.metrics, "paper": self.paper,
+        metrics = {k: (v if v is None or math.isfinite(v) else None) for k, v in self.metrics.items()}
+        summary = {"experiment": self.name, "metrics": metrics, "paper": self.paper,
                    "tolerance": self.tolerance, "master": self.master, "step_s": self.step_s,
                    "wall_time_s": self.wall_time_s, "simulated_time_s": self.simulated_time_s,
                    "notes": self.notes}
         path = out_dir / "summary.json"
-        path.write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
+        path.write_text(json.dumps(summary, indent=2, default=_json_default, allow_nan=False) + "\n")
         return path
 
 
