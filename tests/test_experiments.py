@@ -16,7 +16,8 @@ def test_experiment_metrics_within_tolerance(tmp_path, name):
     summary = json.loads(path.read_text())
     assert KEYS <= set(summary)
     assert summary["experiment"] == name and summary["master"] == DEFAULT_MASTER[name]
-    assert (tmp_path / name / "results.csv").read_text().startswith("time,")
+    # a time series, or for a frequency sweep (leg-phase) one row per frequency
+    assert (tmp_path / name / "results.csv").read_text().split(",", 1)[0] in ("time", "frequency_hz")
     assert list((tmp_path / name).glob("*.png"))
     assert all(v == v for v in summary["metrics"].values())   # no NaN metric
 

@@ -9,7 +9,7 @@ from ssp.archive import open_ssp
 from ssp.master import Simulation
 from ssp.reader import read_ssd
 
-H = 5e-4   # the step its transmission lines are sized for
+H = 2.5e-4   # the step its transmission lines are sized for (0.5 ms chatters)
 
 
 @pytest.fixture(scope="module")

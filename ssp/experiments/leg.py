@@ -30,7 +30,7 @@ def step_specs(t, q, t0, q_start, q_end) -> dict:
     return {"rise_time_s": rise, "settling_time_s": settle, "overshoot_pct": max(0.0, float(yy.max() - 1.0) * 100)}
 
 
-def leg_step(out: Path, master: str = "jacobi", step: float = 5e-4) -> Outcome:
+def leg_step(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcome:
     """PID step response of hip (+20 deg) and knee (-20 deg) (paper: rise 0.3 s, settling 0.5 s, overshoot <= 10 %)."""
     stop = 1.5
     run = simulate("leg-position", {}, stop, step, master)
@@ -67,9 +67,108 @@ def leg_step(out: Path, master: str = "jacobi", step: float = 5e-4) -> Outcome:
     return Outcome("leg-step", metrics, paper, tol, master, step, run.wall_time_s + run_t1.wall_time_s, 2 * stop,
                    notes={"gains": "tuned set in ssp/systems/leg-position/pid_*.ssv (components/joint_pid/README.md); "
                                    "table1_gains_*: Table I read as V/deg (the PID FMU's defaults)",
-                          "coupling": "valve-cylinder transmission lines sized for the 0.5 ms Jacobi step"})
+                          "coupling": "valve-cylinder transmission lines sized for the 0.25 ms Jacobi step (0.5 ms chatters)"})
 
 
-EXPERIMENTS = {"leg-step": leg_step}
-DEFAULT_MASTER = {"leg-step": "jacobi"}
-DEFAULT_STEP = {"leg-step": 5e-4}
+# controller -> SSP system with that controller in the loop (same plant, same wiring of the plant)
+CONTROLLERS = {"pid": "leg-position"}
+AMPLITUDE = 20.0 * DEG
+
+
+def sine_fit(t, y, f) -> tuple[float, float]:
+    """Amplitude and phase [rad] of the f-component of y (least squares on sin, cos, 1)."""
+    w = 2 * math.pi * f
+    A = np.column_stack([np.sin(w * t), np.cos(w * t), np.ones_like(t)])
+    (a, b, _), *_ = np.linalg.lstsq(A, y, rcond=None)
+    return float(math.hypot(a, b)), float(math.atan2(b, a))
+
+
+def _sine_run(system, f, master, step, periods=2, settle=1.0):
+    ov = {}
+    for j in ("hip", "knee"):
+        ov.update({f"ref_{j}.step_height": 0.0, f"ref_{j}.sine_amplitude": AMPLITUDE,
+                   f"ref_{j}.sine_freq": f, f"ref_{j}.sine_start": STEP_TIME})
+    stop = STEP_TIME + settle + periods / f
+    stop = round(stop / step) * step
+    run = simulate(system, ov, stop, step, master)
+    r = run.result
+    win = r.time >= stop - periods / f - 1e-12
+    res = {}
+    for j in ("hip", "knee"):
+        t, q, ref = r.time[win], r[f"leg.q_{j}"][win], r[f"ref_{j}.y"][win]
+        _, ph_q = sine_fit(t - STEP_TIME, q, f)
+        _, ph_r = sine_fit(t - STEP_TIME, ref, f)
+        lag = math.degrees((ph_r - ph_q + math.pi) % (2 * math.pi) - math.pi)
+        res[j] = {"rms_error_deg": float(np.sqrt(np.mean((q - ref) ** 2))) / DEG, "phase_deg": lag}
+    return res, run, r
+
+
+def leg_sine(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcome:
+    """1 Hz, 20 deg sines on both joints: RMS tracking error and phase delay of each controller."""
+    metrics, paper, tol, wall, sim_s = {}, {}, {}, 0.0, 0.0
+    cols, t_plot = {}, None
+    for ctrl, system in CONTROLLERS.items():
+        res, run, r = _sine_run(system, 1.0, master, step)
+        wall += run.wall_time_s
+        sim_s += r.time[-1]
+        t_plot = r.time
+        for j, m in res.items():
+            for k, v in m.items():
+                metrics[f"{ctrl}_{j}_{k}"] = v
+                paper[f"{ctrl}_{j}_{k}"] = None
+            cols[f"{ctrl}.{j}.q"] = r[f"leg.q_{j}"]
+            cols.setdefault(f"ref.{j}", r[f"ref_{j}.y"])
+    out.mkdir(parents=True, exist_ok=True)
+    write_columns_csv(out / "results.csv", t_plot, cols)
+    plot(out / "leg_sine.png", t_plot, [
+        (f"{j} [deg]", {"reference": cols[f"ref.{j}"] / DEG,
+                        **{c: cols[f"{c}.{j}.q"] / DEG for c in CONTROLLERS}}, "") for j in ("hip", "knee")],
+        "leg-sine: 1 Hz, 20 deg")
+    return Outcome("leg-sine", metrics, paper, tol, master, step, wall, sim_s,
+                   notes={"phase_deg": "phase delay of the joint angle behind the reference at the reference "
+                                       "frequency, from a least-squares sine fit over the last 2 periods",
+                          "controllers": list(CONTROLLERS)})
+
+
+PHASE_FREQS = (0.5, 1.0, 2.0, 3.0, 4.0)
+
+
+def leg_phase(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcome:
+    """Phase delay of joint angle behind the reference, 0.5 to 4 Hz, for each controller (Bode-style plot)."""
+    metrics, wall, sim_s = {}, 0.0, 0.0
+    table = {}
+    for ctrl, system in CONTROLLERS.items():
+        for f in PHASE_FREQS:
+            res, run, r = _sine_run(system, f, master, step, periods=2, settle=0.6)
+            wall += run.wall_time_s
+            sim_s += r.time[-1]
+            for j in ("hip", "knee"):
+                key = f"{ctrl}_{j}_phase_deg_{f:g}hz".replace(".", "p")
+                metrics[key] = res[j]["phase_deg"]
+                table[(ctrl, j, f)] = res[j]["phase_deg"]
+    out.mkdir(parents=True, exist_ok=True)
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.5), sharey=True)
+    for a, j in zip(ax, ("hip", "knee")):
+        for ctrl in CONTROLLERS:
+            a.semilogx(PHASE_FREQS, [table[(ctrl, j, f)] for f in PHASE_FREQS], "o-", label=ctrl)
+        a.set_title(j)
+        a.set_xlabel("frequency [Hz]")
+        a.grid(True, which="both", alpha=0.3)
+    ax[0].set_ylabel("phase delay [deg]")
+    ax[0].legend()
+    fig.tight_layout()
+    fig.savefig(out / "leg_phase.png", dpi=110)
+    plt.close(fig)
+    rows = np.array([[f] + [table[(c, j, f)] for c in CONTROLLERS for j in ("hip", "knee")] for f in PHASE_FREQS])
+    header = ",".join(["frequency_hz"] + [f"{c}.{j}.phase_deg" for c in CONTROLLERS for j in ("hip", "knee")])
+    np.savetxt(out / "results.csv", rows, delimiter=",", header=header, comments="", fmt="%.17g")
+    return Outcome("leg-phase", metrics, {k: None for k in metrics}, {}, master, step, wall, sim_s,
+                   notes={"frequencies_hz": list(PHASE_FREQS), "amplitude_deg": 20.0})
+
+
+EXPERIMENTS = {"leg-step": leg_step, "leg-sine": leg_sine, "leg-phase": leg_phase}
+DEFAULT_MASTER = {n: "jacobi" for n in EXPERIMENTS}
+DEFAULT_STEP = {n: 2.5e-4 for n in EXPERIMENTS}
