@@ -40,3 +40,15 @@ int hl_sampler_due(hl_sampler *c, double t, double h, double Ts)
     }
     return 0;
 }
+
+double hl_deadband_inverse(double v, double db_pos, double db_neg, double eps, double u_min, double u_max)
+{
+    double u;
+    if (v > eps) u = v + db_pos;
+    else if (v < -eps) u = v - db_neg;
+    else if (v >= 0.0) u = v * (1.0 + db_pos / eps);
+    else u = v * (1.0 + db_neg / eps);
+    if (u > u_max) u = u_max;
+    if (u < u_min) u = u_min;
+    return u;
+}

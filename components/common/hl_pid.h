@@ -74,4 +74,9 @@ double hl_pid_sample(const hl_pid *p, hl_pid_state *s, double e, double r);
  * is the t of the first call.  Returns 1 (and counts the sample) or 0. */
 int hl_sampler_due(hl_sampler *c, double t, double h, double Ts);
 
+/* The valve dead-band (overlap) inverse, continuous: v + db_pos for v > eps,
+ * v - db_neg for v < -eps, straight lines through zero inside |v| <= eps; then
+ * clamped to [u_min, u_max].  db_pos = db_neg = 0 gives u = clamp(v). */
+double hl_deadband_inverse(double v, double db_pos, double db_neg, double eps, double u_min, double u_max);
+
 #endif

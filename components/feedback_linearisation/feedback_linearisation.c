@@ -236,16 +236,8 @@ static void law(const hl_core *c, const model_out *m, const double *V, double *U
 /* the overlap (dead band) inverse and the saturation */
 static double valve_command(const double *p, double U)
 {
-    const double kx = p[P_Ka] * p[P_Kxv], eps = p[P_u_eps];
-    const double up = p[P_overlap_pos] / kx, un = p[P_overlap_neg] / kx;
-    double u;
-    if (U > eps) u = U + up;
-    else if (U < -eps) u = U - un;
-    else if (U >= 0.0) u = U * (1.0 + up / eps);
-    else u = U * (1.0 + un / eps);
-    if (u > p[P_u_max]) u = p[P_u_max];
-    if (u < p[P_u_min]) u = p[P_u_min];
-    return u;
+    const double kx = p[P_Ka] * p[P_Kxv];
+    return hl_deadband_inverse(U, p[P_overlap_pos] / kx, p[P_overlap_neg] / kx, p[P_u_eps], p[P_u_min], p[P_u_max]);
 }
 
 static void sample(hl_core *c, const double *u)

@@ -73,18 +73,10 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
 
 void hl_free(hl_core *c) { free(c); }
 
-/* the valve dead-band (overlap) inverse */
+/* the valve dead-band (overlap) inverse (hl_pid.c); u_pid is limited so that u fits */
 static double deadband_inverse(const double *p, double v)
 {
-    const double eps = p[P_u_eps];
-    double u;
-    if (v > eps) u = v + p[P_u_db_pos];
-    else if (v < -eps) u = v - p[P_u_db_neg];
-    else if (v >= 0.0) u = v * (1.0 + p[P_u_db_pos] / eps);
-    else u = v * (1.0 + p[P_u_db_neg] / eps);
-    if (u > p[P_u_max]) u = p[P_u_max];   /* rounding only: u_pid is limited so that u fits */
-    if (u < p[P_u_min]) u = p[P_u_min];
-    return u;
+    return hl_deadband_inverse(v, p[P_u_db_pos], p[P_u_db_neg], p[P_u_eps], p[P_u_min], p[P_u_max]);
 }
 
 static void outputs(const hl_core *c, double *y)

@@ -14,6 +14,7 @@
  * design_lqr.py (lqr_design.json); see README.md.
  */
 #include "LQR_vars.h"
+#include "hl_pid.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -60,7 +61,9 @@ static void sample(hl_core *c, const double *u)
         for (int j = 0; j < 6; ++j) s -= c->Ks[i][j] * dX[j];
         for (int j = 0; j < 2; ++j) s -= c->Ki[i][j] * c->st.z[j];
         v[i] = s;
-        c->st.u[i] = v[i] > umax ? umax : (v[i] < -umax ? -umax : v[i]);
+        /* saturate, then invert the valve dead band (0 offsets: plain saturation) */
+        const double vs = v[i] > umax ? umax : (v[i] < -umax ? -umax : v[i]);
+        c->st.u[i] = hl_deadband_inverse(vs, p[P_u_db_pos], p[P_u_db_neg], p[P_u_eps], -umax, umax);
     }
     for (int j = 0; j < 2; ++j) {
         int freeze = 0;
