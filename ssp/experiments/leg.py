@@ -71,6 +71,9 @@ def leg_step(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcome
 
 
 # controller -> SSP system with that controller in the loop (same plant, same wiring of the plant)
+# leg-position-lqr and leg-position-fl exist and run, but their closed loops do not
+# track yet (1 Hz sine: LQR 28-33 deg RMS error, FL 50-60 deg): they join here once
+# they do (README, "Not done yet")
 CONTROLLERS = {"pid": "leg-position"}
 AMPLITUDE = 20.0 * DEG
 
