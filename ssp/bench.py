@@ -1,6 +1,8 @@
 """`hydroleg bench` / `make bench`: speed figures, measured in one run, written to OUT/bench.json.
 
-Never a test: it prints what it measured and exits 0.  Figures (hdu-step,
+Never a test: it prints what it measured and exits 0.  Also
+<system>_<master>_realtime_factor for hdu-step (1 ms) and leg-position
+(0.25 ms, ten FMUs) under both masters.  Figures (hdu-step,
 Jacobi, 1 kHz communication step, 10 s simulated):
   hdu_wall_s_per_sim_s, hdu_realtime_factor (loop only) and
   hdu_realtime_factor_with_setup (instantiation and archive extraction too);
@@ -162,6 +164,18 @@ def other_engines(sim_s: float = 5.0) -> dict:
     return res
 
 
+def realtime_factors() -> dict:
+    """<system>_<master>_realtime_factor: simulated / wall seconds of the run loop, best of REPEAT."""
+    res = {}
+    for system, step, sim_s in (("hdu-step", 1e-3, 5.0), ("leg-position", 2.5e-4, 1.0)):
+        for master in ("jacobi", "gauss-seidel"):
+            def once():
+                with open_ssp(systems.ssp_path(system)) as folder:
+                    return Simulation(read_ssd(folder)).run(sim_s, step, master=master).wall_time_s
+            res[f"{system.replace('-', '_')}_{master.replace('-', '_')}_realtime_factor"] = sim_s / best_of(once)
+    return res
+
+
 def main(out: Path) -> int:
     out.mkdir(parents=True, exist_ok=True)
     cos, r = measure_cosim()
@@ -193,6 +207,7 @@ def main(out: Path) -> int:
     fmi = time_fmi_calls(r)
     fmi_total = sum(fmi.values())
     engines = other_engines()
+    rtf = realtime_factors()
     ours_s = cos["loop_s"] / SIM_S
     res = {
         "system": "hdu-step", "master": "jacobi", "step_s": STEP, "simulated_s": SIM_S,
@@ -215,6 +230,7 @@ def main(out: Path) -> int:
         "python_hdu_us_per_step": py_s * 1e6,
         "c_hdu_first_300_steps_us_per_step": c_first_s * 1e6,
         "hdu_c_vs_python_speedup": py_s / c_first_s,
+        **rtf,
         "machine": f"{platform.machine()} {platform.python_implementation()} {platform.python_version()}",
     }
     (out / "bench.json").write_text(json.dumps(res, indent=2) + "\n")
