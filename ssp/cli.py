@@ -6,7 +6,7 @@
   hydroleg simulate SYSTEM.ssp --stop T --step H [--master M] [--out results.csv]
                                 [--param component.variable=value ...]
   hydroleg bench [--out DIR]
-  hydroleg soak [--system NAME] [--minutes M] [--out DIR]
+  hydroleg soak [--system NAME] [--minutes M] [--step H] [--out DIR]
 """
 from __future__ import annotations
 
@@ -144,7 +144,7 @@ def cmd_bench(args) -> int:
 def cmd_soak(args) -> int:
     from .soak import main
     _ensure_built()
-    return main(Path(args.out), system=args.system, minutes=args.minutes)
+    return main(Path(args.out), system=args.system, minutes=args.minutes, step=args.step)
 
 
 def main(argv=None) -> int:
@@ -174,6 +174,8 @@ def main(argv=None) -> int:
     k = sub.add_parser("soak", help="one long run with memory watched; writes OUT/soak.json")
     k.add_argument("--system", default="hdu-step")
     k.add_argument("--minutes", type=float, default=60.0, help="simulated minutes")
+    k.add_argument("--step", type=float, default=1e-3,
+                   help="communication step [s] (leg-position: 2.5e-4, the step its lines are sized for)")
     k.add_argument("--out", default="out")
     k.set_defaults(fn=cmd_soak)
     args = ap.parse_args(argv)

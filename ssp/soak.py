@@ -1,6 +1,6 @@
 """`hydroleg soak`: one long run of a system, memory watched while it runs.
 
-Records every 1000th communication point (so the result itself stays small)
+Records one communication point per simulated second (so the result itself stays small)
 and samples the resident set size at each recorded row; prints and writes
 OUT/soak.json with the RSS at 1 min and at the end of simulated time and the
 peak over the run.  Not a test: it reports.
@@ -27,7 +27,8 @@ def rss_mib() -> float:
 
 def main(out: Path, system: str = "hdu-step", minutes: float = 60.0, step: float = 1e-3) -> int:
     samples: list[tuple[float, float]] = []
-    rec = Recorder(every=1000, on_row=lambda t, row: samples.append((t, rss_mib())))
+    every = max(1, int(round(1.0 / step)))        # one recorded row per simulated second
+    rec = Recorder(every=every, on_row=lambda t, row: samples.append((t, rss_mib())))
     t0 = time.perf_counter()
     with open_ssp(systems.ssp_path(system)) as folder:
         r = Simulation(read_ssd(folder)).run(minutes * 60.0, step, recorder=rec)
