@@ -54,6 +54,8 @@ def test_design_reproduces_the_table_defaults_and_the_json(design):
     stored = json.loads((LQR_DIR / "lqr_design.json").read_text())
     for key in ("A", "B", "Q", "R", "K", "closed_loop_poles"):
         np.testing.assert_allclose(np.array(stored[key]), np.array(design[key]), rtol=1e-9, atol=1e-12)
+    for key in ("pole_radius_max", "gain_margin", "least_damped_oscillatory_pole"):
+        np.testing.assert_allclose(stored["full_loop"][key], design["full_loop"][key], rtol=1e-6)
     assert stored["operating_point"]["q_deg"] == pytest.approx([30.0, -60.0])
 
 
@@ -76,6 +78,46 @@ def test_closed_loop_is_stable_and_meets_the_step_specs(design):
         assert s["rise_80"] <= 0.3 and s["settling_5"] <= 0.5 and s["overshoot"] <= 10.0, (joint, s)
         assert s["final"] == pytest.approx(1.0, abs=1e-3)          # the integrators remove the error
         assert s["coupling_peak"] < 0.02
+
+
+def test_full_sampled_loop_with_valve_and_filter_is_stable_and_meets_the_specs(design):
+    """The loop as leg-position-lqr runs it: valve dynamics (solenoid, first stage, spool), the
+    30 Hz Butterworth on q and its difference quotient for dq, Ts = 1 ms, co-simulation latencies."""
+    fl = design["full_loop"]
+    assert fl["pole_radius_max"] < 1.0
+    assert fl["gain_margin"] > 1.4                   # stable up to 1.4 K (e.g. 0.8 Ku on retraction: < 1)
+    sigma, omega = fl["least_damped_oscillatory_pole"]
+    assert sigma < 0.0 and 150.0 < omega < 250.0     # the hip's hydraulic mode, still damped
+    for joint, s in fl["step_specs"].items():
+        assert s["rise_80"] <= 0.3 and s["settling_5"] <= 0.5 and s["overshoot"] <= 10.0, (joint, s)
+        assert s["y_end"] == pytest.approx(1.0, abs=0.01) and s["coupling_peak"] < 0.02
+    # the dominant poles stay far below the valve's bandwidth (the reason for the weights)
+    poles = np.array([complex(*p) for p in design["closed_loop_poles"]])
+    slow = poles[np.abs(poles) < 100.0]
+    assert len(slow) == 4 and np.all(np.abs(slow) < 30.0)
+    # the full loop of the old design (Q = diag(8, 8, 0.1, 0.1, 1e-7, 1e-7, 1, 1), poles at -550 +- 887j)
+    # is unstable: the check model sees what the reduced model does not
+    par = D.parameters()
+    A, B, parts = D.linear_model(par)
+    import control
+    Aa, Ba = D.augment(A, B)
+    K_old = np.asarray(control.lqr(Aa, Ba, np.diag([8, 8, 0.1, 0.1, 1e-7, 1e-7, 1, 1]), np.eye(2))[0])
+    assert max(abs(np.linalg.eigvals(D.full_loop(K_old, par, A, B, parts)[0]))) > 1.0
+    assert max(abs(D.sampled_poles(A, B, K_old))) < 1.0
+
+
+def test_cosimulated_step_meets_the_paper_specs():
+    """leg-position-lqr (nonlinear plant FMUs, dead band compensated 1.0 / 1.1 V), the table gains:
+    +20 deg hip / -20 deg knee at 0.1 s from (30, -60) deg, 1.5 s at 0.25 ms (Jacobi)."""
+    from ssp.experiments.common import simulate
+    from ssp.experiments.leg import step_specs
+    r = simulate("leg-position-lqr", {}, 1.5, 2.5e-4, "jacobi").result
+    for j in ("hip", "knee"):
+        ref = r[f"ref_{j}.y"]
+        s = step_specs(r.time, r[f"leg.q_{j}"], 0.1, ref[0], ref[-1])
+        assert s["rise_time_s"] <= 0.3 and s["settling_time_s"] <= 0.5 and s["overshoot_pct"] <= 10.0, (j, s)
+        assert abs(r[f"leg.q_{j}"][-1] - ref[-1]) < math.radians(0.5), j
+        assert np.max(np.abs(r[f"lqr.u_{j}"])) < P["u_max"]          # not saturated: the linear regime
 
 
 def test_operating_point_is_an_equilibrium(design):
@@ -217,12 +259,13 @@ def test_saturation_and_anti_windup(raw_fmu):
     a = raw_fmu("LQR", {"anti_windup": True}, instance="aw")
     b = raw_fmu("LQR", {"anti_windup": False}, instance="naw")
     F = [P["F_ref_hip"], P["F_ref_knee"]]
-    big = np.tile([10.0, 0.0, 0.0, 0.0, 0.0, 0.0, *F], (1500, 1))   # 10 rad of hip error: u_hip saturates
+    big = np.tile([10.0, 0.0, 0.0, 0.0, 0.0, 0.0, *F], (3000, 1))   # 10 rad of hip error: u_hip saturates
     back = np.tile([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, *F], (300, 1))    # error gone
     ra, rb = _drive(a, big, 1e-3), _drive(b, big, 1e-3)
     assert np.all(ra[:, 0] == P["u_max"]) and np.all(rb[:, 0] == P["u_max"])
     assert np.all(ra[:, 2] == 0.0)                                  # z_hip frozen from the first sample
-    assert rb[-1, 2] == pytest.approx(-10.0 * 1e-3 * 1500, rel=1e-12)  # wound up
+    assert rb[-1, 2] == pytest.approx(-10.0 * 1e-3 * 3000, rel=1e-12)  # wound up
+    assert -P["Ki_1_1"] * rb[-1, 2] > P["u_max"]                    # far enough to hold u_hip saturated
     assert np.all(ra[:, 3] == 0.0)                                  # no knee error: z_knee untouched
     ra2, rb2 = _drive(a, back, 1e-3), _drive(b, back, 1e-3)
     assert np.all(np.abs(ra2[:, 0]) < 1e-9)                        # leaves saturation at once
@@ -233,7 +276,7 @@ def test_anti_windup_keeps_integrating_what_pulls_back(raw_fmu):
     """Saturated high with an error whose integration lowers the output: z keeps integrating."""
     f = raw_fmu("LQR", {"Ks_1_3": 100.0})
     F = [P["F_ref_hip"], P["F_ref_knee"]]
-    U = np.tile([0.0, 0.0, 0.5, 0.0, -1.0, 0.0, *F], (50, 1))      # v_hip = -2.89 * 0.5 + 100 = 98.6 V
+    U = np.tile([0.0, 0.0, 0.5, 0.0, -1.0, 0.0, *F], (50, 1))      # v_hip = -Ks_1_1 * 0.5 + 100 = 99 V
     r = _drive(f, U, 1e-3)
     assert np.all(r[:, 0] == P["u_max"])
     assert r[-1, 2] == pytest.approx(0.5 * 1e-3 * 50, rel=1e-12)

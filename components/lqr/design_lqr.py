@@ -18,6 +18,9 @@ deviations from the operating point (OPERATING_POINT below: at rest, gravity
 held by F0 = G(q0)/r(q0), valves at null, chamber pressures at their
 load-holding values).  Augmented with z' = q - q_ref (two integrators, Fig. 5),
 u = -K_s (X - X_ref) - K_i z, K = [K_s K_i] = control.lqr(A_aug, B_aug, Q, R).
+The weights keep the bandwidth below the valve's; the gains are checked on a 28-state sampled
+check model (full_loop: + solenoid, first stage and spool of each valve, the system's 30 Hz
+Butterworth on q with dq its difference quotient, Ts = 1 ms, the co-simulation's latencies).
 The README of this folder explains every term and assumption.
 """
 from __future__ import annotations
@@ -43,13 +46,17 @@ JSON_OUT = HERE / "lqr_design.json"
 OPERATING_POINT = {"q_hip": math.radians(30.0), "q_knee": math.radians(-60.0)}
 U_MAX = 10.0          # V, valve command range (saturation of the FMU)
 Ts = 1.0e-3           # s, sample time of the FMU (used for the sampled-loop check)
-# Weights (J = int x'Q x + u'R u dt, in V^2 s): R = 1/(1 V)^2 and each Q_ii = 1/e_i^2 with e_i
-# the excursion that costs as much as 1 V of valve command: 1/sqrt(8) = 0.354 rad (20 deg, the
-# amplitude of the paper's sine test) of joint angle, sqrt(10) = 3.2 rad/s of joint velocity,
-# sqrt(1e7) = 3.2 kN of cylinder force (the stall force of the 16 mm bore at 160 bar), 1 rad s
-# of integrated angle error.  Chosen from a scan (README) for the paper's step specs with margin.
-Q_DIAG = {"q": 8.0, "dq": 0.1, "F": 1.0e-7, "z": 1.0}     # 1/rad^2, s^2/rad^2, 1/N^2, 1/(rad s)^2 (x V^2)
+# Weights (J = int x'Q x + u'R u dt, in V^2 s): R = 1/(1 V)^2; Q_q = 1/e_q^2 with e_q = 0.5 rad the
+# angle error that costs as much as 1 V of valve command, Q_z = 1/e_z^2 with e_z = 2 rad s of
+# integrated error; no weight on velocity and force (any weight there raises the velocity and force
+# gains, and these, through the valve's lag and the 30 Hz feedback filter, destabilise the 184 rad/s
+# hydraulic mode of the sampled loop: README).  Chosen from a scan (README) on the sampled loop with
+# the valve and the filter (full_loop below): dominant poles -10.7 / -10.9 1/s, well below the valve's
+# 220 rad/s; gain margin 1.58; the paper's step specs met with margin, linear and co-simulated.
+Q_DIAG = {"q": 4.0, "dq": 0.0, "F": 0.0, "z": 0.25}      # 1/rad^2, s^2/rad^2, 1/N^2, 1/(rad s)^2 (x V^2)
 R_DIAG = 1.0                                              # 1/V^2 (x V^2)
+H_COMM = 2.5e-4       # s, communication step of leg-position-lqr (Jacobi): the latencies of full_loop
+FILTER_SSV = ROOT / "ssp" / "systems" / "leg-position-lqr" / "filter.ssv"
 SPECS = {"rise_80": 0.3, "settling_5": 0.5, "overshoot": 10.0}   # paper 001, section IV.A
 STATE_NAMES = ["q_hip", "q_knee", "dq_hip", "dq_knee", "F_hip", "F_knee"]
 
@@ -69,7 +76,9 @@ def _ssv_values(path: Path) -> dict:
 def parameters() -> dict:
     valve = _toml_starts(VALVE_TOML)
     valve.update(_ssv_values(VALVE_SSV))
-    return {"leg": _toml_starts(LEG_TOML), "cyl": _toml_starts(CYL_TOML), "valve": valve}
+    filt = _toml_starts(ROOT / "components" / "butterworth_filter" / "ButterworthFilter.toml")
+    filt.update(_ssv_values(FILTER_SSV))
+    return {"leg": _toml_starts(LEG_TOML), "cyl": _toml_starts(CYL_TOML), "valve": valve, "filter": filt}
 
 
 # ---- the leg: the formulas of leg_mechanics.c, in Python --------------------
@@ -261,6 +270,126 @@ def sampled_poles(A, B, K, Ts_=Ts):
     return np.linalg.eigvals(M)
 
 
+# ---- the check model: valve dynamics, feedback filter, sampling, co-simulation latencies -------
+def valve_extended_model(A, B, par: dict, parts: dict):
+    """A (14x14), B (14x2): the reduced model with the valve dynamics of hl_valve.c per joint:
+    solenoid current i' = (Ka u - i)/T_sol, first stage y' = Kvf (Kxv i - y), spool
+    xv'' = omega^2 (y - xv) - 2 zeta omega xv', and dF/dt = (Ku/k_x) xv - Kv r dq (the opening
+    replaces Ka Kxv u). State [X(6), i(2), y(2), xv(2), xv'(2)]."""
+    v = par["valve"]
+    n = 14
+    Ae, Be = np.zeros((n, n)), np.zeros((n, 2))
+    Ae[:6, :6] = A
+    w, zt = v["omega_mf"], v["zeta_mf"]
+    for j in range(2):
+        ii, iy, ix, iv = 6 + j, 8 + j, 10 + j, 12 + j
+        Ae[ii, ii], Be[ii, j] = -1.0 / v["T_sol"], v["Ka"] / v["T_sol"]
+        Ae[iy, ii], Ae[iy, iy] = v["Kvf"] * v["Kxv"], -v["Kvf"]
+        Ae[ix, iv] = 1.0
+        Ae[iv, iy], Ae[iv, ix], Ae[iv, iv] = w * w, -w * w, -2.0 * zt * w
+        Ae[4 + j, ix] = parts["Ku"][j] / parts["k_x"]
+    return Ae, Be
+
+
+def _zoh(A, B, T):
+    from scipy.linalg import expm
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A * T, B * T
+    E = expm(M)
+    return E[:n, :n], E[:n, n:]
+
+
+def butterworth_ss(fc: float, Ts_: float):
+    """The ButterworthFilter FMU's digital filter (scipy.signal.butter(3, fc, fs=1/Ts), which its
+    sections multiply to) as a state space x+ = Af x + Bf q, y = Cf x + Df q."""
+    import scipy.signal as sg
+    b, a = sg.butter(3, fc, fs=1.0 / Ts_)
+    Af, Bf, Cf, Df = sg.tf2ss(b, a)
+    return Af, Bf[:, 0], Cf[0, :], float(Df[0, 0])
+
+
+def full_loop(K, par: dict, A, B, parts: dict, Ts_=Ts, h=H_COMM, valve=True, filt=True):
+    """The sampled loop as leg-position-lqr runs it (Jacobi master, communication step h, Ts = 4 h):
+    plant (reduced model + valve dynamics) ZOH at Ts; the filter samples q(t_k) and its output
+    y_k reaches the LQR one sample later (the LQR samples at t_k the filter outputs of t_k, i.e. of
+    the sample at t_{k-1}); dq_m = (y_{k-1} - y_{k-2})/Ts; F(t_k) read directly; u_k reaches the
+    valve h later (u_{k-1} acts over [t_k, t_k + h)); z_{k+1} = z_k + Ts (y_{k-1} - r).
+    Returns (M, Br, C): x_{k+1} = M x_k + Br r, q_k = C x_k (the leg's, unfiltered, angles).
+    valve=False / filt=False drop the valve dynamics / the filter (q, dq then read directly)."""
+    K = np.asarray(K)
+    Ks, Ki = K[:, :6], K[:, 6:]
+    Ap, Bp = valve_extended_model(A, B, par, parts) if valve else (A, B)
+    n = Ap.shape[0]
+    Ad, _ = _zoh(Ap, Bp, Ts_)
+    Pa, Ga = _zoh(Ap, Bp, Ts_ - h)          # u_k over the last Ts - h
+    Ph, Gh = _zoh(Ap, Bp, h)
+    Gb = Pa @ Gh                            # u_{k-1} over the first h
+    f = par["filter"]
+    Af, Bf, Cf, Df = butterworth_ss(f["fc"], f["Ts"])
+    iu, ifs, iy1, iy2, iz = n, n + 2, n + 8, n + 10, n + 12
+    N = n + 14                              # [x, u_{k-1}, filter states (2 x 3), y_{k-1}, y_{k-2}, z]
+    Mq, Mdq, MF = np.zeros((2, N)), np.zeros((2, N)), np.zeros((2, N))
+    if filt:
+        Mq[:, iy1:iy1 + 2] = np.eye(2)
+        Mdq[:, iy1:iy1 + 2], Mdq[:, iy2:iy2 + 2] = np.eye(2) / Ts_, -np.eye(2) / Ts_
+    else:
+        Mq[:, 0:2], Mdq[:, 2:4] = np.eye(2), np.eye(2)
+    MF[:, 4:6] = np.eye(2)
+    L = -(Ks[:, 0:2] @ Mq + Ks[:, 2:4] @ Mdq + Ks[:, 4:6] @ MF)
+    L[:, iz:iz + 2] -= Ki                   # u_k = L x_k + Ks_q r
+    Lr = Ks[:, 0:2]
+    M, Br = np.zeros((N, N)), np.zeros((N, 2))
+    M[:n, :n] = Ad
+    M[:n, :] += Ga @ L
+    M[:n, iu:iu + 2] += Gb
+    Br[:n] = Ga @ Lr
+    M[iu:iu + 2, :], Br[iu:iu + 2] = L, Lr
+    for j in range(2):
+        sl = slice(ifs + 3 * j, ifs + 3 * j + 3)
+        M[sl, sl], M[sl, j] = Af, Bf
+        M[iy1 + j, sl], M[iy1 + j, j] = Cf, Df
+    M[iy2:iy2 + 2, iy1:iy1 + 2] = np.eye(2)
+    M[iz:iz + 2, :] = Ts_ * Mq
+    M[iz:iz + 2, iz:iz + 2] += np.eye(2)
+    Br[iz:iz + 2] = -Ts_ * np.eye(2)
+    C = np.zeros((2, N))
+    C[:, 0:2] = np.eye(2)
+    return M, Br, C
+
+
+def full_loop_step_specs(M, Br, C, Ts_=Ts, t_end=5.0) -> dict:
+    """step_specs of the sampled full loop (each reference alone, the leg's angle at the samples)."""
+    k = int(round(t_end / Ts_))
+    x = np.zeros((M.shape[0], 2))
+    y = np.zeros((k + 1, 2, 2))
+    for i in range(k):
+        x = M @ x + Br
+        y[i + 1] = C @ x
+    T = np.arange(k + 1) * Ts_
+    out = {}
+    for j, name in enumerate(("hip", "knee")):
+        yj = y[:, j, j]
+        t80 = float(T[np.argmax(yj >= 0.8)]) if yj.max() >= 0.8 else math.inf
+        outside = np.nonzero(np.abs(yj - 1.0) > 0.05)[0]
+        ts = float(T[outside[-1] + 1]) if len(outside) and outside[-1] + 1 <= k else (math.inf if len(outside) else 0.0)
+        out[name] = dict(rise_80=t80, settling_5=ts, overshoot=float(max(0.0, (yj.max() - 1.0) * 100.0)),
+                         y_end=float(yj[-1]), coupling_peak=float(np.max(np.abs(y[:, 1 - j, j]))))
+    return out
+
+
+def gain_margin(K, par, A, B, parts, hi=20.0, **kw) -> float:
+    """Largest factor c (bisection, 1e-4) with the full sampled loop under c K still stable."""
+    rho = lambda c: np.max(np.abs(np.linalg.eigvals(full_loop(c * np.asarray(K), par, A, B, parts, **kw)[0])))
+    if rho(1.0) >= 1.0:
+        return 0.0
+    lo = 1.0
+    while hi / lo > 1.0 + 1e-4:
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if rho(mid) < 1.0 else (lo, mid)
+    return lo
+
+
 # paper 001, eq. (8), literal (the paper gives no units; README "Paper gains")
 PAPER_KS = 1e-3 * np.array([[0.0, 0.0, 436.1, 7.0, 0.5, 0.1], [0.0, 0.0, -7.0, -439.0, -0.1, -0.1]])
 PAPER_KI = np.array([[-4.1, 0.001], [-0.001, 4.18]])
@@ -290,6 +419,24 @@ def design() -> dict:
     cl = closed_loop(A, B, K)
     specs = step_specs(cl)
     zp = sampled_poles(A, B, K)
+    M, Br, C = full_loop(K, par, A, B, parts)
+    zf = np.linalg.eigvals(M)
+    zf = zf[np.abs(zf) > 1e-12]
+    sf = np.log(zf.astype(complex)) / Ts            # equivalent continuous poles of the sampled loop
+    osc = sf[np.abs(sf.imag) > 1.0]
+    full = {
+        "pole_radius_max": float(np.max(np.abs(zf))),
+        "gain_margin": gain_margin(K, par, A, B, parts),
+        "step_specs": full_loop_step_specs(M, Br, C),
+        "least_damped_oscillatory_pole": [float(osc[np.argmin(-osc.real / np.abs(osc))].real),
+                                          abs(float(osc[np.argmin(-osc.real / np.abs(osc))].imag))],
+        "gain_margin_without_valve": gain_margin(K, par, A, B, parts, valve=False),
+        "gain_margin_without_filter": gain_margin(K, par, A, B, parts, filt=False),
+        "h_comm": H_COMM,
+        "model": "reduced model + solenoid, first stage and spool of each valve (ZOH at Ts), 3rd-order "
+                 "Butterworth on q and its backward difference for dq (one sample late), u one "
+                 "communication step late",
+    }
     paper = paper_eq8_poles(A, B)
     order = np.lexsort((np.imag(poles), np.real(poles)))
     poles = np.asarray(poles)[order]
@@ -312,6 +459,7 @@ def design() -> dict:
         "closed_loop_poles": cplx(poles),
         "sampled_closed_loop_pole_radius_max": float(np.max(np.abs(zp))), "Ts": Ts,
         "step_specs": specs, "spec_targets": SPECS,
+        "full_loop": full,
         "paper_eq8_closed_loop_poles": {k: cplx(v) for k, v in paper.items()},
         "law": "u = -K_s (X - X_ref) - K_i z, z' = q - q_ref, X_ref = [q_ref, 0, 0, F_hold]",
     }
@@ -364,6 +512,13 @@ def main(argv=None) -> None:
     for k, v in d["paper_eq8_closed_loop_poles"].items():
         print(f"paper eq. 8 gains on this model ({k}): max Re(pole) = {max(p[0] for p in v):.4g} 1/s")
     print(f"sampled loop (Ts = {Ts * 1e3:g} ms): largest |z| = {d['sampled_closed_loop_pole_radius_max']:.6f}")
+    fl = d["full_loop"]
+    print(f"full sampled loop (valve + filter + latencies): largest |z| = {fl['pole_radius_max']:.6f}, "
+          f"gain margin {fl['gain_margin']:.3f}, least damped pole {fl['least_damped_oscillatory_pole']}; "
+          f"gain margin without the valve dynamics {fl['gain_margin_without_valve']:.3f}, without the filter {fl['gain_margin_without_filter']:.3f}")
+    for j, s in fl["step_specs"].items():
+        print(f"  full-loop step {j}: rise(80%) {s['rise_80']:.3f} s, settling(5%) {s['settling_5']:.3f} s, "
+              f"overshoot {s['overshoot']:.2f} %, coupling peak {s['coupling_peak']:.4f} rad/rad")
     for j, s in d["step_specs"].items():
         print(f"step {j}: rise(80%) {s['rise_80']:.3f} s, settling(5%) {s['settling_5']:.3f} s, "
               f"overshoot {s['overshoot']:.2f} %, coupling peak {s['coupling_peak']:.4f} rad/rad "
