@@ -31,7 +31,7 @@ def step_specs(t, q, t0, q_start, q_end) -> dict:
 
 
 def leg_step(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcome:
-    """PID step response of hip (+20 deg) and knee (-20 deg) (paper: rise 0.3 s, settling 0.5 s, overshoot <= 10 %)."""
+    """PID (and LQR) step response of hip (+20 deg) and knee (-20 deg) (specs: rise 0.3 s, settling 0.5 s, overshoot <= 10 %)."""
     stop = 1.5
     run = simulate("leg-position", {}, stop, step, master)
     r = run.result
@@ -44,6 +44,16 @@ def leg_step(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcome
         paper.update({f"pid_{j}_rise_time_s": 0.3, f"pid_{j}_settling_time_s": 0.5, f"pid_{j}_overshoot_pct": 10.0})
         tol.update({f"pid_{j}_rise_time_s": (0.0, 0.3), f"pid_{j}_settling_time_s": (0.0, 0.5),
                     f"pid_{j}_overshoot_pct": (0.0, 10.0)})
+    # the LQR loop on the same steps, held to the same specs
+    run_lqr = simulate("leg-position-lqr", {}, stop, step, master)
+    rl = run_lqr.result
+    for j in ("hip", "knee"):
+        ref = rl[f"ref_{j}.y"]
+        for k, v in step_specs(rl.time, rl[f"leg.q_{j}"], STEP_TIME, ref[0], ref[-1]).items():
+            metrics[f"lqr_{j}_{k}"] = v
+        paper.update({f"lqr_{j}_rise_time_s": 0.3, f"lqr_{j}_settling_time_s": 0.5, f"lqr_{j}_overshoot_pct": 10.0})
+        tol.update({f"lqr_{j}_rise_time_s": (0.0, 0.3), f"lqr_{j}_settling_time_s": (0.0, 0.5),
+                    f"lqr_{j}_overshoot_pct": (0.0, 10.0)})
     # the same run with Table I's gains read per degree (the PID FMU's defaults): reported, not checked
     ov = {f"pid_{j}.{n}": g for j, gains in TABLE_I.items() for n, g in zip(("Kp", "Ki", "Kd"), gains)}
     run_t1 = simulate("leg-position", ov, stop, step, master)
@@ -58,23 +68,25 @@ def leg_step(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcome
         **{f"{j}.{k}": r[f"{c}"] for j in ("hip", "knee") for k, c in
            (("q_ref", f"ref_{j}.y"), ("q", f"leg.q_{j}"), ("u", f"pid_{j}.u"), ("pA", f"cyl_{j}.pA"),
             ("pB", f"cyl_{j}.pB"), ("F", f"cyl_{j}.F_piston"))},
-        **{f"table1_gains.{j}.q": r1[f"leg.q_{j}"] for j in ("hip", "knee")}})
+        **{f"table1_gains.{j}.q": r1[f"leg.q_{j}"] for j in ("hip", "knee")},
+        **{f"lqr.{j}.q": rl[f"leg.q_{j}"] for j in ("hip", "knee")}})
     plot(out / "leg_step.png", t, [
         (f"{j} [deg]", {"reference": r[f"ref_{j}.y"] / DEG, "tuned PID": r[f"leg.q_{j}"] / DEG,
+                         "LQR": rl[f"leg.q_{j}"] / DEG,
                          "Table I gains (per degree)": r1[f"leg.q_{j}"] / DEG}, "") for j in ("hip", "knee")] + [
         ("valve command [V]", {f"{j}": r[f"pid_{j}.u"] for j in ("hip", "knee")}, "")],
         "leg-step: PID, 20 deg steps at 0.1 s")
-    return Outcome("leg-step", metrics, paper, tol, master, step, run.wall_time_s + run_t1.wall_time_s, 2 * stop,
+    return Outcome("leg-step", metrics, paper, tol, master, step,
+                   run.wall_time_s + run_t1.wall_time_s + run_lqr.wall_time_s, 3 * stop,
                    notes={"gains": "tuned set in ssp/systems/leg-position/pid_*.ssv (components/joint_pid/README.md); "
                                    "table1_gains_*: Table I read as V/deg (the PID FMU's defaults)",
                           "coupling": "valve-cylinder transmission lines sized for the 0.25 ms Jacobi step (0.5 ms chatters)"})
 
 
 # controller -> SSP system with that controller in the loop (same plant, same wiring of the plant)
-# leg-position-lqr and leg-position-fl exist and run, but their closed loops do not
-# track yet (1 Hz sine: LQR 28-33 deg RMS error, FL 50-60 deg): they join here once
-# they do (README, "Not done yet")
-CONTROLLERS = {"pid": "leg-position"}
+# leg-position-fl exists and runs, but its closed loop does not track yet (1 Hz sine:
+# 50-60 deg RMS error with Table II's gains): it joins here once it does
+CONTROLLERS = {"pid": "leg-position", "lqr": "leg-position-lqr"}
 AMPLITUDE = 20.0 * DEG
 
 
