@@ -14,7 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
-MASTERS = ("jacobi", "gauss-seidel")
+MASTERS = ("jacobi", "gauss-seidel", "multirate")
 
 
 def _experiments():
@@ -117,9 +117,16 @@ def cmd_simulate(args) -> int:
         except ValueError:
             print(f"hydroleg: --param {k}: {v!r} is not a number or true/false", file=sys.stderr)
             return 2
+    mults = {}
+    for item in args.multiplier or []:
+        k, _, v = item.partition("=")
+        if not v.strip().isdigit():
+            print(f"hydroleg: --multiplier wants component=N, got {item!r}", file=sys.stderr)
+            return 2
+        mults[k.strip()] = int(v)
     try:
         result = simulate_ssp(args.system, stop_time=args.stop, step_size=args.step, master=args.master,
-                              parameters=params, out_csv=args.out)
+                              parameters=params, out_csv=args.out, multipliers=mults or None)
     except CosimError as e:
         print(f"hydroleg: {e}", file=sys.stderr)
         partial = getattr(e, "result", None)
@@ -167,6 +174,8 @@ def main(argv=None) -> int:
     s.add_argument("--master", choices=MASTERS, default="jacobi")
     s.add_argument("--out", default=None, help="CSV file for the recorded connectors")
     s.add_argument("--param", action="append", help="component.variable=value (after the SSP's bindings)")
+    s.add_argument("--multiplier", action="append",
+                   help="component=N for --master multirate (overrides the SSD's org.hydroleg.multirate annotation)")
     s.set_defaults(fn=cmd_simulate)
     b = sub.add_parser("bench", help="benchmarks; writes OUT/bench.json")
     b.add_argument("--out", default="out")

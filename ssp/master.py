@@ -40,6 +40,9 @@ except Exception:  # pragma: no cover
     _addLoggerProxy = None
 
 
+MASTERS = ("jacobi", "gauss-seidel", "multirate")
+
+
 class CosimError(RuntimeError):
     """Co-simulation failure; ``result`` holds the rows recorded before the failure."""
 
@@ -266,12 +269,28 @@ class Simulation:
 
     # ---------------------------------------------------------------------- run
     def run(self, stop_time: float, step_size: float, master: str = "jacobi", start_time: float = 0.0,
-            recorder: Recorder | None = None, order: list[str] | None = None) -> Result:
+            recorder: Recorder | None = None, order: list[str] | None = None,
+            multipliers: dict[str, int] | None = None) -> Result:
+        """Fixed-step co-simulation.
+
+        master: "jacobi", "gauss-seidel", or "multirate" = Jacobi in which component i
+        steps only at every m_i-th communication point, over m_i steps (m_i from its
+        SSD annotation org.hydroleg.multirate, overridden by ``multipliers``), and
+        publishes its outputs right after its step.  For a sampled component whose
+        sample time is m_i x step_size that is the same result as single rate.
+        """
         master = master.lower().replace("_", "-")
         if master in ("gs", "gaussseidel"):
             master = "gauss-seidel"
-        if master not in ("jacobi", "gauss-seidel"):
-            raise ValueError(f"unknown master algorithm {master!r} (use 'jacobi' or 'gauss-seidel')")
+        if master not in MASTERS:
+            raise ValueError(f"unknown master algorithm {master!r} (use one of {', '.join(MASTERS)})")
+        mult = {c.name: c.step_multiplier for c in self.system.components}
+        for name, m in (multipliers or {}).items():
+            if name not in mult:
+                raise ValueError(f"multiplier for unknown component {name!r}")
+            if not (isinstance(m, int) and m >= 1):
+                raise ValueError(f"multiplier of {name!r} must be an integer >= 1, got {m!r}")
+            mult[name] = m
         if not (step_size > 0 and math.isfinite(step_size)):
             raise ValueError(f"step_size must be positive and finite, got {step_size!r}")
         if not (math.isfinite(start_time) and math.isfinite(stop_time)) or stop_time < start_time:
@@ -281,7 +300,7 @@ class Simulation:
             raise ValueError(f"(stop_time - start_time) = {stop_time - start_time!r} is not a multiple "
                              f"of step_size {step_size!r}")
         names = [u.name for u in self.units]
-        if master == "jacobi":
+        if master in ("jacobi", "multirate"):
             run_order = list(names) if order is None else list(order)
         else:
             run_order = self.topological_order() if order is None else list(order)
@@ -503,6 +522,13 @@ class Simulation:
             take = np.take
             h = float(step_size)
             gs = master == "gauss-seidel"
+            multirate = master == "multirate"
+            plan_mult = [mult[u.name] if multirate else 1 for u in units]
+            if multirate:
+                for u, m in zip(units, plan_mult):
+                    if n_steps % m:
+                        raise ValueError(f"multirate: {n_steps} steps are not a multiple of {u.name}'s "
+                                         f"multiplier {m}")
 
             def set_inputs(p, t):
                 u, c, setr, nin, idx, ibuf, ivr, iptr, slow_in = p[0], p[1], p[2], p[5], p[6], p[7], p[8], p[9], p[15]
@@ -514,8 +540,8 @@ class Simulation:
                 if slow_in:
                     set_slow(u, t)
 
-            def do_step(p, t):
-                st = p[3](p[1], t, h, 1)
+            def do_step(p, t, hh=h):
+                st = p[3](p[1], t, hh, 1)
                 if st > 1:
                     raise self._fail(p[0], "fmi2DoStep", st, t, result_fn)
 
@@ -537,6 +563,14 @@ class Simulation:
                     for p in plan:
                         set_inputs(p, t)
                         do_step(p, t)
+                        get_outputs(p, t + h)
+                elif multirate:   # Jacobi over the FMUs due at this point, each over its own step
+                    due = [(p, m) for p, m in zip(plan, plan_mult) if k % m == 0]
+                    for p, m in due:
+                        set_inputs(p, t)
+                    for p, m in due:
+                        do_step(p, t, m * h)
+                    for p, m in due:
                         get_outputs(p, t + h)
                 else:    # Jacobi: every FMU sees the outputs of the previous communication point
                     for p in plan:
@@ -586,7 +620,8 @@ class Simulation:
 
 def simulate_ssp(path, stop_time: float | None = None, step_size: float | None = None,
                  master: str = "jacobi", parameters: dict[str, float] | None = None,
-                 out_csv=None, start_time: float | None = None, logger=None) -> Result:
+                 out_csv=None, start_time: float | None = None, logger=None,
+                 multipliers: dict[str, int] | None = None) -> Result:
     """Extract ``path`` (.ssp), read the SSD, run the co-simulation, optionally write CSV."""
     with open_ssp(path) as folder:
         system = read_ssd(folder)
@@ -602,7 +637,7 @@ def simulate_ssp(path, stop_time: float | None = None, step_size: float | None =
                 raise ValueError("step_size not given and no stepSize in ssd:DefaultExperiment")
             step_size = de["stepSize"]
         sim = Simulation(system, parameters=parameters, logger=logger)
-        result = sim.run(stop_time, step_size, master=master, start_time=start_time)
+        result = sim.run(stop_time, step_size, master=master, start_time=start_time, multipliers=multipliers)
     if out_csv is not None:
         result.to_csv(out_csv)
     return result

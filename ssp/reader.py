@@ -42,6 +42,7 @@ class Component:
     source: str
     connectors: list[Connector] = field(default_factory=list)
     parameter_values: dict[str, Value] = field(default_factory=dict)
+    step_multiplier: int = 1   # multirate master: steps every N communication steps
 
     def connector(self, name: str) -> Connector | None:
         for c in self.connectors:
@@ -190,6 +191,28 @@ def component_path(system: System, comp: Component) -> Path:
     return _resolve_in_root(system.root, comp.source, f"component {comp.name!r}")
 
 
+MULTIRATE_ANNOTATION = "org.hydroleg.multirate"
+
+
+def _step_multiplier(el, name: str) -> int:
+    """<ssd:Annotations><ssc:Annotation type="org.hydroleg.multirate"><StepMultiplier value="N"/>"""
+    for ann in el.iterfind("ssd:Annotations/ssc:Annotation", NS):
+        if ann.get("type") != MULTIRATE_ANNOTATION:
+            continue
+        for child in ann:
+            if not isinstance(child.tag, str) or not child.tag.endswith("StepMultiplier"):
+                continue
+            try:
+                n = int(child.get("value", ""))
+            except ValueError:
+                n = 0
+            if n < 1:
+                raise SSPError(f"component {name!r}: StepMultiplier value must be an integer >= 1, "
+                               f"got {child.get('value')!r}")
+            return n
+    return 1
+
+
 def read_ssd(folder) -> System:
     """Parse ``folder/SystemStructure.ssd`` of an extracted SSP into a :class:`System`."""
     root = Path(folder)
@@ -240,7 +263,8 @@ def read_ssd(folder) -> System:
             if kind not in CONNECTOR_KINDS:
                 raise SSPError(f"component {name!r}: connector {cname!r} has invalid kind {kind!r}")
             connectors.append(Connector(cname, kind, _connector_type(c)))
-        comp = Component(name, source, connectors, _parse_bindings(el, name, root))
+        comp = Component(name, source, connectors, _parse_bindings(el, name, root),
+                         _step_multiplier(el, name))
         components.append(comp)
         by_name[name] = comp
 

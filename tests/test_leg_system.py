@@ -47,3 +47,25 @@ def test_pressures_stay_physical(run):
         for c in ("pA", "pB"):
             p = run[f"cyl_{j}.{c}"]
             assert p.min() >= 0.0 and p.max() < 10 * 16e6, (j, c)
+
+
+def test_multirate_master_equals_jacobi_for_sampled_components():
+    """filter and PIDs (Ts = 1 ms) step every 4th point in multirate: same outputs, bit for bit."""
+    with open_ssp(systems.ssp_path("leg-position")) as folder:
+        system = read_ssd(folder)
+        assert {c.name: c.step_multiplier for c in system.components}["pid_hip"] == 4   # SSD annotation
+        a = Simulation(system).run(0.2, H, master="jacobi")
+        b = Simulation(system).run(0.2, H, master="multirate")
+        ones = Simulation(system).run(0.2, H, master="multirate",
+                                      multipliers={c.name: 1 for c in system.components})
+        with pytest.raises(ValueError, match="multiplier"):
+            Simulation(system).run(0.2, H, master="multirate", multipliers={"pid_hip": 0})
+        with pytest.raises(ValueError, match="not a multiple"):
+            Simulation(system).run(0.2 + H, H, master="multirate")
+        # an FMU that is not sampled at 4 x H (the leg) would differ: the annotation is a claim about the model
+        c = Simulation(system).run(0.2, H, master="multirate", multipliers={"leg": 2})
+    outputs = [i for i, n in enumerate(a.columns)
+               if any(n == f"{c.name}.{k.name}" and k.kind == "output" for c in system.components for k in c.connectors)]
+    assert np.array_equal(a.data[:, outputs], b.data[:, outputs])
+    assert np.array_equal(a.data, ones.data)
+    assert not np.array_equal(a.data[:, outputs], c.data[:, outputs])
