@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -191,5 +192,14 @@ def main(argv=None) -> int:
     return args.fn(args)
 
 
+def entry() -> None:
+    """Console-script entry: exit without the C-level teardown of the loaded FMU
+    libraries (glibc has aborted there after a complete run; see ssp/__init__.py)."""
+    rc = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(int(rc or 0))
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -127,3 +127,22 @@ def table_defaults(model: str) -> dict:
     from fmus import table
     d = next(p for p in (ROOT / "components").glob(f"*/{model}.toml"))
     return {v.name: v.start for v in table.load(d).parameters}
+
+
+# -- process exit --------------------------------------------------------------------
+# glibc has aborted this process at exit ("corrupted double-linked list", freeing the
+# thread-local storage of threads started before later FMU libraries were loaded:
+# OpenBLAS's workers, pythonfmu's interpreter threads) after every test had passed.
+# The test run's result is known by then: leave without the C-level teardown.
+_EXIT = {"status": 0}
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _EXIT["status"] = int(exitstatus)
+
+
+def pytest_unconfigure(config):
+    import sys
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(_EXIT["status"])

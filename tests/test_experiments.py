@@ -16,8 +16,9 @@ def test_experiment_metrics_within_tolerance(tmp_path, name):
     summary = json.loads(path.read_text())
     assert KEYS <= set(summary)
     assert summary["experiment"] == name and summary["master"] == DEFAULT_MASTER[name]
-    # a time series, or for a frequency sweep (leg-phase) one row per frequency
-    assert (tmp_path / name / "results.csv").read_text().split(",", 1)[0] in ("time", "frequency_hz")
+    # a time series; a frequency sweep (leg-phase) has one row per frequency, a parameter
+    # study (leg-fl-robustness) one row per case
+    assert (tmp_path / name / "results.csv").read_text().split(",", 1)[0] in ("time", "frequency_hz", "case")
     assert list((tmp_path / name).glob("*.png"))
     assert all(v == v for v in summary["metrics"].values())   # no NaN metric
 

@@ -2,7 +2,8 @@
 acceleration against the LegMechanics FMU, F_q and G_q against finite
 differences of the model along its own trajectory, the modified law (eq. 16)
 against an independent numpy implementation, theoretical (eq. 13) vs modified,
-the theoretical parameter set (Table II), bad input."""
+the Table II parameter sets and the tuned defaults, bad input, and the closed
+loop in the co-simulated ssp/systems/leg-position-fl (step and 1 Hz sine)."""
 import math
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -17,10 +18,16 @@ LEG = table_defaults("LegMechanics")
 FMI_ERROR = 3
 HERE = Path(__file__).resolve().parent
 SSV = HERE.parent / "components" / "feedback_linearisation" / "fl_theoretical.ssv"
+SSV_T2 = HERE.parent / "components" / "feedback_linearisation" / "fl_table2_modified.ssv"
 OUT = ("u_hip", "u_knee", "ddq_hip", "ddq_knee", "F_hip", "F_knee", "U_hip", "U_knee", "Uff_hip", "Uff_knee",
        "Vlin_hip", "Vlin_knee", "Fq_hip", "Fq_knee", "Gq_11", "Gq_12", "Gq_21", "Gq_22", "branch_hip",
        "branch_knee")
-THEORETICAL = {"modified": False, "k1a": 10.0, "k1d": 2e4, "k1p": 7e5, "k2a": 10.0, "k2d": 1e3, "k2p": 1e7}
+THEORETICAL = {"modified": False, "k1a": 10.0, "k1d": 2e4, "k1p": 7e5, "k2a": 10.0, "k2d": 1e3, "k2p": 1e7,
+               "k_jerk_ref": 1.0}
+TABLE2_MODIFIED = {"modified": True, "k1a": 0.0, "k1d": 0.5, "k1p": 19.0, "k2a": 0.0, "k2d": 0.02, "k2p": 75.0,
+                   "k_jerk_ref": 1.0}
+TUNED = {"modified": True, "k1a": 0.0, "k1d": 0.2, "k1p": 3.0, "k2a": 0.0, "k2d": 0.2, "k2p": 3.0,
+         "k_jerk_ref": 0.0}
 
 
 # ---------------------------------------------------------------- numpy model (independent of the C core)
@@ -265,7 +272,7 @@ def test_theoretical_and_modified_differ_as_eq13_vs_eq16(raw_fmu, gains):
     rng = np.random.default_rng(7)
     q = np.array([0.4, -0.9])
     w = np.array([0.3, -0.5])
-    k = THEORETICAL if gains == "theoretical" else {}
+    k = THEORETICAL if gains == "theoretical" else TABLE2_MODIFIED   # both of Table II's gain sets
     seq = [state(q, w, PA0, PB0, ref=q + 1e-3 * rng.normal(size=2) * (j + 1)) for j in range(4)]
     yt = run_samples(raw_fmu("FeedbackLinearisation", {**k, "modified": False}), seq)[-1]
     ym = run_samples(raw_fmu("FeedbackLinearisation", {**k, "modified": True}), seq)[-1]
@@ -279,21 +286,35 @@ def test_theoretical_and_modified_differ_as_eq13_vs_eq16(raw_fmu, gains):
     assert np.allclose(diff, expect, rtol=1e-9, atol=1e-9 * np.max(np.abs(expect)))
 
 
-def test_theoretical_parameter_set_is_table_II():
-    root = ET.parse(SSV).getroot()
-    assert root.get("name") == "theoretical" and root.get("version") == "1.0"
+def read_ssv(path):
+    root = ET.parse(path).getroot()
     vals = {}
     for par in root.iter("{http://ssp-standard.org/SSP1/SystemStructureParameterValues}Parameter"):
         (child,) = list(par)
         v = child.get("value")
         vals[par.get("name")] = (v == "true") if child.tag.endswith("Boolean") else float(v)
+    return root, vals
+
+
+def test_theoretical_parameter_set_is_table_II():
+    root, vals = read_ssv(SSV)
+    assert root.get("name") == "theoretical" and root.get("version") == "1.0"
     assert vals == THEORETICAL
 
 
-def test_defaults_are_table_II_modified():
+def test_table2_modified_parameter_set_is_table_II_literal():
+    root, vals = read_ssv(SSV_T2)
+    assert root.get("name") == "table2_modified" and root.get("version") == "1.0"
+    assert vals == TABLE2_MODIFIED
+
+
+def test_defaults_are_the_tuned_modified_set():
     assert P["modified"] == 1.0
-    assert [P[k] for k in ("k1a", "k1d", "k1p", "k2a", "k2d", "k2p")] == [0.0, 0.5, 19.0, 0.0, 0.02, 75.0]
+    assert {k: P[k] for k in TUNED if k != "modified"} == {k: v for k, v in TUNED.items() if k != "modified"}
     assert P["Ts"] == 1e-3 and P["u_max"] == 10.0 and P["u_min"] == -10.0
+    # the system binds the same set explicitly
+    _, vals = read_ssv(HERE.parent / "ssp" / "systems" / "leg-position-fl" / "fl.ssv")
+    assert {k: vals[k] for k in TUNED} == TUNED and vals["Ts"] == 1e-3
 
 
 # ---------------------------------------------------------------- (5) bad input
@@ -320,3 +341,53 @@ def test_cross_check_fails_at_initialisation(raw_fmu, params, name):
     f = raw_fmu("FeedbackLinearisation", params)
     assert f.status == FMI_ERROR
     assert any(name in mm for s, mm in f.log if s == FMI_ERROR), f.log
+
+
+# ---------------------------------------------------------------- (6) closed loop, co-simulated
+# ssp/systems/leg-position-fl: 1 ms controller, 30 Hz Butterworth on the angles, valves with solenoid
+# lag and spool, transmission lines, asymmetric cylinders with Stribeck friction, 2-DOF leg; Jacobi,
+# 0.25 ms.  Figures measured with the tuned defaults (README "Closed loop"), asserted with a margin.
+@pytest.fixture(scope="module")
+def fl_step():
+    from ssp.experiments.common import simulate
+    return simulate("leg-position-fl", {}, 1.5, 2.5e-4, "jacobi").result
+
+
+def step_of(r):
+    from ssp.experiments.leg import step_specs
+    out = {}
+    for j in ("hip", "knee"):
+        ref = r[f"ref_{j}.y"]
+        out[j] = step_specs(r.time, r[f"leg.q_{j}"], 0.1, ref[0], ref[-1])
+    return out
+
+
+def test_closed_loop_step_meets_the_specs(fl_step):
+    s = step_of(fl_step)
+    # measured: hip rise 0.090 s, settling 0.152 s, overshoot 0.0 %; knee 0.074 s, 0.116 s, 0.0 %
+    for j, (rise, settle) in {"hip": (0.11, 0.18), "knee": (0.09, 0.14)}.items():
+        assert s[j]["rise_time_s"] < rise, (j, s[j])
+        assert s[j]["settling_time_s"] < settle, (j, s[j])
+        assert s[j]["overshoot_pct"] < 2.0, (j, s[j])
+    for j in ("hip", "knee"):       # the goal: rise <= 0.3 s, settling <= 0.5 s, overshoot <= 10 %
+        assert s[j]["rise_time_s"] <= 0.3 and s[j]["settling_time_s"] <= 0.5 and s[j]["overshoot_pct"] <= 10.0
+
+
+def test_closed_loop_sine_beats_the_pid():
+    from ssp.experiments.leg import _sine_run
+    res, _, _ = _sine_run("leg-position-fl", 1.0, "jacobi", 2.5e-4)
+    # measured: RMS 1.074 / 1.100 deg, phase -3.20 / -3.32 deg (the angle leads the reference by ~3 deg);
+    # the tuned PID (leg-position): 3.63 / 2.74 deg RMS, 14.6 / 11.0 deg phase delay
+    for j, pid_rms, pid_phase in (("hip", 3.63, 14.6), ("knee", 2.74, 11.0)):
+        assert res[j]["rms_error_deg"] < 1.25, (j, res[j])
+        assert res[j]["rms_error_deg"] < pid_rms
+        assert -4.5 < res[j]["phase_deg"] < 0.5 * pid_phase, (j, res[j])
+
+
+def test_table2_literal_gains_do_not_track():
+    """The documented reading: Table II's modified set as SI volts is unstable-ish on this plant (knee
+    k_p/k_d = 3750 rad/s; measured 99 / 153 % overshoot, never settles)."""
+    from ssp.experiments.common import simulate
+    r = simulate("leg-position-fl", {f"fl.{k}": v for k, v in TABLE2_MODIFIED.items()}, 0.6, 2.5e-4, "jacobi").result
+    s = step_of(r)
+    assert s["hip"]["overshoot_pct"] > 50 and s["knee"]["overshoot_pct"] > 50, s

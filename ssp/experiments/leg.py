@@ -31,7 +31,7 @@ def step_specs(t, q, t0, q_start, q_end) -> dict:
 
 
 def leg_step(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcome:
-    """PID (and LQR) step response of hip (+20 deg) and knee (-20 deg) (specs: rise 0.3 s, settling 0.5 s, overshoot <= 10 %)."""
+    """PID (and LQR, FL) step response of hip (+20 deg) and knee (-20 deg) (specs: rise 0.3 s, settling 0.5 s, overshoot <= 10 %)."""
     stop = 1.5
     run = simulate("leg-position", {}, stop, step, master)
     r = run.result
@@ -44,16 +44,20 @@ def leg_step(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcome
         paper.update({f"pid_{j}_rise_time_s": 0.3, f"pid_{j}_settling_time_s": 0.5, f"pid_{j}_overshoot_pct": 10.0})
         tol.update({f"pid_{j}_rise_time_s": (0.0, 0.3), f"pid_{j}_settling_time_s": (0.0, 0.5),
                     f"pid_{j}_overshoot_pct": (0.0, 10.0)})
-    # the LQR loop on the same steps, held to the same specs
-    run_lqr = simulate("leg-position-lqr", {}, stop, step, master)
-    rl = run_lqr.result
-    for j in ("hip", "knee"):
-        ref = rl[f"ref_{j}.y"]
-        for k, v in step_specs(rl.time, rl[f"leg.q_{j}"], STEP_TIME, ref[0], ref[-1]).items():
-            metrics[f"lqr_{j}_{k}"] = v
-        paper.update({f"lqr_{j}_rise_time_s": 0.3, f"lqr_{j}_settling_time_s": 0.5, f"lqr_{j}_overshoot_pct": 10.0})
-        tol.update({f"lqr_{j}_rise_time_s": (0.0, 0.3), f"lqr_{j}_settling_time_s": (0.0, 0.5),
-                    f"lqr_{j}_overshoot_pct": (0.0, 10.0)})
+    # the LQR and FL loops on the same steps, held to the same specs
+    others = {}
+    for ctrl in ("lqr", "fl"):
+        others[ctrl] = simulate(CONTROLLERS[ctrl], {}, stop, step, master)
+        ro = others[ctrl].result
+        for j in ("hip", "knee"):
+            ref = ro[f"ref_{j}.y"]
+            for k, v in step_specs(ro.time, ro[f"leg.q_{j}"], STEP_TIME, ref[0], ref[-1]).items():
+                metrics[f"{ctrl}_{j}_{k}"] = v
+            paper.update({f"{ctrl}_{j}_rise_time_s": 0.3, f"{ctrl}_{j}_settling_time_s": 0.5,
+                          f"{ctrl}_{j}_overshoot_pct": 10.0})
+            tol.update({f"{ctrl}_{j}_rise_time_s": (0.0, 0.3), f"{ctrl}_{j}_settling_time_s": (0.0, 0.5),
+                        f"{ctrl}_{j}_overshoot_pct": (0.0, 10.0)})
+    rl = others["lqr"].result
     # the same run with Table I's gains read per degree (the PID FMU's defaults): reported, not checked
     ov = {f"pid_{j}.{n}": g for j, gains in TABLE_I.items() for n, g in zip(("Kp", "Ki", "Kd"), gains)}
     run_t1 = simulate("leg-position", ov, stop, step, master)
@@ -69,24 +73,22 @@ def leg_step(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcome
            (("q_ref", f"ref_{j}.y"), ("q", f"leg.q_{j}"), ("u", f"pid_{j}.u"), ("pA", f"cyl_{j}.pA"),
             ("pB", f"cyl_{j}.pB"), ("F", f"cyl_{j}.F_piston"))},
         **{f"table1_gains.{j}.q": r1[f"leg.q_{j}"] for j in ("hip", "knee")},
-        **{f"lqr.{j}.q": rl[f"leg.q_{j}"] for j in ("hip", "knee")}})
+        **{f"{c}.{j}.q": others[c].result[f"leg.q_{j}"] for c in others for j in ("hip", "knee")}})
     plot(out / "leg_step.png", t, [
         (f"{j} [deg]", {"reference": r[f"ref_{j}.y"] / DEG, "tuned PID": r[f"leg.q_{j}"] / DEG,
-                         "LQR": rl[f"leg.q_{j}"] / DEG,
+                         "LQR": rl[f"leg.q_{j}"] / DEG, "FL": others["fl"].result[f"leg.q_{j}"] / DEG,
                          "Table I gains (per degree)": r1[f"leg.q_{j}"] / DEG}, "") for j in ("hip", "knee")] + [
         ("valve command [V]", {f"{j}": r[f"pid_{j}.u"] for j in ("hip", "knee")}, "")],
-        "leg-step: PID, 20 deg steps at 0.1 s")
+        "leg-step: PID, LQR, FL; 20 deg steps at 0.1 s")
     return Outcome("leg-step", metrics, paper, tol, master, step,
-                   run.wall_time_s + run_t1.wall_time_s + run_lqr.wall_time_s, 3 * stop,
+                   run.wall_time_s + run_t1.wall_time_s + sum(o.wall_time_s for o in others.values()), 4 * stop,
                    notes={"gains": "tuned set in ssp/systems/leg-position/pid_*.ssv (components/joint_pid/README.md); "
                                    "table1_gains_*: Table I read as V/deg (the PID FMU's defaults)",
                           "coupling": "valve-cylinder transmission lines sized for the 0.25 ms Jacobi step (0.5 ms chatters)"})
 
 
 # controller -> SSP system with that controller in the loop (same plant, same wiring of the plant)
-# leg-position-fl exists and runs, but its closed loop does not track yet (1 Hz sine:
-# 50-60 deg RMS error with Table II's gains): it joins here once it does
-CONTROLLERS = {"pid": "leg-position", "lqr": "leg-position-lqr"}
+CONTROLLERS = {"pid": "leg-position", "lqr": "leg-position-lqr", "fl": "leg-position-fl"}
 AMPLITUDE = 20.0 * DEG
 
 
@@ -184,6 +186,71 @@ def leg_phase(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcom
                    notes={"frequencies_hz": list(PHASE_FREQS), "amplitude_deg": 20.0})
 
 
-EXPERIMENTS = {"leg-step": leg_step, "leg-sine": leg_sine, "leg-phase": leg_phase}
+ROBUSTNESS = ("beta_eff", "Kd", "m_femur", "m_tibia")   # controller-model parameters put off by +-20 %
+
+
+def _fl_model_defaults() -> dict:
+    from fmus import table
+    comp = Path(__file__).resolve().parents[2] / "components" / "feedback_linearisation" / "FeedbackLinearisation.toml"
+    return {v.name: v.start for v in table.load(comp).parameters}
+
+
+def leg_fl_robustness(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcome:
+    """FL with its model's bulk modulus, flow gain and masses off by +-20 %: 1 Hz sine RMS error, modified vs theoretical."""
+    defaults = _fl_model_defaults()
+    forms = {"modified": {},
+             # eq. 13 with Table II's theoretical gains (components/feedback_linearisation/fl_theoretical.ssv)
+             "theoretical": {"fl.modified": False, "fl.k1a": 10.0, "fl.k1d": 2e4, "fl.k1p": 7e5,
+                             "fl.k2a": 10.0, "fl.k2d": 1e3, "fl.k2p": 1e7, "fl.k_jerk_ref": 1.0}}
+    cases = {"nominal": {}}
+    for name in ROBUSTNESS:
+        for f in (0.8, 1.2):
+            cases[f"{name}_{'minus' if f < 1 else 'plus'}20"] = {f"fl.{name}": defaults[name] * f}
+    metrics, wall, sim_s = {}, 0.0, 0.0
+    for form, fov in forms.items():
+        for case, cov in cases.items():
+            ov = {**fov, **cov}
+            for j in ("hip", "knee"):
+                ov.update({f"ref_{j}.step_height": 0.0, f"ref_{j}.sine_amplitude": AMPLITUDE,
+                           f"ref_{j}.sine_freq": 1.0, f"ref_{j}.sine_start": STEP_TIME})
+            stop = round((STEP_TIME + 1.0 + 2.0) / step) * step
+            run = simulate("leg-position-fl", ov, stop, step, master)
+            wall += run.wall_time_s
+            sim_s += stop
+            r = run.result
+            win = r.time >= stop - 2.0 - 1e-12
+            err = max(float(np.sqrt(np.mean((r[f"leg.q_{j}"][win] - r[f"ref_{j}.y"][win]) ** 2))) / DEG
+                      for j in ("hip", "knee"))
+            metrics[f"{form}_{case}_rms_error_deg"] = err
+        worst = max(v for k, v in metrics.items() if k.startswith(form + "_") and "nominal" not in k)
+        metrics[f"{form}_worst_rms_error_deg"] = worst
+    out.mkdir(parents=True, exist_ok=True)
+    rows = sorted(cases)
+    with open(out / "results.csv", "w") as fh:
+        fh.write("case," + ",".join(f"{f}_rms_error_deg" for f in forms) + "\n")
+        for c in rows:
+            fh.write(c + "," + ",".join(repr(metrics[f"{f}_{c}_rms_error_deg"]) for f in forms) + "\n")
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    x = np.arange(len(rows))
+    for i, f in enumerate(forms):
+        ax.bar(x + (i - 0.5) * 0.4, [metrics[f"{f}_{c}_rms_error_deg"] for c in rows], 0.4, label=f)
+    ax.set_xticks(x, rows, rotation=45, ha="right", fontsize=7)
+    ax.set_ylabel("1 Hz sine RMS error [deg]")
+    ax.set_yscale("log")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "fl_robustness.png", dpi=110)
+    plt.close(fig)
+    return Outcome("leg-fl-robustness", metrics, {k: None for k in metrics}, {}, master, step, wall, sim_s,
+                   notes={"cases": "controller-model parameter x 0.8 / x 1.2, plant unchanged; worse of hip and knee",
+                          "theoretical": "eq. 13 with Table II's theoretical gains, which are unstable as printed "
+                                         "(ka kd < kp on both joints): it fails already at the nominal model"})
+
+
+EXPERIMENTS = {"leg-step": leg_step, "leg-sine": leg_sine, "leg-phase": leg_phase,
+               "leg-fl-robustness": leg_fl_robustness}
 DEFAULT_MASTER = {n: "jacobi" for n in EXPERIMENTS}
 DEFAULT_STEP = {n: 2.5e-4 for n in EXPERIMENTS}
