@@ -185,7 +185,6 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
     return c;
 }
 
-void hl_free(hl_core *c) { free(c); }
 
 int hl_outputs(hl_core *c, const double *u, double *y)
 {

@@ -66,8 +66,10 @@ void hl_format_range(const hl_var_info *info, char *buf, size_t n);
  * states, integrator memory, sample-and-hold values) and `char err[HL_ERRLEN]`,
  * includes its generated <Model>_vars.h, then says HL_STANDARD_API.
  */
+#include <stdlib.h>
 #include <string.h>
 #define HL_STANDARD_API                                                        \
+    void hl_free(hl_core *c) { free(c); }                                      \
     int hl_num_params(void) { return NP; }                                     \
     int hl_num_inputs(void) { return NU; }                                     \
     int hl_num_outputs(void) { return NY; }                                    \

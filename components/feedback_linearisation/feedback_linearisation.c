@@ -142,7 +142,6 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
     return c;
 }
 
-void hl_free(hl_core *c) { free(c); }
 
 /* the model at one state: forces, acceleration, F_q and G_q (row-major) for
  * the flow branches sgn[] */

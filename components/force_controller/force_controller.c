@@ -60,7 +60,6 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
     return c;
 }
 
-void hl_free(hl_core *c) { free(c); }
 
 static void outputs(const hl_core *c, double *y)
 {

@@ -71,7 +71,6 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
     return c;
 }
 
-void hl_free(hl_core *c) { free(c); }
 
 /* the valve dead-band (overlap) inverse (hl_pid.c); u_pid is limited so that u fits */
 static double deadband_inverse(const double *p, double v)
