@@ -15,7 +15,7 @@ import os
 import sys
 from pathlib import Path
 
-MASTERS = ("jacobi", "gauss-seidel", "multirate")
+MASTERS = ("jacobi", "gauss-seidel", "multirate", "iterative")
 
 
 def _experiments():

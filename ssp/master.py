@@ -14,7 +14,7 @@ from typing import Callable
 import numpy as np
 import fmpy
 from fmpy import read_model_description
-from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE,
+from fmpy.fmi2 import (fmi2FMUstate, FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE,
                        fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
                        fmi2CallbackLoggerTYPE, fmi2Integer, fmi2Real, fmi2String,
                        fmi2ValueReference)
@@ -40,7 +40,7 @@ except Exception:  # pragma: no cover
     _addLoggerProxy = None
 
 
-MASTERS = ("jacobi", "gauss-seidel", "multirate")
+MASTERS = ("jacobi", "gauss-seidel", "multirate", "iterative")
 
 
 class CosimError(RuntimeError):
@@ -270,14 +270,20 @@ class Simulation:
     # ---------------------------------------------------------------------- run
     def run(self, stop_time: float, step_size: float, master: str = "jacobi", start_time: float = 0.0,
             recorder: Recorder | None = None, order: list[str] | None = None,
-            multipliers: dict[str, int] | None = None) -> Result:
+            multipliers: dict[str, int] | None = None, rtol: float = 1e-8, atol: float = 1e-10,
+            max_iterations: int = 30) -> Result:
         """Fixed-step co-simulation.
 
         master: "jacobi", "gauss-seidel", or "multirate" = Jacobi in which component i
         steps only at every m_i-th communication point, over m_i steps (m_i from its
         SSD annotation org.hydroleg.multirate, overridden by ``multipliers``), and
         publishes its outputs right after its step.  For a sampled component whose
-        sample time is m_i x step_size that is the same result as single rate.
+        sample time is m_i x step_size that is the same result as single rate;
+        or "iterative" = each macro step repeated from the saved FMU states
+        (fmi2GetFMUstate / fmi2SetFMUstate) with the inputs held at the latest
+        outputs at t + h, until the Real outputs change by at most
+        atol + rtol |y| between iterations (a fixed point: the coupling is
+        implicit); more than max_iterations raises CosimError.
         """
         master = master.lower().replace("_", "-")
         if master in ("gs", "gaussseidel"):
@@ -300,7 +306,11 @@ class Simulation:
             raise ValueError(f"(stop_time - start_time) = {stop_time - start_time!r} is not a multiple "
                              f"of step_size {step_size!r}")
         names = [u.name for u in self.units]
-        if master in ("jacobi", "multirate"):
+        if master == "iterative":
+            lacking = [u.name for u in self.units if not u.md.coSimulation.canGetAndSetFMUstate]
+            if lacking:
+                raise ValueError(f"iterative master: {', '.join(lacking)} cannot get and set its FMU state")
+        if master in ("jacobi", "multirate", "iterative"):
             run_order = list(names) if order is None else list(order)
         else:
             run_order = self.topological_order() if order is None else list(order)
@@ -523,6 +533,25 @@ class Simulation:
             h = float(step_size)
             gs = master == "gauss-seidel"
             multirate = master == "multirate"
+            iterative = master == "iterative"
+            fmu_states = [fmi2FMUstate() for _ in units] if iterative else []
+
+            def save_states(t):
+                for p, st_ in zip(plan, fmu_states):
+                    rc = p[0].fmu._functions["fmi2GetFMUstate"](p[1], ctypes.byref(st_))
+                    if rc > 1:
+                        raise self._fail(p[0], "fmi2GetFMUstate", rc, t, result_fn)
+
+            def restore_states(t):
+                for p, st_ in zip(plan, fmu_states):
+                    rc = p[0].fmu._functions["fmi2SetFMUstate"](p[1], st_)
+                    if rc > 1:
+                        raise self._fail(p[0], "fmi2SetFMUstate", rc, t, result_fn)
+
+            def free_states():
+                for p, st_ in zip(plan, fmu_states):
+                    if st_:
+                        p[0].fmu._functions["fmi2FreeFMUstate"](p[1], ctypes.byref(st_))
             plan_mult = [mult[u.name] if multirate else 1 for u in units]
             if multirate:
                 for u, m in zip(units, plan_mult):
@@ -572,6 +601,27 @@ class Simulation:
                         do_step(p, t, m * h)
                     for p, m in due:
                         get_outputs(p, t + h)
+                elif iterative:   # fixed point of the step: inputs = outputs at t + h
+                    save_states(t)
+                    last = None
+                    for it in range(max_iterations):
+                        for p in plan:
+                            set_inputs(p, t)
+                        for p in plan:
+                            do_step(p, t)
+                        for p in plan:
+                            get_outputs(p, t + h)
+                        if last is not None and np.all(np.abs(out_region - last)
+                                                       <= atol + rtol * np.abs(out_region)):
+                            break
+                        last = out_region.copy()
+                        restore_states(t)
+                    else:
+                        worst = int(np.argmax(np.abs(out_region - last)))
+                        raise CosimError(f"iterative master: no fixed point after {max_iterations} iterations "
+                                         f"at t={t!r} (largest change in output slot {worst})",
+                                         result=result_fn(), time=t)
+                    free_states()
                 else:    # Jacobi: every FMU sees the outputs of the previous communication point
                     for p in plan:
                         set_inputs(p, t)

@@ -132,7 +132,7 @@ def fmus(tmp_path_factory):
         src.mkdir(parents=True)
         script = src / script_name
         script.write_text(textwrap.dedent(text))
-        out[key] = Path(FmuBuilder.build_FMU(script, dest=d))
+        out[key] = Path(FmuBuilder.build_FMU(script, dest=d, canGetAndSetFMUstate=True))
         assert out[key].is_file()
     return out
 
@@ -501,3 +501,25 @@ def test_integer_and_boolean_connections(tmp_path, fmus):
     assert res["c2.n"].tolist() == [0, 1, 2, 3]
     rj = simulate_ssp(p, stop_time=0.3, step_size=H, master="jacobi")
     assert rj["c2.r"].tolist() == [0.0, 0.0, 3.5, 6.0]
+
+
+def test_iterative_master_finds_the_implicit_fixed_point(loop_ssp):
+    """Each step iterated with rollback until inputs = outputs at t + h: the loop
+    integ.y' = k g integ.y then follows implicit Euler, y_n = y0 / (1 - k g h)^n."""
+    n = 20
+    with open_ssp(loop_ssp()) as folder:
+        sim = Simulation(read_ssd(folder))
+        r = sim.run(n * H, H, master="iterative", rtol=1e-12, atol=1e-14)
+        jac = Simulation(read_ssd(folder)).run(n * H, H, master="jacobi")
+    y = r["integ.y"]
+    exact = Y0 / (1.0 - K * G * H) ** np.arange(n + 1)
+    assert np.max(np.abs(y - exact) / np.abs(exact)) < 1e-9
+    assert np.max(np.abs(jac["integ.y"] - exact) / np.abs(exact)) > 1e-4   # Jacobi is explicit
+
+
+def test_iterative_master_reports_no_fixed_point(loop_ssp):
+    """A loop gain k g h > 1 has no convergent fixed-point iteration: stopped, named, rows kept."""
+    with open_ssp(loop_ssp(k=1e4)) as folder:
+        with pytest.raises(CosimError, match="no fixed point") as e:
+            Simulation(read_ssd(folder)).run(5 * H, H, master="iterative", max_iterations=8)
+    assert e.value.result is not None and len(e.value.result.time) >= 1
