@@ -41,3 +41,32 @@ def compile_core(component_dir: Path, out_dir: Path) -> tuple[Path, tbl.Table]:
            *(str(COMMON / s) for s in COMMON_SOURCES), "-o", str(lib), "-lm"]
     subprocess.run(cmd, check=True)
     return lib, table
+
+
+_BUILT: dict[str, tuple[Path, tbl.Table]] = {}
+
+
+def component_dir(model: str) -> Path:
+    """The folder under components/ whose table is <model>.toml."""
+    for d in sorted((ROOT / "components").iterdir()):
+        if (d / f"{model}.toml").exists():
+            return d
+    raise KeyError(f"no component with a table {model}.toml")
+
+
+def load_core(model: str, params: dict | None = None, build_dir: Path | None = None):
+    """A created C core (fmus.slave_base.CCore) of one component, outside any FMU:
+    for benchmarks, references and tests.  Compiled once per process into
+    build_dir (default build/cores/<model>); parameters = table defaults + params."""
+    from .slave_base import CCore
+    if model not in _BUILT:
+        out = build_dir or ROOT / "build" / "cores" / model
+        _BUILT[model] = compile_core(component_dir(model), out)
+    lib, table = _BUILT[model]
+    core = CCore(str(lib))
+    for v in table.parameters:
+        core.p[v.index] = (params or {}).get(v.name, v.start)
+    msg = core.create()
+    if msg:
+        raise ValueError(f"{model}: {msg}")
+    return core, table

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from fmus import build, table
+from fmus.ccompile import load_core
 from fmus.reference.hdu import PythonHDU
 from fmus.slave_base import CCore
 
@@ -34,21 +35,8 @@ SIM_S = 10.0
 STEP = 1e-3
 
 
-_LIBS: dict[str, tuple] = {}
-
-
 def _core(model: str, params: dict) -> tuple[CCore, table.Table]:
-    if model not in _LIBS:
-        comp = next(d for d in build.component_dirs() if (d / f"{model}.toml").exists())
-        _LIBS[model] = build.ccompile.compile_core(comp, build.BUILD / "bench" / model)
-    lib, t = _LIBS[model]
-    c = CCore(str(lib))
-    for v in t.parameters:
-        c.p[v.index] = params.get(v.name, v.start)
-    msg = c.create()
-    if msg:
-        raise RuntimeError(msg)
-    return c, t
+    return load_core(model, params)
 
 
 def _ssv_params(system: str, component: str) -> dict:

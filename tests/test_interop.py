@@ -10,7 +10,6 @@ import pytest
 from fmpy.validation import validate_fmu
 from lxml import etree
 
-from conftest import RawFMU
 from fmus import build
 from ssp import systems
 from ssp.interop import nrmse_by_column, output_columns, run_fmpy_ssp

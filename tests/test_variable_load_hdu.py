@@ -155,18 +155,8 @@ def test_fmu_state_restores_the_full_core_state(raw_fmu):
 
 def test_step_series_equals_single_steps():
     """The batch entry point of the C API (used by C drivers and the benchmark) is the same stepping."""
-    from fmus import ccompile
-    from fmus.slave_base import CCore
-    from fmus import build
-    comp = next(d for d in build.component_dirs() if d.name == "variable_load_hdu")
-    lib, t = ccompile.compile_core(comp, build.BUILD / "test-cores" / "VariableLoadHDU")
-    cores = []
-    for _ in range(2):
-        c = CCore(str(lib))
-        for v in t.parameters:
-            c.p[v.index] = v.start
-        assert c.create() is None
-        cores.append(c)
+    from fmus.ccompile import load_core
+    cores = [load_core("VariableLoadHDU")[0] for _ in range(2)]
     u = np.array([[_command(k, 1e-3)] for k in range(50)])
     for k in range(50):
         cores[0].u[0] = u[k, 0]

@@ -115,12 +115,7 @@ static void outputs(const hl_core *c, double *y)
     }
 }
 
-int hl_outputs(hl_core *c, const double *u, double *y)
-{
-    (void)u;
-    outputs(c, y);
-    return HL_OK;
-}
+HL_OUTPUTS_FROM_STATE
 
 int hl_step(hl_core *c, double t, double h, const double *u, double *y)
 {

@@ -91,4 +91,14 @@ void hl_format_range(const hl_var_info *info, char *buf, size_t n);
         return HL_OK;                                                          \
     }
 
+/* For a core whose outputs depend on its state only: it defines
+ * `static void outputs(const hl_core *c, double *y)` and then says this. */
+#define HL_OUTPUTS_FROM_STATE                                                  \
+    int hl_outputs(hl_core *c, const double *u, double *y)                     \
+    {                                                                          \
+        (void)u;                                                               \
+        outputs(c, y);                                                         \
+        return HL_OK;                                                          \
+    }
+
 #endif

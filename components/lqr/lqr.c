@@ -84,12 +84,7 @@ static void outputs(const hl_core *c, double *y)
     y[Y_z_knee] = c->st.z[1];
 }
 
-int hl_outputs(hl_core *c, const double *u, double *y)
-{
-    (void)u;
-    outputs(c, y);
-    return HL_OK;
-}
+HL_OUTPUTS_FROM_STATE
 
 int hl_step(hl_core *c, double t, double h, const double *u, double *y)
 {

@@ -137,12 +137,7 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
 }
 
 
-int hl_outputs(hl_core *c, const double *u, double *y)
-{
-    (void)u;
-    outputs(c, y);
-    return HL_OK;
-}
+HL_OUTPUTS_FROM_STATE
 
 int hl_step(hl_core *c, double t, double h, const double *u, double *y)
 {

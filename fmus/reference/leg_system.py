@@ -50,27 +50,16 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from fmus import build, table as tbl
-from fmus.ccompile import compile_core
-from fmus.slave_base import CCore
+from fmus.ccompile import component_dir, load_core
 
 SYSTEM_DIR = build.ROOT / "ssp" / "systems" / "leg-position"
 JOINTS = ("hip", "knee")
 _SSD_NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
            "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
-_COMPONENT_DIRS = {}
-_LIBS: dict[str, tuple] = {}
-
-
-def _component_dir(model: str) -> Path:
-    if not _COMPONENT_DIRS:
-        for d in build.component_dirs():
-            for t in d.glob("*.toml"):
-                _COMPONENT_DIRS[t.stem] = d
-    return _COMPONENT_DIRS[model]
 
 
 def _table(model: str) -> tbl.Table:
-    return tbl.load(_component_dir(model) / f"{model}.toml")
+    return tbl.load(component_dir(model) / f"{model}.toml")
 
 
 def read_ssv(path: Path) -> dict:
@@ -126,15 +115,7 @@ def parameters(overrides: dict | None = None, system_dir: Path = SYSTEM_DIR) -> 
 
 class _Core:
     def __init__(self, model: str, params: dict):
-        if model not in _LIBS:
-            _LIBS[model] = compile_core(_component_dir(model), build.BUILD / "reference" / model)
-        lib, t = _LIBS[model]
-        self.c = CCore(str(lib))
-        for v in t.parameters:
-            self.c.p[v.index] = params.get(v.name, v.start)
-        msg = self.c.create()
-        if msg:
-            raise ValueError(f"{model}: {msg}")
+        self.c, t = load_core(model, params)
         self.iu = {v.name: v.index for v in t.inputs}
         self.iy = {v.name: v.index for v in t.outputs}
 
