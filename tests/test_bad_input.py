@@ -41,6 +41,8 @@ def test_out_of_range_parameter_is_fmi2Error_naming_variable_and_range(raw_fmu, 
     ("VariableLoadHDU", {"ps": 0.4e6, "p0": 0.5e6}, "ps"),
     ("ServoValve", {"ps": 1e6, "p0": 1e6}, "ps"),
     ("VariableLoadHDU", {"L0": 0.06}, "L0"),
+    ("VariableLoadHDU", {"ps_sim": 0.5e6, "emulated_load": True}, "ps_sim"),
+    ("VariableLoadHDU", {"L0_sim": 0.06}, "L0_sim"),
     ("ForceController", {"u_min": 0.0, "u_max": 0.0}, "u_max"),
 ])
 def test_inconsistent_parameters_fail_at_initialisation(raw_fmu, model, params, needle):

@@ -164,3 +164,70 @@ def test_step_series_equals_single_steps():
     assert cores[1].step_series(0.0, 1e-3, u) == 0
     assert list(cores[0].y) == list(cores[1].y)
     assert cores[0].get_state() == cores[1].get_state()
+
+
+# ---------------------------------------------------------------- emulated rig
+EMU_OUT = ("F_out", "x_piston", "v_piston", "x_sim", "x_F_ref", "p1_sim", "p2_sim", "u_sim", "p1", "p2")
+
+
+def _emulated_push_and_hold(raw_fmu, variable, h=1e-4, **params):
+    """Tested HDU pushes (u = 0.2 V for 20 ms), then its valve closes and the rig settles
+    (no internal leakage, so that the closed tested HDU holds its force)."""
+    hdu = raw_fmu("VariableLoadHDU", {"emulated_load": True, "variable_load": variable, "Cip": 0.0, **params})
+    hdu.run({"u": 0.2}, 0.02, h)
+    hdu.run({"u": 0.0}, 0.6, h)
+    return hdu.run({}, 0.1, h, record=EMU_OUT)
+
+
+@pytest.mark.parametrize("variable", [True, False])
+def test_emulated_rig_settles_on_the_static_root_of_eq6(raw_fmu, variable):
+    """dx_F/dt = 0 in eq. 6: the sensor force equals K(x_F) x_F, and the loading
+    piston holds x_F (position loop) with the tested piston one sensor deflection ahead."""
+    r = _emulated_push_and_hold(raw_fmu, variable)
+    F, x, xs, xF = r[-1, 1], r[-1, 2], r[-1, 4], r[-1, 5]
+    assert F > 200.0                                       # a real load is held
+    K = P["K0"] + (P["M"] * abs(xF) ** 3 if variable else 0.0)
+    assert K * xF == pytest.approx(F, rel=2e-3)
+    if variable:   # the root of K0 x + M x^4 = F, found independently
+        from ssp.experiments.hdu import static_displacement
+        assert xF == pytest.approx(static_displacement(F), rel=2e-3)
+    assert abs(xs - xF) < 0.02 * xF                        # position loop tracks x_F
+    assert (x - xs) * 1e8 == pytest.approx(F, rel=1e-3)    # sensor law, k_sensor = 1e8 N/m, at rest
+    assert np.ptp(r[:, 1]) < 5e-3 * F                      # and holds still: no limit cycle
+    # the loading HDU carries the force with its own chamber pressures
+    assert P["Ap"] * (r[-1, 6] - r[-1, 7]) == pytest.approx(F, rel=0.02)
+
+
+def _drive_force(raw_fmu, params, f=3.0, a=0.3, h=1e-4, n=3000):
+    """F_out under the valve command 0.1 + a sin(2 pi f t) V."""
+    hdu = raw_fmu("VariableLoadHDU", params)
+    out = []
+    for k in range(n):
+        hdu.set("u", a * math.sin(2 * math.pi * f * k * h) + 0.1)
+        assert hdu.step(h) == 0
+        out.append(hdu.get("F_out"))
+    return np.array(out)
+
+
+def test_emulated_rig_reproduces_the_ideal_impedance_dynamically(raw_fmu):
+    """The same valve command history against the ideal load and against the
+    emulated rig: forces agree to a few percent of their range (the emulation's
+    purpose), and the ideal mode is unaffected by the rig's parameters."""
+    ideal = _drive_force(raw_fmu, {"variable_load": True})
+    emu = _drive_force(raw_fmu, {"variable_load": True, "emulated_load": True})
+    ideal_other = _drive_force(raw_fmu, {"variable_load": True, "Kp_sim": 5.0, "K_xs": 1.0, "ps_sim": 3e6})
+    assert list(ideal) == list(ideal_other)                # rig parameters unused by the ideal load
+    assert np.ptp(ideal) > 500.0
+    rms = np.sqrt(np.mean((emu - ideal) ** 2))
+    assert rms < 0.05 * np.ptp(ideal), rms / np.ptp(ideal)
+
+
+def test_emulated_rig_without_velocity_feedforward_is_far_worse(raw_fmu):
+    """The documented reason for ff_sim: without it the position-loop lag turns the
+    eq.-6 admittance into an apparent mass B / K_v and the rig no longer looks
+    like the ideal load near the force loop's crossover (40 Hz command)."""
+    ideal = _drive_force(raw_fmu, {"variable_load": True}, f=40.0, a=0.1)
+    err = {ff: np.sqrt(np.mean((_drive_force(raw_fmu, {"variable_load": True, "emulated_load": True,
+                                                          "ff_sim": ff}, f=40.0, a=0.1) - ideal) ** 2))
+           for ff in (0.0, 1.0)}
+    assert err[0.0] > 3.0 * err[1.0], err

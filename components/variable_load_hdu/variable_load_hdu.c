@@ -1,19 +1,38 @@
 /*
  * variable_load_hdu.c -- HDU of paper 002 pushing a variable-impedance load.
  *
- * States (7): valve y1, xv, vv | chamber pressures p1, p2 | piston x, v
+ * States of the tested HDU (7): valve y1, xv, vv | chamber pressures p1, p2 |
+ * piston x, v
  *   valve:      see hl_valve.h (Ka, Kxv, Kvf, omega_mf, zeta_mf, xv_max)
  *   volumes:    V1 = Vg1 + Ap (L0 + x),  V2 = Vg2 + Ap (L - L0 - x)
  *   continuity: dp1/dt = beta_e/V1 (Q1 - Ap v - Cip (p1 - p2) - Cep p1)
  *               dp2/dt = beta_e/V2 (Ap v + Cip (p1 - p2) - Cep p2 - Q2)
- *   load (eq. 3-5): F = K(x) x + B(x) v,  K = K0 + M|x|^3, B = Bp0 + N x^2
- *               (|x| keeps K >= K0 when the load is pulled; constant K0, Bp0
- *               when variable_load = false)
  *   piston:     m_t dv/dt = Ap (p1 - p2) - F - Ff(v) + F_stop
  *               Ff = F_coulomb tanh(v / v_coulomb) + b_viscous v
  *               F_stop = stiff spring-damper beyond both stroke ends
- * Q1 = qA and Q2 = -qB of the valve's edge flows. At t0 the spool is
- * centred, x = v = 0 (load just touched) and p1 = p2 = (ps + p0)/2.
+ * Load F, emulated_load = false (ideal impedance, eq. 3-5):
+ *               F = K(x) x + B(x) v,  K = K0 + M|x|^3, B = Bp0 + N x^2
+ *               (|x| keeps K >= K0 when the load is pulled; constant K0, Bp0
+ *               when variable_load = false)
+ * emulated_load = true (the rig of Fig. 10/11): F is the force of a sensor
+ * (k_sensor, d_sensor) between the tested piston and the piston of a second,
+ * identical HDU (the load characteristics simulation HDU: L0_sim, ps_sim)
+ * that is position controlled on x_F of eq. 6.  9 more states:
+ *   loading valve y1s, xvs, vvs | pressures p1s (chamber pushing back), p2s |
+ *   loading piston xs, vs (retraction, same sense as x) | x_F | int e
+ *   sensor:     F = k_sensor (x - xs) + d_sensor (v - vs)
+ *   volumes:    V1s = Vg1 + Ap (L0_sim - xs), V2s = Vg2 + Ap (L - L0_sim + xs)
+ *   continuity: dp1s/dt = beta_e/V1s (Q1s + Ap vs - Cip (p1s - p2s) - Cep p1s)
+ *               dp2s/dt = beta_e/V2s (-Ap vs + Cip (p1s - p2s) - Cep p2s - Q2s)
+ *   piston:     m_t dvs/dt = F - Ap (p1s - p2s) - Ff(vs) - F_stop,s
+ *   eq. 6:      dx_F/dt = (F - K(x_F) x_F) / B(x_F)
+ *   position PI (continuous; e = x_F - xs):
+ *               u_s = -K_xs (Kp_sim e + Ki_sim int e), limited to +-u_sim_max,
+ *               d(int e)/dt = e, frozen while u_s is limited and e drives it
+ *               further (anti-windup)
+ * Q1 = qA and Q2 = -qB of the valve's edge flows. At t0 the spools are
+ * centred, x = v = 0 (load just touched) and every chamber is at (ps + p0)/2
+ * of its own supply.
  */
 #include "VariableLoadHDU_vars.h"
 #include "hl_integrator.h"
@@ -23,11 +42,15 @@
 #include <stdio.h>
 #include <stdlib.h>
 
-enum { S_Y1, S_XV, S_VV, S_P1, S_P2, S_X, S_V, NS };
+enum { S_Y1, S_XV, S_VV, S_P1, S_P2, S_X, S_V, NS_IDEAL,
+       /* emulated load only */
+       S_Y1S = NS_IDEAL, S_XVS, S_VVS, S_P1S, S_P2S, S_XS, S_VS, S_XF, S_EI, NS };
 
 struct hl_core {
     double p[NP];
-    hl_valve_params valve;
+    hl_valve_params valve, valve_sim;
+    int emulated;
+    double ff_gain;           /* V s/m: velocity feedforward of the load simulation HDU */
     double u;                 /* input held over the step */
     struct {
         double t;
@@ -49,43 +72,102 @@ static void load_law(const hl_core *c, double x, double *K, double *B)
     }
 }
 
+static double friction(const double *p, double v)
+{
+    return p[P_F_coulomb] * tanh(v / p[P_v_coulomb]) + p[P_b_viscous] * v;
+}
+
+/* end-stop force along the cylinder's extension for position pos, speed v */
+static double end_stop(const double *p, double pos, double v)
+{
+    if (pos < 0.0) return -p[P_k_endstop] * pos - p[P_d_endstop] * v;
+    if (pos > p[P_L]) return -p[P_k_endstop] * (pos - p[P_L]) - p[P_d_endstop] * v;
+    return 0.0;
+}
+
+/* chamber pressure derivatives of a cylinder at extension pos moving at vext */
+static void chambers(const double *p, double pos, double vext, double p1, double p2,
+                     double q1, double q2, double *dp1, double *dp2)
+{
+    const double V1 = p[P_Vg1] + p[P_Ap] * fmax(pos, 0.0);
+    const double V2 = p[P_Vg2] + p[P_Ap] * fmax(p[P_L] - pos, 0.0);
+    const double q_int = p[P_Cip] * (p1 - p2);
+    *dp1 = p[P_beta_e] / V1 * (q1 - p[P_Ap] * vext - q_int - p[P_Cep] * p1);
+    *dp2 = p[P_beta_e] / V2 * (q2 + p[P_Ap] * vext + q_int - p[P_Cep] * p2);
+}
+
+static double sensor_force(const hl_core *c, const double *s)
+{
+    return c->p[P_k_sensor] * (s[S_X] - s[S_XS]) + c->p[P_d_sensor] * (s[S_V] - s[S_VS]);
+}
+
+/* position controller of the load simulation HDU; *unlimited: 1 while u_s is not limited */
+static double sim_command(const hl_core *c, const double *s, int *integrate)
+{
+    const double *p = c->p;
+    const double e = s[S_XF] - s[S_XS];
+    double K, B;
+    load_law(c, s[S_XF], &K, &B);
+    const double dxF = (sensor_force(c, s) - K * s[S_XF]) / B;
+    const double u = -p[P_K_xs] * (p[P_Kp_sim] * e + p[P_Ki_sim] * s[S_EI]) - c->ff_gain * dxF;
+    const double lim = p[P_u_sim_max];
+    if (integrate) *integrate = 1;
+    if (u > lim || u < -lim) {
+        /* -K_xs e has the sign of u when e drives the output further into the limit */
+        if (integrate && (-e) * u > 0.0) *integrate = 0;
+        return u > lim ? lim : -lim;
+    }
+    return u;
+}
+
 static void rhs(void *model, double t, const double *s, double *ds)
 {
     (void)t;
     const hl_core *c = model;
     const double *p = c->p;
-    const double x = s[S_X], v = s[S_V], p1 = s[S_P1], p2 = s[S_P2];
+    const double x = s[S_X], v = s[S_V];
 
     hl_valve_derivs(&c->valve, c->u, s, ds);
     double qA, qB;
-    hl_valve_flows(&c->valve, s[S_XV], p1, p2, &qA, &qB);
-
+    hl_valve_flows(&c->valve, s[S_XV], s[S_P1], s[S_P2], &qA, &qB);
     const double pos = p[P_L0] + x;
-    const double V1 = p[P_Vg1] + p[P_Ap] * fmax(pos, 0.0);
-    const double V2 = p[P_Vg2] + p[P_Ap] * fmax(p[P_L] - pos, 0.0);
-    const double q_int = p[P_Cip] * (p1 - p2);
-    ds[S_P1] = p[P_beta_e] / V1 * (qA - p[P_Ap] * v - q_int - p[P_Cep] * p1);
-    ds[S_P2] = p[P_beta_e] / V2 * (qB + p[P_Ap] * v + q_int - p[P_Cep] * p2);
+    chambers(p, pos, v, s[S_P1], s[S_P2], qA, qB, &ds[S_P1], &ds[S_P2]);
 
-    double K, B;
-    load_law(c, x, &K, &B);
-    const double F_load = K * x + B * v;
-    const double F_fric = p[P_F_coulomb] * tanh(v / p[P_v_coulomb]) + p[P_b_viscous] * v;
-    double F_stop = 0.0;
-    if (pos < 0.0) F_stop = -p[P_k_endstop] * pos - p[P_d_endstop] * v;
-    else if (pos > p[P_L]) F_stop = -p[P_k_endstop] * (pos - p[P_L]) - p[P_d_endstop] * v;
-
+    double F_load;
+    if (c->emulated) {
+        F_load = sensor_force(c, s);
+        /* load simulation HDU: extension pos_s = L0_sim - xs, moving at -vs */
+        const double xs = s[S_XS], vs = s[S_VS];
+        int integrate;
+        const double us = sim_command(c, s, &integrate);
+        hl_valve_derivs(&c->valve_sim, us, s + S_Y1S, ds + S_Y1S);
+        double qAs, qBs;
+        hl_valve_flows(&c->valve_sim, s[S_XVS], s[S_P1S], s[S_P2S], &qAs, &qBs);
+        const double pos_s = p[P_L0_sim] - xs;
+        chambers(p, pos_s, -vs, s[S_P1S], s[S_P2S], qAs, qBs, &ds[S_P1S], &ds[S_P2S]);
+        ds[S_XS] = vs;
+        ds[S_VS] = (F_load - p[P_Ap] * (s[S_P1S] - s[S_P2S]) - friction(p, vs)
+                    - end_stop(p, pos_s, -vs)) / p[P_m_t];
+        double K, B;
+        load_law(c, s[S_XF], &K, &B);
+        ds[S_XF] = (F_load - K * s[S_XF]) / B;
+        ds[S_EI] = integrate ? s[S_XF] - xs : 0.0;
+    } else {
+        double K, B;
+        load_law(c, x, &K, &B);
+        F_load = K * x + B * v;
+    }
     ds[S_X] = v;
-    ds[S_V] = (p[P_Ap] * (p1 - p2) - F_load - F_fric + F_stop) / p[P_m_t];
+    ds[S_V] = (p[P_Ap] * (s[S_P1] - s[S_P2]) - F_load - friction(p, v) + end_stop(p, pos, v)) / p[P_m_t];
 }
 
 static void outputs(const hl_core *c, double *y)
 {
     const double *s = c->st.x, *p = c->p;
     double K, B, qA, qB;
-    load_law(c, s[S_X], &K, &B);
+    load_law(c, c->emulated ? s[S_XF] : s[S_X], &K, &B);
     hl_valve_flows(&c->valve, s[S_XV], s[S_P1], s[S_P2], &qA, &qB);
-    y[Y_F_out] = K * s[S_X] + B * s[S_V];
+    y[Y_F_out] = c->emulated ? sensor_force(c, s) : K * s[S_X] + B * s[S_V];
     y[Y_x_piston] = s[S_X];
     y[Y_v_piston] = s[S_V];
     y[Y_p1] = s[S_P1];
@@ -96,10 +178,17 @@ static void outputs(const hl_core *c, double *y)
     y[Y_xv] = hl_valve_limit(&c->valve, s[S_XV]);
     y[Y_K_load] = K;
     y[Y_B_load] = B;
+    y[Y_x_sim] = s[S_XS];
+    y[Y_x_F_ref] = s[S_XF];
+    y[Y_p1_sim] = s[S_P1S];
+    y[Y_p2_sim] = s[S_P2S];
+    y[Y_u_sim] = c->emulated ? 0.0 + sim_command(c, s, NULL) : 0.0; /* +0.0, not -0.0 */
     y[Y_solver_steps] = c->st.ode.n_steps;
     y[Y_CdW] = p[P_Kd] * sqrt(p[P_rho] / 2.0);
     const double V1 = p[P_Vg1] + p[P_Ap] * p[P_L0];
     const double V2 = p[P_Vg2] + p[P_Ap] * (p[P_L] - p[P_L0]);
+    y[Y_Kv_sim] = p[P_Kp_sim] * p[P_K_xs] * p[P_Ka] * p[P_Kxv] * p[P_Kd]
+                  * sqrt(0.5 * (p[P_ps_sim] - p[P_p0])) / p[P_Ap];
     y[Y_omega_h] = sqrt(p[P_beta_e] * p[P_Ap] * p[P_Ap] * (1.0 / V1 + 1.0 / V2) / p[P_m_t]);
 }
 
@@ -117,6 +206,16 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
         snprintf(err, errlen, "parameter L0 = %g m must lie in [0, L] = [0, %g] m", params[P_L0], params[P_L]);
         return NULL;
     }
+    if (params[P_ps_sim] <= params[P_p0]) {
+        snprintf(err, errlen, "parameter ps_sim = %g Pa must be above p0 = %g Pa (valid range (p0, inf))",
+                 params[P_ps_sim], params[P_p0]);
+        return NULL;
+    }
+    if (params[P_L0_sim] > params[P_L]) {
+        snprintf(err, errlen, "parameter L0_sim = %g m must lie in [0, L] = [0, %g] m",
+                 params[P_L0_sim], params[P_L]);
+        return NULL;
+    }
     hl_core *c = calloc(1, sizeof *c);
     if (!c) { snprintf(err, errlen, "out of memory"); return NULL; }
     memcpy(c->p, params, sizeof c->p);
@@ -124,7 +223,12 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
                                  params[P_zeta_mf], params[P_xv_max], params[P_Kd], params[P_ps],
                                  params[P_p0], params[P_dp_lam],
                                  0.0, 0.0, 0.0 /* no solenoid lag, no overlap */};
-    hl_ode_init(&c->st.ode, NS, params[P_solver_rtol], params[P_solver_h_max]);
+    c->valve_sim = c->valve;
+    c->valve_sim.ps = params[P_ps_sim];
+    c->ff_gain = params[P_ff_sim] * params[P_Ap]
+               / (params[P_Ka] * params[P_Kxv] * params[P_Kd] * sqrt(0.5 * (params[P_ps_sim] - params[P_p0])));
+    c->emulated = params[P_emulated_load] != 0.0;
+    hl_ode_init(&c->st.ode, c->emulated ? NS : NS_IDEAL, params[P_solver_rtol], params[P_solver_h_max]);
     const double xv_scale = params[P_xv_max] * 1e-3;
     c->st.ode.atol[S_Y1] = xv_scale;
     c->st.ode.atol[S_XV] = xv_scale;
@@ -133,6 +237,14 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
     c->st.ode.atol[S_X] = 1e-9;
     c->st.ode.atol[S_V] = 1e-7;
     c->st.x[S_P1] = c->st.x[S_P2] = 0.5 * (params[P_ps] + params[P_p0]);
+    if (c->emulated) {
+        for (int i = 0; i < 3; ++i) c->st.ode.atol[S_Y1S + i] = c->st.ode.atol[S_Y1 + i];
+        c->st.ode.atol[S_P1S] = c->st.ode.atol[S_P2S] = params[P_ps_sim] * 1e-6;
+        c->st.ode.atol[S_XS] = c->st.ode.atol[S_XF] = 1e-9;
+        c->st.ode.atol[S_VS] = 1e-7;
+        c->st.ode.atol[S_EI] = 1e-9 * 1e-2;   /* m s: 1 nm over 10 ms */
+        c->st.x[S_P1S] = c->st.x[S_P2S] = 0.5 * (params[P_ps_sim] + params[P_p0]);
+    }
     return c;
 }
 
@@ -149,6 +261,9 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     if (!rc) {
         for (int i = S_P1; i <= S_P2; ++i)
             if (c->st.x[i] < -ps || c->st.x[i] > 10.0 * ps) rc = HL_ERR_SOLVER;
+        if (c->emulated)
+            for (int i = S_P1S; i <= S_P2S; ++i)
+                if (c->st.x[i] < -c->p[P_ps_sim] || c->st.x[i] > 10.0 * c->p[P_ps_sim]) rc = HL_ERR_SOLVER;
     }
     if (rc) {
         snprintf(c->err, sizeof c->err,

@@ -113,76 +113,111 @@ def static_displacement(F: float, K0: float = 1e6, M: float = 1e15) -> float:
 
 
 def hdu_variable_load(out: Path, master: str = "jacobi", step: float = 1e-3) -> Outcome:
-    """Variable vs constant load characteristics under ramp + step and sine load forces."""
+    """Variable vs constant load characteristics under ramp + step and sine load forces.
+
+    Each case runs twice: with the ideal load impedance of eq. 3-6
+    (metrics without suffix; displacement = the tested piston's x_piston)
+    and on the emulated rig of Fig. 10/11 (``hdu.emulated_load = true``:
+    the load simulation HDU with Table 2's L0, Ps, Kp, K1 position-controlled
+    on x_F of eq. 6; metrics ``*_emulated_*``; displacement = the load
+    simulation HDU's x_sim, what the paper measured).
+    """
     wall = 0.0
     metrics: dict[str, float] = {}
     cols: dict[str, np.ndarray] = {}
+    sines: dict[str, np.ndarray] = {}
     char = {"variable": {"hdu.variable_load": True}, "constant": {"hdu.variable_load": False}}
-    # 1. ramp + step load force (the SSP's own parameter set), then release
-    stop_rs = 4.0
-    for c, ov in char.items():
-        run = simulate("hdu-variable-load", ov, stop_rs, step, master)
-        wall += run.wall_time_s
-        r = run.result
-        t_rs = r.time
-        x = r["hdu.x_piston"]
-        cols[f"ramp_step_{c}.x_piston"], cols[f"ramp_step_{c}.F_out"] = x, r["hdu.F_out"]
-        cols.setdefault("ramp_step.F_ref", r["reference.y"])
-        hold = (t_rs >= 2.8) & (t_rs < 3.0)
-        x_ss = float(np.mean(x[hold]))
-        metrics[f"steady_displacement_{c}_mm"] = x_ss * 1e3
-        after = t_rs >= 1.5
-        inside = np.abs(x[after] - x_ss) <= 0.02 * x_ss
-        outside = np.nonzero(~inside & (t_rs[after] < 3.0))[0]
-        settle = t_rs[after][outside[-1] + 1] - 1.5 if len(outside) else 0.0
-        metrics[f"settling_time_{c}_ms"] = float(settle) * 1e3
-    metrics["steady_displacement_variable_static_root_mm"] = static_displacement(1000.0) * 1e3
-    # 2. 1000 +/- 500 N sines, mean displacement over the last 2 s (integer periods)
-    stop_s = 3.0
-    sines = {}
-    for f in (1, 3, 5):
+    rigs = {"": ({"hdu.emulated_load": False}, "hdu.x_piston"),
+            "_emulated": ({"hdu.emulated_load": True}, "hdu.x_sim")}
+    stop_rs, stop_s = 4.0, 3.0
+    for rig, (rig_ov, x_col) in rigs.items():
+        # 1. ramp + step load force (the SSP's own parameter set), then release
         for c, ov in char.items():
-            ovs = dict(ov)
-            ovs.update({"reference.ramp_height": 0.0, "reference.step_height": 1000.0, "reference.step_time": 0.0,
-                        "reference.end_time": 0.0, "reference.sine_amplitude": 500.0,
-                        "reference.sine_freq": float(f), "reference.sine_start": 0.0})
-            run = simulate("hdu-variable-load", ovs, stop_s, step, master)
+            run = simulate("hdu-variable-load", {**ov, **rig_ov}, stop_rs, step, master)
             wall += run.wall_time_s
             r = run.result
-            t_s = r.time
-            x = r["hdu.x_piston"]
-            cols_key = f"sine{f}hz_{c}.x_piston"
-            sines[cols_key] = x
-            win = t_s >= stop_s - 2.0
-            metrics[f"sine{f}hz_mean_{c}_mm"] = float(np.mean(x[win])) * 1e3
-            metrics[f"sine{f}hz_peak_{c}_mm"] = float(np.max(x[win])) * 1e3
-            metrics[f"sine{f}hz_valley_{c}_mm"] = float(np.min(x[win])) * 1e3
-        metrics[f"sine{f}hz_peak_difference_mm"] = metrics[f"sine{f}hz_peak_constant_mm"] - metrics[f"sine{f}hz_peak_variable_mm"]
-        metrics[f"sine{f}hz_valley_difference_mm"] = metrics[f"sine{f}hz_valley_constant_mm"] - metrics[f"sine{f}hz_valley_variable_mm"]
+            t_rs = r.time
+            x = r[x_col]
+            xname = x_col.split(".", 1)[1]
+            cols[f"ramp_step_{c}{rig}.{xname}"], cols[f"ramp_step_{c}{rig}.F_out"] = x, r["hdu.F_out"]
+            cols.setdefault("ramp_step.F_ref", r["reference.y"])
+            hold = (t_rs >= 2.8) & (t_rs < 3.0)
+            x_ss = float(np.mean(x[hold]))
+            metrics[f"steady_displacement_{c}{rig}_mm"] = x_ss * 1e3
+            after = t_rs >= 1.5
+            inside = np.abs(x[after] - x_ss) <= 0.02 * x_ss
+            outside = np.nonzero(~inside & (t_rs[after] < 3.0))[0]
+            settle = t_rs[after][outside[-1] + 1] - 1.5 if len(outside) else 0.0
+            metrics[f"settling_time_{c}{rig}_ms"] = float(settle) * 1e3
+            if rig:
+                metrics[f"force_ripple_{c}{rig}_N"] = float(np.ptp(r["hdu.F_out"][hold]))
+        # 2. 1000 +/- 500 N sines, mean displacement over the last 2 s (integer periods)
+        for f in (1, 3, 5):
+            for c, ov in char.items():
+                ovs = {**ov, **rig_ov}
+                ovs.update({"reference.ramp_height": 0.0, "reference.step_height": 1000.0,
+                            "reference.step_time": 0.0, "reference.end_time": 0.0,
+                            "reference.sine_amplitude": 500.0, "reference.sine_freq": float(f),
+                            "reference.sine_start": 0.0})
+                run = simulate("hdu-variable-load", ovs, stop_s, step, master)
+                wall += run.wall_time_s
+                r = run.result
+                t_s = r.time
+                x = r[x_col]
+                sines[f"sine{f}hz_{c}{rig}.{x_col.split('.', 1)[1]}"] = x
+                win = t_s >= stop_s - 2.0
+                metrics[f"sine{f}hz_mean_{c}{rig}_mm"] = float(np.mean(x[win])) * 1e3
+                metrics[f"sine{f}hz_peak_{c}{rig}_mm"] = float(np.max(x[win])) * 1e3
+                metrics[f"sine{f}hz_valley_{c}{rig}_mm"] = float(np.min(x[win])) * 1e3
+            for pv in ("peak", "valley"):
+                metrics[f"sine{f}hz_{pv}_difference{rig}_mm"] = (metrics[f"sine{f}hz_{pv}_constant{rig}_mm"]
+                                                                 - metrics[f"sine{f}hz_{pv}_variable{rig}_mm"])
+    metrics["steady_displacement_variable_static_root_mm"] = static_displacement(1000.0) * 1e3
     paper = {"steady_displacement_variable_mm": 0.72, "steady_displacement_constant_mm": 0.95,
              "settling_time_variable_ms": 531.0, "settling_time_constant_ms": 1077.0,
              "sine1hz_mean_variable_mm": 0.64, "sine3hz_mean_variable_mm": 0.67, "sine5hz_mean_variable_mm": 0.704,
              "sine1hz_mean_constant_mm": 0.925, "sine3hz_mean_constant_mm": 0.934, "sine5hz_mean_constant_mm": 0.942,
              "sine1hz_peak_difference_mm": 0.083, "sine3hz_peak_difference_mm": 0.117, "sine5hz_peak_difference_mm": 0.152,
              "sine1hz_valley_difference_mm": 0.47, "sine3hz_valley_difference_mm": 0.37, "sine5hz_valley_difference_mm": 0.16}
-    tol = {k: ((0.9 * v, 1.1 * v) if ("displacement" in k or "mean" in k) and "difference" not in k else None)
+    for k, v in list(paper.items()):   # the paper measured on the rig: the same values for the emulated runs
+        paper[k.replace("_mm", "_emulated_mm").replace("_ms", "_emulated_ms")] = v
+    tol = {k: ((0.9 * v, 1.1 * v) if ("displacement" in k or "mean" in k) and "difference" not in k
+               and "emulated" not in k else None)
            for k, v in paper.items()}
+    # the emulated rig is judged by how well it reproduces the ideal impedance it emulates
+    for k in [k for k in metrics if k.endswith("_emulated_mm") and ("steady" in k or "mean" in k)]:
+        ideal = metrics[k.replace("_emulated_mm", "_mm")]
+        e = k.replace("_emulated_mm", "_emulation_error_pct")
+        metrics[e] = (metrics[k] - ideal) / ideal * 100.0
+        paper[e], tol[e] = None, (-2.0, 2.0)
+    for c in char:   # the emulated rig must hold the force (no limit cycle)
+        tol[f"force_ripple_{c}_emulated_N"] = (0.0, 20.0)
+        paper[f"force_ripple_{c}_emulated_N"] = None
     out.mkdir(parents=True, exist_ok=True)
     write_columns_csv(out / "results.csv", t_rs, cols)
     write_columns_csv(out / "results_sine.csv", t_s, sines)
     plot(out / "ramp_step.png", t_rs, [
         ("load force [N]", {"F_ref": cols["ramp_step.F_ref"], "F (variable)": cols["ramp_step_variable.F_out"],
-                            "F (constant)": cols["ramp_step_constant.F_out"]}, ""),
+                            "F (constant)": cols["ramp_step_constant.F_out"],
+                            "F (variable, emulated rig)": cols["ramp_step_variable_emulated.F_out"]}, ""),
         ("displacement [mm]", {"variable": cols["ramp_step_variable.x_piston"] * 1e3,
-                               "constant": cols["ramp_step_constant.x_piston"] * 1e3}, "")],
+                               "constant": cols["ramp_step_constant.x_piston"] * 1e3,
+                               "variable, emulated rig (x_sim)": cols["ramp_step_variable_emulated.x_sim"] * 1e3,
+                               "constant, emulated rig (x_sim)": cols["ramp_step_constant_emulated.x_sim"] * 1e3}, "")],
         "hdu-variable-load: ramp + step load force")
     plot(out / "sines.png", t_s, [
         (f"{f} Hz: x [mm]", {"variable": sines[f"sine{f}hz_variable.x_piston"] * 1e3,
-                             "constant": sines[f"sine{f}hz_constant.x_piston"] * 1e3}, "") for f in (1, 3, 5)],
+                             "constant": sines[f"sine{f}hz_constant.x_piston"] * 1e3,
+                             "variable, emulated rig": sines[f"sine{f}hz_variable_emulated.x_sim"] * 1e3,
+                             "constant, emulated rig": sines[f"sine{f}hz_constant_emulated.x_sim"] * 1e3}, "")
+         for f in (1, 3, 5)],
         "hdu-variable-load: 1000 +/- 500 N sines")
-    return Outcome("hdu-variable-load", metrics, paper, tol, master, step, wall, 2 * stop_rs + 6 * stop_s,
+    return Outcome("hdu-variable-load", metrics, paper, tol, master, step, wall, 2 * (2 * stop_rs + 6 * stop_s),
                    notes={"ramp_step": "ramp 0 -> 500 N over 0.1..1.0 s, +500 N step at 1.5 s, released at 3.0 s (assumed: Fig. 12a lost)",
-                          "steady_window_s": [2.8, 3.0], "sine_window_s": [1.0, 3.0]})
+                          "steady_window_s": [2.8, 3.0], "sine_window_s": [1.0, 3.0],
+                          "emulated": "*_emulated_*: the rig of Fig. 10/11 (VariableLoadHDU emulated_load = true, "
+                                      "Table 2's L0 = 20 mm, Ps = 7 MPa, Kp = 20, K1 = 3 as Ki); displacement x_sim "
+                                      "of the load simulation HDU"})
 
 
 DEFAULT_MASTER = {"hdu-step": "jacobi", "hdu-compensation": "gauss-seidel", "hdu-variable-load": "jacobi"}
