@@ -195,8 +195,27 @@ class CoreSlave(_PyFmi2Slave):
         self.log(msg.replace("%", "%%"), Fmi2Status.error)
 
     def get_real(self, vrs):
+        if not self._initialized:
+            self._initial_outputs()
         loc = self._loc
         return [loc[vr][0][loc[vr][1]] for vr in vrs]
+
+    def _initial_outputs(self):
+        """Outputs in initialization mode (FMI 2.0: they must be computable there).
+
+        Engines such as OSP libcosim exchange outputs to inputs before
+        fmi2ExitInitializationMode; without this they would read the start
+        values (zeros) instead of the outputs at t0.  The core is created
+        provisionally from the current parameters and inputs (again only when
+        those changed); fmi2ExitInitializationMode creates it afresh.  An
+        inconsistent parameter set is reported there, not here."""
+        if self._failed:
+            return
+        key = (bytes(self.core.p), bytes(self.core.u))
+        if key == getattr(self, "_init_key", None):
+            return
+        self._init_key = key
+        self.core.create()
 
     def set_real(self, vrs, values):
         u, in_vr = self._u, self._in_vr

@@ -512,6 +512,23 @@ class Simulation:
                             f["fmi2EnterInitializationMode"](u.handle), t, result_fn)
                 for vname, value in self.parameter_values[u.name].items():
                     self._set_parameter(u, vname, value, t, result_fn)
+            # Initial exchange inside initialization mode (FMI 2.0 lets a master
+            # get outputs and set inputs there), repeated until the connected
+            # values stop changing: every FMU leaves initialization with inputs
+            # consistent with the outputs at t0 they are connected to, as in
+            # OSP libcosim.  At most one pass per FMU plus one (a chain of
+            # direct feedthrough settles in that many; a loop that does not
+            # settle keeps the last pass, to be resolved by the first step).
+            for it in range(len(self.units) + 1):
+                before = signals.copy()
+                for u in self.units:
+                    get_outputs(u, t)
+                    get_slow(u, u.const_spec, t)
+                    get_slow(u, u.free_in_spec, t)
+                for u in units:
+                    set_inputs(u, t)
+                if it and np.array_equal(signals, before):
+                    break
             for u in self.units:
                 self._check(u, "fmi2ExitInitializationMode",
                             u.fmu._functions["fmi2ExitInitializationMode"](u.handle), t, result_fn)

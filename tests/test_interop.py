@@ -17,14 +17,16 @@ from ssp.master import simulate_ssp
 from ssp.recorder import read_csv
 
 MODELS = [next(d.glob("*.toml")).stem for d in build.component_dirs()]
-STOP = {"hdu-step": 0.3, "hdu-compensation": 0.3, "hdu-variable-load": 2.0}
-STEP: dict[str, float] = {}
-# Not yet compared across engines: leg-position. fmpy.ssp starts every connector at 0
-# instead of the connected outputs (89 % NRMSE from the start transient), and
-# libcosim differs by up to 9 % on the cylinders' friction forces (their tanh
-# stick zone makes them sensitive to the first steps). Needs consistent input
-# start values in the FMUs before it can be held to 1 %.
+LEG_SYSTEMS = ("leg-position", "leg-position-fl", "leg-position-lqr")
+STOP = {"hdu-step": 0.3, "hdu-compensation": 0.3, "hdu-variable-load": 2.0, **{n: 0.3 for n in LEG_SYSTEMS}}
+STEP: dict[str, float] = {n: 2.5e-4 for n in LEG_SYSTEMS}
+# libcosim: every system, every output within 1 %. fmpy.ssp: the HDU systems
+# within 1 %; it starts every connector at 0 instead of the connected outputs
+# (no initial exchange), which the leg systems, started in equilibrium with
+# stiff transmission lines, feel as a violent start transient: for them
+# fmpy.ssp is checked to run with the bindings applied (see the test).
 ENGINE_SYSTEMS = sorted(STOP)
+FMPY_SYSTEMS = sorted(set(STOP) - set(LEG_SYSTEMS))
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -117,7 +119,7 @@ def _nrmse_by_column(other, ours, columns):
     return nrmse_by_column(other, ours, columns)
 
 
-@pytest.mark.parametrize("name", ENGINE_SYSTEMS)
+@pytest.mark.parametrize("name", FMPY_SYSTEMS)
 def test_fmpy_ssp_runs_our_archives_with_bindings_passed(name):
     h = STEP.get(name, 1e-3)
     ours = simulate_ssp(str(systems.ssp_path(name)), STOP[name], h)
@@ -125,6 +127,26 @@ def test_fmpy_ssp_runs_our_archives_with_bindings_passed(name):
     err = _nrmse_by_column(theirs, ours, _outputs(name))
     assert max(err.values()) <= 1.0, err
     assert theirs["reference.y"].max() > 0      # the bindings were applied
+
+
+@pytest.mark.parametrize("name", LEG_SYSTEMS)
+def test_fmpy_ssp_runs_the_leg_archives_from_its_zero_start(name):
+    """fmpy.ssp's connectors start at 0: the first step sees zero pressures and
+    piston positions and throws the joints by 3-18 deg (measured). It must
+    still run, with the bindings applied: in the last 0.1 s (after the 0.1 s
+    reference step) the joints follow our run to within 1.5 deg (measured
+    0.1-1.1 deg; the bound references are 50 / -80 deg, the FMUs' own 0)."""
+    h = STEP[name]
+    ours = simulate_ssp(str(systems.ssp_path(name)), STOP[name], h)
+    theirs = run_fmpy_ssp(systems.ssp_path(name), STOP[name], h)
+    t = theirs.time
+    late = t > 0.2
+    for j in ("hip", "knee"):
+        q = np.degrees(theirs[f"leg.q_{j}"])
+        assert np.all(np.isfinite(q))
+        q_ours = np.degrees(np.interp(t, ours.time, ours[f"leg.q_{j}"]))
+        assert np.max(np.abs(q[late] - q_ours[late])) < 1.5
+    assert abs(np.degrees(theirs["ref_hip.y"][-1]) - 50.0) < 1e-6   # the bindings were applied
 
 
 @pytest.mark.parametrize("name", ENGINE_SYSTEMS)
@@ -140,4 +162,5 @@ def test_libcosim_runs_our_archives_unchanged(tmp_path, name):
     ours = simulate_ssp(str(systems.ssp_path(name)), STOP[name], STEP.get(name, 1e-3))
     err = _nrmse_by_column(theirs, ours, _outputs(name))
     assert len(err) >= 10 and max(err.values()) <= 1.0, err
-    assert theirs["reference.y"].max() > 0      # libcosim applied the .ssv bindings itself
+    ref = "ref_hip.y" if name in LEG_SYSTEMS else "reference.y"
+    assert theirs[ref].max() > 0                # libcosim applied the .ssv bindings itself
