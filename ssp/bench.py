@@ -2,7 +2,8 @@
 
 Never a test: it prints what it measured and exits 0.  Also
 <system>_<master>_realtime_factor for hdu-step (1 ms) and leg-position
-(0.25 ms, ten FMUs) under both masters.  Figures (hdu-step,
+(0.25 ms, ten FMUs) under every master of ssp.master.MASTERS, and
+leg_position_{fmpy_ssp,libcosim}_over_ours.  Figures (hdu-step,
 Jacobi, 1 kHz communication step, 10 s simulated):
   hdu_wall_s_per_sim_s, hdu_realtime_factor (loop only) and
   hdu_realtime_factor_with_setup (instantiation and archive extraction too);
@@ -123,7 +124,7 @@ def time_fmi_calls(r, n_steps: int = 5000) -> dict:
     return per
 
 
-def other_engines(sim_s: float = 5.0) -> dict:
+def other_engines(system: str = "hdu-step", step: float = STEP, sim_s: float = 5.0) -> dict:
     """Wall seconds per simulated second of the same archive in fmpy.ssp and libcosim (loop only).
 
     fmpy.ssp's time includes its setup, so it is taken as the difference of a
@@ -134,16 +135,16 @@ def other_engines(sim_s: float = 5.0) -> dict:
     import sys
     import tempfile
     from .interop import run_fmpy_ssp
-    path = systems.ssp_path("hdu-step")
+    path = systems.ssp_path(system)
     res = {}
-    f1 = best_of(lambda: run_fmpy_ssp(path, 1.0, STEP).wall_time_s)
-    f2 = best_of(lambda: run_fmpy_ssp(path, 1.0 + sim_s, STEP).wall_time_s)
+    f1 = best_of(lambda: run_fmpy_ssp(path, 1.0, step).wall_time_s)
+    f2 = best_of(lambda: run_fmpy_ssp(path, 1.0 + sim_s, step).wall_time_s)
     res["fmpy_ssp_wall_s_per_sim_s"] = (f2 - f1) / sim_s
     try:
         def lc():
             with tempfile.TemporaryDirectory() as td:
                 p = subprocess.run([sys.executable, "-m", "ssp.interop", "libcosim", str(path), "--stop", str(sim_s),
-                                    "--step", str(STEP), "--out", str(Path(td) / "lc.csv")], capture_output=True,
+                                    "--step", str(step), "--out", str(Path(td) / "lc.csv")], capture_output=True,
                                    text=True, check=True, env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
                 return float(p.stdout.strip().rsplit("wall_time_s=", 1)[1])
         res["libcosim_wall_s_per_sim_s"] = best_of(lc) / sim_s
@@ -152,11 +153,26 @@ def other_engines(sim_s: float = 5.0) -> dict:
     return res
 
 
+def leg_engine_ratios(sim_s: float = 1.0) -> dict:
+    """leg-position (ten FMUs, 0.25 ms) in fmpy.ssp and libcosim over ours (Jacobi), one run."""
+    step = 2.5e-4
+    engines = other_engines("leg-position", step, sim_s)
+
+    def once():
+        with open_ssp(systems.ssp_path("leg-position")) as folder:
+            return Simulation(read_ssd(folder)).run(sim_s, step, master="jacobi").wall_time_s
+    ours_s = best_of(once) / sim_s
+    return {"leg_position_fmpy_ssp_over_ours": engines["fmpy_ssp_wall_s_per_sim_s"] / ours_s,
+            "leg_position_libcosim_over_ours": (engines["libcosim_wall_s_per_sim_s"] / ours_s
+                                                if "libcosim_wall_s_per_sim_s" in engines else None)}
+
+
 def realtime_factors() -> dict:
     """<system>_<master>_realtime_factor: simulated / wall seconds of the run loop, best of REPEAT."""
     res = {}
+    from .master import MASTERS
     for system, step, sim_s in (("hdu-step", 1e-3, 5.0), ("leg-position", 2.5e-4, 1.0)):
-        for master in ("jacobi", "gauss-seidel"):
+        for master in MASTERS:
             def once():
                 with open_ssp(systems.ssp_path(system)) as folder:
                     return Simulation(read_ssd(folder)).run(sim_s, step, master=master).wall_time_s
@@ -195,6 +211,7 @@ def main(out: Path) -> int:
     fmi = time_fmi_calls(r)
     fmi_total = sum(fmi.values())
     engines = other_engines()
+    leg_engines = leg_engine_ratios()
     rtf = realtime_factors()
     ours_s = cos["loop_s"] / SIM_S
     res = {
@@ -218,6 +235,8 @@ def main(out: Path) -> int:
         "python_hdu_us_per_step": py_s * 1e6,
         "c_hdu_first_300_steps_us_per_step": c_first_s * 1e6,
         "hdu_c_vs_python_speedup": py_s / c_first_s,
+        "variable_load_hdu_c_vs_python_speedup": py_s / c_first_s,   # <component>_c_vs_python_speedup
+        **leg_engines,
         **rtf,
         "machine": f"{platform.machine()} {platform.python_implementation()} {platform.python_version()}",
     }
