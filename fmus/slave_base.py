@@ -46,7 +46,8 @@ class CCore:
     def __init__(self, lib_path: str):
         # PyDLL keeps the GIL during core calls: engines such as libcosim step FMUs from
         # several threads, and pythonfmu assumes the GIL is held while its slave runs
-        self.lib = lib = ctypes.PyDLL(os.path.abspath(lib_path))
+        self.path = os.path.abspath(lib_path)
+        self.lib = lib = ctypes.PyDLL(self.path)
         lib.hl_num_params.restype = ctypes.c_int
         lib.hl_num_inputs.restype = ctypes.c_int
         lib.hl_num_outputs.restype = ctypes.c_int
@@ -262,6 +263,23 @@ class CoreSlave(_PyFmi2Slave):
             self._error(f"{self.modelName}: {msg}")
             return
         self._initialized = True
+        self._announce_fast_path()
+
+    def _announce_fast_path(self):
+        """Tell the FMI shim (fmus/shim/fmi2_shim.c) where the C core and its buffers are.
+
+        The shim then serves fmi2SetReal (inputs), fmi2GetReal and fmi2DoStep in
+        C on the same memory; everything else stays here.  Sent after every
+        (re)creation of the core; HYDROLEG_NO_FASTPATH=1 disables it."""
+        if os.environ.get("HYDROLEG_NO_FASTPATH") == "1" or not self.core.handle:
+            return
+        code = {"parameters": "p", "inputs": "u", "outputs": "y", "calculated": "y"}
+        vr_map = ",".join(code[section] + str(i) if v["type"] == "Real" else "-"
+                          for (arr, i, name, section), v in zip(self._loc, self._spec))
+        c = self.core
+        self.log(f"attach lib={c.path}\ncore={c.handle:x} p={ctypes.addressof(c.p):x} "
+                 f"u={ctypes.addressof(c.u):x} y={ctypes.addressof(c.y):x} model={self.modelName} map={vr_map}",
+                 Fmi2Status.ok, category="hydroleg-fastpath")
 
     def do_step(self, current_time, step_size):
         if self._failed or not self._initialized:
@@ -294,7 +312,11 @@ class CoreSlave(_PyFmi2Slave):
                 if msg:
                     self._error(f"{self.modelName}: {msg}")
                     return
-            self.core.set_state(state["core"])
+                self.core.set_state(state["core"])
+                if state["init"]:
+                    self._announce_fast_path()
+            else:
+                self.core.set_state(state["core"])
         self._initialized, self._failed = state["init"], state["failed"]
 
     @staticmethod

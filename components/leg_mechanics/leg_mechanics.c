@@ -36,6 +36,7 @@ struct hl_core {
     double p[NP];
     joint j[2];
     double F[2];              /* inputs held over the step */
+    double r_min[2], r_max[2]; /* lever-arm range over each joint range (calculated parameters) */
     struct {
         double t;
         double x[NS];
@@ -148,8 +149,10 @@ static void outputs(const hl_core *c, double *y)
     const double V = -p[P_g] * (p[P_m_femur] * d1 * cos(q1) + p[P_m_tibia] * (l1 * cos(q1) + d2 * cos(q1 + q2)));
     y[Y_E_total] = T + V + limit_energy(c, &c->j[0], q1) + limit_energy(c, &c->j[1], q2);
     y[Y_solver_steps] = c->st.ode.n_steps;
-    lever_range(&c->j[0], &y[Y_lever_hip_min], &y[Y_lever_hip_max]);
-    lever_range(&c->j[1], &y[Y_lever_knee_min], &y[Y_lever_knee_max]);
+    y[Y_lever_hip_min] = c->r_min[0];
+    y[Y_lever_hip_max] = c->r_max[0];
+    y[Y_lever_knee_min] = c->r_min[1];
+    y[Y_lever_knee_max] = c->r_max[1];
 }
 
 HL_STANDARD_API
@@ -221,6 +224,7 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
     if (!c) { snprintf(err, errlen, "out of memory"); return NULL; }
     memcpy(c->p, params, sizeof c->p);
     memcpy(c->j, j, sizeof c->j);
+    for (int i = 0; i < 2; ++i) lever_range(&c->j[i], &c->r_min[i], &c->r_max[i]); /* once: 2001 samples */
     hl_ode_init(&c->st.ode, NS, p[P_solver_rtol], p[P_solver_h_max]);
     c->st.ode.atol[S_Q1] = c->st.ode.atol[S_Q2] = 1e-9;
     c->st.ode.atol[S_W1] = c->st.ode.atol[S_W2] = 1e-8;
