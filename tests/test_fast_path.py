@@ -1,0 +1,77 @@
+"""The shim's C fast path (fmus/shim/fmi2_shim.c): same answers as the Python path, same errors."""
+import math
+import os
+
+import numpy as np
+import pytest
+
+from ssp import systems
+from ssp.master import simulate_ssp
+
+FMI_ERROR = 3
+
+
+@pytest.fixture
+def python_path():
+    """Run with every FMI call through pythonfmu (the slave reads the variable at initialisation)."""
+    os.environ["HYDROLEG_NO_FASTPATH"] = "1"
+    yield
+    del os.environ["HYDROLEG_NO_FASTPATH"]
+
+
+def _run(name, stop, step):
+    r = simulate_ssp(str(systems.ssp_path(name)), stop, step)
+    return r.columns, np.asarray(r.data)
+
+
+@pytest.mark.parametrize("name,stop,step", [("hdu-step", 0.05, 1e-3), ("hdu-compensation", 0.05, 1e-3),
+                                            ("leg-position-fl", 0.02, 2.5e-4), ("leg-position", 0.12, 2.5e-4)])
+def test_fast_path_is_bit_identical_to_the_python_path(request, name, stop, step):
+    fast_cols, fast = _run(name, stop, step)
+    request.getfixturevalue("python_path")
+    slow_cols, slow = _run(name, stop, step)
+    assert fast_cols == slow_cols
+    assert np.array_equal(fast, slow)
+    assert np.ptp(fast, axis=0).max() > 0      # something moved
+
+
+def test_fast_path_announcement_never_reaches_the_importer(raw_fmu):
+    f = raw_fmu("VariableLoadHDU")
+    f.set("u", 0.2)
+    assert f.step(1e-3) == 0
+    assert not any("attach" in m or "hydroleg-fastpath" in m for s, m in f.log), f.log
+
+
+def test_fast_path_non_finite_input_and_sticky_error(raw_fmu):
+    f = raw_fmu("LegMechanics")
+    assert f.step(1e-3) == 0
+    assert f.set("F_hip", math.nan) == 0
+    assert f.step(1e-3) == FMI_ERROR
+    msg = [m for s, m in f.log if s == FMI_ERROR][-1]
+    assert "LegMechanics" in msg and "F_hip" in msg
+    assert f.step(1e-3) == FMI_ERROR           # the instance stays in error
+
+
+def test_parameters_after_initialisation_still_refused_beside_the_fast_path(raw_fmu):
+    f = raw_fmu("VariableLoadHDU")
+    assert f.step(1e-3) == 0
+    assert f.set("Ap", 1e-3) == FMI_ERROR      # not an input: handled by the Python slave
+    assert any("fixed after initialisation" in m for s, m in f.log)
+
+
+def test_fmu_state_round_trip_through_both_paths(raw_fmu):
+    """Get the state after fast-path steps, restore it, step again: identical outputs."""
+    import ctypes
+    from fmpy.fmi2 import fmi2FMUstate
+    f = raw_fmu("VariableLoadHDU")
+    f.run({"u": 0.3}, 0.01, 1e-4)
+    st = fmi2FMUstate()
+    assert f.f["fmi2GetFMUstate"](f.c, ctypes.byref(st)) == 0
+    t0 = f.t
+    f.run({"u": -0.2}, 0.005, 1e-4)
+    first = f.get("F_out", "p1", "xv")
+    assert f.f["fmi2SetFMUstate"](f.c, st) == 0
+    f.t = t0
+    f.run({"u": -0.2}, 0.005, 1e-4)
+    assert f.get("F_out", "p1", "xv") == first
+    f.f["fmi2FreeFMUstate"](f.c, ctypes.byref(st))
