@@ -20,6 +20,7 @@ from fmpy.fmi2 import (fmi2FMUstate, FMU2Slave, fmi2Boolean, fmi2CallbackAllocat
                        fmi2ValueReference)
 from fmpy.fmi1 import calloc, free
 
+from . import kernel as _kernel
 from .archive import check_archive, open_ssp
 from .reader import Component, SSPError, System, component_path, read_ssd
 from .recorder import Recorder, Result
@@ -603,7 +604,31 @@ class Simulation:
                 if slow_out:
                     get_slow(u, u.other_out_spec, t)
 
-            for k in range(n_steps):
+            # the fixed-step masters run their hot loop in C (ssp/kernel) when they can:
+            # same calls, same order, same arithmetic as the Python loop below
+            kern = _kernel.prepare(units, plan_mult, signals, master, rec, perm_a, every,
+                                   slow=any(p[15] or p[16] for p in plan))
+            if kern is not None:
+                chunk = every if on_row is not None else 2048
+                k = 0
+                while k < n_steps:
+                    k1 = min(n_steps, k + chunk)
+                    rows_done[0], fail = kern.run(start_time, h, k, k1, rows_done[0])
+                    if fail.unit >= 0:
+                        u = units[fail.unit]
+                        t = start_time + fail.k * h
+                        if fail.function == 4:
+                            raise nonfinite(u, u.real_out[fail.slot], float(signals[u.out_start + fail.slot]), t + h)
+                        raise self._fail(u, _kernel.FUNCTIONS[fail.function], fail.status,
+                                         t + h if fail.function == 3 else t, result_fn)
+                    if on_row is not None and k1 % every == 0:
+                        row = rec[k1 // every]
+                        on_row(float(row[0]), row)
+                    k = k1
+                n_loop = 0
+            else:
+                n_loop = n_steps
+            for k in range(n_loop):
                 t = start_time + k * h
                 if gs:   # each FMU sees the outputs its predecessors computed in this step
                     for p in plan:

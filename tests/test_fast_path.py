@@ -75,3 +75,37 @@ def test_fmu_state_round_trip_through_both_paths(raw_fmu):
     f.run({"u": -0.2}, 0.005, 1e-4)
     assert f.get("F_out", "p1", "xv") == first
     f.f["fmi2FreeFMUstate"](f.c, ctypes.byref(st))
+
+
+@pytest.fixture
+def python_master():
+    """Run the master's hot loop in Python instead of ssp/kernel/hl_master.c."""
+    os.environ["HYDROLEG_PY_MASTER"] = "1"
+    yield
+    del os.environ["HYDROLEG_PY_MASTER"]
+
+
+@pytest.mark.parametrize("master", ["jacobi", "gauss-seidel", "multirate"])
+@pytest.mark.parametrize("name,stop,step", [("hdu-compensation", 0.05, 1e-3), ("leg-position", 0.12, 2.5e-4)])
+def test_c_hot_loop_is_bit_identical_to_the_python_loop(request, master, name, stop, step):
+    from ssp import kernel
+    assert kernel.library() is not None      # a C compiler is part of the build environment
+    fast = simulate_ssp(str(systems.ssp_path(name)), stop, step, master=master)
+    request.getfixturevalue("python_master")
+    assert kernel.library() is None
+    slow = simulate_ssp(str(systems.ssp_path(name)), stop, step, master=master)
+    assert fast.columns == slow.columns
+    assert np.array_equal(np.asarray(fast.data), np.asarray(slow.data))
+    assert np.array_equal(fast.time, slow.time)
+
+
+def test_c_hot_loop_records_every_nth_row_and_calls_on_row():
+    from ssp.archive import open_ssp
+    from ssp.master import Simulation
+    from ssp.reader import read_ssd
+    from ssp.recorder import Recorder
+    rows = []
+    with open_ssp(systems.ssp_path("hdu-step")) as folder:
+        r = Simulation(read_ssd(folder)).run(0.1, 1e-3, recorder=Recorder(every=10, on_row=lambda t, row: rows.append(t)))
+    assert np.allclose(r.time, np.arange(11) * 0.01)
+    assert np.allclose(rows, np.arange(11) * 0.01)

@@ -1,0 +1,138 @@
+"""The fixed-step hot loop of ssp.master in C (hl_master.c), loaded through ctypes.
+
+Compiled on first use with the system C compiler into build/kernel/ (or a
+temporary folder when that is not writable), under a name carrying the hash
+of its source.  `prepare` returns None -- and the master keeps its Python
+loop -- when no compiler is there, when HYDROLEG_PY_MASTER=1, or when a
+component needs the slow paths (Integer/Boolean connections).
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+SOURCE = HERE / "hl_master.c"
+MODES = {"jacobi": 0, "gauss-seidel": 1, "multirate": 2}
+FUNCTIONS = {1: "fmi2SetReal", 2: "fmi2DoStep", 3: "fmi2GetReal"}
+
+_c_long_p = ctypes.POINTER(ctypes.c_long)
+_c_double_p = ctypes.POINTER(ctypes.c_double)
+
+
+class Unit(ctypes.Structure):
+    _fields_ = [("c", ctypes.c_void_p), ("set_real", ctypes.c_void_p), ("do_step", ctypes.c_void_p),
+                ("get_real", ctypes.c_void_p), ("n_in", ctypes.c_long), ("in_vr", ctypes.c_void_p),
+                ("in_idx", ctypes.c_void_p), ("in_buf", ctypes.c_void_p), ("n_out", ctypes.c_long),
+                ("out_vr", ctypes.c_void_p), ("out_buf", ctypes.c_void_p), ("mult", ctypes.c_long)]
+
+
+class Fail(ctypes.Structure):
+    _fields_ = [("unit", ctypes.c_long), ("function", ctypes.c_int), ("status", ctypes.c_int),
+                ("k", ctypes.c_long), ("slot", ctypes.c_long)]
+
+
+_lib = None
+_tried = False
+
+
+def _compile() -> Path:
+    from fmus.ccompile import CFLAGS, ROOT, compiler
+    digest = hashlib.sha256(SOURCE.read_bytes()).hexdigest()[:12]
+    for d in (Path(os.environ.get("HYDROLEG_BUILD", ROOT / "build")) / "kernel",
+              Path(tempfile.gettempdir()) / "hydroleg_kernel"):
+        lib = d / f"hl_master_{digest}.so"
+        if lib.exists():
+            return lib
+        try:
+            d.mkdir(parents=True, exist_ok=True)
+            tmp = d / f".{lib.name}.{os.getpid()}"
+            subprocess.run([compiler(), *CFLAGS, str(SOURCE), "-o", str(tmp), "-lm"], check=True,
+                           capture_output=True, text=True)
+            os.replace(tmp, lib)     # atomic: concurrent first uses do not see half a file
+            return lib
+        except (OSError, subprocess.CalledProcessError):
+            continue
+    raise RuntimeError("cannot compile ssp/kernel/hl_master.c")
+
+
+def library():
+    """The loaded kernel, or None (no compiler / HYDROLEG_PY_MASTER=1)."""
+    global _lib, _tried
+    if os.environ.get("HYDROLEG_PY_MASTER") == "1":
+        return None
+    if not _tried:
+        _tried = True
+        try:
+            lib = ctypes.CDLL(str(_compile()))
+            lib.hl_master_run.argtypes = [ctypes.POINTER(Unit), ctypes.c_long, _c_double_p, ctypes.c_int,
+                                          ctypes.c_double, ctypes.c_double, ctypes.c_long, ctypes.c_long,
+                                          _c_double_p, ctypes.c_long, _c_long_p, ctypes.c_long, _c_long_p,
+                                          ctypes.POINTER(Fail)]
+            lib.hl_master_run.restype = ctypes.c_int
+            _lib = lib
+        except (RuntimeError, OSError):
+            _lib = None
+    return _lib
+
+
+class Kernel:
+    """One run's units, laid out for hl_master_run."""
+
+    def __init__(self, lib, units, mults, signals: np.ndarray, mode: str, rec: np.ndarray, perm: np.ndarray,
+                 every: int):
+        self.lib = lib
+        self.units = units
+        self.arr = (Unit * len(units))()
+        self._keep = []
+        base = signals.ctypes.data
+        for cu, u, m in zip(self.arr, units, mults):
+            f = u.fmu._functions
+            idx = np.ascontiguousarray(u.in_idx, dtype=np.int64)
+            self._keep.append(idx)
+            cu.c = u.handle
+            cu.set_real = ctypes.cast(f["fmi2SetReal"], ctypes.c_void_p).value
+            cu.do_step = ctypes.cast(f["fmi2DoStep"], ctypes.c_void_p).value
+            cu.get_real = ctypes.cast(f["fmi2GetReal"], ctypes.c_void_p).value
+            cu.n_in = u.n_real_in
+            cu.in_vr = ctypes.addressof(u.in_vr)
+            cu.in_idx = idx.ctypes.data
+            cu.in_buf = base + 8 * u.in_start
+            cu.n_out = u.n_real_out
+            cu.out_vr = ctypes.addressof(u.out_vr)
+            cu.out_buf = base + 8 * u.out_start
+            cu.mult = m
+        if not (rec.flags.c_contiguous and rec.dtype == np.float64 and signals.flags.c_contiguous):
+            raise ValueError("kernel needs C-contiguous float64 buffers")
+        self.signals = signals.ctypes.data_as(_c_double_p)
+        self.mode = MODES[mode]
+        self.rec, self.n_cols = rec, rec.shape[1] - 1
+        self.rec_p = rec.ctypes.data_as(_c_double_p)
+        self.perm = np.ascontiguousarray(perm, dtype=np.int64)
+        self.perm_p = self.perm.ctypes.data_as(_c_long_p)
+        self.every = every
+        self.rows = ctypes.c_long(0)
+        self.fail = Fail()
+
+    def run(self, t0: float, h: float, k0: int, k1: int, rows_done: int) -> tuple[int, Fail]:
+        """Steps [k0, k1); returns (rows recorded so far, Fail with unit -1 when all went well)."""
+        self.rows.value = rows_done
+        self.lib.hl_master_run(self.arr, len(self.units), self.signals, self.mode, t0, h, k0, k1,
+                               self.rec_p, self.n_cols, self.perm_p, self.every, ctypes.byref(self.rows),
+                               ctypes.byref(self.fail))
+        return self.rows.value, self.fail
+
+
+def prepare(units, mults, signals, mode, rec, perm, every, slow: bool):
+    if slow or mode not in MODES:
+        return None
+    lib = library()
+    if lib is None:
+        return None
+    return Kernel(lib, units, mults, signals, mode, rec, perm, every)

@@ -1,0 +1,122 @@
+/*
+ * hl_master.c -- the fixed-step hot loop of ssp/master.py in C.
+ *
+ * Same algorithm, same order of FMI calls and the same arithmetic as the
+ * Python loop (Jacobi, Gauss-Seidel, multirate): per FMU, gather its Real
+ * inputs from the signal array, fmi2SetReal, fmi2DoStep, fmi2GetReal into the
+ * signal array; check every output for NaN/Inf; copy a row of the recorded
+ * signals every `every` steps.  No FMI headers needed: the function pointers
+ * are fmpy's, passed in by ssp/kernel.py.  Stops at the first FMI status
+ * above fmi2Warning or the first non-finite output and says where
+ * (hl_fail); the Python side turns that into the same CosimError.
+ * Pure C, no globals, no Python: one call runs steps [k0, k1).
+ */
+#include <math.h>
+#include <stddef.h>
+
+typedef int (*hl_set_real)(void *c, const unsigned *vr, size_t n, const double *v);
+typedef int (*hl_do_step)(void *c, double t, double h, int new_step);
+typedef int (*hl_get_real)(void *c, const unsigned *vr, size_t n, double *v);
+
+typedef struct {
+    void *c;
+    hl_set_real set_real;
+    hl_do_step do_step;
+    hl_get_real get_real;
+    long n_in;
+    const unsigned *in_vr;
+    const long *in_idx;    /* signal slots feeding each input */
+    double *in_buf;        /* the inputs' own slots in the signal array */
+    long n_out;
+    const unsigned *out_vr;
+    double *out_buf;       /* the outputs' slots in the signal array */
+    long mult;             /* multirate: steps every mult-th point over mult * h */
+} hl_unit;
+
+typedef struct {
+    long unit;             /* index into the unit array, -1: none           */
+    int function;          /* 1 fmi2SetReal, 2 fmi2DoStep, 3 fmi2GetReal, 4 non-finite output */
+    int status;
+    long k;                /* step index                                     */
+    long slot;             /* for 4: index of the output within the unit     */
+} hl_fail;
+
+enum { MODE_JACOBI = 0, MODE_GAUSS_SEIDEL = 1, MODE_MULTIRATE = 2 };
+
+static int set_inputs(hl_unit *u, const double *signals)
+{
+    if (!u->n_in) return 0;
+    for (long i = 0; i < u->n_in; ++i) u->in_buf[i] = signals[u->in_idx[i]];
+    return u->set_real(u->c, u->in_vr, (size_t)u->n_in, u->in_buf);
+}
+
+static int get_outputs(hl_unit *u, long *bad)
+{
+    if (!u->n_out) return 0;
+    int st = u->get_real(u->c, u->out_vr, (size_t)u->n_out, u->out_buf);
+    if (st > 1) return st;
+    for (long i = 0; i < u->n_out; ++i)
+        if (!isfinite(u->out_buf[i])) { *bad = i; return -1; }
+    return 0;
+}
+
+#define FAIL(ui, fn, st) do { fail->unit = (ui); fail->function = (fn); fail->status = (st); \
+                              fail->k = k; return 1; } while (0)
+
+static int out_or_fail(hl_unit *u, long ui, long k, hl_fail *fail)
+{
+    long bad = -1;
+    int st = get_outputs(u, &bad);
+    if (st == -1) { fail->slot = bad; FAIL(ui, 4, 0); }
+    if (st > 1) FAIL(ui, 3, st);
+    return 0;
+}
+
+/* Runs steps k0 <= k < k1 from t0 + k h.  Returns 0, or 1 with *fail filled.
+ * *rows_done = number of recorded rows after the call. */
+int hl_master_run(hl_unit *units, long n_units, double *signals, int mode,
+                  double t0, double h, long k0, long k1,
+                  double *rec, long n_cols, const long *perm, long every, long *rows_done,
+                  hl_fail *fail)
+{
+    fail->unit = -1;
+    for (long k = k0; k < k1; ++k) {
+        const double t = t0 + k * h;
+        if (mode == MODE_GAUSS_SEIDEL) {
+            for (long i = 0; i < n_units; ++i) {
+                hl_unit *u = &units[i];
+                int st = set_inputs(u, signals);
+                if (st > 1) FAIL(i, 1, st);
+                st = u->do_step(u->c, t, h, 1);
+                if (st > 1) FAIL(i, 2, st);
+                if (out_or_fail(u, i, k, fail)) return 1;
+            }
+        } else {
+            const int mr = mode == MODE_MULTIRATE;
+            for (long i = 0; i < n_units; ++i) {
+                hl_unit *u = &units[i];
+                if (mr && k % u->mult) continue;
+                int st = set_inputs(u, signals);
+                if (st > 1) FAIL(i, 1, st);
+            }
+            for (long i = 0; i < n_units; ++i) {
+                hl_unit *u = &units[i];
+                if (mr && k % u->mult) continue;
+                int st = u->do_step(u->c, t, mr ? u->mult * h : h, 1);
+                if (st > 1) FAIL(i, 2, st);
+            }
+            for (long i = 0; i < n_units; ++i) {
+                hl_unit *u = &units[i];
+                if (mr && k % u->mult) continue;
+                if (out_or_fail(u, i, k, fail)) return 1;
+            }
+        }
+        if ((k + 1) % every == 0) {
+            double *row = rec + ((k + 1) / every) * (n_cols + 1);
+            row[0] = t0 + (k + 1) * h;
+            for (long j = 0; j < n_cols; ++j) row[1 + j] = signals[perm[j]];
+            *rows_done = (k + 1) / every + 1;
+        }
+    }
+    return 0;
+}
