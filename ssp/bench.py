@@ -7,8 +7,13 @@ leg_position_{fmpy_ssp,libcosim}_over_ours.  Figures (hdu-step,
 Jacobi, 1 kHz communication step, 10 s simulated):
   hdu_wall_s_per_sim_s, hdu_realtime_factor (loop only) and
   hdu_realtime_factor_with_setup (instantiation and archive extraction too);
-  per macro step: total, spent in the C cores, in the FMI calls (pythonfmu
-  glue + C), in the master (the rest); hdu_c_share_pct;
+  per macro step: total, spent in the C cores, in the FMI calls (made as
+  the hot loop makes them: from C through the shim's C fast path; their
+  glue = FMI calls - C cores), in the master (the rest: loop, exchange,
+  NaN checks, recording); hdu_c_share_pct; the same run with the hot loop
+  in Python (HYDROLEG_PY_MASTER=1) and with every FMI call through pythonfmu
+  as well (+ HYDROLEG_NO_FASTPATH=1), as macro_step_* and
+  hdu_realtime_factor_* keys;
   hdu_c_vs_python_speedup: the same HDU equations, the same integrator and
   tolerances, in pure Python (numpy) vs the C core, on the input sequence the
   co-simulation produced (ratio of times per step, one process, one run).
@@ -16,6 +21,7 @@ Jacobi, 1 kHz communication step, 10 s simulated):
 from __future__ import annotations
 
 import json
+import os
 import platform
 import time
 from pathlib import Path
@@ -27,9 +33,9 @@ from fmus.ccompile import load_core
 from fmus.reference.hdu import PythonHDU
 from fmus.slave_base import CCore
 
-from . import systems
+from . import kernel, systems
 from .archive import open_ssp
-from .master import Simulation
+from .master import CosimError, Simulation
 from .reader import read_ssd
 
 SIM_S = 10.0
@@ -46,8 +52,23 @@ def _ssv_params(system: str, component: str) -> dict:
         return dict(next(c for c in s.components if c.name == component).parameter_values)
 
 
-def measure_cosim() -> tuple[dict, object]:
-    """Best of REPEAT runs of the whole co-simulation (loop alone, and with setup)."""
+def measure_cosim(**env) -> tuple[dict, object]:
+    """Best of REPEAT runs of the whole co-simulation (loop alone, and with setup).
+
+    env: environment switches for these runs, e.g. HYDROLEG_PY_MASTER="1"."""
+    saved = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    try:
+        return _measure_cosim()
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _measure_cosim() -> tuple[dict, object]:
     best = None
     for _ in range(REPEAT):
         t0 = time.perf_counter()
@@ -82,8 +103,9 @@ def time_core_steps(make, inputs: np.ndarray, h: float) -> float:
     return best_of(once)
 
 
-def time_fmi_calls(r, n_steps: int = 5000) -> dict:
-    """The FMI calls alone (setReal + doStep + getReal per FMU, as the master makes them)."""
+def time_fmi_calls(r, n_steps: int = 5000, from_c: bool = True) -> dict:
+    """The FMI calls alone (setReal + doStep + getReal per FMU, as the master makes them:
+    from C when the C hot loop runs, else from Python through ctypes)."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
     per = {}
@@ -118,7 +140,10 @@ def time_fmi_calls(r, n_steps: int = 5000) -> dict:
                 dostep(c, k * STEP, STEP, 1)
                 getr(c, ovr, len(outs), oval)
             return (time.perf_counter() - t0) / n_steps
-        per[model] = best_of(once)
+
+        def once_c():   # as the C hot loop makes them
+            return kernel.time_unit(fmu, ivr, ival, ovr, oval, data if ins else np.zeros((0, 0)), n_steps, STEP)
+        per[model] = best_of(once_c if from_c else once)
         fmu.terminate()
         fmu.freeInstance()
     return per
@@ -176,7 +201,12 @@ def realtime_factors() -> dict:
             def once():
                 with open_ssp(systems.ssp_path(system)) as folder:
                     return Simulation(read_ssd(folder)).run(sim_s, step, master=master).wall_time_s
-            res[f"{system.replace('-', '_')}_{master.replace('-', '_')}_realtime_factor"] = sim_s / best_of(once)
+            key = f"{system.replace('-', '_')}_{master.replace('-', '_')}_realtime_factor"
+            try:
+                res[key] = sim_s / best_of(once)
+            except CosimError as e:   # reported, not hidden: the figure is missing for a reason
+                res[key] = None
+                res[key.replace("_realtime_factor", "_error")] = str(e).splitlines()[0][:200]
     return res
 
 
@@ -208,8 +238,12 @@ def main(out: Path) -> int:
         return (time.perf_counter() - t0) / n_py
     py_s = best_of(python_once)
     c_first_s = time_core_steps(lambda: _core("VariableLoadHDU", hdu_params)[0], u_hdu[:n_py], STEP)
-    fmi = time_fmi_calls(r)
+    from_c = kernel.library() is not None
+    fmi = time_fmi_calls(r, from_c=from_c)
     fmi_total = sum(fmi.values())
+    # the same run with the hot loop in Python, and with every FMI call in Python as well
+    py_loop, _ = measure_cosim(HYDROLEG_PY_MASTER="1")
+    py_all, _ = measure_cosim(HYDROLEG_PY_MASTER="1", HYDROLEG_NO_FASTPATH="1")
     engines = other_engines()
     leg_engines = leg_engine_ratios()
     rtf = realtime_factors()
@@ -220,11 +254,16 @@ def main(out: Path) -> int:
         "hdu_realtime_factor": SIM_S / cos["loop_s"],
         "hdu_realtime_factor_with_setup": SIM_S / cos["with_setup_s"],
         "macro_step_us": per_step * 1e6,
+        "hot_loop": "C (ssp/kernel)" if from_c else "Python",
+        "macro_step_python_loop_us": py_loop["loop_s"] / n * 1e6,
+        "macro_step_all_python_us": py_all["loop_s"] / n * 1e6,
+        "hdu_realtime_factor_python_loop": SIM_S / py_loop["loop_s"],
+        "hdu_realtime_factor_all_python": SIM_S / py_all["loop_s"],
         "c_cores_us_per_step": c_total * 1e6,
         "c_hdu_us_per_step": c_hdu_s * 1e6,
         "fmi_calls_us_per_step": fmi_total * 1e6,
         "fmi_calls_us_per_step_by_fmu": {k: v * 1e6 for k, v in fmi.items()},
-        "pythonfmu_glue_us_per_step": (fmi_total - c_total) * 1e6,
+        "fmi_glue_us_per_step": (fmi_total - c_total) * 1e6,
         "master_us_per_step": (per_step - fmi_total) * 1e6,
         "master_overhead_us_per_fmu_step": (per_step - fmi_total) * 1e6 / 3,
         "hdu_fmpy_ssp_over_ours": engines["fmpy_ssp_wall_s_per_sim_s"] / ours_s,

@@ -76,6 +76,9 @@ def library():
                                           _c_double_p, ctypes.c_long, _c_long_p, ctypes.c_long, _c_long_p,
                                           ctypes.POINTER(Fail)]
             lib.hl_master_run.restype = ctypes.c_int
+            lib.hl_master_time_unit.argtypes = [ctypes.POINTER(Unit), _c_double_p, ctypes.c_long,
+                                                ctypes.c_long, ctypes.c_double]
+            lib.hl_master_time_unit.restype = ctypes.c_double
             _lib = lib
         except (RuntimeError, OSError):
             _lib = None
@@ -136,3 +139,25 @@ def prepare(units, mults, signals, mode, rec, perm, every, slow: bool):
     if lib is None:
         return None
     return Kernel(lib, units, mults, signals, mode, rec, perm, every)
+
+
+def time_unit(fmu, in_vr, in_buf, out_vr, out_buf, series: np.ndarray, n_steps: int, h: float) -> float:
+    """Seconds per step of setReal + doStep + getReal on one instantiated fmpy FMU2Slave, called
+    from C like the hot loop calls them (the benchmark's FMI-call floor)."""
+    lib = library()
+    if lib is None:
+        raise RuntimeError("no C kernel (no compiler, or HYDROLEG_PY_MASTER=1)")
+    f = fmu._functions
+    u = Unit()
+    u.c = fmu.component
+    u.set_real = ctypes.cast(f["fmi2SetReal"], ctypes.c_void_p).value
+    u.do_step = ctypes.cast(f["fmi2DoStep"], ctypes.c_void_p).value
+    u.get_real = ctypes.cast(f["fmi2GetReal"], ctypes.c_void_p).value
+    u.n_in, u.in_vr, u.in_buf = len(in_buf) if series.size else 0, ctypes.addressof(in_vr), ctypes.addressof(in_buf)
+    u.n_out, u.out_vr, u.out_buf = len(out_buf), ctypes.addressof(out_vr), ctypes.addressof(out_buf)
+    u.mult = 1
+    data = np.ascontiguousarray(series if series.size else np.zeros((1, 1)), dtype=np.float64)
+    dt = lib.hl_master_time_unit(ctypes.byref(u), data.ctypes.data_as(_c_double_p), len(data), n_steps, h)
+    if dt < 0:
+        raise RuntimeError("an FMI call failed while timing")
+    return dt / n_steps

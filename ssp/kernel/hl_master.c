@@ -120,3 +120,26 @@ int hl_master_run(hl_unit *units, long n_units, double *signals, int mode,
     }
     return 0;
 }
+
+/* Benchmark helper: n_steps of fmi2SetReal + fmi2DoStep + fmi2GetReal on one
+ * unit, inputs replayed from series (n_rows rows of n_in values), called from
+ * C as hl_master_run calls them.  Returns the elapsed seconds, or -1 when a
+ * call failed. */
+#include <time.h>
+
+double hl_master_time_unit(hl_unit *u, const double *series, long n_rows, long n_steps, double h)
+{
+    struct timespec a, b;
+    clock_gettime(CLOCK_MONOTONIC, &a);
+    for (long k = 0; k < n_steps; ++k) {
+        if (u->n_in) {
+            const double *row = series + (k % n_rows) * u->n_in;
+            for (long i = 0; i < u->n_in; ++i) u->in_buf[i] = row[i];
+            if (u->set_real(u->c, u->in_vr, (size_t)u->n_in, u->in_buf) > 1) return -1.0;
+        }
+        if (u->do_step(u->c, k * h, h, 1) > 1) return -1.0;
+        if (u->n_out && u->get_real(u->c, u->out_vr, (size_t)u->n_out, u->out_buf) > 1) return -1.0;
+    }
+    clock_gettime(CLOCK_MONOTONIC, &b);
+    return (double)(b.tv_sec - a.tv_sec) + 1e-9 * (double)(b.tv_nsec - a.tv_nsec);
+}
