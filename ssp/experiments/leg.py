@@ -189,6 +189,13 @@ def leg_phase(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcom
 ROBUSTNESS = ("beta_eff", "Kd", "m_femur", "m_tibia")   # controller-model parameters put off by +-20 %
 
 
+def _triple_pole_gains(w_hip: float, w_knee: float) -> dict:
+    """Gains of eq. 13 placing the error dynamics (e3 + k_a e2 + k_d e1 + k_p e = 0, ei the i-th
+    derivative) at a triple pole -w: k_a = 3 w, k_d = 3 w^2, k_p = w^3."""
+    return {f"fl.k{i}{k}": v for i, w in (("1", w_hip), ("2", w_knee))
+            for k, v in (("a", 3.0 * w), ("d", 3.0 * w * w), ("p", w ** 3))}
+
+
 def _fl_model_defaults() -> dict:
     from fmus import table
     comp = Path(__file__).resolve().parents[2] / "components" / "feedback_linearisation" / "FeedbackLinearisation.toml"
@@ -201,7 +208,10 @@ def leg_fl_robustness(out: Path, master: str = "jacobi", step: float = 2.5e-4) -
     forms = {"modified": {},
              # eq. 13 with Table II's theoretical gains (components/feedback_linearisation/fl_theoretical.ssv)
              "theoretical": {"fl.modified": False, "fl.k1a": 10.0, "fl.k1d": 2e4, "fl.k1p": 7e5,
-                             "fl.k2a": 10.0, "fl.k2d": 1e3, "fl.k2p": 1e7, "fl.k_jerk_ref": 1.0}}
+                             "fl.k2a": 10.0, "fl.k2d": 1e3, "fl.k2p": 1e7, "fl.k_jerk_ref": 1.0},
+             # eq. 13 with a triple pole at -w (w = 130 / 180 rad/s hip / knee), the gains that make the
+             # theoretical law track our plant (fl_theoretical_tuned.ssv)
+             "theoretical_tuned": {"fl.modified": False, **_triple_pole_gains(130.0, 180.0), "fl.k_jerk_ref": 0.0}}
     cases = {"nominal": {}}
     for name in ROBUSTNESS:
         for f in (0.8, 1.2):
@@ -222,8 +232,13 @@ def leg_fl_robustness(out: Path, master: str = "jacobi", step: float = 2.5e-4) -
             err = max(float(np.sqrt(np.mean((r[f"leg.q_{j}"][win] - r[f"ref_{j}.y"][win]) ** 2))) / DEG
                       for j in ("hip", "knee"))
             metrics[f"{form}_{case}_rms_error_deg"] = err
-        worst = max(v for k, v in metrics.items() if k.startswith(form + "_") and "nominal" not in k)
+        worst = max(metrics[f"{form}_{case}_rms_error_deg"] for case in cases if case != "nominal")
         metrics[f"{form}_worst_rms_error_deg"] = worst
+        metrics[f"{form}_degradation_ratio"] = worst / metrics[f"{form}_nominal_rms_error_deg"]
+    # paper 001: the theoretical FL degrades under parameter error more than the modified one.
+    # Judged on the tuned theoretical gains: with Table II's (not Hurwitz) it fails already nominally.
+    metrics["theoretical_over_modified_degradation"] = (metrics["theoretical_tuned_degradation_ratio"]
+                                                        / metrics["modified_degradation_ratio"])
     out.mkdir(parents=True, exist_ok=True)
     rows = sorted(cases)
     with open(out / "results.csv", "w") as fh:
@@ -244,10 +259,16 @@ def leg_fl_robustness(out: Path, master: str = "jacobi", step: float = 2.5e-4) -
     fig.tight_layout()
     fig.savefig(out / "fl_robustness.png", dpi=110)
     plt.close(fig)
-    return Outcome("leg-fl-robustness", metrics, {k: None for k in metrics}, {}, master, step, wall, sim_s,
+    # the finding is checked, not a nominal accuracy of eq. 13: it tracks only at gains where it
+    # chatters between the +-10 V limits (components/feedback_linearisation/README.md)
+    tol = {"theoretical_over_modified_degradation": (1.0, 1e9), "modified_nominal_rms_error_deg": (0.0, 2.0)}
+    return Outcome("leg-fl-robustness", metrics, {k: None for k in metrics}, tol, master, step, wall, sim_s,
                    notes={"cases": "controller-model parameter x 0.8 / x 1.2, plant unchanged; worse of hip and knee",
                           "theoretical": "eq. 13 with Table II's theoretical gains, which are unstable as printed "
-                                         "(ka kd < kp on both joints): it fails already at the nominal model"})
+                                         "(ka kd < kp on both joints): it fails already at the nominal model",
+                          "theoretical_tuned": "eq. 13 with a triple pole at -130 / -180 rad/s (hip / knee): "
+                                               "k_a = 3w, k_d = 3w^2, k_p = w^3 (fl_theoretical_tuned.ssv)",
+                          "degradation_ratio": "worst / nominal RMS error over the 8 off-model cases"})
 
 
 EXPERIMENTS = {"leg-step": leg_step, "leg-sine": leg_sine, "leg-phase": leg_phase,
