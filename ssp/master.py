@@ -520,26 +520,24 @@ class Simulation:
             # OSP libcosim.  At most one pass per FMU plus one (a chain of
             # direct feedthrough settles in that many; a loop that does not
             # settle keeps the last pass, to be resolved by the first step).
-            for it in range(len(self.units) + 1):
-                before = signals.copy()
+            def exchange():   # every output (and constant source) to the inputs it feeds
                 for u in self.units:
                     get_outputs(u, t)
                     get_slow(u, u.const_spec, t)
                     get_slow(u, u.free_in_spec, t)
                 for u in units:
                     set_inputs(u, t)
+
+            for it in range(len(self.units) + 1):
+                before = signals.copy()
+                exchange()
                 if it and np.array_equal(signals, before):
                     break
             for u in self.units:
                 self._check(u, "fmi2ExitInitializationMode",
                             u.fmu._functions["fmi2ExitInitializationMode"](u.handle), t, result_fn)
                 u.initialized = True
-            for u in self.units:
-                get_outputs(u, t)
-                get_slow(u, u.const_spec, t)
-                get_slow(u, u.free_in_spec, t)
-            for u in units:
-                set_inputs(u, t)
+            exchange()
             record(0, t)
 
             # ---------------------------------------------------------- hot loop

@@ -286,6 +286,14 @@ fmi2Status fmi2Reset(fmi2Component c)
 }
 
 /* ------------------------------------------------------------ C fast path */
+/* every vr is in the map and, with want != 0, in that buffer ('u') */
+static int fast_covers(const Fast *fp, const fmi2ValueReference vr[], size_t n, char want)
+{
+    for (size_t i = 0; i < n; ++i)
+        if (vr[i] >= fp->nvr || !fp->sec[vr[i]] || (want && fp->sec[vr[i]] != want)) return 0;
+    return 1;
+}
+
 fmi2Status fmi2Terminate(fmi2Component c)
 {
     if (!c) return fmi2Error;
@@ -301,14 +309,9 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     if (!c) return fmi2Error;
     Shim *s = c;
     Fast *fp = &s->fast;
-    if (fp->on) {
-        size_t i = 0;
-        for (; i < n; ++i)
-            if (vr[i] >= fp->nvr || fp->sec[vr[i]] != 'u') break;
-        if (i == n) {   /* inputs only: straight into the core's input buffer */
-            for (i = 0; i < n; ++i) fp->u[fp->idx[vr[i]]] = v[i];
-            return s->error ? fmi2Error : fmi2OK;
-        }
+    if (fp->on && fast_covers(fp, vr, n, 'u')) {   /* inputs only: into the core's input buffer */
+        for (size_t i = 0; i < n; ++i) fp->u[fp->idx[vr[i]]] = v[i];
+        return s->error ? fmi2Error : fmi2OK;
     }
     fmi2SetRealTYPE *f = INNER(fmi2SetReal);
     if (!f) return fmi2Error;
@@ -320,18 +323,13 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     if (!c) return fmi2Error;
     Shim *s = c;
     Fast *fp = &s->fast;
-    if (fp->on) {
-        size_t i = 0;
-        for (; i < n; ++i)
-            if (vr[i] >= fp->nvr || !fp->sec[vr[i]]) break;
-        if (i == n) {
-            for (i = 0; i < n; ++i) {
-                const unsigned k = fp->idx[vr[i]];
-                const char sec = fp->sec[vr[i]];
-                v[i] = sec == 'y' ? fp->y[k] : (sec == 'u' ? fp->u[k] : fp->p[k]);
-            }
-            return s->error ? fmi2Error : fmi2OK;
+    if (fp->on && fast_covers(fp, vr, n, 0)) {
+        for (size_t i = 0; i < n; ++i) {
+            const unsigned k = fp->idx[vr[i]];
+            const char sec = fp->sec[vr[i]];
+            v[i] = sec == 'y' ? fp->y[k] : (sec == 'u' ? fp->u[k] : fp->p[k]);
         }
+        return s->error ? fmi2Error : fmi2OK;
     }
     fmi2GetRealTYPE *f = INNER(fmi2GetReal);
     if (!f) return fmi2Error;
