@@ -7,6 +7,7 @@ import ctypes
 import math
 import tempfile
 import time as _time
+import warnings
 from ctypes import POINTER, byref, c_double
 from pathlib import Path
 from typing import Callable
@@ -40,7 +41,21 @@ except Exception:  # pragma: no cover
     _addLoggerProxy = None
 
 
-MASTERS = ("jacobi", "gauss-seidel", "multirate", "iterative")
+MASTERS = ("jacobi", "gauss-seidel", "multirate", "iterative", "adaptive")
+
+# defaults of rtol / atol per master (run(..., rtol=None, atol=None))
+_TOLERANCES = {"iterative": (1e-8, 1e-10), "adaptive": (1e-3, 1e-6)}
+# step controller of the adaptive master: H_new = H clamp(SAFETY err^-1/2, FMIN, FMAX)
+_SAFETY, _FMIN, _FMAX = 0.9, 0.2, 2.0
+
+
+class AlgebraicLoopError(SSPError):
+    """A cycle of direct feedthrough that a sequential (Gauss-Seidel) master cannot order;
+    ``loops`` lists each loop's component names."""
+
+    def __init__(self, message: str, loops: list[list[str]]):
+        super().__init__(message)
+        self.loops = loops
 
 
 class CosimError(RuntimeError):
@@ -173,17 +188,99 @@ class Simulation:
             if not isinstance(value, str):
                 raise SSPError(f"component {u.name!r}: variable {vname!r} is String, got {value!r}")
 
+    def feedthrough(self, u: _Unit) -> dict[str, set[str] | None]:
+        """Output name -> the input names it depends on directly, from the FMU's
+        ModelStructure <Outputs> ``dependencies`` (None: the attribute is absent, the
+        dependency is not declared)."""
+        out: dict[str, set[str] | None] = {}
+        for unk in u.md.outputs or []:
+            deps = unk.dependencies
+            out[unk.variable.name] = (None if deps is None else
+                                      {d.name for d in deps if d.causality == "input"})
+        return out
+
+    def algebraic_loops(self) -> list[list[str]]:
+        """Algebraic loops of the connection graph: cycles in which every FMU's output
+        depends directly (declared ModelStructure dependencies) on the input the cycle
+        enters it by.  Each loop is the list of its component names in SSD order.
+        Outputs without a ``dependencies`` attribute count as not feeding through
+        (undeclared: the cycle is broken as any other, see topological_order)."""
+        succ: dict[tuple[str, str], list[tuple[str, str]]] = collections.defaultdict(list)
+        for conn in self.system.connections:
+            src = self._by_name[conn.start_element].comp.connector(conn.start_connector)
+            if src.kind == "output":
+                succ[(conn.start_element, conn.start_connector)].append(
+                    (conn.end_element, conn.end_connector))
+        for u in self.units:
+            for oname, deps in self.feedthrough(u).items():
+                for iname in deps or ():
+                    succ[(u.name, iname)].append((u.name, oname))
+        # strongly connected components (iterative Tarjan) of the port graph
+        index: dict = {}
+        low: dict = {}
+        on_stack: set = set()
+        stack: list = []
+        sccs: list[list[tuple[str, str]]] = []
+        counter = 0
+        nodes = list(succ) + [w for vs in list(succ.values()) for w in vs]
+        for root in nodes:
+            if root in index:
+                continue
+            work = [(root, iter(succ.get(root, ())))]
+            index[root] = low[root] = counter
+            counter += 1
+            stack.append(root)
+            on_stack.add(root)
+            while work:
+                v, it = work[-1]
+                for w in it:
+                    if w not in index:
+                        index[w] = low[w] = counter
+                        counter += 1
+                        stack.append(w)
+                        on_stack.add(w)
+                        work.append((w, iter(succ.get(w, ()))))
+                        break
+                    if w in on_stack:
+                        low[v] = min(low[v], index[w])
+                else:
+                    work.pop()
+                    if work:
+                        low[work[-1][0]] = min(low[work[-1][0]], low[v])
+                    if low[v] == index[v]:
+                        comp = []
+                        while True:
+                            w = stack.pop()
+                            on_stack.discard(w)
+                            comp.append(w)
+                            if w == v:
+                                break
+                        if len(comp) > 1 or v in succ.get(v, ()):
+                            sccs.append(comp)
+        pos = {u.name: i for i, u in enumerate(self.units)}
+        return [sorted({c for c, _ in comp}, key=pos.__getitem__) for comp in sccs]
+
     def topological_order(self) -> list[str]:
-        """Kahn's algorithm over the component graph; cycles are broken by SSD order."""
+        """Kahn's algorithm over the component graph; cycles are broken by SSD order.
+
+        Only cycles without direct feedthrough can be broken (each FMU in it then
+        sees one input a step late, which is what Gauss-Seidel does with any
+        cycle); an algebraic loop (see algebraic_loops) has no such order, and
+        run(master="gauss-seidel") refuses it by name."""
         names = [u.name for u in self.units]
         pos = {n: i for i, n in enumerate(names)}
         succ: dict[str, set[str]] = {n: set() for n in names}
+        ft_pred: dict[str, set[str]] = {n: set() for n in names}  # a -> b enters b's feedthrough
+        fed = {u.name: {i for deps in self.feedthrough(u).values() for i in deps or ()}
+               for u in self.units}
         for conn in self.system.connections:
             src = self._by_name[conn.start_element].comp.connector(conn.start_connector)
             if src.kind != "output":
                 continue  # parameters are constant after initialization
             if conn.start_element != conn.end_element:
                 succ[conn.start_element].add(conn.end_element)
+                if conn.end_connector in fed[conn.end_element]:
+                    ft_pred[conn.end_element].add(conn.start_element)
         indeg = {n: 0 for n in names}
         for a in names:
             for b in succ[a]:
@@ -192,6 +289,8 @@ class Simulation:
         order: list[str] = []
         while remaining:
             ready = [n for n in remaining if indeg[n] == 0]
+            if not ready:  # a cycle: break it where no direct feedthrough is waiting
+                ready = [n for n in remaining if not (ft_pred[n] & remaining)]
             pick = min(ready or remaining, key=pos.__getitem__)
             remaining.discard(pick)
             order.append(pick)
@@ -270,8 +369,9 @@ class Simulation:
     # ---------------------------------------------------------------------- run
     def run(self, stop_time: float, step_size: float, master: str = "jacobi", start_time: float = 0.0,
             recorder: Recorder | None = None, order: list[str] | None = None,
-            multipliers: dict[str, int] | None = None, rtol: float = 1e-8, atol: float = 1e-10,
-            max_iterations: int = 30) -> Result:
+            multipliers: dict[str, int] | None = None, rtol: float | None = None,
+            atol: float | None = None, max_iterations: int = 30, min_step: float | None = None,
+            max_step: float | None = None) -> Result:
         """Fixed-step co-simulation.
 
         master: "jacobi", "gauss-seidel", or "multirate" = Jacobi in which component i
@@ -283,7 +383,41 @@ class Simulation:
         (fmi2GetFMUstate / fmi2SetFMUstate) with the inputs held at the latest
         outputs at t + h, until the Real outputs change by at most
         atol + rtol |y| between iterations (a fixed point: the coupling is
-        implicit); more than max_iterations raises CosimError.
+        implicit); more than max_iterations raises CosimError (rtol, atol default
+        1e-8, 1e-10);
+        or "adaptive" = error-controlled Jacobi macro steps with rejection and
+        rollback (fmi2GetFMUstate / fmi2SetFMUstate), see below.
+
+        Adaptive master.  ``step_size`` is the output interval and the
+        communication grid: results are recorded at start_time + k step_size
+        (the same rows as the fixed-step masters) and no macro step crosses a
+        grid point, so a sampled controller whose sample time is a multiple of
+        step_size always samples at a communication point, with fresh inputs.
+        Inside each interval the macro step H adapts within
+        [min_step, max_step] (defaults step_size 1e-4 and step_size; max_step
+        may not exceed step_size); the first H is max_step, later ones carry
+        over from the controller, and a step that would leave a sliver before
+        the next grid point is split into two equal ones.  Step doubling: from
+        the states saved at t, one Jacobi step of H (outputs y_H), roll back,
+        two Jacobi steps of H/2 (outputs y_H/2, kept if accepted).  Error over
+        the connected Real outputs (the coupling signals):
+            err = max_i |y_H,i - y_H/2,i| / (atol + rtol max(|y_H/2,i|, peak_i)),
+        peak_i = largest |y_i| at accepted points so far (so that the zero
+        crossings of an oscillating signal do not ask for tiny steps; atol is
+        in each signal's own unit).  err <= 1 accepts; otherwise (also when an
+        output is non-finite) the FMUs are rolled back to t and H shrinks.
+        Controller H_new = H clamp(0.9 err^(-1/2), 0.2, 2): with the inputs
+        held (zero-order hold), the coupling error of one step in the states is
+        O(H^2) (the input error O(H) integrated over H), the global one O(H);
+        step doubling estimates the O(H^2) term, hence exponent -1/(1+1).
+        Outputs with direct feedthrough carry an O(H) error, for which the
+        exponent under-corrects: one more rejection, never an oscillation.
+        At min_step with err > 1 the step is accepted and counted
+        (stats["forced"], one RuntimeWarning per run): a discontinuity inside
+        a step (a source jumping between grid points) would otherwise stop the
+        run; a non-finite output at min_step raises CosimError.  Multipliers
+        are not used.  ``Result.stats`` holds accepted, rejected, forced,
+        do_steps, h_min, h_max (of accepted steps) and the tolerances.
         """
         master = master.lower().replace("_", "-")
         if master in ("gs", "gaussseidel"):
@@ -306,11 +440,34 @@ class Simulation:
             raise ValueError(f"(stop_time - start_time) = {stop_time - start_time!r} is not a multiple "
                              f"of step_size {step_size!r}")
         names = [u.name for u in self.units]
-        if master == "iterative":
+        rtol_d, atol_d = _TOLERANCES.get(master, (1e-8, 1e-10))
+        rtol = rtol_d if rtol is None else float(rtol)
+        atol = atol_d if atol is None else float(atol)
+        if not (rtol >= 0 and atol >= 0 and rtol + atol > 0 and math.isfinite(rtol + atol)):
+            raise ValueError(f"rtol, atol must be finite, >= 0 and not both 0, got {rtol!r}, {atol!r}")
+        if master == "adaptive":
+            max_step = float(step_size if max_step is None else max_step)
+            min_step = float(1e-4 * step_size if min_step is None else min_step)
+            if not (0 < min_step <= max_step and math.isfinite(max_step)):
+                raise ValueError(f"adaptive master: need 0 < min_step <= max_step, got {min_step!r}, {max_step!r}")
+            if max_step > step_size * (1 + 1e-12):
+                raise ValueError(f"adaptive master: max_step {max_step!r} exceeds step_size {step_size!r}, "
+                                 "the output interval and communication grid: use a larger step_size")
+        elif min_step is not None or max_step is not None:
+            raise ValueError(f"min_step / max_step apply to the adaptive master, not to {master!r}")
+        if master in ("iterative", "adaptive"):
             lacking = [u.name for u in self.units if not u.md.coSimulation.canGetAndSetFMUstate]
             if lacking:
-                raise ValueError(f"iterative master: {', '.join(lacking)} cannot get and set its FMU state")
-        if master in ("jacobi", "multirate", "iterative"):
+                raise ValueError(f"{master} master: {', '.join(lacking)} cannot get and set its FMU state")
+        if master == "gauss-seidel":
+            loops = self.algebraic_loops()
+            if loops:
+                desc = "; ".join(" -> ".join(f"'{c}'" for c in lp + lp[:1]) for lp in loops)
+                raise AlgebraicLoopError(
+                    f"gauss-seidel: algebraic loop (direct feedthrough declared in every FMU of the "
+                    f"cycle) through components {desc}: a sequential master cannot order it; use "
+                    f"--master iterative (fixed point) or jacobi", loops)
+        if master in ("jacobi", "multirate", "iterative", "adaptive"):
             run_order = list(names) if order is None else list(order)
         else:
             run_order = self.topological_order() if order is None else list(order)
@@ -534,7 +691,8 @@ class Simulation:
             gs = master == "gauss-seidel"
             multirate = master == "multirate"
             iterative = master == "iterative"
-            fmu_states = [fmi2FMUstate() for _ in units] if iterative else []
+            adaptive = master == "adaptive"
+            fmu_states = [fmi2FMUstate() for _ in units] if iterative or adaptive else []
 
             def save_states(t):
                 for p, st_ in zip(plan, fmu_states):
@@ -586,54 +744,159 @@ class Simulation:
                 if slow_out:
                     get_slow(u, u.other_out_spec, t)
 
-            for k in range(n_steps):
-                t = start_time + k * h
-                if gs:   # each FMU sees the outputs its predecessors computed in this step
+            def run_adaptive():
+                """Step doubling with rollback on the grid start_time + k h (see run)."""
+                err_slots = sorted({slot[(c.start_element, c.start_connector)]
+                                    for c in self.system.connections
+                                    if self._by_name[c.start_element].comp.connector(c.start_connector).kind
+                                    == "output" and self._by_name[c.start_element].conn_types[
+                                        c.start_connector] == _REAL})
+                err_idx = np.asarray(err_slots, dtype=np.intp)
+                real_out = np.asarray([s_ for u in units for s_ in range(u.out_start, u.out_start + u.n_real_out)],
+                                      dtype=np.intp)
+                peak = np.abs(out_region[err_idx])
+                y_t = out_region.copy()
+                hmin, hmax = min_step, max_step
+                tiny = 1e-9 * hmin
+                st_ = {"accepted": 0, "rejected": 0, "forced": 0, "do_steps": 0,
+                       "h_min": math.inf, "h_max": 0.0, "rtol": rtol, "atol": atol,
+                       "min_step": hmin, "max_step": hmax}
+                nu = len(plan)
+
+                def jacobi(t0, hh):
                     for p in plan:
-                        set_inputs(p, t)
-                        do_step(p, t)
-                        get_outputs(p, t + h)
-                elif multirate:   # Jacobi over the FMUs due at this point, each over its own step
-                    due = [(p, m) for p, m in zip(plan, plan_mult) if k % m == 0]
-                    for p, m in due:
-                        set_inputs(p, t)
-                    for p, m in due:
-                        do_step(p, t, m * h)
-                    for p, m in due:
-                        get_outputs(p, t + h)
-                elif iterative:   # fixed point of the step: inputs = outputs at t + h
-                    save_states(t)
-                    last = None
-                    for it in range(max_iterations):
+                        set_inputs(p, t0)
+                    for p in plan:
+                        do_step(p, t0, hh)
+                    for p in plan:   # finiteness is judged by the caller
+                        if p[10]:
+                            rc = p[4](p[1], p[11], p[10], p[12])
+                            if rc > 1:
+                                raise self._fail(p[0], "fmi2GetReal", rc, t0 + hh, result_fn)
+                        if p[16]:
+                            get_slow(p[0], p[0].other_out_spec, t0 + hh)
+
+                H = hmax   # the controller's proposal, carried across grid points
+                t_ = start_time
+                for k in range(n_steps):
+                    t_next = start_time + (k + 1) * h
+                    while True:
+                        rem = t_next - t_
+                        if H >= rem - tiny:
+                            hh, land = rem, True
+                        elif H > 0.5 * rem:
+                            hh, land = 0.5 * rem, False   # two equal steps, no sliver
+                        else:
+                            hh, land = H, False
+                        y_t[:] = out_region
+                        save_states(t_)
+                        while True:
+                            jacobi(t_, hh)
+                            y_big = out_region[err_idx]
+                            restore_states(t_)
+                            out_region[:] = y_t
+                            half = 0.5 * hh
+                            jacobi(t_, half)
+                            jacobi(t_ + half, hh - half)
+                            st_["do_steps"] += 3 * nu
+                            y_half = out_region[err_idx]
+                            finite = bool(np.isfinite(out_region[real_out]).all())
+                            if len(err_idx):
+                                e = np.abs(y_big - y_half) / (atol + rtol * np.maximum(np.abs(y_half), peak))
+                                err = float(e.max())
+                            else:
+                                err = 0.0
+                            finite = finite and math.isfinite(err)
+                            at_min = hh <= hmin * (1 + 1e-9)
+                            if finite and (err <= 1.0 or at_min):
+                                if err > 1.0:
+                                    st_["forced"] += 1
+                                break
+                            if not finite and at_min:
+                                for p in plan:
+                                    check_outputs(p[0], t_ + hh)
+                                raise CosimError(f"adaptive master: non-finite coupling error at t={t_!r} "
+                                                 f"with the minimum step {hmin!r}", result=result_fn(), time=t_)
+                            st_["rejected"] += 1
+                            restore_states(t_)
+                            out_region[:] = y_t
+                            f = _FMIN if not finite else min(1.0, max(_FMIN, _SAFETY * err ** -0.5))
+                            hh, land = max(hmin, hh * f), False
+                            H = hh
+                        free_states()
+                        st_["accepted"] += 1
+                        st_["h_min"] = min(st_["h_min"], hh)
+                        st_["h_max"] = max(st_["h_max"], hh)
+                        np.maximum(peak, np.abs(y_half), out=peak)
+                        f = _FMAX if err == 0.0 else min(_FMAX, max(_FMIN, _SAFETY * err ** -0.5))
+                        H_new = min(hmax, max(hmin, hh * f))
+                        if land and hh < H and err <= 1.0:
+                            H_new = max(H_new, H)   # cut short by the grid, not by the error
+                        H = H_new
+                        if land:
+                            t_ = t_next
+                            break
+                        t_ = t_ + hh
+                    record(k + 1, t_next)
+                if st_["forced"]:
+                    warnings.warn(f"adaptive master: {st_['forced']} step(s) accepted at min_step "
+                                  f"{hmin!r} with the error above tolerance", RuntimeWarning, stacklevel=3)
+                return st_
+
+            if adaptive:
+                stats = run_adaptive()
+            else:
+                stats = {"accepted": n_steps, "rejected": 0}
+                for k in range(n_steps):
+                    t = start_time + k * h
+                    if gs:   # each FMU sees the outputs its predecessors computed in this step
+                        for p in plan:
+                            set_inputs(p, t)
+                            do_step(p, t)
+                            get_outputs(p, t + h)
+                    elif multirate:   # Jacobi over the FMUs due at this point, each over its own step
+                        due = [(p, m) for p, m in zip(plan, plan_mult) if k % m == 0]
+                        for p, m in due:
+                            set_inputs(p, t)
+                        for p, m in due:
+                            do_step(p, t, m * h)
+                        for p, m in due:
+                            get_outputs(p, t + h)
+                    elif iterative:   # fixed point of the step: inputs = outputs at t + h
+                        save_states(t)
+                        last = None
+                        for it in range(max_iterations):
+                            for p in plan:
+                                set_inputs(p, t)
+                            for p in plan:
+                                do_step(p, t)
+                            for p in plan:
+                                get_outputs(p, t + h)
+                            if last is not None and np.all(np.abs(out_region - last)
+                                                           <= atol + rtol * np.abs(out_region)):
+                                break
+                            last = out_region.copy()
+                            restore_states(t)
+                        else:
+                            worst = int(np.argmax(np.abs(out_region - last)))
+                            raise CosimError(f"iterative master: no fixed point after {max_iterations} iterations "
+                                             f"at t={t!r} (largest change in output slot {worst})",
+                                             result=result_fn(), time=t)
+                        free_states()
+                    else:    # Jacobi: every FMU sees the outputs of the previous communication point
                         for p in plan:
                             set_inputs(p, t)
                         for p in plan:
                             do_step(p, t)
                         for p in plan:
                             get_outputs(p, t + h)
-                        if last is not None and np.all(np.abs(out_region - last)
-                                                       <= atol + rtol * np.abs(out_region)):
-                            break
-                        last = out_region.copy()
-                        restore_states(t)
-                    else:
-                        worst = int(np.argmax(np.abs(out_region - last)))
-                        raise CosimError(f"iterative master: no fixed point after {max_iterations} iterations "
-                                         f"at t={t!r} (largest change in output slot {worst})",
-                                         result=result_fn(), time=t)
-                    free_states()
-                else:    # Jacobi: every FMU sees the outputs of the previous communication point
-                    for p in plan:
-                        set_inputs(p, t)
-                    for p in plan:
-                        do_step(p, t)
-                    for p in plan:
-                        get_outputs(p, t + h)
-                record(k + 1, start_time + (k + 1) * h)
+                    record(k + 1, start_time + (k + 1) * h)
             t = stop_time
             wall = _time.perf_counter() - t_wall0
             recorder.n_rows = rows_done[0]
-            return recorder.result(rows_done[0], wall)
+            res = recorder.result(rows_done[0], wall)
+            res.stats = dict(stats, master=master)
+            return res
         finally:
             np.seterr(**np_err)
             self._free_all()

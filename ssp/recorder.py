@@ -13,7 +13,9 @@ class Result:
     """Recorded co-simulation results.
 
     ``time`` has shape (n,), ``data`` has shape (n, len(columns)); column ``i`` of
-    ``data`` holds the signal named ``columns[i]``.
+    ``data`` holds the signal named ``columns[i]``.  ``stats``: what the master
+    did (at least ``master``, ``accepted`` and ``rejected`` macro steps; the
+    adaptive master adds its step sizes and counts, see Simulation.run).
     """
 
     time: np.ndarray
@@ -21,6 +23,7 @@ class Result:
     data: np.ndarray
     wall_time_s: float = 0.0
     meta: dict = field(default_factory=dict)
+    stats: dict = field(default_factory=dict)
 
     def __post_init__(self):
         self._index = {c: i for i, c in enumerate(self.columns)}
