@@ -394,7 +394,7 @@ class Simulation:
         grid point, so a sampled controller whose sample time is a multiple of
         step_size always samples at a communication point, with fresh inputs.
         Inside each interval the macro step H adapts within
-        [min_step, max_step] (defaults step_size 1e-4 and step_size; max_step
+        [min_step, max_step] (defaults step_size 1e-3 and step_size; max_step
         may not exceed step_size); the first H is max_step, later ones carry
         over from the controller, and a step that would leave a sliver before
         the next grid point is split into two equal ones.  Step doubling: from
@@ -417,7 +417,9 @@ class Simulation:
         a step (a source jumping between grid points) would otherwise stop the
         run; a non-finite output at min_step raises CosimError.  Multipliers
         are not used.  ``Result.stats`` holds accepted, rejected, forced,
-        do_steps, h_min, h_max (of accepted steps) and the tolerances.
+        do_steps, h_min, h_max (of accepted steps), the tolerances and
+        ``limiting``: the coupling signals that most often had the largest error
+        in rejected or forced steps, with their counts.
         """
         master = master.lower().replace("_", "-")
         if master in ("gs", "gaussseidel"):
@@ -447,7 +449,7 @@ class Simulation:
             raise ValueError(f"rtol, atol must be finite, >= 0 and not both 0, got {rtol!r}, {atol!r}")
         if master == "adaptive":
             max_step = float(step_size if max_step is None else max_step)
-            min_step = float(1e-4 * step_size if min_step is None else min_step)
+            min_step = float(1e-3 * step_size if min_step is None else min_step)
             if not (0 < min_step <= max_step and math.isfinite(max_step)):
                 raise ValueError(f"adaptive master: need 0 < min_step <= max_step, got {min_step!r}, {max_step!r}")
             if max_step > step_size * (1 + 1e-12):
@@ -762,6 +764,8 @@ class Simulation:
                        "h_min": math.inf, "h_max": 0.0, "rtol": rtol, "atol": atol,
                        "min_step": hmin, "max_step": hmax}
                 nu = len(plan)
+                slot_name = {v: f"{a}.{b}" for (a, b), v in slot.items()}
+                limiting: dict[str, int] = {}
 
                 def jacobi(t0, hh):
                     for p in plan:
@@ -808,6 +812,10 @@ class Simulation:
                                 err = 0.0
                             finite = finite and math.isfinite(err)
                             at_min = hh <= hmin * (1 + 1e-9)
+                            if err > 1.0 and len(err_idx):   # which signal limits the step
+                                worst = slot_name[err_slots[int(np.nanargmax(e)) if finite else
+                                                            int(np.argmax(~np.isfinite(e)))]]
+                                limiting[worst] = limiting.get(worst, 0) + 1
                             if finite and (err <= 1.0 or at_min):
                                 if err > 1.0:
                                     st_["forced"] += 1
@@ -838,6 +846,7 @@ class Simulation:
                             break
                         t_ = t_ + hh
                     record(k + 1, t_next)
+                st_["limiting"] = dict(sorted(limiting.items(), key=lambda kv: -kv[1])[:5])
                 if st_["forced"]:
                     warnings.warn(f"adaptive master: {st_['forced']} step(s) accepted at min_step "
                                   f"{hmin!r} with the error above tolerance", RuntimeWarning, stacklevel=3)

@@ -1,0 +1,313 @@
+"""The master algorithms against small FMUs with exact solutions (tests/analytic_fmus.py).
+
+Convergence orders.  Each FMU integrates its own ODE exactly over a macro step
+with its input held (zero-order hold, ZOH), so the only error is the coupling
+error.  Over one step of H the held input differs from the true one by
+O(H) (u(t) - u(tau) ~ u' (tau - t)), which the FMU integrates over H: a
+local error O(H^2) in the states, accumulated over T/H steps: global error
+O(H), first order, for
+  - jacobi (inputs held at their values at t),
+  - gauss-seidel (the second FMU holds the first one's output at t + H: still
+    a constant over the step, still O(H) per unit time),
+  - multirate with every multiplier 1 (the same arithmetic as Jacobi),
+  - iterative (inputs held at the converged values at t + H: the coupling of
+    implicit Euler, again ZOH, first order; only the sign of the error differs).
+No master here extrapolates the inputs, so none is of second order.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from analytic_fmus import build_all
+from ssp.archive import open_ssp
+from ssp.master import AlgebraicLoopError, CosimError, Simulation
+from ssp.reader import read_ssd
+from test_ssp_master import component, inline_binding, ssd, write_ssp
+
+# x1' = -A1 x1 + B1 x2,  x2' = -A2 x2 + B2 x1 (s1, s2): a contracting coupled pair
+# (logarithmic max-norm max(-A1 + |B1|, -A2 + |B2|) = -0.2 < 0), eigenvalues -1.25 +- 0.76i.
+A1, B1, A2, B2 = 1.0, 0.8, 1.5, -0.8
+X0 = np.array([1.0, 0.0])
+T = 2.0
+MATRIX = np.array([[-A1, B1], [B2, -A2]])
+FIRST_ORDER_CONNS = [("u", "input", "Real"), ("y", "output", "Real")]
+
+
+@pytest.fixture(scope="module")
+def analytic_fmus(tmp_path_factory):
+    return build_all(tmp_path_factory.mktemp("analytic_fmus"))
+
+
+@pytest.fixture(scope="module")
+def coupled(analytic_fmus, tmp_path_factory):
+    comps = [component("s1", "resources/first_order.fmu", FIRST_ORDER_CONNS,
+                       inline_binding({"a": A1, "b": B1, "y0": float(X0[0])})),
+             component("s2", "resources/first_order.fmu", FIRST_ORDER_CONNS,
+                       inline_binding({"a": A2, "b": B2, "y0": float(X0[1])}))]
+    p = write_ssp(tmp_path_factory.mktemp("coupled") / "coupled.ssp",
+                  ssd(comps, [("s1", "y", "s2", "u"), ("s2", "y", "s1", "u")], name="coupled"),
+                  {"resources/first_order.fmu": analytic_fmus["first_order"]})
+    with open_ssp(p) as folder:
+        yield Simulation(read_ssd(folder))
+
+
+def exact_coupled(t):
+    return expm(MATRIX * t) @ X0
+
+
+def global_error(res) -> float:
+    x = np.array([res["s1.y"][-1], res["s2.y"][-1]])
+    return float(np.max(np.abs(x - exact_coupled(res.time[-1]))))
+
+
+def loglog_slope(hs, errs) -> float:
+    return float(np.polyfit(np.log(hs), np.log(errs), 1)[0])
+
+
+MASTER_KW = {"jacobi": {}, "gauss-seidel": {}, "multirate": {"multipliers": {"s1": 1, "s2": 1}},
+             "iterative": {"rtol": 1e-13, "atol": 1e-15}}
+
+
+@pytest.mark.parametrize("master", list(MASTER_KW))
+def test_convergence_order_on_coupled_first_order_systems(coupled, master):
+    """Global error at T against the matrix exponential, over four halvings of H: first order."""
+    ns = [16, 32, 64, 128, 256]
+    hs = [T / n for n in ns]
+    errs = [global_error(coupled.run(T, h, master=master, **MASTER_KW[master])) for h in hs]
+    slope = loglog_slope(hs, errs)
+    print(f"{master}: H {hs[0]:g}..{hs[-1]:g}, error {errs[0]:.3e}..{errs[-1]:.3e}, slope {slope:.3f}")
+    assert 0.8 < slope < 1.3, (master, slope, errs)
+    assert errs[-1] < errs[0] / 8
+
+
+def test_multirate_with_multipliers_one_is_jacobi_bit_for_bit(coupled):
+    rj = coupled.run(T, T / 40, master="jacobi")
+    rm = coupled.run(T, T / 40, master="multirate", multipliers={"s1": 1, "s2": 1})
+    assert np.array_equal(rj.time, rm.time)
+    assert np.array_equal(rj.data, rm.data)
+
+
+def test_adaptive_meets_its_tolerance_with_rejections(coupled):
+    """Local error of an accepted step (the two-half-step result) ~ |y_H - y_H/2|
+    <= atol + rtol * peak (peak = max |x| = 1); the pair contracts in the max norm, so
+    local errors do not grow afterwards: global error <= accepted * (atol + rtol)."""
+    rtol, atol = 1e-4, 1e-6
+    res = coupled.run(T, T / 4, master="adaptive", rtol=rtol, atol=atol)
+    st = res.stats
+    err = global_error(res)
+    print(f"adaptive rtol {rtol:g}: {st}, global error {err:.3e}")
+    assert st["master"] == "adaptive"
+    assert st["rejected"] > 0 and st["forced"] == 0          # the first H = T/4 is far too large
+    assert st["do_steps"] == 3 * 2 * (st["accepted"] + st["rejected"])
+    assert st["h_min"] >= st["min_step"] and st["h_max"] <= T / 4
+    assert err <= st["accepted"] * (atol + rtol * 1.0)
+    np.testing.assert_allclose(res.time, np.linspace(0.0, T, 5))   # the output grid
+    # every recorded point, not only T
+    for i, t in enumerate(res.time):
+        x = exact_coupled(t)
+        assert abs(res["s1.y"][i] - x[0]) <= st["accepted"] * (atol + rtol)
+    # Jacobi at the mean accepted step is no better; and tighter tolerance -> smaller error
+    jac = coupled.run(T, T / st["accepted"] if st["accepted"] <= 4096 else T / 4096, master="jacobi")
+    assert global_error(jac) > 0.5 * err
+    # local error ~ H^2 <= tol gives H ~ tol^(1/2) and a global error ~ H ~ tol^(1/2):
+    # tolerances / 100 -> error / 10
+    tight = coupled.run(T, T / 4, master="adaptive", rtol=rtol / 100, atol=atol / 100, min_step=1e-6)
+    err_tight = global_error(tight)
+    print(f"adaptive rtol {rtol / 100:g}: {tight.stats}, global error {err_tight:.3e}")
+    assert err_tight < err / 5 and tight.stats["accepted"] > 5 * st["accepted"]
+    assert tight.stats["forced"] == 0
+    # deterministic: the rollbacks leave nothing behind
+    again = coupled.run(T, T / 4, master="adaptive", rtol=rtol, atol=atol)
+    assert np.array_equal(again.data, res.data) and again.stats == st
+
+
+def test_adaptive_options_are_checked(coupled):
+    with pytest.raises(ValueError, match="max_step"):
+        coupled.run(T, T / 4, master="adaptive", max_step=T)
+    with pytest.raises(ValueError, match="min_step"):
+        coupled.run(T, T / 4, master="adaptive", min_step=0.0)
+    with pytest.raises(ValueError, match="adaptive"):
+        coupled.run(T, T / 4, master="jacobi", min_step=1e-3)
+
+
+def test_adaptive_at_min_step_accepts_and_counts(coupled):
+    """A tolerance no step >= min_step can meet: every step accepted at min_step, counted, warned."""
+    with pytest.warns(RuntimeWarning, match="accepted at min_step"):
+        res = coupled.run(0.5, 0.25, master="adaptive", rtol=1e-14, atol=1e-16, min_step=0.05)
+    assert res.stats["forced"] == res.stats["accepted"] == 10
+    assert res.stats["limiting"]
+
+
+# ------------------------------------------------------------ algebraic loop
+
+FT_CONNS = [("x", "input", "Real"), ("y", "output", "Real")]
+G1, R1, G2, R2 = 0.5, 1.0, -0.8, 2.0
+
+
+@pytest.fixture(scope="module")
+def algebraic(analytic_fmus, tmp_path_factory):
+    comps = [component("ft1", "resources/ft.fmu", FT_CONNS, inline_binding({"g": G1, "r": R1})),
+             component("ft2", "resources/ft.fmu", FT_CONNS, inline_binding({"g": G2, "r": R2})),
+             component("lag", "resources/first_order.fmu", FIRST_ORDER_CONNS,
+                       inline_binding({"a": 1.0, "b": 1.0}))]
+    p = write_ssp(tmp_path_factory.mktemp("alg") / "alg.ssp",
+                  ssd(comps, [("ft1", "y", "ft2", "x"), ("ft2", "y", "ft1", "x"),
+                              ("ft2", "y", "lag", "u")], name="alg"),
+                  {"resources/ft.fmu": analytic_fmus["feedthrough"],
+                   "resources/first_order.fmu": analytic_fmus["first_order"]})
+    with open_ssp(p) as folder:
+        yield Simulation(read_ssd(folder))
+
+
+def test_gauss_seidel_refuses_the_algebraic_loop_by_name(algebraic):
+    assert algebraic.algebraic_loops() == [["ft1", "ft2"]]
+    with pytest.raises(AlgebraicLoopError, match=r"'ft1' -> 'ft2' -> 'ft1'") as e:
+        algebraic.run(1.0, 0.1, master="gauss-seidel")
+    assert e.value.loops == [["ft1", "ft2"]]
+    assert "lag" not in str(e.value)
+
+
+def test_iterative_finds_the_algebraic_fixed_point(algebraic):
+    y1 = (R1 + G1 * R2) / (1.0 - G1 * G2)
+    y2 = G2 * y1 + R2
+    res = algebraic.run(0.3, 0.1, master="iterative", rtol=1e-12, atol=1e-12, max_iterations=80)
+    assert res["ft1.y"][1:] == pytest.approx(y1, rel=1e-10)
+    assert res["ft2.y"][1:] == pytest.approx(y2, rel=1e-10)
+    # Jacobi only approaches it over the steps (the loop gain |G1 G2| = 0.4 < 1)
+    jac = algebraic.run(0.3, 0.1, master="jacobi")
+    assert abs(jac["ft1.y"][1] - y1) > 1e-3
+
+
+def test_no_algebraic_loop_in_our_systems():
+    from ssp import systems
+    for name in systems.names():
+        with open_ssp(systems.ssp_path(name)) as folder:
+            sim = Simulation(read_ssd(folder))
+            assert sim.algebraic_loops() == [], name
+
+
+# --------------------------------------------------------------- stiff spring
+
+K_SPRING, C_DAMP, X_START = 4.0e3, 20.0, 1e-2
+MASS_CONNS = [("F", "input", "Real"), ("x", "output", "Real"), ("v", "output", "Real")]
+SPRING_CONNS = [("x", "input", "Real"), ("v", "input", "Real"), ("F", "output", "Real")]
+
+
+@pytest.fixture(scope="module")
+def spring(analytic_fmus, tmp_path_factory):
+    comps = [component("mass", "resources/mass.fmu", MASS_CONNS, inline_binding({"m": 1.0, "x0": X_START})),
+             component("spring", "resources/spring.fmu", SPRING_CONNS,
+                       inline_binding({"k": K_SPRING, "c": C_DAMP}))]
+    p = write_ssp(tmp_path_factory.mktemp("spring") / "spring.ssp",
+                  ssd(comps, [("mass", "x", "spring", "x"), ("mass", "v", "spring", "v"),
+                              ("spring", "F", "mass", "F")], name="spring"),
+                  {"resources/mass.fmu": analytic_fmus["mass"], "resources/spring.fmu": analytic_fmus["spring"]})
+    with open_ssp(p) as folder:
+        yield Simulation(read_ssd(folder))
+
+
+def exact_spring(t):
+    """x'' + c x' + k x = 0 (m = 1), x(0) = X_START, v(0) = 0: under-damped."""
+    zeta_w = C_DAMP / 2.0
+    wd = math.sqrt(K_SPRING - zeta_w ** 2)
+    return X_START * np.exp(-zeta_w * t) * (np.cos(wd * t) + zeta_w / wd * np.sin(wd * t))
+
+
+@pytest.mark.filterwarnings("ignore:adaptive master.*accepted at min_step:RuntimeWarning")
+def test_stiff_spring_jacobi_blows_up_iterative_and_adaptive_do_not(spring):
+    """omega = 63 rad/s, H = 10 ms (omega H = 0.63): the one-step delay of the spring force
+    in Jacobi feeds energy in faster than the damper (c/2 = 10 1/s) takes it out."""
+    h = 1e-2
+    try:
+        r = spring.run(20.0, h, master="jacobi")
+        blown = np.max(np.abs(r["mass.x"])) > 1e6 * X_START
+    except CosimError as e:   # overflow: the master names the non-finite output
+        blown = "is inf" in str(e) or "is nan" in str(e)
+    assert blown
+    it = spring.run(1.0, h, master="iterative", rtol=1e-10, atol=1e-12, max_iterations=80)
+    assert np.all(np.isfinite(it.data)) and abs(it["mass.x"][-1]) < 0.1 * X_START   # decays
+    ad = spring.run(1.0, h, master="adaptive", rtol=1e-3, atol=1e-6)
+    assert np.all(np.isfinite(ad.data))
+    err = np.max(np.abs(ad["mass.x"] - exact_spring(ad.time)))
+    print(f"stiff spring, adaptive: {ad.stats}; max |x - exact| = {err:.3e} (x0 = {X_START})")
+    assert err < 0.05 * X_START
+    assert ad.stats["rejected"] > 0 and ad.stats["h_min"] < h / 10
+
+
+# ------------------------------------------------------------------ rollback
+
+def _raw_roundtrip(fmu_path, inputs, params, h, n=5):
+    """get state, step n times, set state, step n times again: identical outputs."""
+    import shutil
+    from ctypes import byref
+
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave, fmi2FMUstate
+
+    md = read_model_description(str(fmu_path))
+    d = extract(str(fmu_path))
+    try:
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                        instanceName="rt")
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        for k, v in params.items():
+            fmu.setReal([vr[k]], [v])
+        fmu.exitInitializationMode()
+        outs = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+        t = 0.0
+        for k, v in inputs.items():
+            fmu.setReal([vr[k]], [v])
+        for _ in range(3):       # leave the initial point
+            fmu.doStep(t, h)
+            t += h
+        state = fmu.getFMUstate()
+        t_saved = t
+
+        def run(t):
+            rows = []
+            for i in range(n):
+                for k, v in inputs.items():
+                    fmu.setReal([vr[k]], [v * (1 + 0.1 * i)])
+                fmu.doStep(t, h)
+                t += h
+                rows.append(fmu.getReal([vr[o] for o in outs]))
+            return np.array(rows)
+
+        first = run(t_saved)
+        fmu.setFMUstate(state)
+        second = run(t_saved)
+        fmu.freeFMUstate(state)
+        fmu.terminate()
+        fmu.freeInstance()
+        return outs, first, second
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+@pytest.mark.parametrize("key, inputs, params", [
+    ("first_order", {"u": 0.7}, {"a": 2.0, "b": 1.5, "y0": 0.3}),
+    ("mass", {"F": 3.0}, {"m": 2.0, "x0": 0.1}),
+    ("spring", {"x": 0.2, "v": -1.0}, {"k": 10.0, "c": 0.5}),
+])
+def test_rollback_restores_bit_for_bit_test_fmus(analytic_fmus, key, inputs, params):
+    outs, first, second = _raw_roundtrip(analytic_fmus[key], inputs, params, 0.01)
+    assert np.array_equal(first, second), key
+    assert np.ptp(first, axis=0).max() > 0   # something moved
+
+
+@pytest.mark.parametrize("model, inputs, h", [
+    ("VariableLoadHDU", {"u": 0.5}, 1e-3),       # the stiff C core with its integrator step in the state
+    ("ForceController", {"F_ref": 500.0, "F_meas": 100.0}, 2.5e-4),   # sampled, between samples too
+    ("AsymmetricCylinder", {"qA": 1e-5, "qB": -1e-5, "x_piston": 0.01, "v_piston": 0.01}, 2.5e-4),
+])
+def test_rollback_restores_bit_for_bit_hydroleg_fmus(built, model, inputs, h):
+    outs, first, second = _raw_roundtrip(built / f"{model}.fmu", inputs, {}, h, n=8)
+    assert np.array_equal(first, second), model
+    assert np.ptp(first, axis=0).max() > 0
