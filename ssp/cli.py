@@ -2,9 +2,10 @@
 
   hydroleg list
   hydroleg build
-  hydroleg run NAME|all [--out DIR] [--master M] [--step H]
+  hydroleg run NAME|all [--out DIR] [--master M] [--step H] [--rtol R --atol A --min-step H0 --max-step H1]
   hydroleg simulate SYSTEM.ssp --stop T --step H [--master M] [--out results.csv]
                                 [--param component.variable=value ...]
+                                [--rtol R --atol A --min-step H0 --max-step H1]
   hydroleg bench [--out DIR]
   hydroleg soak [--system NAME] [--minutes M] [--step H] [--out DIR]
 """
@@ -15,7 +16,7 @@ import os
 import sys
 from pathlib import Path
 
-MASTERS = ("jacobi", "gauss-seidel", "multirate", "iterative")
+MASTERS = ("jacobi", "gauss-seidel", "multirate", "iterative", "adaptive")
 
 
 def _experiments():
@@ -77,8 +78,29 @@ def print_table(outcomes) -> None:
             print("  ".join("-" * w for w in widths))
 
 
+def _master_options(args, master: str | None) -> dict | None:
+    """--rtol/--atol (iterative, adaptive), --min-step/--max-step (adaptive); None after
+    printing the reason when one was given for a master that does not use it."""
+    opts = {"rtol": args.rtol, "atol": args.atol, "min_step": args.min_step, "max_step": args.max_step}
+    from .master import options_for
+    if master is not None:
+        unused = [k for k, v in opts.items() if v is not None and k not in options_for(master, opts)]
+        if unused:
+            flags = ", ".join("--" + k.replace("_", "-") for k in unused)
+            print(f"hydroleg: {flags} do(es) not apply to --master {master} "
+                  "(--rtol/--atol: iterative, adaptive; --min-step/--max-step: adaptive)", file=sys.stderr)
+            return None
+    return {k: v for k, v in opts.items() if v is not None}
+
+
 def cmd_run(args) -> int:
     from .master import CosimError
+    from .experiments import common
+    opts = _master_options(args, args.master)
+    if opts is None:
+        return 2
+    common.MASTER_OPTIONS.clear()
+    common.MASTER_OPTIONS.update(opts)
     exps = _experiments()
     names = list(exps) if args.name == "all" else [args.name]
     for n in names:
@@ -94,6 +116,9 @@ def cmd_run(args) -> int:
         except CosimError as e:
             print(f"hydroleg: {n}: {e}", file=sys.stderr)
             return 1
+        except ValueError as e:
+            print(f"hydroleg: {n}: {e}", file=sys.stderr)
+            return 2
         o.write(out / n)
         outcomes.append(o)
         failed += [f"{n}: {f}" for f in o.failures()]
@@ -118,6 +143,9 @@ def cmd_simulate(args) -> int:
         except ValueError:
             print(f"hydroleg: --param {k}: {v!r} is not a number or true/false", file=sys.stderr)
             return 2
+    opts = _master_options(args, args.master)
+    if opts is None:
+        return 2
     mults = {}
     for item in args.multiplier or []:
         k, _, v = item.partition("=")
@@ -127,7 +155,7 @@ def cmd_simulate(args) -> int:
         mults[k.strip()] = int(v)
     try:
         result = simulate_ssp(args.system, stop_time=args.stop, step_size=args.step, master=args.master,
-                              parameters=params, out_csv=args.out, multipliers=mults or None)
+                              parameters=params, out_csv=args.out, multipliers=mults or None, **opts)
     except CosimError as e:
         print(f"hydroleg: {e}", file=sys.stderr)
         partial = getattr(e, "result", None)
@@ -140,6 +168,11 @@ def cmd_simulate(args) -> int:
         return 2
     print(f"simulated {result.time[-1] - result.time[0]:g} s in {result.wall_time_s:.3f} s wall; "
           f"{len(result.columns)} connectors{' -> ' + args.out if args.out else ''}")
+    if args.master == "adaptive":
+        st = result.stats
+        print(f"adaptive: {st['accepted']} steps accepted, {st['rejected']} rejected, {st['forced']} forced "
+              f"at min_step; step {st['h_min']:.3g} .. {st['h_max']:.3g} s"
+              + (f"; limited by {', '.join(st['limiting'])}" if st.get("limiting") else ""))
     return 0
 
 
@@ -155,6 +188,17 @@ def cmd_soak(args) -> int:
     return main(Path(args.out), system=args.system, minutes=args.minutes, step=args.step)
 
 
+def _add_tolerance_options(p) -> None:
+    p.add_argument("--rtol", type=float, default=None,
+                   help="relative tolerance (iterative: 1e-8, adaptive: 1e-3 by default)")
+    p.add_argument("--atol", type=float, default=None,
+                   help="absolute tolerance, in each signal's unit (iterative: 1e-10, adaptive: 1e-6)")
+    p.add_argument("--min-step", dest="min_step", type=float, default=None,
+                   help="adaptive: smallest macro step [s] (default: step / 1000)")
+    p.add_argument("--max-step", dest="max_step", type=float, default=None,
+                   help="adaptive: largest macro step [s], at most --step (default: --step)")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="hydroleg", description="hydroleg: FMI co-simulation of hydraulic legged-robot actuators")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -167,6 +211,7 @@ def main(argv=None) -> int:
                    help="co-simulation master (default: the experiment's own, see README)")
     r.add_argument("--step", type=float, default=None,
                    help="communication step [s] (default: the experiment's own, see README)")
+    _add_tolerance_options(r)
     r.set_defaults(fn=cmd_run)
     s = sub.add_parser("simulate", help="run any SSP archive")
     s.add_argument("system")
@@ -177,6 +222,7 @@ def main(argv=None) -> int:
     s.add_argument("--param", action="append", help="component.variable=value (after the SSP's bindings)")
     s.add_argument("--multiplier", action="append",
                    help="component=N for --master multirate (overrides the SSD's org.hydroleg.multirate annotation)")
+    _add_tolerance_options(s)
     s.set_defaults(fn=cmd_simulate)
     b = sub.add_parser("bench", help="benchmarks; writes OUT/bench.json")
     b.add_argument("--out", default="out")

@@ -49,6 +49,18 @@ _TOLERANCES = {"iterative": (1e-8, 1e-10), "adaptive": (1e-3, 1e-6)}
 _SAFETY, _FMIN, _FMAX = 0.9, 0.2, 2.0
 
 
+# which options of Simulation.run each tolerance-driven master reads
+_OPTION_MASTERS = {"rtol": ("iterative", "adaptive"), "atol": ("iterative", "adaptive"),
+                   "min_step": ("adaptive",), "max_step": ("adaptive",)}
+
+
+def options_for(master: str, options: dict) -> dict:
+    """The subset of ``options`` (rtol, atol, min_step, max_step; None = default) that
+    ``master`` uses, so one set of command-line options can serve runs of several masters."""
+    return {k: v for k, v in options.items()
+            if v is not None and master in _OPTION_MASTERS.get(k, ())}
+
+
 class AlgebraicLoopError(SSPError):
     """A cycle of direct feedthrough that a sequential (Gauss-Seidel) master cannot order;
     ``loops`` lists each loop's component names."""
@@ -881,16 +893,18 @@ class Simulation:
                                 do_step(p, t)
                             for p in plan:
                                 get_outputs(p, t + h)
-                            if last is not None and np.all(np.abs(out_region - last)
-                                                           <= atol + rtol * np.abs(out_region)):
-                                break
+                            if last is not None:
+                                change = np.abs(out_region - last) / (atol + rtol * np.abs(out_region))
+                                if np.all(change <= 1.0):
+                                    break
                             last = out_region.copy()
                             restore_states(t)
                         else:
-                            worst = int(np.argmax(np.abs(out_region - last)))
+                            worst = int(np.argmax(change))
+                            name = next((f"{a}.{b}" for (a, b), v in slot.items() if v == worst), str(worst))
                             raise CosimError(f"iterative master: no fixed point after {max_iterations} iterations "
-                                             f"at t={t!r} (largest change in output slot {worst})",
-                                             result=result_fn(), time=t)
+                                             f"at t={t!r} (largest change relative to atol + rtol |y|: {name}, "
+                                             f"{float(change[worst]):.3g})", result=result_fn(), time=t)
                         free_states()
                     else:    # Jacobi: every FMU sees the outputs of the previous communication point
                         for p in plan:
@@ -943,8 +957,11 @@ class Simulation:
 def simulate_ssp(path, stop_time: float | None = None, step_size: float | None = None,
                  master: str = "jacobi", parameters: dict[str, float] | None = None,
                  out_csv=None, start_time: float | None = None, logger=None,
-                 multipliers: dict[str, int] | None = None) -> Result:
-    """Extract ``path`` (.ssp), read the SSD, run the co-simulation, optionally write CSV."""
+                 multipliers: dict[str, int] | None = None, rtol: float | None = None,
+                 atol: float | None = None, min_step: float | None = None,
+                 max_step: float | None = None) -> Result:
+    """Extract ``path`` (.ssp), read the SSD, run the co-simulation, optionally write CSV.
+    rtol, atol (iterative, adaptive), min_step, max_step (adaptive): see Simulation.run."""
     with open_ssp(path) as folder:
         system = read_ssd(folder)
         de = system.default_experiment
@@ -959,7 +976,8 @@ def simulate_ssp(path, stop_time: float | None = None, step_size: float | None =
                 raise ValueError("step_size not given and no stepSize in ssd:DefaultExperiment")
             step_size = de["stepSize"]
         sim = Simulation(system, parameters=parameters, logger=logger)
-        result = sim.run(stop_time, step_size, master=master, start_time=start_time, multipliers=multipliers)
+        result = sim.run(stop_time, step_size, master=master, start_time=start_time, multipliers=multipliers,
+                         rtol=rtol, atol=atol, min_step=min_step, max_step=max_step)
     if out_csv is not None:
         result.to_csv(out_csv)
     return result

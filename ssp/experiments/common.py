@@ -16,9 +16,15 @@ from pathlib import Path
 import numpy as np
 
 from ..archive import open_ssp
-from ..master import Simulation
+from ..master import Simulation, options_for
 from ..reader import read_ssd
 from .. import systems
+
+
+# Options of the tolerance-driven masters (rtol, atol, min_step, max_step) for every
+# run of the experiments; `hydroleg run --rtol ...` sets them.  Each run gets the
+# ones its master uses (ssp.master.options_for).
+MASTER_OPTIONS: dict = {}
 
 
 @dataclass
@@ -40,7 +46,7 @@ def simulate(system: str, overrides: dict, stop: float, step: float, master: str
     t0 = time.perf_counter()
     with open_ssp(path) as folder:
         sim = Simulation(read_ssd(folder), parameters=overrides)
-        result = sim.run(stop, step, master=master)
+        result = sim.run(stop, step, master=master, **options_for(master, MASTER_OPTIONS))
     return Run(system, overrides, stop, step, master, result, time.perf_counter() - t0)
 
 

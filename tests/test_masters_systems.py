@@ -1,0 +1,112 @@
+"""Every master on every SSP system under ssp/systems (built into build/ssp).
+
+Each run is short (50 ms, with the references moved to t = 0 where the system
+would otherwise sit still) at 0.25 ms, and is compared with Jacobi at the same
+communication step.  The masters differ from Jacobi by their coupling error,
+first order in the step (tests/test_masters_analytic.py): measured at 0.25 ms
+the largest NRMSE of any output of the HDU systems is 1-4 % (at 1 ms it is
+15-17 %, in the controller's error voltage during the force step), hence 6 %.
+For the leg systems the check is on the joint angles (NRMSE against Jacobi
+measured <= 1.5 % Gauss-Seidel, <= 0.7 % adaptive, hence 3 %); the flows of
+the transmission lines differ by up to 20-30 % between masters: the lines are
+sized for a delay of one communication step (Zc = beta T / V) and react to
+anything that changes what arrives within a step.
+
+Transmission lines fix the step: with a variable step the line delay no longer
+matches Zc and the lines ring from step to step, so the adaptive master's
+error never falls below tolerance (measured: steps down to 25 ns, all forced).
+On the leg systems it therefore runs with min_step = max_step = step, where it
+is a Jacobi step with an error estimate that keeps two half steps: Jacobi at
+step / 2 to the last bits of the step times, which this test checks on the
+ten-FMU systems (a check of the rollback over all of their FMUs).  The
+iterative master cannot run them at all: iterating a step to "inputs =
+outputs at t + h" removes the line's one-step delay, i.e. exactly the stiff
+algebraic valve-cylinder coupling the lines are there to cut, and the fixed
+point iteration diverges; it must say so by name.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ssp import systems
+from ssp.archive import open_ssp
+from ssp.master import MASTERS, CosimError, Simulation
+from ssp.reader import read_ssd
+
+STOP, STEP = 0.05, 2.5e-4
+MOVE = {  # overrides that make the system move within STOP
+    "hdu-variable-load": {"reference.ramp_start": 0.0, "reference.ramp_duration": 0.05},
+    "leg-position": {"ref_hip.step_time": 0.0, "ref_knee.step_time": 0.0},
+    "leg-position-lqr": {"ref_hip.step_time": 0.0, "ref_knee.step_time": 0.0},
+    "leg-position-fl": {"ref_hip.step_time": 0.0, "ref_knee.step_time": 0.0},
+}
+HDU_TOL, LEG_TOL = 0.06, 0.03
+
+
+def tlm_system(name: str) -> bool:
+    return name.startswith("leg-position")
+
+
+def nrmse(a, b) -> float:
+    return float(np.sqrt(np.mean((np.asarray(a) - np.asarray(b)) ** 2)) / np.ptp(b))
+
+
+def output_columns(sim: Simulation, result) -> list[str]:
+    cols = []
+    for c in result.columns:
+        comp, var = c.split(".", 1)
+        if sim.system.component(comp).connector(var).kind == "output":
+            cols.append(c)
+    return cols
+
+
+def test_every_master_is_tested():
+    assert set(MASTERS) == {"jacobi", "gauss-seidel", "multirate", "iterative", "adaptive"}
+
+
+@pytest.mark.filterwarnings("ignore:adaptive master.*accepted at min_step:RuntimeWarning")
+@pytest.mark.parametrize("name", systems.names())
+def test_all_masters_run_every_system(built, name):
+    with open_ssp(systems.ssp_path(name)) as folder:
+        sim = Simulation(read_ssd(folder), parameters=MOVE.get(name, {}))
+        ref = sim.run(STOP, STEP, master="jacobi")
+        outs = output_columns(sim, ref)
+        moving = [c for c in outs if np.ptp(ref[c]) > 1e-9 * max(1.0, np.max(np.abs(ref[c])))]
+        assert moving, f"{name}: nothing moves in {STOP} s"
+        for master in MASTERS:
+            if master == "jacobi":
+                continue
+            if master == "iterative" and tlm_system(name):
+                with pytest.raises(CosimError, match="iterative master: no fixed point"):
+                    sim.run(STOP, STEP, master="iterative")
+                continue
+            kw = {"min_step": STEP, "max_step": STEP} if master == "adaptive" and tlm_system(name) else {}
+            res = sim.run(STOP, STEP, master=master, **kw)
+            assert np.array_equal(res.time, ref.time), (name, master)
+            assert np.all(np.isfinite(res.data)), (name, master)
+            if master == "multirate":
+                # HDU systems annotate no multiplier (= Jacobi); the leg's sampled parts have
+                # N = 4 at their 1 ms sample time: the same outputs bit for bit (an input
+                # records what was last set, which for a component not due is older)
+                for c in outs:
+                    assert np.array_equal(res[c], ref[c]), (name, c)
+            if tlm_system(name):
+                errs = {q: nrmse(res[q], ref[q]) for q in ("leg.q_hip", "leg.q_knee")}
+                tol = LEG_TOL
+            else:
+                errs = {c: nrmse(res[c], ref[c]) for c in moving}
+                tol = HDU_TOL
+            worst = max(errs, key=errs.get)
+            print(f"{name} {master}: worst NRMSE vs jacobi {errs[worst]:.3g} ({worst})"
+                  + (f"; {res.stats}" if master == "adaptive" else ""))
+            assert errs[worst] <= tol, (name, master, worst, errs[worst])
+            if master == "adaptive" and tlm_system(name):
+                # the same arithmetic as Jacobi at STEP / 2 but for the times (t + H/2 against
+                # (2k + 1) STEP / 2, H - H/2 against STEP / 2: last-bit differences, 5e-11 here)
+                half = sim.run(STOP, STEP / 2, master="jacobi")
+                for c in moving:
+                    dev = np.max(np.abs(res[c] - half[c][::2])) / np.ptp(half[c][::2])
+                    assert dev < 1e-7, (name, c, dev)
+            elif master == "adaptive":
+                assert res.stats["accepted"] >= round(STOP / STEP)
