@@ -865,55 +865,55 @@ class Simulation:
                 return st_
 
             if adaptive:
-                stats = run_adaptive()
+                stats, n_fixed = run_adaptive(), 0
             else:
-                stats = {"accepted": n_steps, "rejected": 0}
-                for k in range(n_steps):
-                    t = start_time + k * h
-                    if gs:   # each FMU sees the outputs its predecessors computed in this step
-                        for p in plan:
-                            set_inputs(p, t)
-                            do_step(p, t)
-                            get_outputs(p, t + h)
-                    elif multirate:   # Jacobi over the FMUs due at this point, each over its own step
-                        due = [(p, m) for p, m in zip(plan, plan_mult) if k % m == 0]
-                        for p, m in due:
-                            set_inputs(p, t)
-                        for p, m in due:
-                            do_step(p, t, m * h)
-                        for p, m in due:
-                            get_outputs(p, t + h)
-                    elif iterative:   # fixed point of the step: inputs = outputs at t + h
-                        save_states(t)
-                        last = None
-                        for it in range(max_iterations):
-                            for p in plan:
-                                set_inputs(p, t)
-                            for p in plan:
-                                do_step(p, t)
-                            for p in plan:
-                                get_outputs(p, t + h)
-                            if last is not None:
-                                change = np.abs(out_region - last) / (atol + rtol * np.abs(out_region))
-                                if np.all(change <= 1.0):
-                                    break
-                            last = out_region.copy()
-                            restore_states(t)
-                        else:
-                            worst = int(np.argmax(change))
-                            name = next((f"{a}.{b}" for (a, b), v in slot.items() if v == worst), str(worst))
-                            raise CosimError(f"iterative master: no fixed point after {max_iterations} iterations "
-                                             f"at t={t!r} (largest change relative to atol + rtol |y|: {name}, "
-                                             f"{float(change[worst]):.3g})", result=result_fn(), time=t)
-                        free_states()
-                    else:    # Jacobi: every FMU sees the outputs of the previous communication point
+                stats, n_fixed = {"accepted": n_steps, "rejected": 0}, n_steps
+            for k in range(n_fixed):
+                t = start_time + k * h
+                if gs:   # each FMU sees the outputs its predecessors computed in this step
+                    for p in plan:
+                        set_inputs(p, t)
+                        do_step(p, t)
+                        get_outputs(p, t + h)
+                elif multirate:   # Jacobi over the FMUs due at this point, each over its own step
+                    due = [(p, m) for p, m in zip(plan, plan_mult) if k % m == 0]
+                    for p, m in due:
+                        set_inputs(p, t)
+                    for p, m in due:
+                        do_step(p, t, m * h)
+                    for p, m in due:
+                        get_outputs(p, t + h)
+                elif iterative:   # fixed point of the step: inputs = outputs at t + h
+                    save_states(t)
+                    last = None
+                    for it in range(max_iterations):
                         for p in plan:
                             set_inputs(p, t)
                         for p in plan:
                             do_step(p, t)
                         for p in plan:
                             get_outputs(p, t + h)
-                    record(k + 1, start_time + (k + 1) * h)
+                        if last is not None:
+                            change = np.abs(out_region - last) / (atol + rtol * np.abs(out_region))
+                            if np.all(change <= 1.0):
+                                break
+                        last = out_region.copy()
+                        restore_states(t)
+                    else:
+                        worst = int(np.argmax(change))
+                        name = next((f"{a}.{b}" for (a, b), v in slot.items() if v == worst), str(worst))
+                        raise CosimError(f"iterative master: no fixed point after {max_iterations} iterations "
+                                         f"at t={t!r} (largest change relative to atol + rtol |y|: {name}, "
+                                         f"{float(change[worst]):.3g})", result=result_fn(), time=t)
+                    free_states()
+                else:    # Jacobi: every FMU sees the outputs of the previous communication point
+                    for p in plan:
+                        set_inputs(p, t)
+                    for p in plan:
+                        do_step(p, t)
+                    for p in plan:
+                        get_outputs(p, t + h)
+                record(k + 1, start_time + (k + 1) * h)
             t = stop_time
             wall = _time.perf_counter() - t_wall0
             recorder.n_rows = rows_done[0]
