@@ -46,7 +46,8 @@ class CCore:
     def __init__(self, lib_path: str):
         # PyDLL keeps the GIL during core calls: engines such as libcosim step FMUs from
         # several threads, and pythonfmu assumes the GIL is held while its slave runs
-        self.lib = lib = ctypes.PyDLL(os.path.abspath(lib_path))
+        self.path = os.path.abspath(lib_path)
+        self.lib = lib = ctypes.PyDLL(self.path)
         lib.hl_num_params.restype = ctypes.c_int
         lib.hl_num_inputs.restype = ctypes.c_int
         lib.hl_num_outputs.restype = ctypes.c_int
@@ -195,8 +196,27 @@ class CoreSlave(_PyFmi2Slave):
         self.log(msg.replace("%", "%%"), Fmi2Status.error)
 
     def get_real(self, vrs):
+        if not self._initialized:
+            self._initial_outputs()
         loc = self._loc
         return [loc[vr][0][loc[vr][1]] for vr in vrs]
+
+    def _initial_outputs(self):
+        """Outputs in initialization mode (FMI 2.0: they must be computable there).
+
+        Engines such as OSP libcosim exchange outputs to inputs before
+        fmi2ExitInitializationMode; without this they would read the start
+        values (zeros) instead of the outputs at t0.  The core is created
+        provisionally from the current parameters and inputs (again only when
+        those changed); fmi2ExitInitializationMode creates it afresh.  An
+        inconsistent parameter set is reported there, not here."""
+        if self._failed:
+            return
+        key = (bytes(self.core.p), bytes(self.core.u))
+        if key == getattr(self, "_init_key", None):
+            return
+        self._init_key = key
+        self.core.create()
 
     def set_real(self, vrs, values):
         u, in_vr = self._u, self._in_vr
@@ -243,6 +263,23 @@ class CoreSlave(_PyFmi2Slave):
             self._error(f"{self.modelName}: {msg}")
             return
         self._initialized = True
+        self._announce_fast_path()
+
+    def _announce_fast_path(self):
+        """Tell the FMI shim (fmus/shim/fmi2_shim.c) where the C core and its buffers are.
+
+        The shim then serves fmi2SetReal (inputs), fmi2GetReal and fmi2DoStep in
+        C on the same memory; everything else stays here.  Sent after every
+        (re)creation of the core; HYDROLEG_NO_FASTPATH=1 disables it."""
+        if os.environ.get("HYDROLEG_NO_FASTPATH") == "1" or not self.core.handle:
+            return
+        code = {"parameters": "p", "inputs": "u", "outputs": "y", "calculated": "y"}
+        vr_map = ",".join(code[section] + str(i) if v["type"] == "Real" else "-"
+                          for (arr, i, name, section), v in zip(self._loc, self._spec))
+        c = self.core
+        self.log(f"attach lib={c.path}\ncore={c.handle:x} p={ctypes.addressof(c.p):x} "
+                 f"u={ctypes.addressof(c.u):x} y={ctypes.addressof(c.y):x} model={self.modelName} map={vr_map}",
+                 Fmi2Status.ok, category="hydroleg-fastpath")
 
     def do_step(self, current_time, step_size):
         if self._failed or not self._initialized:
@@ -275,7 +312,11 @@ class CoreSlave(_PyFmi2Slave):
                 if msg:
                     self._error(f"{self.modelName}: {msg}")
                     return
-            self.core.set_state(state["core"])
+                self.core.set_state(state["core"])
+                if state["init"]:
+                    self._announce_fast_path()
+            else:
+                self.core.set_state(state["core"])
         self._initialized, self._failed = state["init"], state["failed"]
 
     @staticmethod

@@ -2,12 +2,18 @@
 
 Never a test: it prints what it measured and exits 0.  Also
 <system>_<master>_realtime_factor for hdu-step (1 ms) and leg-position
-(0.25 ms, ten FMUs) under both masters.  Figures (hdu-step,
+(0.25 ms, ten FMUs) under every master of ssp.master.MASTERS, and
+leg_position_{fmpy_ssp,libcosim}_over_ours.  Figures (hdu-step,
 Jacobi, 1 kHz communication step, 10 s simulated):
   hdu_wall_s_per_sim_s, hdu_realtime_factor (loop only) and
   hdu_realtime_factor_with_setup (instantiation and archive extraction too);
-  per macro step: total, spent in the C cores, in the FMI calls (pythonfmu
-  glue + C), in the master (the rest); hdu_c_share_pct;
+  per macro step: total, spent in the C cores, in the FMI calls (made as
+  the hot loop makes them: from C through the shim's C fast path; their
+  glue = FMI calls - C cores), in the master (the rest: loop, exchange,
+  NaN checks, recording); hdu_c_share_pct; the same run with the hot loop
+  in Python (HYDROLEG_PY_MASTER=1) and with every FMI call through pythonfmu
+  as well (+ HYDROLEG_NO_FASTPATH=1), as macro_step_* and
+  hdu_realtime_factor_* keys;
   hdu_c_vs_python_speedup: the same HDU equations, the same integrator and
   tolerances, in pure Python (numpy) vs the C core, on the input sequence the
   co-simulation produced (ratio of times per step, one process, one run).
@@ -15,8 +21,10 @@ Jacobi, 1 kHz communication step, 10 s simulated):
 from __future__ import annotations
 
 import json
+import os
 import platform
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -26,9 +34,9 @@ from fmus.ccompile import load_core
 from fmus.reference.hdu import PythonHDU
 from fmus.slave_base import CCore
 
-from . import systems
+from . import kernel, systems
 from .archive import open_ssp
-from .master import Simulation
+from .master import CosimError, Simulation
 from .reader import read_ssd
 
 SIM_S = 10.0
@@ -45,8 +53,23 @@ def _ssv_params(system: str, component: str) -> dict:
         return dict(next(c for c in s.components if c.name == component).parameter_values)
 
 
-def measure_cosim() -> tuple[dict, object]:
-    """Best of REPEAT runs of the whole co-simulation (loop alone, and with setup)."""
+def measure_cosim(**env) -> tuple[dict, object]:
+    """Best of REPEAT runs of the whole co-simulation (loop alone, and with setup).
+
+    env: environment switches for these runs, e.g. HYDROLEG_PY_MASTER="1"."""
+    saved = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    try:
+        return _measure_cosim()
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _measure_cosim() -> tuple[dict, object]:
     best = None
     for _ in range(REPEAT):
         t0 = time.perf_counter()
@@ -81,8 +104,9 @@ def time_core_steps(make, inputs: np.ndarray, h: float) -> float:
     return best_of(once)
 
 
-def time_fmi_calls(r, n_steps: int = 5000) -> dict:
-    """The FMI calls alone (setReal + doStep + getReal per FMU, as the master makes them)."""
+def time_fmi_calls(r, n_steps: int = 5000, from_c: bool = True) -> dict:
+    """The FMI calls alone (setReal + doStep + getReal per FMU, as the master makes them:
+    from C when the C hot loop runs, else from Python through ctypes)."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
     per = {}
@@ -117,13 +141,16 @@ def time_fmi_calls(r, n_steps: int = 5000) -> dict:
                 dostep(c, k * STEP, STEP, 1)
                 getr(c, ovr, len(outs), oval)
             return (time.perf_counter() - t0) / n_steps
-        per[model] = best_of(once)
+
+        def once_c():   # as the C hot loop makes them
+            return kernel.time_unit(fmu, ivr, ival, ovr, oval, data if ins else np.zeros((0, 0)), n_steps, STEP)
+        per[model] = best_of(once_c if from_c else once)
         fmu.terminate()
         fmu.freeInstance()
     return per
 
 
-def other_engines(sim_s: float = 5.0) -> dict:
+def other_engines(system: str = "hdu-step", step: float = STEP, sim_s: float = 5.0) -> dict:
     """Wall seconds per simulated second of the same archive in fmpy.ssp and libcosim (loop only).
 
     fmpy.ssp's time includes its setup, so it is taken as the difference of a
@@ -134,16 +161,16 @@ def other_engines(sim_s: float = 5.0) -> dict:
     import sys
     import tempfile
     from .interop import run_fmpy_ssp
-    path = systems.ssp_path("hdu-step")
+    path = systems.ssp_path(system)
     res = {}
-    f1 = best_of(lambda: run_fmpy_ssp(path, 1.0, STEP).wall_time_s)
-    f2 = best_of(lambda: run_fmpy_ssp(path, 1.0 + sim_s, STEP).wall_time_s)
+    f1 = best_of(lambda: run_fmpy_ssp(path, 1.0, step).wall_time_s)
+    f2 = best_of(lambda: run_fmpy_ssp(path, 1.0 + sim_s, step).wall_time_s)
     res["fmpy_ssp_wall_s_per_sim_s"] = (f2 - f1) / sim_s
     try:
         def lc():
             with tempfile.TemporaryDirectory() as td:
                 p = subprocess.run([sys.executable, "-m", "ssp.interop", "libcosim", str(path), "--stop", str(sim_s),
-                                    "--step", str(STEP), "--out", str(Path(td) / "lc.csv")], capture_output=True,
+                                    "--step", str(step), "--out", str(Path(td) / "lc.csv")], capture_output=True,
                                    text=True, check=True, env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
                 return float(p.stdout.strip().rsplit("wall_time_s=", 1)[1])
         res["libcosim_wall_s_per_sim_s"] = best_of(lc) / sim_s
@@ -152,15 +179,40 @@ def other_engines(sim_s: float = 5.0) -> dict:
     return res
 
 
+def leg_engine_ratios(sim_s: float = 1.0) -> dict:
+    """leg-position (ten FMUs, 0.25 ms) in fmpy.ssp and libcosim over ours (Jacobi), one run."""
+    step = 2.5e-4
+    engines = other_engines("leg-position", step, sim_s)
+
+    def once():
+        with open_ssp(systems.ssp_path("leg-position")) as folder:
+            return Simulation(read_ssd(folder)).run(sim_s, step, master="jacobi").wall_time_s
+    ours_s = best_of(once) / sim_s
+    return {"leg_position_fmpy_ssp_over_ours": engines["fmpy_ssp_wall_s_per_sim_s"] / ours_s,
+            "leg_position_libcosim_over_ours": (engines["libcosim_wall_s_per_sim_s"] / ours_s
+                                                if "libcosim_wall_s_per_sim_s" in engines else None)}
+
+
 def realtime_factors() -> dict:
     """<system>_<master>_realtime_factor: simulated / wall seconds of the run loop, best of REPEAT."""
     res = {}
+    from .master import MASTERS
     for system, step, sim_s in (("hdu-step", 1e-3, 5.0), ("leg-position", 2.5e-4, 1.0)):
-        for master in ("jacobi", "gauss-seidel"):
+        for master in MASTERS:
+            # the leg's transmission lines fix the step (delay = step): adaptive there keeps it
+            kw = {"min_step": step, "max_step": step} if master == "adaptive" and system.startswith("leg") else {}
+
             def once():
-                with open_ssp(systems.ssp_path(system)) as folder:
-                    return Simulation(read_ssd(folder)).run(sim_s, step, master=master).wall_time_s
-            res[f"{system.replace('-', '_')}_{master.replace('-', '_')}_realtime_factor"] = sim_s / best_of(once)
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", RuntimeWarning)   # forced steps, counted in stats
+                    with open_ssp(systems.ssp_path(system)) as folder:
+                        return Simulation(read_ssd(folder)).run(sim_s, step, master=master, **kw).wall_time_s
+            key = f"{system.replace('-', '_')}_{master.replace('-', '_')}_realtime_factor"
+            try:
+                res[key] = sim_s / best_of(once)
+            except CosimError as e:   # reported, not hidden: the figure is missing for a reason
+                res[key] = None
+                res[key.replace("_realtime_factor", "_error")] = str(e).splitlines()[0][:200]
     return res
 
 
@@ -192,9 +244,14 @@ def main(out: Path) -> int:
         return (time.perf_counter() - t0) / n_py
     py_s = best_of(python_once)
     c_first_s = time_core_steps(lambda: _core("VariableLoadHDU", hdu_params)[0], u_hdu[:n_py], STEP)
-    fmi = time_fmi_calls(r)
+    from_c = kernel.library() is not None
+    fmi = time_fmi_calls(r, from_c=from_c)
     fmi_total = sum(fmi.values())
+    # the same run with the hot loop in Python, and with every FMI call in Python as well
+    py_loop, _ = measure_cosim(HYDROLEG_PY_MASTER="1")
+    py_all, _ = measure_cosim(HYDROLEG_PY_MASTER="1", HYDROLEG_NO_FASTPATH="1")
     engines = other_engines()
+    leg_engines = leg_engine_ratios()
     rtf = realtime_factors()
     ours_s = cos["loop_s"] / SIM_S
     res = {
@@ -203,11 +260,16 @@ def main(out: Path) -> int:
         "hdu_realtime_factor": SIM_S / cos["loop_s"],
         "hdu_realtime_factor_with_setup": SIM_S / cos["with_setup_s"],
         "macro_step_us": per_step * 1e6,
+        "hot_loop": "C (ssp/kernel)" if from_c else "Python",
+        "macro_step_python_loop_us": py_loop["loop_s"] / n * 1e6,
+        "macro_step_all_python_us": py_all["loop_s"] / n * 1e6,
+        "hdu_realtime_factor_python_loop": SIM_S / py_loop["loop_s"],
+        "hdu_realtime_factor_all_python": SIM_S / py_all["loop_s"],
         "c_cores_us_per_step": c_total * 1e6,
         "c_hdu_us_per_step": c_hdu_s * 1e6,
         "fmi_calls_us_per_step": fmi_total * 1e6,
         "fmi_calls_us_per_step_by_fmu": {k: v * 1e6 for k, v in fmi.items()},
-        "pythonfmu_glue_us_per_step": (fmi_total - c_total) * 1e6,
+        "fmi_glue_us_per_step": (fmi_total - c_total) * 1e6,
         "master_us_per_step": (per_step - fmi_total) * 1e6,
         "master_overhead_us_per_fmu_step": (per_step - fmi_total) * 1e6 / 3,
         "hdu_fmpy_ssp_over_ours": engines["fmpy_ssp_wall_s_per_sim_s"] / ours_s,
@@ -218,6 +280,8 @@ def main(out: Path) -> int:
         "python_hdu_us_per_step": py_s * 1e6,
         "c_hdu_first_300_steps_us_per_step": c_first_s * 1e6,
         "hdu_c_vs_python_speedup": py_s / c_first_s,
+        "variable_load_hdu_c_vs_python_speedup": py_s / c_first_s,   # <component>_c_vs_python_speedup
+        **leg_engines,
         **rtf,
         "machine": f"{platform.machine()} {platform.python_implementation()} {platform.python_version()}",
     }

@@ -21,6 +21,7 @@ from fmpy.fmi2 import (fmi2FMUstate, FMU2Slave, fmi2Boolean, fmi2CallbackAllocat
                        fmi2ValueReference)
 from fmpy.fmi1 import calloc, free
 
+from . import kernel as _kernel
 from .archive import check_archive, open_ssp
 from .reader import Component, SSPError, System, component_path, read_ssd
 from .recorder import Recorder, Result
@@ -683,6 +684,23 @@ class Simulation:
                             f["fmi2EnterInitializationMode"](u.handle), t, result_fn)
                 for vname, value in self.parameter_values[u.name].items():
                     self._set_parameter(u, vname, value, t, result_fn)
+            # Initial exchange inside initialization mode (FMI 2.0 lets a master
+            # get outputs and set inputs there), repeated until the connected
+            # values stop changing: every FMU leaves initialization with inputs
+            # consistent with the outputs at t0 they are connected to, as in
+            # OSP libcosim.  At most one pass per FMU plus one (a chain of
+            # direct feedthrough settles in that many; a loop that does not
+            # settle keeps the last pass, to be resolved by the first step).
+            for it in range(len(self.units) + 1):
+                before = signals.copy()
+                for u in self.units:
+                    get_outputs(u, t)
+                    get_slow(u, u.const_spec, t)
+                    get_slow(u, u.free_in_spec, t)
+                for u in units:
+                    set_inputs(u, t)
+                if it and np.array_equal(signals, before):
+                    break
             for u in self.units:
                 self._check(u, "fmi2ExitInitializationMode",
                             u.fmu._functions["fmi2ExitInitializationMode"](u.handle), t, result_fn)
@@ -864,11 +882,32 @@ class Simulation:
                                   f"{hmin!r} with the error above tolerance", RuntimeWarning, stacklevel=3)
                 return st_
 
-            if adaptive:
-                stats, n_fixed = run_adaptive(), 0
+            # the fixed-step masters run their hot loop in C (ssp/kernel) when they can:
+            # same calls, same order, same arithmetic as the Python loop below
+            kern = None if adaptive else _kernel.prepare(units, plan_mult, signals, master, rec, perm_a, every,
+                                   slow=any(p[15] or p[16] for p in plan))
+            if kern is not None:
+                chunk = every if on_row is not None else 2048
+                k = 0
+                while k < n_steps:
+                    k1 = min(n_steps, k + chunk)
+                    rows_done[0], fail = kern.run(start_time, h, k, k1, rows_done[0])
+                    if fail.unit >= 0:
+                        u = units[fail.unit]
+                        t = start_time + fail.k * h
+                        if fail.function == 4:
+                            raise nonfinite(u, u.real_out[fail.slot], float(signals[u.out_start + fail.slot]), t + h)
+                        raise self._fail(u, _kernel.FUNCTIONS[fail.function], fail.status,
+                                         t + h if fail.function == 3 else t, result_fn)
+                    if on_row is not None and k1 % every == 0:
+                        row = rec[k1 // every]
+                        on_row(float(row[0]), row)
+                    k = k1
+                n_loop = 0
             else:
-                stats, n_fixed = {"accepted": n_steps, "rejected": 0}, n_steps
-            for k in range(n_fixed):
+                n_loop = 0 if adaptive else n_steps
+            stats = run_adaptive() if adaptive else {"accepted": n_steps, "rejected": 0}
+            for k in range(n_loop):
                 t = start_time + k * h
                 if gs:   # each FMU sees the outputs its predecessors computed in this step
                     for p in plan:
