@@ -170,8 +170,8 @@ def cmd_simulate(args) -> int:
           f"{len(result.columns)} connectors{' -> ' + args.out if args.out else ''}")
     if args.master == "adaptive":
         st = result.stats
-        print(f"adaptive: {st['accepted']} steps accepted, {st['rejected']} rejected, {st['forced']} forced "
-              f"at min_step; step {st['h_min']:.3g} .. {st['h_max']:.3g} s"
+        print(f"adaptive: {st['accepted']} steps accepted, {st['rejected']} rejected; above tolerance: "
+              f"{st['forced']} at min_step, {st['stalled']} stalled; step {st['h_min']:.3g} .. {st['h_max']:.3g} s"
               + (f"; limited by {', '.join(st['limiting'])}" if st.get("limiting") else ""))
     return 0
 

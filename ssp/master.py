@@ -428,8 +428,17 @@ class Simulation:
         At min_step with err > 1 the step is accepted and counted
         (stats["forced"], one RuntimeWarning per run): a discontinuity inside
         a step (a source jumping between grid points) would otherwise stop the
-        run; a non-finite output at min_step raises CosimError.  Multipliers
-        are not used.  ``Result.stats`` holds accepted, rejected, forced,
+        run; a non-finite output at min_step raises CosimError.  An error that
+        does not fall when H shrinks (twice in a row less than with sqrt of the
+        step ratio, i.e. an empirical order below 1/2) is no step-size error
+        either: typically a sampled controller's output jumps at a grid point
+        and a component passes it on within the step (the compensator), which
+        y_H sees a step later than y_H/2 whatever H; such a step is accepted
+        and counted (stats["stalled"], warned).  After a step accepted above
+        tolerance the next H is the first one tried at that point (or twice the
+        accepted one), so that an unmeetable error does not pin H at min_step.
+        Multipliers are not used; the C hot loop (ssp/kernel) is not either.
+        ``Result.stats`` holds accepted, rejected, forced, stalled,
         do_steps, h_min, h_max (of accepted steps), the tolerances and
         ``limiting``: the coupling signals that most often had the largest error
         in rejected or forced steps, with their counts.
@@ -790,7 +799,7 @@ class Simulation:
                 y_t = out_region.copy()
                 hmin, hmax = min_step, max_step
                 tiny = 1e-9 * hmin
-                st_ = {"accepted": 0, "rejected": 0, "forced": 0, "do_steps": 0,
+                st_ = {"accepted": 0, "rejected": 0, "forced": 0, "stalled": 0, "do_steps": 0,
                        "h_min": math.inf, "h_max": 0.0, "rtol": rtol, "atol": atol,
                        "min_step": hmin, "max_step": hmax}
                 nu = len(plan)
@@ -824,6 +833,7 @@ class Simulation:
                             hh, land = H, False
                         y_t[:] = out_region
                         save_states(t_)
+                        prev_err, prev_hh, stalls, h_first = math.inf, hh, 0, hh
                         while True:
                             jacobi(t_, hh)
                             y_big = out_region[err_idx]
@@ -842,13 +852,16 @@ class Simulation:
                                 err = 0.0
                             finite = finite and math.isfinite(err)
                             at_min = hh <= hmin * (1 + 1e-9)
+                            # an error that does not fall with H (order < 1/2 between two tries:
+                            # a jump passed through within the step) is not a step-size error
+                            stalls = stalls + 1 if finite and err >= prev_err * math.sqrt(hh / prev_hh) else 0
                             if err > 1.0 and len(err_idx):   # which signal limits the step
                                 worst = slot_name[err_slots[int(np.nanargmax(e)) if finite else
                                                             int(np.argmax(~np.isfinite(e)))]]
                                 limiting[worst] = limiting.get(worst, 0) + 1
-                            if finite and (err <= 1.0 or at_min):
+                            if finite and (err <= 1.0 or at_min or stalls >= 2):
                                 if err > 1.0:
-                                    st_["forced"] += 1
+                                    st_["forced" if at_min else "stalled"] += 1
                                 break
                             if not finite and at_min:
                                 for p in plan:
@@ -858,6 +871,7 @@ class Simulation:
                             st_["rejected"] += 1
                             restore_states(t_)
                             out_region[:] = y_t
+                            prev_err, prev_hh = err, hh
                             f = _FMIN if not finite else min(1.0, max(_FMIN, _SAFETY * err ** -0.5))
                             hh, land = max(hmin, hh * f), False
                             H = hh
@@ -870,6 +884,8 @@ class Simulation:
                         H_new = min(hmax, max(hmin, hh * f))
                         if land and hh < H and err <= 1.0:
                             H_new = max(H_new, H)   # cut short by the grid, not by the error
+                        elif err > 1.0:   # the estimate said nothing about H: back to the first try, or up
+                            H_new = min(hmax, max(h_first, _FMAX * hh))
                         H = H_new
                         if land:
                             t_ = t_next
@@ -880,6 +896,10 @@ class Simulation:
                 if st_["forced"]:
                     warnings.warn(f"adaptive master: {st_['forced']} step(s) accepted at min_step "
                                   f"{hmin!r} with the error above tolerance", RuntimeWarning, stacklevel=3)
+                if st_["stalled"]:
+                    warnings.warn(f"adaptive master: {st_['stalled']} step(s) accepted with the error above "
+                                  "tolerance because shrinking the step did not reduce it (a jump passed "
+                                  "through within a step)", RuntimeWarning, stacklevel=3)
                 return st_
 
             # the fixed-step masters run their hot loop in C (ssp/kernel) when they can:

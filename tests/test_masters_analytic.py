@@ -217,7 +217,7 @@ def exact_spring(t):
     return X_START * np.exp(-zeta_w * t) * (np.cos(wd * t) + zeta_w / wd * np.sin(wd * t))
 
 
-@pytest.mark.filterwarnings("ignore:adaptive master.*accepted at min_step:RuntimeWarning")
+@pytest.mark.filterwarnings("ignore:adaptive master:RuntimeWarning")
 def test_stiff_spring_jacobi_blows_up_iterative_and_adaptive_do_not(spring):
     """omega = 63 rad/s, H = 10 ms (omega H = 0.63): the one-step delay of the spring force
     in Jacobi feeds energy in faster than the damper (c/2 = 10 1/s) takes it out."""

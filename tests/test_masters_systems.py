@@ -13,9 +13,10 @@ sized for a delay of one communication step (Zc = beta T / V) and react to
 anything that changes what arrives within a step.
 
 Transmission lines fix the step: with a variable step the line delay no longer
-matches Zc and the lines ring from step to step, so the adaptive master's
-error never falls below tolerance (measured: steps down to 25 ns, all forced).
-On the leg systems it therefore runs with min_step = max_step = step, where it
+matches Zc and the port pressures ring from step to step, so the adaptive
+master's error hardly falls with the step (measured on leg-position, hip step
+at t = 0, 50 ms: 54759 steps down to 7e-8 s, 14 s wall, with the default
+options).  On the leg systems it therefore runs with min_step = max_step = step, where it
 is a Jacobi step with an error estimate that keeps two half steps: Jacobi at
 step / 2 to the last bits of the step times, which this test checks on the
 ten-FMU systems (a check of the rollback over all of their FMUs).  The
@@ -65,7 +66,7 @@ def test_every_master_is_tested():
     assert set(MASTERS) == {"jacobi", "gauss-seidel", "multirate", "iterative", "adaptive"}
 
 
-@pytest.mark.filterwarnings("ignore:adaptive master.*accepted at min_step:RuntimeWarning")
+@pytest.mark.filterwarnings("ignore:adaptive master:RuntimeWarning")
 @pytest.mark.parametrize("name", systems.names())
 def test_all_masters_run_every_system(built, name):
     with open_ssp(systems.ssp_path(name)) as folder:
@@ -110,3 +111,6 @@ def test_all_masters_run_every_system(built, name):
                     assert dev < 1e-7, (name, c, dev)
             elif master == "adaptive":
                 assert res.stats["accepted"] >= round(STOP / STEP)
+                # no crawl at min_step: the jumps of the sampled controller's output that the
+                # compensator passes on within a step are accepted as "stalled" (hdu-compensation)
+                assert res.stats["forced"] == 0, res.stats
