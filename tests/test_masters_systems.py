@@ -114,3 +114,31 @@ def test_all_masters_run_every_system(built, name):
                 # no crawl at min_step: the jumps of the sampled controller's output that the
                 # compensator passes on within a step are accepted as "stalled" (hdu-compensation)
                 assert res.stats["forced"] == 0, res.stats
+
+
+def _cli(*args):
+    import subprocess
+    import sys
+    return subprocess.run([sys.executable, "-m", "ssp.cli", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_cli_adaptive_writes_the_output_grid(built, tmp_path):
+    from ssp.recorder import read_csv
+    out = tmp_path / "adaptive.csv"
+    p = _cli("simulate", str(systems.ssp_path("hdu-step")), "--stop", "0.05", "--step", "1e-3",
+             "--master", "adaptive", "--rtol", "1e-3", "--atol", "1e-6", "--min-step", "1e-6",
+             "--max-step", "1e-3", "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    assert "adaptive:" in p.stdout and "accepted" in p.stdout
+    res = read_csv(out)
+    np.testing.assert_allclose(res.time, np.arange(51) * 1e-3, atol=1e-15)
+    assert np.all(np.isfinite(res.data)) and "hdu.F_out" in res.columns
+    # options that the master does not use are bad usage
+    p = _cli("simulate", str(systems.ssp_path("hdu-step")), "--stop", "0.01", "--step", "1e-3",
+             "--min-step", "1e-5")
+    assert p.returncode == 2 and "--min-step" in p.stderr
+    p = _cli("simulate", str(systems.ssp_path("hdu-step")), "--stop", "0.01", "--step", "1e-3",
+             "--master", "adaptive", "--max-step", "2e-3")
+    assert p.returncode == 2 and "max_step" in p.stderr
+    p = _cli("run", "--help")
+    assert "adaptive" in p.stdout and "--max-step" in p.stdout
