@@ -182,6 +182,28 @@ def test_iterative_finds_the_algebraic_fixed_point(algebraic):
     assert abs(jac["ft1.y"][1] - y1) > 1e-3
 
 
+def test_gauss_seidel_breaks_a_cycle_where_nothing_feeds_through(analytic_fmus, tmp_path):
+    """lag -> ft1 -> ft2 -> lag, listed ft2, ft1, lag: not an algebraic loop (lag has no
+    feedthrough); the cycle is broken before lag, so ft1 and ft2 see this step's values."""
+    comps = [component("ft2", "resources/ft.fmu", FT_CONNS, inline_binding({"g": 2.0, "r": 0.0})),
+             component("ft1", "resources/ft.fmu", FT_CONNS, inline_binding({"g": 3.0, "r": 0.0})),
+             component("lag", "resources/first_order.fmu", FIRST_ORDER_CONNS,
+                       inline_binding({"a": 1.0, "b": 0.0, "y0": 1.0}))]
+    p = write_ssp(tmp_path / "chain.ssp",
+                  ssd(comps, [("lag", "y", "ft1", "x"), ("ft1", "y", "ft2", "x"), ("ft2", "y", "lag", "u")],
+                      name="chain"),
+                  {"resources/ft.fmu": analytic_fmus["feedthrough"],
+                   "resources/first_order.fmu": analytic_fmus["first_order"]})
+    with open_ssp(p) as folder:
+        sim = Simulation(read_ssd(folder))
+        assert sim.algebraic_loops() == []
+        assert sim.topological_order() == ["lag", "ft1", "ft2"]
+        res = sim.run(0.3, 0.1, master="gauss-seidel")
+    # b = 0: lag decays exactly, ft2 = 2 * 3 * lag at every point
+    np.testing.assert_allclose(res["lag.y"], np.exp(-res.time), rtol=1e-12)
+    np.testing.assert_allclose(res["ft2.y"][1:], 6.0 * res["lag.y"][1:], rtol=1e-12)
+
+
 def test_no_algebraic_loop_in_our_systems():
     from ssp import systems
     for name in systems.names():
