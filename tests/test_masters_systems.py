@@ -142,3 +142,17 @@ def test_cli_adaptive_writes_the_output_grid(built, tmp_path):
     assert p.returncode == 2 and "max_step" in p.stderr
     p = _cli("run", "--help")
     assert "adaptive" in p.stdout and "--max-step" in p.stdout
+
+
+def test_adaptive_samples_the_controller_at_grid_points_with_fresh_inputs(built):
+    """The grid (multiples of --step = the controller's Ts) is always a communication
+    point: the error the controller samples at t_k is K_F (F_ref - F_out) of the outputs
+    at t_k exactly, although the steps in between adapt (down to tens of us here)."""
+    with open_ssp(systems.ssp_path("hdu-step")) as folder:
+        sim = Simulation(read_ssd(folder))
+        res = sim.run(0.1, 1e-3, master="adaptive")
+    k_f = 7.7e-4   # ForceController.toml default, not overridden by hdu-step's controller.ssv
+    sampled = res["controller.e_V"][1:]
+    expect = k_f * (res["reference.y"][:-1] - res["hdu.F_out"][:-1])
+    np.testing.assert_allclose(sampled, expect, rtol=1e-12, atol=1e-15)
+    assert res.stats["h_min"] < 1e-4 and np.ptp(res["hdu.F_out"]) > 100.0
