@@ -1,4 +1,4 @@
-"""Fixed-step Jacobi / Gauss-Seidel co-simulation master for FMI 2.0 CS FMUs."""
+"""Co-simulation masters for FMI 2.0 CS FMUs: Jacobi, Gauss-Seidel, multirate, iterative, adaptive."""
 
 from __future__ import annotations
 
@@ -385,9 +385,11 @@ class Simulation:
             multipliers: dict[str, int] | None = None, rtol: float | None = None,
             atol: float | None = None, max_iterations: int = 30, min_step: float | None = None,
             max_step: float | None = None) -> Result:
-        """Fixed-step co-simulation.
+        """Co-simulation at a fixed communication step (or on the adaptive master's grid).
 
-        master: "jacobi", "gauss-seidel", or "multirate" = Jacobi in which component i
+        master: "jacobi", "gauss-seidel" (in topological_order; an algebraic loop,
+        see algebraic_loops, raises AlgebraicLoopError naming its components),
+        or "multirate" = Jacobi in which component i
         steps only at every m_i-th communication point, over m_i steps (m_i from its
         SSD annotation org.hydroleg.multirate, overridden by ``multipliers``), and
         publishes its outputs right after its step.  For a sampled component whose
@@ -407,7 +409,7 @@ class Simulation:
         grid point, so a sampled controller whose sample time is a multiple of
         step_size always samples at a communication point, with fresh inputs.
         Inside each interval the macro step H adapts within
-        [min_step, max_step] (defaults step_size 1e-3 and step_size; max_step
+        [min_step, max_step] (defaults 1e-3 x step_size and step_size; max_step
         may not exceed step_size); the first H is max_step, later ones carry
         over from the controller, and a step that would leave a sliver before
         the next grid point is split into two equal ones.  Step doubling: from
@@ -438,6 +440,10 @@ class Simulation:
         tolerance the next H is the first one tried at that point (or twice the
         accepted one), so that an unmeetable error does not pin H at min_step.
         Multipliers are not used; the C hot loop (ssp/kernel) is not either.
+        Not for transmission-line couplings (the leg systems): a line's delay
+        is the communication step, and with a variable one the lines ring; give
+        min_step = max_step = step_size there (Jacobi at step_size / 2 with an
+        error estimate).
         ``Result.stats`` holds accepted, rejected, forced, stalled,
         do_steps, h_min, h_max (of accepted steps), the tolerances and
         ``limiting``: the coupling signals that most often had the largest error
