@@ -110,10 +110,10 @@ def time_fmi_calls(r, n_steps: int = 5000, from_c: bool = True) -> dict:
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
     per = {}
-    for model, ins, outs in (("SignalSource", [], ["y"]),
-                             ("ForceController", ["F_ref", "F_meas"], ["u", "e_V", "u_int"]),
-                             ("VariableLoadHDU", ["u"], ["F_out", "x_piston", "v_piston", "p1", "p2", "pL",
-                                                         "Q1", "Q2", "xv", "K_load", "B_load"])):
+    for model, comp, ins, outs in (("SignalSource", "reference", [], ["y"]),
+                                   ("ForceController", "controller", ["F_ref", "F_meas"], ["u", "e_V", "u_int"]),
+                                   ("VariableLoadHDU", "hdu", ["u"], ["F_out", "x_piston", "v_piston", "p1", "p2",
+                                                                      "pL", "Q1", "Q2", "xv", "K_load", "B_load"])):
         path = build.FMU_DIR / f"{model}.fmu"
         md = read_model_description(path)
         d = extract(path)
@@ -121,8 +121,14 @@ def time_fmi_calls(r, n_steps: int = 5000, from_c: bool = True) -> dict:
         fmu.instantiate()
         fmu.setupExperiment(startTime=0.0)
         fmu.enterInitializationMode()
-        fmu.exitInitializationMode()
         vr = {v.name: v.valueReference for v in md.modelVariables}
+        types = {v.name: v.type for v in md.modelVariables}
+        for name, value in _ssv_params("hdu-step", comp).items():   # the system's own parameters
+            if types[name] == "Boolean":
+                fmu.setBoolean([vr[name]], [bool(value)])
+            else:
+                fmu.setReal([vr[name]], [float(value)])
+        fmu.exitInitializationMode()
         ivr = (fmi2ValueReference * max(len(ins), 1))(*[vr[i] for i in ins])
         ovr = (fmi2ValueReference * len(outs))(*[vr[o] for o in outs])
         ival = (fmi2Real * max(len(ins), 1))()
