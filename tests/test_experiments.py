@@ -34,3 +34,35 @@ def test_step_metrics_on_a_known_curve():
     assert m["rise_time_ms"] == pytest.approx(tau * np.log(9) * 1e3, rel=1e-4)
     assert m["overshoot_pct"] == 0.0 and abs(m["steady_state_error_pct"]) < 1e-6
     assert nrmse_pct(y + 10.0, y) == pytest.approx(1.0, rel=1e-6)
+
+
+def test_cosim_accuracy_pieces():
+    """The study's bookkeeping: a run that raises is recorded, not fatal; stability is
+    'every swept step up to h'; grids without the reference samples are interpolated."""
+    import math
+    import numpy as np
+    from ssp.experiments import cosim_accuracy as ca
+
+    ref = {"time": np.arange(0.0, 0.3005, 1e-3)}
+    r = ca.run_one("hdu", "no-such-master", 1e-3, ref)
+    assert r.status == "error" and not r.stable and math.isnan(r.nrmse) and "no-such-master" in r.message
+
+    def rec(h, status):
+        return ca.RunRecord("hdu", "m", h, status, 1.0, {}, {}, False, 0.0)
+    assert ca.max_stable_step([rec(1e-4, "ok"), rec(1e-3, "ok"), rec(5e-4, "error")]) == 1e-4
+    assert ca.max_stable_step([rec(1e-4, "ok"), rec(5e-4, "ok"), rec(1e-3, "inaccurate")]) == 5e-4
+    assert ca.max_stable_step([rec(1e-4, "inaccurate"), rec(1e-3, "ok")]) is None
+    assert ca.step_key(6.25e-5) == "62p5us" and ca.step_key(1e-3) == "1000us"
+
+    class R:
+        time = np.arange(0.0, 0.30001, 2e-3)
+        cols = {"y": 3.0 * np.arange(0.0, 0.30001, 2e-3)}
+
+        def __getitem__(self, k):
+            return self.cols[k]
+    y, interpolated = ca.sample(R(), "y", ref["time"])
+    assert interpolated and np.allclose(y, 3.0 * ref["time"])
+    R.time = np.arange(0.0, 0.30001, 5e-4)
+    R.cols = {"y": 3.0 * R.time}
+    y, interpolated = ca.sample(R(), "y", ref["time"])
+    assert not interpolated and np.allclose(y, 3.0 * ref["time"], atol=1e-12)

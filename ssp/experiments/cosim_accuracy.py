@@ -1,0 +1,370 @@
+"""Co-simulation accuracy of the HDU and the leg against their monolithic references.
+
+For each system, each master in ssp.master.MASTERS (read at run time, so a
+master added later is swept too) and each communication step of STUDIES, the
+packed system is co-simulated and its key outputs are compared with the
+monolithic reference (one stiff ODE of the same equations, the sampled
+controllers evaluated at their sample instants without communication delay):
+
+  hdu   hdu-step (1000 N force step at 10 ms, 0.3 s); output hdu.F_out;
+        reference fmus/reference/hdu_system.py
+  leg   leg-position (leg-step references, 1.0 s); outputs leg.q_hip and
+        leg.q_knee (the worse of the two); reference
+        fmus/reference/leg_system.py; the TLM impedances of valves and
+        cylinders set per step, Zc = beta_eff h / V_hose (leg_accuracy.py)
+
+Error: NRMSE [%] = RMS(cosim - ref) / peak-to-peak(ref) x 100 at the
+reference's 1 ms samples (the controllers' sample instants).  A run whose
+grid does not contain those instants (a step above 1 ms, or a master that
+chooses its own steps) is interpolated linearly between its communication
+points.
+
+Stable: the run finishes, its key outputs are finite and their NRMSE is at
+most STABLE_NRMSE_PCT (5 %).  <system>_<master>_max_stable_step_s is the
+largest swept step h such that the runs at h and at every smaller swept step
+are stable (null if the smallest is not).
+
+The default master and step of each system are those of its experiments
+(hdu-step; leg-step), read from ssp.experiments at run time; --master and
+--step override both systems' (the step is then added to both sweeps).
+"""
+from __future__ import annotations
+
+import csv
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .common import Outcome, nrmse_pct, simulate, write_columns_csv
+from .leg_accuracy import tlm_overrides
+
+PER_SYSTEM = "per-system"   # master / step argument: each system's own default
+STABLE_NRMSE_PCT = 5.0
+TARGET_NRMSE_PCT = 1.0
+DEG = math.pi / 180.0
+PLOT_WINDOW_S = {"hdu": 0.1}   # the time-series plots show the transient
+
+
+@dataclass(frozen=True)
+class Study:
+    system: str                       # packed SSP system
+    stop: float                       # s
+    steps: tuple                      # swept communication steps [s]
+    outputs: tuple                    # compared connectors
+    defaults_of: str                  # the experiment whose default master / step the system has
+    overrides: Callable[[float], dict]
+    label: str
+
+
+def _no_overrides(h: float) -> dict:
+    return {}
+
+
+STUDIES = {
+    "hdu": Study("hdu-step", 0.3, (1e-4, 2.5e-4, 5e-4, 1e-3, 2e-3, 4e-3), ("hdu.F_out",), "hdu-step",
+                 _no_overrides, "HDU (hdu-step): output force"),
+    "leg": Study("leg-position", 1.0, (6.25e-5, 1.25e-4, 2.5e-4, 5e-4, 1e-3), ("leg.q_hip", "leg.q_knee"),
+                 "leg-step", tlm_overrides, "leg (leg-position, leg-step): joint angles, worse of hip and knee"),
+}
+
+
+def reference(name: str, **kw) -> dict:
+    """The monolithic reference of a study at its 1 ms samples."""
+    st = STUDIES[name]
+    if name == "hdu":
+        from fmus.reference.hdu_system import simulate_monolithic
+    else:
+        from fmus.reference.leg_system import simulate_monolithic
+    return simulate_monolithic(st.stop, **kw)
+
+
+def masters() -> tuple:
+    from .. import master
+    return tuple(master.MASTERS)
+
+
+def system_defaults(name: str) -> tuple[str, float]:
+    from . import DEFAULT_MASTER, DEFAULT_STEP
+    exp = STUDIES[name].defaults_of
+    return DEFAULT_MASTER[exp], DEFAULT_STEP[exp]
+
+
+def mkey(master: str) -> str:
+    return master.replace("-", "_")
+
+
+def step_key(h: float) -> str:
+    """1e-4 -> '100us', 6.25e-5 -> '62p5us'."""
+    return f"{h * 1e6:.6g}".replace(".", "p") + "us"
+
+
+def sample(result, column: str, times: np.ndarray) -> tuple[np.ndarray, bool]:
+    """The column at `times`: exact when the run's grid holds them, else linear interpolation."""
+    t = np.asarray(result.time, float)
+    y = np.asarray(result[column], float)
+    if len(t) == 0 or t[-1] < times[-1] - 1e-9:
+        raise ValueError(f"the run ended at t = {t[-1] if len(t) else 'start'} before {times[-1]}")
+    idx = np.minimum(np.searchsorted(t, times - 1e-9), len(t) - 1)
+    if np.all(np.abs(t[idx] - times) <= 1e-9):
+        return y[idx], False
+    return np.interp(times, t, y), True
+
+
+@dataclass
+class RunRecord:
+    system: str
+    master: str
+    step: float
+    status: str                       # ok | inaccurate | non-finite | error
+    nrmse: float                      # worst over the outputs (nan if none)
+    per_output: dict
+    series: dict                      # output -> values at the reference samples
+    interpolated: bool
+    wall_time_s: float
+    message: str = ""
+
+    @property
+    def stable(self) -> bool:
+        return self.status == "ok"
+
+
+def run_one(name: str, master: str, h: float, ref: dict) -> RunRecord:
+    st = STUDIES[name]
+    t0 = time.perf_counter()
+    try:
+        run = simulate(st.system, st.overrides(h), st.stop, h, master)
+        series, interp = {}, False
+        for c in st.outputs:
+            series[c], i = sample(run.result, c, ref["time"])
+            interp |= i
+    except Exception as e:           # a diverged / refused run is a result of the study
+        return RunRecord(name, master, h, "error", math.nan, {}, {}, False, time.perf_counter() - t0,
+                         f"{type(e).__name__}: {e}".splitlines()[0][:300])
+    wall = time.perf_counter() - t0
+    if not all(np.all(np.isfinite(v)) for v in series.values()):
+        return RunRecord(name, master, h, "non-finite", math.nan, {}, series, interp, wall,
+                         "non-finite value in a compared output")
+    per = {c: nrmse_pct(series[c], ref[c]) for c in st.outputs}
+    worst = max(per.values())
+    status = "ok" if worst <= STABLE_NRMSE_PCT else "inaccurate"
+    return RunRecord(name, master, h, status, worst, per, series, interp, wall)
+
+
+def max_stable_step(records: list[RunRecord]):
+    best = None
+    for r in sorted(records, key=lambda r: r.step):
+        if not r.stable:
+            break
+        best = r.step
+    return best
+
+
+def _none_if_nan(v):
+    return None if v is None or (isinstance(v, float) and not math.isfinite(v)) else v
+
+
+def cosim_accuracy(out: Path, master: str | None = PER_SYSTEM, step: float | None = None) -> Outcome:
+    """Error vs communication step of every master against the monolithic references (HDU and leg)."""
+    wall0 = time.perf_counter()
+    master = None if master in (None, PER_SYSTEM) else master
+    all_masters = masters()
+    metrics, notes_runs, records = {}, {}, {}
+    refs, diag, defaults, sim_s = {}, {}, {}, 0.0
+    ref_wall = {}
+    for name, st in STUDIES.items():
+        m_def, h_def = system_defaults(name)
+        m_def, h_def = master or m_def, step or h_def
+        defaults[name] = (m_def, h_def)
+        t0 = time.perf_counter()
+        refs[name] = ref = reference(name)
+        ref_wall[name] = time.perf_counter() - t0
+        sim_s += st.stop
+        steps = tuple(sorted(set(st.steps) | {h_def}))
+        for m in dict.fromkeys(all_masters + (m_def,)):
+            for h in steps:
+                r = run_one(name, m, h, ref)
+                records[(name, m, h)] = r
+                sim_s += st.stop
+        # per-master figures
+        for m in dict.fromkeys(all_masters + (m_def,)):
+            recs = [records[(name, m, h)] for h in steps]
+            metrics[f"{name}_{mkey(m)}_nrmse_pct"] = _none_if_nan(records[(name, m, h_def)].nrmse)
+            metrics[f"{name}_{mkey(m)}_max_stable_step_s"] = max_stable_step(recs)
+            for r in recs:
+                metrics[f"{name}_{mkey(m)}_nrmse_pct_at_{step_key(r.step)}"] = _none_if_nan(r.nrmse)
+        metrics[f"{name}_default_nrmse_pct"] = _none_if_nan(records[(name, m_def, h_def)].nrmse)
+        # the co-simulation's remaining difference at the default, explained by a delay in the reference
+        t0 = time.perf_counter()
+        if name == "hdu":
+            dref = reference(name, command_delay=1)
+            d_m, d_h, what = "jacobi", 1e-3, "hdu_jacobi_1ms_nrmse_pct_vs_reference_with_command_delay"
+        else:
+            dref = reference(name, filter_to_pid_delay=1)
+            d_m, d_h, what = "jacobi", system_defaults(name)[1], \
+                "leg_jacobi_default_step_nrmse_pct_vs_reference_with_filter_to_pid_delay"
+        ref_wall[name] += time.perf_counter() - t0
+        sim_s += st.stop
+        dr = records.get((name, d_m, d_h)) or run_one(name, d_m, d_h, dref)
+        if dr.series:
+            metrics[what] = max(nrmse_pct(dr.series[c], dref[c]) for c in st.outputs)
+        else:
+            metrics[what] = None
+        diag[name] = what
+
+    out.mkdir(parents=True, exist_ok=True)
+    _write_results(out, records)
+    _write_timeseries(out, refs, records, defaults)
+    _plot_error_vs_step(out / "cosim_accuracy.png", records, defaults)
+    _plot_timeseries(out, refs, records, defaults)
+    (out / "table.md").write_text(markdown_tables(records, defaults))
+
+    met = {n: (metrics[f"{n}_default_nrmse_pct"] is not None and metrics[f"{n}_default_nrmse_pct"] <= TARGET_NRMSE_PCT)
+           for n in STUDIES}
+    tolerance = {"leg_default_nrmse_pct": (0.0, TARGET_NRMSE_PCT)}
+    paper = {k: None for k in metrics}
+    for (n, m, h), r in records.items():
+        if not r.stable:
+            notes_runs[f"{n} {m} {h:g}"] = r.status + (f": {r.message}" if r.message else "")
+    return Outcome("cosim-accuracy", metrics, paper, tolerance, master or PER_SYSTEM,
+                   {n: d[1] for n, d in defaults.items()}, time.perf_counter() - wall0, sim_s, notes={
+                       "defaults": {n: {"master": d[0], "step_s": d[1], "from_experiment": STUDIES[n].defaults_of}
+                                    for n, d in defaults.items()},
+                       "target_1pct_met_at_default": met,
+                       "masters": list(all_masters),
+                       "steps_s": {n: sorted({r.step for (nn, _, _), r in records.items() if nn == n})
+                                   for n in STUDIES},
+                       "metric": "NRMSE = RMS(cosim - ref) / ptp(ref) x 100 at the reference's 1 ms samples; "
+                                 "leg: the worse of q_hip and q_knee",
+                       "stable": f"finished, compared outputs finite, NRMSE <= {STABLE_NRMSE_PCT:g} %; "
+                                 "max_stable_step_s: largest swept step with every swept step up to it stable",
+                       "interpolated": "runs whose grid lacks the 1 ms samples (steps > 1 ms) are interpolated "
+                                       "linearly between their communication points",
+                       "multirate": "the SSD's org.hydroleg.multirate multipliers (leg: filter and controllers "
+                                    "N = 4; hdu: none, so multirate = Jacobi)",
+                       "leg_tlm": "Zc_A = Zc_B = beta_eff h / V_hose at each step h (leg_accuracy.py)",
+                       "not_stable_runs": notes_runs,
+                       "reference_wall_time_s": ref_wall,
+                       "docs": "docs/cosim-accuracy.md"})
+
+
+# ------------------------------------------------------------------ outputs
+
+def _write_results(out: Path, records: dict) -> None:
+    outputs = [c for st in STUDIES.values() for c in st.outputs]
+    with open(out / "results.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["case", "system", "master", "step_s", "status", "nrmse_pct"] +
+                   [f"nrmse_pct_{c}" for c in outputs] + ["interpolated", "wall_time_s", "message"])
+        for (n, m, h), r in records.items():
+            w.writerow([f"{n}/{m}/{h:g}", n, m, repr(h), r.status,
+                        "" if not math.isfinite(r.nrmse) else repr(r.nrmse)] +
+                       [repr(r.per_output[c]) if c in r.per_output else "" for c in outputs] +
+                       [int(r.interpolated), f"{r.wall_time_s:.3f}", r.message])
+
+
+def _write_timeseries(out: Path, refs: dict, records: dict, defaults: dict) -> None:
+    for n, st in STUDIES.items():
+        ref = refs[n]
+        cols = {f"monolithic.{c}": ref[c] for c in st.outputs}
+        for (nn, m, h), r in records.items():
+            if nn == n and r.series:
+                for c in st.outputs:
+                    cols[f"{m}.{step_key(h)}.{c}"] = r.series[c]
+        write_columns_csv(out / f"{n}_timeseries.csv", ref["time"], cols)
+
+
+def _plot_error_vs_step(path: Path, records: dict, defaults: dict) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(STUDIES), figsize=(5.2 * len(STUDIES), 4.4), squeeze=False)
+    for ax, (n, st) in zip(axes[0], STUDIES.items()):
+        recs = [r for (nn, _, _), r in records.items() if nn == n]
+        finite = [r.nrmse for r in recs if math.isfinite(r.nrmse)]
+        top = max(finite + [10.0]) * 2.0
+        lo = max(min(finite + [1e-3]) / 3.0, 1e-5)
+        ms = list(dict.fromkeys(r.master for r in recs))
+        for i, m in enumerate(ms):
+            rr = sorted((r for r in recs if r.master == m), key=lambda r: r.step)
+            h = np.array([r.step for r in rr])
+            e = np.array([r.nrmse for r in rr])
+            line, = ax.loglog(h * 1e3, np.where(np.isfinite(e), e, np.nan), marker="os^vDP*"[i % 7],
+                              lw=1.3, ms=5, label=m)
+            bad = ~np.isfinite(e)
+            if bad.any():
+                ax.scatter(h[bad] * 1e3, np.full(bad.sum(), top), marker="x", s=60, color=line.get_color(),
+                           zorder=5)
+        ax.axhline(TARGET_NRMSE_PCT, color="k", ls="--", lw=0.8)
+        ax.axhline(STABLE_NRMSE_PCT, color="r", ls=":", lw=0.8)
+        ax.axvline(defaults[n][1] * 1e3, color="0.5", ls="-.", lw=0.8)
+        ax.text(defaults[n][1] * 1e3, lo * 1.3, f" default ({defaults[n][0]})", fontsize=7, rotation=90,
+                va="bottom", color="0.4")
+        ax.set_ylim(lo, top * 1.6)
+        ax.set_xlabel("communication step [ms]")
+        ax.set_ylabel("NRMSE vs monolithic [%]")
+        ax.set_title(st.label, fontsize=9)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7, loc="lower right", title="x at top: raised / non-finite", title_fontsize=6)
+    fig.suptitle(f"cosim-accuracy: error vs step (dashed 1 % target, dotted {STABLE_NRMSE_PCT:g} % stability bound)",
+                 fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _plot_timeseries(out: Path, refs: dict, records: dict, defaults: dict) -> None:
+    from .common import plot
+    for n, st in STUDIES.items():
+        ref, (m_def, h_def) = refs[n], defaults[n]
+        scale, unit = (1.0 / DEG, "deg") if n == "leg" else (1.0, "N")
+        win = ref["time"] <= PLOT_WINDOW_S.get(n, st.stop) + 1e-9
+        series = []
+        for c in st.outputs:
+            runs = {f"{m} {h_def * 1e3:g} ms": r.series[c][win] for (nn, m, h), r in records.items()
+                    if nn == n and h == h_def and r.series}
+            y_ref = ref[c][win]
+            series.append((f"{c} [{unit}]", {"monolithic": y_ref * scale, **{k: v * scale for k, v in runs.items()}}, ""))
+            series.append((f"cosim - mono [{unit}]", {"monolithic": 0.0 * y_ref,
+                                                      **{k: (v - y_ref) * scale for k, v in runs.items()}}, ""))
+        plot(out / f"{n}_timeseries.png", ref["time"][win], series,
+             f"cosim-accuracy {n}: every master at the default step {h_def * 1e3:g} ms vs the monolithic reference")
+
+
+def _fmt(r: RunRecord) -> str:
+    if r.status == "error":
+        return "raised"
+    if r.status == "non-finite":
+        return "non-finite"
+    s = f"{r.nrmse:.3g}" if r.nrmse < 1000 else f"{r.nrmse:.0f}"
+    return s if r.stable else f"{s} (>{STABLE_NRMSE_PCT:g})"
+
+
+def markdown_tables(records: dict, defaults: dict) -> str:
+    """One table per system: NRMSE [%] per master and step, the default's cell in bold."""
+    lines = []
+    for n, st in STUDIES.items():
+        steps = sorted({h for (nn, _, h) in records if nn == n})
+        ms = list(dict.fromkeys(m for (nn, m, _) in records if nn == n))
+        m_def, h_def = defaults[n]
+        lines += [f"**{st.label}** (NRMSE [%]; default {m_def} at {h_def * 1e3:g} ms in bold)", "",
+                  "| master | " + " | ".join(f"{h * 1e3:g} ms" for h in steps) + " | max stable step |",
+                  "|---|" + "---|" * (len(steps) + 1)]
+        for m in ms:
+            cells = []
+            for h in steps:
+                c = _fmt(records[(n, m, h)])
+                cells.append(f"**{c}**" if (m, h) == (m_def, h_def) else c)
+            mss = max_stable_step([records[(n, m, h)] for h in steps])
+            lines.append(f"| {m} | " + " | ".join(cells) + f" | {'none' if mss is None else f'{mss * 1e3:g} ms'} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+EXPERIMENTS = {"cosim-accuracy": cosim_accuracy}
+DEFAULT_MASTER = {"cosim-accuracy": PER_SYSTEM}   # each system's own (STUDIES[...].defaults_of)
+DEFAULT_STEP = {"cosim-accuracy": None}           # idem; summary.json's step_s is then {"hdu": h, "leg": h}
