@@ -47,6 +47,12 @@ def test_cosim_accuracy_pieces():
     r = ca.run_one("hdu", "no-such-master", 1e-3, ref)
     assert r.status == "error" and not r.stable and math.isnan(r.nrmse) and "no-such-master" in r.message
 
+    import time
+    r = ca.run_one("leg", "jacobi", 6.25e-5, ref, deadline=time.perf_counter() + 0.3)
+    assert r.status == "timeout" and "budget" in r.message and r.wall_time_s < 1.5
+    r = ca.run_one("hdu", "jacobi", 1e-3, ref, deadline=time.perf_counter() - 1.0)
+    assert r.status == "skipped"
+
     def rec(h, status):
         return ca.RunRecord("hdu", "m", h, status, 1.0, {}, {}, False, 0.0)
     assert ca.max_stable_step([rec(1e-4, "ok"), rec(1e-3, "ok"), rec(5e-4, "error")]) == 1e-4

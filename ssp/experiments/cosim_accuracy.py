@@ -20,7 +20,9 @@ chooses its own steps) is interpolated linearly between its communication
 points.
 
 Stable: the run finishes, its key outputs are finite and their NRMSE is at
-most STABLE_NRMSE_PCT (5 %).  <system>_<master>_max_stable_step_s is the
+most STABLE_NRMSE_PCT (5 %).  Each master has RUN_BUDGET_S of wall time per
+system: its steps run from the largest (cheapest) down, a run still going
+when the budget is spent is stopped ("timeout") and the rest are "skipped".  <system>_<master>_max_stable_step_s is the
 largest swept step h such that the runs at h and at every smaller swept step
 are stable (null if the smallest is not).
 
@@ -39,11 +41,17 @@ from typing import Callable
 
 import numpy as np
 
-from .common import Outcome, nrmse_pct, simulate, write_columns_csv
+from .. import systems
+from ..archive import open_ssp
+from ..master import Simulation
+from ..reader import read_ssd
+from ..recorder import Recorder
+from .common import Outcome, nrmse_pct, write_columns_csv
 from .leg_accuracy import tlm_overrides
 
 PER_SYSTEM = "per-system"   # master / step argument: each system's own default
 STABLE_NRMSE_PCT = 5.0
+RUN_BUDGET_S = 120.0         # wall seconds per system and master (see the module docstring)
 TARGET_NRMSE_PCT = 1.0
 DEG = math.pi / 180.0
 PLOT_WINDOW_S = {"hdu": 0.1}   # the time-series plots show the transient
@@ -119,7 +127,7 @@ class RunRecord:
     system: str
     master: str
     step: float
-    status: str                       # ok | inaccurate | non-finite | error
+    status: str                       # ok | inaccurate | non-finite | error | timeout | skipped
     nrmse: float                      # worst over the outputs (nan if none)
     per_output: dict
     series: dict                      # output -> values at the reference samples
@@ -132,18 +140,39 @@ class RunRecord:
         return self.status == "ok"
 
 
-def run_one(name: str, master: str, h: float, ref: dict) -> RunRecord:
+class _OverBudget(Exception):
+    pass
+
+
+def _simulate(system: str, overrides: dict, stop: float, h: float, master: str, deadline: float):
+    """One co-simulation (as common.simulate), stopped at the first recorded row after `deadline`."""
+    def guard(t, row):
+        if time.perf_counter() > deadline:
+            raise _OverBudget(f"wall-time budget spent at t = {t:g} s")
+    path = systems.ssp_path(system)
+    if not path.exists():
+        raise FileNotFoundError(f"{path} is not built: run `make build` (or `hydroleg build`)")
+    with open_ssp(path) as folder:
+        sim = Simulation(read_ssd(folder), parameters=overrides)
+        return sim.run(stop, h, master=master, recorder=Recorder(on_row=guard))
+
+
+def run_one(name: str, master: str, h: float, ref: dict, deadline: float = math.inf) -> RunRecord:
     st = STUDIES[name]
     t0 = time.perf_counter()
+    if t0 > deadline:
+        return RunRecord(name, master, h, "skipped", math.nan, {}, {}, False, 0.0,
+                         f"the master's {RUN_BUDGET_S:g} s wall-time budget on this system was spent")
     try:
-        run = simulate(st.system, st.overrides(h), st.stop, h, master)
+        result = _simulate(st.system, st.overrides(h), st.stop, h, master, deadline)
         series, interp = {}, False
         for c in st.outputs:
-            series[c], i = sample(run.result, c, ref["time"])
+            series[c], i = sample(result, c, ref["time"])
             interp |= i
-    except Exception as e:           # a diverged / refused run is a result of the study
-        return RunRecord(name, master, h, "error", math.nan, {}, {}, False, time.perf_counter() - t0,
-                         f"{type(e).__name__}: {e}".splitlines()[0][:300])
+    except Exception as e:           # a diverged / refused / too slow run is a result of the study
+        over = isinstance(e, _OverBudget) or isinstance(e.__cause__, _OverBudget)
+        return RunRecord(name, master, h, "timeout" if over else "error", math.nan, {}, {}, False,
+                         time.perf_counter() - t0, f"{type(e).__name__}: {e}".splitlines()[0][:300])
     wall = time.perf_counter() - t0
     if not all(np.all(np.isfinite(v)) for v in series.values()):
         return RunRecord(name, master, h, "non-finite", math.nan, {}, series, interp, wall,
@@ -185,10 +214,11 @@ def cosim_accuracy(out: Path, master: str | None = PER_SYSTEM, step: float | Non
         sim_s += st.stop
         steps = tuple(sorted(set(st.steps) | {h_def}))
         for m in dict.fromkeys(all_masters + (m_def,)):
-            for h in steps:
-                r = run_one(name, m, h, ref)
+            deadline = time.perf_counter() + RUN_BUDGET_S
+            for h in sorted(steps, reverse=True):          # cheapest first
+                r = run_one(name, m, h, ref, deadline)
                 records[(name, m, h)] = r
-                sim_s += st.stop
+                sim_s += st.stop if r.series else 0.0
         # per-master figures
         for m in dict.fromkeys(all_masters + (m_def,)):
             recs = [records[(name, m, h)] for h in steps]
@@ -259,7 +289,9 @@ def _write_results(out: Path, records: dict) -> None:
         w = csv.writer(f)
         w.writerow(["case", "system", "master", "step_s", "status", "nrmse_pct"] +
                    [f"nrmse_pct_{c}" for c in outputs] + ["interpolated", "wall_time_s", "message"])
-        for (n, m, h), r in records.items():
+        order = list(dict.fromkeys(m for (_, m, _) in records))
+        for (n, m, h), r in sorted(records.items(), key=lambda kv: (list(STUDIES).index(kv[0][0]),
+                                                                    order.index(kv[0][1]), kv[0][2])):
             w.writerow([f"{n}/{m}/{h:g}", n, m, repr(h), r.status,
                         "" if not math.isfinite(r.nrmse) else repr(r.nrmse)] +
                        [repr(r.per_output[c]) if c in r.per_output else "" for c in outputs] +
@@ -338,8 +370,8 @@ def _plot_timeseries(out: Path, refs: dict, records: dict, defaults: dict) -> No
 def _fmt(r: RunRecord) -> str:
     if r.status == "error":
         return "raised"
-    if r.status == "non-finite":
-        return "non-finite"
+    if r.status in ("non-finite", "timeout", "skipped"):
+        return r.status
     s = f"{r.nrmse:.3g}" if r.nrmse < 1000 else f"{r.nrmse:.0f}"
     return s if r.stable else f"{s} (>{STABLE_NRMSE_PCT:g})"
 
