@@ -202,7 +202,7 @@ def cosim_accuracy(out: Path, master: str | None = PER_SYSTEM, step: float | Non
     master = None if master in (None, PER_SYSTEM) else master
     all_masters = masters()
     metrics, notes_runs, records = {}, {}, {}
-    refs, diag, defaults, sim_s = {}, {}, {}, 0.0
+    refs, defaults, sim_s = {}, {}, 0.0
     ref_wall = {}
     for name, st in STUDIES.items():
         m_def, h_def = system_defaults(name)
@@ -243,7 +243,6 @@ def cosim_accuracy(out: Path, master: str | None = PER_SYSTEM, step: float | Non
             metrics[what] = max(nrmse_pct(dr.series[c], dref[c]) for c in st.outputs)
         else:
             metrics[what] = None
-        diag[name] = what
 
     out.mkdir(parents=True, exist_ok=True)
     _write_results(out, records)
