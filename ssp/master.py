@@ -274,7 +274,8 @@ class Simulation:
         return [sorted({c for c, _ in comp}, key=pos.__getitem__) for comp in sccs]
 
     def topological_order(self) -> list[str]:
-        """Kahn's algorithm over the component graph; cycles are broken by SSD order.
+        """Kahn's algorithm over the component graph; cycles are broken by SSD order;
+        components annotated as sampled first (see below).
 
         Only cycles without direct feedthrough can be broken (each FMU in it then
         sees one input a step late, which is what Gauss-Seidel does with any
@@ -310,7 +311,15 @@ class Simulation:
             for b in succ[pick]:
                 if b in remaining:
                     indeg[b] -= 1
-        return order
+        # Sampled-data components (SSD annotation org.hydroleg.sampled) step first, in this
+        # order among themselves: a digital controller samples its inputs at the START of the
+        # step, so it must see its producers' values at t, not the t + h values they publish
+        # after their own step; its output (a sample held over the step) then reaches the
+        # components stepped after it within the same step, as in the monolithic system.
+        # Kept in place when a non-sampled component feeds it through directly.
+        sampled = {u.name for u in self.units if u.comp.sampled and not (ft_pred[u.name] - {
+            v.name for v in self.units if v.comp.sampled})}
+        return [n for n in order if n in sampled] + [n for n in order if n not in sampled]
 
     def _make_callbacks(self, u: _Unit) -> fmi2CallbackFunctions:
         user_logger = self.logger

@@ -43,6 +43,7 @@ class Component:
     connectors: list[Connector] = field(default_factory=list)
     parameter_values: dict[str, Value] = field(default_factory=dict)
     step_multiplier: int = 1   # multirate master: steps every N communication steps
+    sampled: bool = False      # a digital controller / filter that samples its inputs at the step's start
 
     def connector(self, name: str) -> Connector | None:
         for c in self.connectors:
@@ -213,6 +214,15 @@ def _step_multiplier(el, name: str) -> int:
     return 1
 
 
+SAMPLED_ANNOTATION = "org.hydroleg.sampled"
+
+
+def _sampled(el) -> bool:
+    """<ssd:Annotations><ssc:Annotation type="org.hydroleg.sampled"/>: the component is a
+    sampled-data controller or filter (Gauss-Seidel steps it before the rest)."""
+    return any(ann.get("type") == SAMPLED_ANNOTATION for ann in el.iterfind("ssd:Annotations/ssc:Annotation", NS))
+
+
 def read_ssd(folder) -> System:
     """Parse ``folder/SystemStructure.ssd`` of an extracted SSP into a :class:`System`."""
     root = Path(folder)
@@ -264,7 +274,7 @@ def read_ssd(folder) -> System:
                 raise SSPError(f"component {name!r}: connector {cname!r} has invalid kind {kind!r}")
             connectors.append(Connector(cname, kind, _connector_type(c)))
         comp = Component(name, source, connectors, _parse_bindings(el, name, root),
-                         _step_multiplier(el, name))
+                         _step_multiplier(el, name), _sampled(el))
         components.append(comp)
         by_name[name] = comp
 

@@ -48,7 +48,9 @@ def test_cosim_accuracy_pieces():
     assert r.status == "error" and not r.stable and math.isnan(r.nrmse) and "no-such-master" in r.message
 
     import time
-    r = ca.run_one("leg", "jacobi", 6.25e-5, ref, deadline=time.perf_counter() + 0.3)
+    # a budget shorter than the setup: stopped at the first recorded row (the C hot loop
+    # runs the whole leg study step in well under the former 0.3 s budget)
+    r = ca.run_one("leg", "jacobi", 6.25e-5, ref, deadline=time.perf_counter() + 2e-3)
     assert r.status == "timeout" and "budget" in r.message and r.wall_time_s < 1.5
     r = ca.run_one("hdu", "jacobi", 1e-3, ref, deadline=time.perf_counter() - 1.0)
     assert r.status == "skipped"

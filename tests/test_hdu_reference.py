@@ -174,9 +174,11 @@ def test_hdu_cosim_at_the_default_step(mono):
     assert 1.3 < e < 1.9
 
 
-@pytest.mark.parametrize("master,kw", [("jacobi", {"command_delay": 1}), ("gauss-seidel", {"reference_lead": 1})])
+@pytest.mark.parametrize("master,kw", [("jacobi", {"command_delay": 1}), ("gauss-seidel", {})])
 def test_cosim_at_Ts_is_the_reference_with_a_one_sample_shift(master, kw):
     """At h = Ts the co-simulation's whole difference from the reference is one sample:
-    Jacobi delays the command, Gauss-Seidel gives the controller the source's next value."""
+    Jacobi delays the command.  Gauss-Seidel steps the sampled controller first (SSD
+    annotation org.hydroleg.sampled): it sees F_ref and F at t_k and the plant gets u_k at
+    once, so it is the delay-free reference itself."""
     ref = simulate_monolithic(0.3, **kw)
     assert _cosim_nrmse(master, 1e-3, ref) < 0.005
