@@ -4,7 +4,7 @@ Never a test: it prints what it measured and exits 0.  Also
 <system>_<master>_realtime_factor for hdu-step (1 ms) and leg-position
 (0.25 ms, ten FMUs) under every master of ssp.master.MASTERS, and
 leg_position_{fmpy_ssp,libcosim}_over_ours.  Figures (hdu-step,
-Jacobi, 1 kHz communication step, 10 s simulated):
+its default master Gauss-Seidel, 1 kHz communication step, 10 s simulated):
   hdu_wall_s_per_sim_s, hdu_realtime_factor (loop only) and
   hdu_realtime_factor_with_setup (instantiation and archive extraction too);
   per macro step: total, spent in the C cores, in the FMI calls (made as
@@ -41,6 +41,7 @@ from .reader import read_ssd
 
 SIM_S = 10.0
 STEP = 1e-3
+HDU_MASTER = "gauss-seidel"   # hdu-step's default master (ssp/experiments/hdu.py)
 
 
 def _core(model: str, params: dict) -> tuple[CCore, table.Table]:
@@ -75,7 +76,7 @@ def _measure_cosim() -> tuple[dict, object]:
         t0 = time.perf_counter()
         with open_ssp(systems.ssp_path("hdu-step")) as folder:
             sim = Simulation(read_ssd(folder))
-            r = sim.run(SIM_S, STEP, master="jacobi")
+            r = sim.run(SIM_S, STEP, master=HDU_MASTER)
         total = time.perf_counter() - t0
         if best is None or r.wall_time_s < best[0]["loop_s"]:
             best = ({"loop_s": r.wall_time_s, "with_setup_s": total}, r)
@@ -261,7 +262,7 @@ def main(out: Path) -> int:
     rtf = realtime_factors()
     ours_s = cos["loop_s"] / SIM_S
     res = {
-        "system": "hdu-step", "master": "jacobi", "step_s": STEP, "simulated_s": SIM_S,
+        "system": "hdu-step", "master": HDU_MASTER, "step_s": STEP, "simulated_s": SIM_S,
         "hdu_wall_s_per_sim_s": cos["loop_s"] / SIM_S,
         "hdu_realtime_factor": SIM_S / cos["loop_s"],
         "hdu_realtime_factor_with_setup": SIM_S / cos["with_setup_s"],

@@ -32,7 +32,7 @@ class Core:
 
 
 def test_reference_reads_the_system_parameters():
-    assert PRM["controller"]["Kp"] == 0.6 and PRM["controller"]["Ts"] == 1e-3
+    assert PRM["controller"]["Kp"] == 0.8 and PRM["controller"]["Ts"] == 1e-3
     assert PRM["hdu"]["variable_load"] == 0.0 and PRM["hdu"]["K0"] == 1e6
     assert PRM["reference"]["step_height"] == 1000.0 and PRM["reference"]["step_time"] == 0.01
     assert parameters({"hdu.K0": 2e6})["hdu"]["K0"] == 2e6
@@ -127,11 +127,11 @@ def test_rest_and_static_balance():
                                initial_command=bal["u"])
     assert np.max(np.abs(held["hdu.F_out"] - 1000.0)) < 1e-4
     assert np.max(np.abs(held["controller.u"] - bal["u"])) < 1e-9
-    run = simulate_monolithic(3.0)
-    assert run["hdu.F_out"][-1] == pytest.approx(1000.0, rel=3e-5)
-    assert run["hdu.pL"][-1] == pytest.approx(bal["pL"], rel=3e-5)
-    assert run["hdu.x_piston"][-1] == pytest.approx(bal["x"], rel=3e-5)
-    assert run["controller.u_int"][-1] == pytest.approx(bal["u"], rel=1e-3)
+    run = simulate_monolithic(3.0)      # the PI's integral settles with Ki/Kp = 1.5 1/s
+    assert run["hdu.F_out"][-1] == pytest.approx(1000.0, rel=1e-4)
+    assert run["hdu.pL"][-1] == pytest.approx(bal["pL"], rel=1e-4)
+    assert run["hdu.x_piston"][-1] == pytest.approx(bal["x"], rel=1e-4)
+    assert run["controller.u_int"][-1] == pytest.approx(bal["u"], rel=5e-3)
 
 
 def test_reference_tolerance_is_tight():
@@ -165,13 +165,18 @@ def test_hdu_cosim_within_1pct_of_the_reference(mono, master, step):
 
 
 def test_hdu_cosim_at_the_default_step(mono):
-    """hdu-step's default (Jacobi, 1 ms: the step the force controller was tuned with) is
-    1.6 % off the delay-free reference, above the 1 % target of issue 5: the one-sample
-    delay Jacobi puts between controller and valve (next test).  Pinned so that a change
-    shows."""
+    """hdu-step's default (Gauss-Seidel with the sampled controller first, 1 ms) is the
+    delay-free reference up to the integrators' tolerances: issue 5's 1 % target with room."""
     from ssp.experiments import DEFAULT_MASTER, DEFAULT_STEP
+    assert DEFAULT_MASTER["hdu-step"] == "gauss-seidel"
     e = _cosim_nrmse(DEFAULT_MASTER["hdu-step"], DEFAULT_STEP["hdu-step"], mono)
-    assert 1.3 < e < 1.9
+    assert e < 0.01
+
+
+def test_jacobi_at_1ms_is_one_sample_late(mono):
+    """Jacobi at 1 ms puts one sample of delay between controller and valve: 1.3-1.9 %
+    off the delay-free reference (the former default; pinned so a change shows)."""
+    assert 1.3 < _cosim_nrmse("jacobi", 1e-3, mono) < 1.9
 
 
 @pytest.mark.parametrize("master,kw", [("jacobi", {"command_delay": 1}), ("gauss-seidel", {})])

@@ -23,7 +23,7 @@ def _reference(kind_freq):
     return ref
 
 
-def hdu_step(out: Path, master: str = "jacobi", step: float = 1e-3) -> Outcome:
+def hdu_step(out: Path, master: str = "gauss-seidel", step: float = 1e-3) -> Outcome:
     """1000 N force step against the desired load (paper: rise 9.63 ms, overshoot 4.4 %)."""
     stop = 0.3
     run = simulate("hdu-step", {}, stop, step, master)
@@ -43,7 +43,7 @@ def hdu_step(out: Path, master: str = "jacobi", step: float = 1e-3) -> Outcome:
         tolerance={"rise_time_ms": (9.63 * 0.85, 9.63 * 1.15), "overshoot_pct": (2.4, 6.4),
                    "steady_state_error_pct": (-1.0, 1.0)},
         master=master, step_s=step, wall_time_s=run.wall_time_s, simulated_time_s=stop,
-        notes={"controller": "Kp = 0.6 V/V, Ki = 1.2 1/s, T_out = 0.04 s (see components/force_controller/README.md)"})
+        notes={"controller": "Kp = 0.8 V/V, Ki = 1.2 1/s, T_out = 0.05 s (see components/force_controller/README.md)"})
 
 
 def hdu_compensation(out: Path, master: str = "gauss-seidel", step: float = 1e-3) -> Outcome:
@@ -112,7 +112,7 @@ def static_displacement(F: float, K0: float = 1e6, M: float = 1e15) -> float:
     return brentq(lambda x: K0 * x + M * x ** 4 - F, 0.0, F / K0)
 
 
-def hdu_variable_load(out: Path, master: str = "jacobi", step: float = 1e-3) -> Outcome:
+def hdu_variable_load(out: Path, master: str = "gauss-seidel", step: float = 1e-3) -> Outcome:
     """Variable vs constant load characteristics under ramp + step and sine load forces.
 
     Each case runs twice: with the ideal load impedance of eq. 3-6
@@ -220,6 +220,6 @@ def hdu_variable_load(out: Path, master: str = "jacobi", step: float = 1e-3) -> 
                                       "of the load simulation HDU"})
 
 
-DEFAULT_MASTER = {"hdu-step": "jacobi", "hdu-compensation": "gauss-seidel", "hdu-variable-load": "jacobi"}
+DEFAULT_MASTER = {"hdu-step": "gauss-seidel", "hdu-compensation": "gauss-seidel", "hdu-variable-load": "gauss-seidel"}
 
 EXPERIMENTS = {"hdu-step": hdu_step, "hdu-compensation": hdu_compensation, "hdu-variable-load": hdu_variable_load}
