@@ -253,7 +253,7 @@ def cosim_accuracy(out: Path, master: str | None = PER_SYSTEM, step: float | Non
 
     met = {n: (metrics[f"{n}_default_nrmse_pct"] is not None and metrics[f"{n}_default_nrmse_pct"] <= TARGET_NRMSE_PCT)
            for n in STUDIES}
-    tolerance = {"leg_default_nrmse_pct": (0.0, TARGET_NRMSE_PCT)}
+    tolerance = {"leg_default_nrmse_pct": (0.0, TARGET_NRMSE_PCT), "hdu_default_nrmse_pct": (0.0, TARGET_NRMSE_PCT)}
     paper = {k: None for k in metrics}
     for (n, m, h), r in records.items():
         if not r.stable:
