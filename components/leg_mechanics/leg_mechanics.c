@@ -15,6 +15,36 @@
  *               r = dL/dq = a b sin phi / L,  x = L - L_retracted, v = r w
  *   joint limits: tau_lim = max(0, k (q_min - q) - d w) below q_min,
  *                 min(0, k (q_max - q) - d w) above q_max (pushes only).
+ *
+ * support_rig = true (paper 000's rig): 3 more states yb = y_body, vb = v_body
+ * (the hip axis rides on a vertical slider at x = 0 carrying the body mass mb)
+ * and z = stretch of the tangential contact spring.  World frame: x forward,
+ * y up, origin at the hip axis when yb = 0.  Generalised coordinates
+ * (yb, q1, q2); with M = mb + m1 + m2 and the COMs
+ *   c1 = (d1 s1, yb - d1 c1),  c2 = (l1 s1 + d2 s12, yb - l1 c1 - d2 c12)
+ * the kinetic energy T = 1/2 M vb^2 + vb (B01 w1 + B02 w2) + 1/2 w^T B w
+ * gives the full mass matrix
+ *   [ M    B01  B02 ]   B01 = (m1 d1 + m2 l1) s1 + m2 d2 s12   (= G1 / g)
+ *   [ B01  B11  B12 ]   B02 = m2 d2 s12                        (= G2 / g)
+ *   [ B02  B12  B22 ]   B11, B12, B22 as above (the fixed-hip B)
+ * B0j = d(sum m_i y_ci)/dq_j is a gradient, so the body velocity adds no
+ * Coriolis term to the joint rows; the body row gets the centripetal term
+ *   c0 = (m1 d1 + m2 l1) c1 w1^2 + m2 d2 c12 (w1 + w2)^2.
+ * Gravity: G0 = M g, G1, G2 unchanged.  Generalised forces of the foot force
+ * (Ft along +x, Fn along +y) through the foot Jacobian
+ *   foot = (l1 s1 + l2 s12, yb - l1 c1 - l2 c12)
+ *   Q0 = Fn,  Q1 = (l1 s1 + l2 s12) Fn + (l1 c1 + l2 c12) Ft,  Q2 = l2 s12 Fn + l2 c12 Ft
+ * and on the body F_body - c_slider vb + F_stop (slider end stops as the joint
+ * limits).  Contact: d = y_ground - y_foot, d' = -vy_foot;
+ *   linear:         Fn = max(0, k d + c d')                        (d > 0, else 0)
+ *   Hunt-Crossley:  Fn = max(0, k dref (d/dref)^n (1 + 1.5 alpha d'))
+ *   tangential:     spring k_t (stretch z) parallel to a damper c_t, in series
+ *                   with a Coulomb slider of limit mu Fn:
+ *                   Fc = clip(k_t z + c_t vx_foot, -mu Fn, mu Fn), Ft = -Fc,
+ *                   z' = (Fc - k_t z) / c_t   (= vx_foot while sticking)
+ *   so lift-off and touch-down follow from the law, and z relaxes to 0 in the air.
+ * [M B01 B02; B01 B; B02 B] a = [Q0 - M g - c0; tau1 - Cq1 - G1 + Q1; tau2 - Cq2 - G2 + Q2]
+ * is solved by Cholesky (the matrix is positive definite).
  */
 #include "LegMechanics_vars.h"
 #include "hl_integrator.h"
@@ -23,7 +53,9 @@
 #include <stdio.h>
 #include <stdlib.h>
 
-enum { S_Q1, S_Q2, S_W1, S_W2, NS };
+enum { S_Q1, S_Q2, S_W1, S_W2, NS_FIXED,
+       /* support rig only */
+       S_YB = NS_FIXED, S_VB, S_ZT, NS };
 
 static const double HL_PI = 3.14159265358979323846;
 
@@ -36,6 +68,8 @@ struct hl_core {
     double p[NP];
     joint j[2];
     double F[2];              /* inputs held over the step */
+    double F_body;            /* support rig: external vertical force on the body, held over the step */
+    int rig;                  /* support_rig */
     double r_min[2], r_max[2]; /* lever-arm range over each joint range (calculated parameters) */
     struct {
         double t;
@@ -110,6 +144,131 @@ static void rhs(void *model, double t, const double *s, double *ds)
     ds[S_W2] = (B[0] * tau[1] - B[1] * tau[0]) / det;
 }
 
+/* ---- support rig (paper 000): body on a vertical slider, foot-ground contact ---- */
+
+typedef struct {
+    double xf, yf, vxf, vyf;   /* foot position and velocity, world frame */
+    double d, Fn, Ft, z_dot;   /* penetration, normal / tangential force on the foot, spring stretch rate */
+    double F_stop;             /* slider end-stop force on the body */
+} rig_contact;
+
+static void rig_forces(const hl_core *c, const double *s, rig_contact *r)
+{
+    const double *p = c->p;
+    const double l1 = p[P_l_femur], l2 = p[P_l_tibia];
+    const double q1 = s[S_Q1], q12 = s[S_Q1] + s[S_Q2], w1 = s[S_W1], w12 = s[S_W1] + s[S_W2];
+    const double s1 = sin(q1), c1 = cos(q1), s12 = sin(q12), c12 = cos(q12);
+    r->xf = l1 * s1 + l2 * s12;
+    r->yf = s[S_YB] - l1 * c1 - l2 * c12;
+    r->vxf = l1 * c1 * w1 + l2 * c12 * w12;
+    r->vyf = s[S_VB] + l1 * s1 * w1 + l2 * s12 * w12;
+    r->d = p[P_y_ground] - r->yf;
+    const double dd = -r->vyf;
+    double Fn = 0.0;
+    if (r->d > 0.0) {
+        if (p[P_hunt_crossley] != 0.0) {
+            const double dref = p[P_d_ref_ground];
+            Fn = p[P_k_ground] * dref * pow(r->d / dref, p[P_n_ground]) * (1.0 + 1.5 * p[P_alpha_ground] * dd);
+        } else {
+            Fn = p[P_k_ground] * r->d + p[P_c_ground] * dd;
+        }
+        if (Fn < 0.0) Fn = 0.0;   /* never pulls */
+    }
+    r->Fn = Fn;
+    const double kt = p[P_k_ground_t], ct = p[P_c_ground_t], lim = p[P_mu_ground] * Fn;
+    double Fc = kt * s[S_ZT] + ct * r->vxf;
+    if (Fc > lim) Fc = lim;
+    else if (Fc < -lim) Fc = -lim;
+    r->Ft = 0.0 - Fc;   /* +0.0, not -0.0, in the air */
+    r->z_dot = (Fc - kt * s[S_ZT]) / ct;
+    const double y = s[S_YB], v = s[S_VB], k = p[P_k_slider_stop], dmp = p[P_d_slider_stop];
+    r->F_stop = 0.0;
+    if (y < p[P_y_body_min]) r->F_stop = fmax(0.0, k * (p[P_y_body_min] - y) - dmp * v);
+    else if (y > p[P_y_body_max]) r->F_stop = fmin(0.0, k * (p[P_y_body_max] - y) - dmp * v);
+}
+
+/* contact and slider-stop spring energy */
+static double rig_spring_energy(const hl_core *c, const double *s, const rig_contact *r)
+{
+    const double *p = c->p;
+    double E = 0.5 * p[P_k_ground_t] * s[S_ZT] * s[S_ZT];
+    if (r->d > 0.0) {
+        if (p[P_hunt_crossley] != 0.0) {
+            const double n = p[P_n_ground], dref = p[P_d_ref_ground];
+            E += p[P_k_ground] * dref * dref * pow(r->d / dref, n + 1.0) / (n + 1.0);
+        } else {
+            E += 0.5 * p[P_k_ground] * r->d * r->d;
+        }
+    }
+    const double y = s[S_YB];
+    double pen = 0.0;
+    if (y < p[P_y_body_min]) pen = p[P_y_body_min] - y;
+    else if (y > p[P_y_body_max]) pen = y - p[P_y_body_max];
+    return E + 0.5 * p[P_k_slider_stop] * pen * pen;
+}
+
+/* body-link coupling of the mass matrix (B01, B02) and the body row's centripetal term c0 */
+static void rig_coupling(const hl_core *c, const double *s, double *B01, double *B02, double *c0)
+{
+    const double *p = c->p;
+    const double l1 = p[P_l_femur], m1 = p[P_m_femur], m2 = p[P_m_tibia];
+    const double d1 = p[P_c_femur] * l1, d2 = p[P_c_tibia] * p[P_l_tibia];
+    const double q1 = s[S_Q1], q12 = s[S_Q1] + s[S_Q2], w1 = s[S_W1], w12 = s[S_W1] + s[S_W2];
+    *B01 = (m1 * d1 + m2 * l1) * sin(q1) + m2 * d2 * sin(q12);
+    *B02 = m2 * d2 * sin(q12);
+    *c0 = (m1 * d1 + m2 * l1) * cos(q1) * w1 * w1 + m2 * d2 * cos(q12) * w12 * w12;
+}
+
+static double rig_total_mass(const double *p)
+{
+    return p[P_m_body] + p[P_m_femur] + p[P_m_tibia];
+}
+
+static void rhs_rig(void *model, double t, const double *s, double *ds)
+{
+    (void)t;
+    const hl_core *c = model;
+    const double *p = c->p;
+    const double l1 = p[P_l_femur], l2 = p[P_l_tibia];
+    double B[3], cq[2], G[2], B01, B02, c0;
+    dynamics(c, s, B, cq, G);
+    rig_coupling(c, s, &B01, &B02, &c0);
+    rig_contact r;
+    rig_forces(c, s, &r);
+    const double q1 = s[S_Q1], q12 = s[S_Q1] + s[S_Q2];
+    const double jx1 = l1 * cos(q1) + l2 * cos(q12), jx2 = l2 * cos(q12);
+    const double jy1 = l1 * sin(q1) + l2 * sin(q12), jy2 = l2 * sin(q12);
+    const double M = rig_total_mass(p);
+    double f[3];
+    f[0] = r.Fn + c->F_body - p[P_c_slider] * s[S_VB] + r.F_stop - M * p[P_g] - c0;
+    for (int i = 0; i < 2; ++i) {
+        const double q = s[S_Q1 + i], w = s[S_W1 + i];
+        f[1 + i] = c->F[i] * cyl_lever(&c->j[i], q) - c->j[i].damp * w + limit_torque(c, &c->j[i], q, w)
+                   - cq[i] - G[i];
+    }
+    f[1] += jy1 * r.Fn + jx1 * r.Ft;
+    f[2] += jy2 * r.Fn + jx2 * r.Ft;
+    /* Cholesky of [M B01 B02; B01 B0 B1; B02 B1 B2] */
+    const double L00 = sqrt(M);
+    const double L10 = B01 / L00, L20 = B02 / L00;
+    const double L11 = sqrt(B[0] - L10 * L10);
+    const double L21 = (B[1] - L20 * L10) / L11;
+    const double L22 = sqrt(B[2] - L20 * L20 - L21 * L21);
+    const double y0 = f[0] / L00;
+    const double y1 = (f[1] - L10 * y0) / L11;
+    const double y2 = (f[2] - L20 * y0 - L21 * y1) / L22;
+    const double a2 = y2 / L22;
+    const double a1 = (y1 - L21 * a2) / L11;
+    const double a0 = (y0 - L10 * a1 - L20 * a2) / L00;
+    ds[S_Q1] = s[S_W1];
+    ds[S_Q2] = s[S_W2];
+    ds[S_W1] = a1;
+    ds[S_W2] = a2;
+    ds[S_YB] = s[S_VB];
+    ds[S_VB] = a0;
+    ds[S_ZT] = r.z_dot;
+}
+
 static void lever_range(const joint *jt, double *rmin, double *rmax)
 {
     enum { N = 2000 };
@@ -149,6 +308,27 @@ static void outputs(const hl_core *c, double *y)
     const double V = -p[P_g] * (p[P_m_femur] * d1 * cos(q1) + p[P_m_tibia] * (l1 * cos(q1) + d2 * cos(q1 + q2)));
     y[Y_E_total] = T + V + limit_energy(c, &c->j[0], q1) + limit_energy(c, &c->j[1], q2);
     y[Y_solver_steps] = c->st.ode.n_steps;
+    if (c->rig) {
+        double B01, B02, c0;
+        rig_coupling(c, s, &B01, &B02, &c0);
+        rig_contact r;
+        rig_forces(c, s, &r);
+        const double vb = s[S_VB], M = rig_total_mass(p);
+        y[Y_E_total] += 0.5 * M * vb * vb + vb * (B01 * w1 + B02 * w2) + M * p[P_g] * s[S_YB]
+                        + rig_spring_energy(c, s, &r);
+        y[Y_y_body] = s[S_YB];
+        y[Y_v_body] = vb;
+        y[Y_F_ground] = r.Fn;
+        y[Y_F_ground_t] = r.Ft;
+        y[Y_contact] = r.Fn > 0.0 ? 1.0 : 0.0;
+        y[Y_penetration] = r.d;
+        y[Y_foot_x_world] = r.xf;
+        y[Y_foot_y_world] = r.yf;
+    } else {
+        y[Y_y_body] = y[Y_v_body] = y[Y_F_ground] = y[Y_F_ground_t] = y[Y_contact] = y[Y_penetration] = 0.0;
+        y[Y_foot_x_world] = y[Y_foot_x];
+        y[Y_foot_y_world] = y[Y_foot_y];
+    }
     y[Y_lever_hip_min] = c->r_min[0];
     y[Y_lever_hip_max] = c->r_max[0];
     y[Y_lever_knee_min] = c->r_min[1];
@@ -220,14 +400,35 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
     if (check_joint(p, &j[1], P_q_knee_min, P_q_knee_max, P_theta0_knee, P_L_retracted_knee, P_stroke_knee,
                     P_q_knee_start, err, errlen))
         return NULL;
+    const int rig = p[P_support_rig] != 0.0;
+    if (rig) {
+        if (p[P_y_body_min] > p[P_y_body_max]) {
+            snprintf(err, errlen, "parameter y_body_min = %g m must not be above y_body_max = %g m (valid range [-10, %g] m)",
+                     p[P_y_body_min], p[P_y_body_max], p[P_y_body_max]);
+            return NULL;
+        }
+        if (p[P_y_body_start] < p[P_y_body_min] || p[P_y_body_start] > p[P_y_body_max]) {
+            snprintf(err, errlen, "parameter y_body_start = %g m is outside the slider travel [y_body_min, y_body_max] = [%g, %g] m",
+                     p[P_y_body_start], p[P_y_body_min], p[P_y_body_max]);
+            return NULL;
+        }
+    }
     hl_core *c = calloc(1, sizeof *c);
     if (!c) { snprintf(err, errlen, "out of memory"); return NULL; }
     memcpy(c->p, params, sizeof c->p);
     memcpy(c->j, j, sizeof c->j);
+    c->rig = rig;
     for (int i = 0; i < 2; ++i) lever_range(&c->j[i], &c->r_min[i], &c->r_max[i]); /* once: 2001 samples */
-    hl_ode_init(&c->st.ode, NS, p[P_solver_rtol], p[P_solver_h_max]);
+    hl_ode_init(&c->st.ode, rig ? NS : NS_FIXED, p[P_solver_rtol], p[P_solver_h_max]);
     c->st.ode.atol[S_Q1] = c->st.ode.atol[S_Q2] = 1e-9;
     c->st.ode.atol[S_W1] = c->st.ode.atol[S_W2] = 1e-8;
+    if (rig) {
+        c->st.ode.atol[S_YB] = 1e-9;   /* m */
+        c->st.ode.atol[S_VB] = 1e-8;   /* m/s */
+        c->st.ode.atol[S_ZT] = 1e-9;   /* m */
+        c->st.x[S_YB] = p[P_y_body_start];
+        c->st.x[S_VB] = p[P_v_body_start];
+    }
     c->st.x[S_Q1] = p[P_q_hip_start];
     c->st.x[S_Q2] = p[P_q_knee_start];
     c->st.x[S_W1] = p[P_dq_hip_start];
@@ -244,7 +445,15 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     if (rc) return rc;
     c->F[0] = u[U_F_hip];
     c->F[1] = u[U_F_knee];
-    rc = hl_ode_advance(&c->st.ode, rhs, c, t, h, c->st.x);
+    c->F_body = u[U_F_body];
+    rc = hl_ode_advance(&c->st.ode, c->rig ? rhs_rig : rhs, c, t, h, c->st.x);
+    if (rc && c->rig) {
+        snprintf(c->err, sizeof c->err,
+                 "solver diverged at t = %.9g s: q_hip = %g rad, q_knee = %g rad, y_body = %g m, v_body = %g m/s "
+                 "(non-finite state or step size below 1e-12 s)",
+                 t + h, c->st.x[S_Q1], c->st.x[S_Q2], c->st.x[S_YB], c->st.x[S_VB]);
+        return HL_ERR_SOLVER;
+    }
     if (rc) {
         snprintf(c->err, sizeof c->err,
                  "solver diverged at t = %.9g s: q_hip = %g rad, q_knee = %g rad, dq_hip = %g rad/s, "
