@@ -18,15 +18,19 @@ from ssp.recorder import read_csv
 
 MODELS = [next(d.glob("*.toml")).stem for d in build.component_dirs()]
 LEG_SYSTEMS = ("leg-position", "leg-position-fl", "leg-position-lqr")
-STOP = {"hdu-step": 0.3, "hdu-compensation": 0.3, "hdu-variable-load": 2.0, **{n: 0.3 for n in LEG_SYSTEMS}}
-STEP: dict[str, float] = {n: 2.5e-4 for n in LEG_SYSTEMS}
+# the leg on paper 000's rig, dropped onto the ground: libcosim only (fmpy.ssp's zero start
+# throws the joints as for the other leg systems, and the contact makes that transient chaotic)
+SUPPORT_SYSTEMS = ("leg-support",)
+STOP = {"hdu-step": 0.3, "hdu-compensation": 0.3, "hdu-variable-load": 2.0,
+        **{n: 0.3 for n in LEG_SYSTEMS + SUPPORT_SYSTEMS}}
+STEP: dict[str, float] = {n: 2.5e-4 for n in LEG_SYSTEMS + SUPPORT_SYSTEMS}
 # libcosim: every system, every output within 1 %. fmpy.ssp: the HDU systems
 # within 1 %; it starts every connector at 0 instead of the connected outputs
 # (no initial exchange), which the leg systems, started in equilibrium with
 # stiff transmission lines, feel as a violent start transient: for them
 # fmpy.ssp is checked to run with the bindings applied (see the test).
 ENGINE_SYSTEMS = sorted(STOP)
-FMPY_SYSTEMS = sorted(set(STOP) - set(LEG_SYSTEMS))
+FMPY_SYSTEMS = sorted(set(STOP) - set(LEG_SYSTEMS) - set(SUPPORT_SYSTEMS))
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -162,5 +166,5 @@ def test_libcosim_runs_our_archives_unchanged(tmp_path, name):
     ours = simulate_ssp(str(systems.ssp_path(name)), STOP[name], STEP.get(name, 1e-3))
     err = _nrmse_by_column(theirs, ours, _outputs(name))
     assert len(err) >= 10 and max(err.values()) <= 1.0, err
-    ref = "ref_hip.y" if name in LEG_SYSTEMS else "reference.y"
+    ref = "ref_hip.y" if name in LEG_SYSTEMS + SUPPORT_SYSTEMS else "reference.y"
     assert theirs[ref].max() > 0                # libcosim applied the .ssv bindings itself

@@ -452,3 +452,28 @@ def test_fixed_hip_is_unchanged_bit_for_bit(raw_fmu, extra):
     leg.run({"F_hip": 100.0}, 0.05, 1e-3)
     assert leg.get("y_body", "v_body", "F_ground", "F_ground_t", "contact", "penetration") == [0.0] * 6
     assert leg.get("foot_x_world", "foot_y_world") == leg.get("foot_x", "foot_y")
+
+
+# -- the leg-support system -------------------------------------------------------------------
+def test_leg_support_system_lands_and_stands_on_its_pids():
+    """ssp/systems/leg-support (Jacobi, 0.25 ms): dropped 10 mm, the leg lands (bounces 3
+    times, F_ground up to about 4 kN), then stands: in the last 0.4 s of 1 s the ground carries
+    W within 8 % (a slow hunting of the knee PID at its valve's dead band, +-7 %, measured), the
+    joints hold 30 / -60 deg within 0.3 deg, the body moves less than 0.5 mm."""
+    from ssp import systems
+    from ssp.master import simulate_ssp
+    from ssp.reader import read_ssd
+    from ssp.archive import open_ssp
+    with open_ssp(systems.ssp_path("leg-support")) as folder:
+        leg = read_ssd(folder).component("leg").parameter_values
+    for k, v in RIGID.items():                                   # the system uses the rigid set
+        assert leg[k] == v, k
+    r = simulate_ssp(str(systems.ssp_path("leg-support")), 1.0, 2.5e-4, "jacobi")
+    t, F, contact = r.time, r["leg.F_ground"], r["leg.contact"]
+    assert np.all(F >= 0.0) and contact[0] == 0.0 and np.any(contact == 1.0)
+    late = t > 0.6
+    assert np.all(contact[late] == 1.0)
+    assert np.all(np.abs(F[late] / WEIGHT - 1.0) < 0.08) and abs(np.mean(F[late]) / WEIGHT - 1.0) < 0.01
+    assert np.max(np.abs(np.degrees(r["leg.q_hip"][late]) - 30.0)) < 0.3
+    assert np.max(np.abs(np.degrees(r["leg.q_knee"][late]) + 60.0)) < 0.3
+    assert np.ptp(r["leg.y_body"][late]) < 5e-4
