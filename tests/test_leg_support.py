@@ -296,6 +296,30 @@ def test_rigid_and_elastic_support_differ_by_the_stiffness_ratio(raw_fmu):
     assert ks[0] / ks[1] == pytest.approx(RIGID["k_ground"] / ELASTIC["k_ground"], rel=1.5e-2)
 
 
+def test_with_the_body_free_on_the_slider_the_normal_stiffness_cancels(raw_fmu):
+    """Paper 000's rig as it is: the body free on its slider (only the knee clamped), foot
+    sticking. The ground must carry W in every static state, so moving the hip piston lifts
+    the body instead of pressing the ground: the normal stiffness k_g drops out and the
+    cylinder sees the tangential stick spring, k_t (dx_foot/dx_cyl)^2 = 1.79e8 N/m, the
+    same on rigid and elastic ground (the difference of the two supports is dynamic only:
+    the body mass against k_g)."""
+    q = TILT
+    F_hip, _ = holding_forces(*q, WEIGHT)
+    h = 1e-6
+    ratio_x = ((foot_rel(q[0] + h, q[1])[0] - foot_rel(q[0] - h, q[1])[0])
+               / (cyl_length("hip", q[0] + h) - cyl_length("hip", q[0] - h)))
+    ks = []
+    for name, ground, settle in (("r", RIGID, 0.5), ("e", ELASTIC, 1.5)):
+        leg = rig(raw_fmu, q, ground, instance=name, y_ground=foot_rel(*q)[1] + WEIGHT / ground["k_ground"],
+                  **clamped_knee(q[1], k=1e8, d=1e4))
+        x1, Fn1, _ = _static_x(leg, F_hip - 50.0, settle)
+        x2, Fn2, _ = _static_x(leg, F_hip + 50.0, settle)
+        assert Fn1 == pytest.approx(WEIGHT, rel=1e-6) and Fn2 == pytest.approx(WEIGHT, rel=1e-6)
+        ks.append(100.0 / (x2 - x1))
+        assert ks[-1] == pytest.approx(ground["k_ground_t"] * ratio_x ** 2, rel=5e-3)   # measured -0.16 %
+    assert ks[0] == pytest.approx(ks[1], rel=1e-5)
+
+
 # -- the 3-DOF dynamics against an independent Lagrangian model -------------------------------
 def test_matches_an_independent_lagrangian_model_with_the_body_and_the_pad(raw_fmu):
     """Body free on the slider, the leg swinging under cylinder forces, then landing on the
