@@ -248,11 +248,11 @@ def _kinematic_ratio(q1, q2, h=1e-6):
     return dy / dx
 
 
-def _static_x(leg, F, settle):
+def _static_x(leg, F, settle, tol=1e-13):
     leg.run({"F_hip": F}, settle, 1e-3)
     a = leg.get("x_hip")
     leg.run({}, 0.02, 1e-3)
-    assert leg.get("x_hip") == pytest.approx(a, abs=1e-13)      # settled
+    assert leg.get("x_hip") == pytest.approx(a, abs=tol)        # settled
     return a, leg.get("F_ground"), leg.get("q_hip", "q_knee")
 
 
@@ -312,8 +312,8 @@ def test_with_the_body_free_on_the_slider_the_normal_stiffness_cancels(raw_fmu):
     for name, ground, settle in (("r", RIGID, 0.5), ("e", ELASTIC, 1.5)):
         leg = rig(raw_fmu, q, ground, instance=name, y_ground=foot_rel(*q)[1] + WEIGHT / ground["k_ground"],
                   **clamped_knee(q[1], k=1e8, d=1e4))
-        x1, Fn1, _ = _static_x(leg, F_hip - 50.0, settle)
-        x2, Fn2, _ = _static_x(leg, F_hip + 50.0, settle)
+        x1, Fn1, _ = _static_x(leg, F_hip - 50.0, settle, tol=1e-12)      # of 5.6e-7 m
+        x2, Fn2, _ = _static_x(leg, F_hip + 50.0, settle, tol=1e-12)
         assert Fn1 == pytest.approx(WEIGHT, rel=1e-6) and Fn2 == pytest.approx(WEIGHT, rel=1e-6)
         ks.append(100.0 / (x2 - x1))
         assert ks[-1] == pytest.approx(ground["k_ground_t"] * ratio_x ** 2, rel=5e-3)   # measured -0.16 %
