@@ -260,7 +260,7 @@ def _static_x(leg, F, settle, tol=1e-13):
 def test_support_the_hip_cylinder_sees_the_ground_stiffness_times_the_squared_ratio(raw_fmu, name, ground, settle):
     """Body and knee clamped, frictionless ground (the foot may slide), foot ahead of the hip
     so that the hip moves it vertically: the quasi-static stiffness at the hip cylinder is
-    dF/dx = k_g (dy_foot/dx_cyl)^2 (rigid: 1.19e9 N/m, elastic: 5.9e6 N/m), with the body clamp
+    dF/dx = k_g (dy_foot/dx_cyl)^2 (rigid: 1.19e9 N/m, elastic: 5.89e6 N/m), with the body clamp
     in series for the rigid ground (1e10 N/m: 0.2 %). The ratio is taken at the pressed-in
     pose (elastic: 0.5 mm lower, 2 mrad of hip, 0.9 % on the ratio squared); what remains is
     the preload's geometric stiffness (about -0.3 % on the pad)."""
@@ -273,7 +273,7 @@ def test_support_the_hip_cylinder_sees_the_ground_stiffness_times_the_squared_ra
     x_lo, Fn_lo, q_lo = _static_x(leg, F0 - dF, settle)
     x_hi, Fn_hi, q_hi = _static_x(leg, F0 + dF, settle)
     assert Fn_lo > Fn_hi > 0.0                                    # pressed in, more so at F0 - dF
-    ratio = _kinematic_ratio(0.5 * (q_lo[0] + q_hi[0]), 0.5 * (q_lo[1] + q_hi[1]))   # about 7.2
+    ratio = _kinematic_ratio(0.5 * (q_lo[0] + q_hi[0]), 0.5 * (q_lo[1] + q_hi[1]))   # about 7.7
     assert abs(_kinematic_ratio(*q) / ratio - 1.0) < 1e-2          # near the start pose's
     k_meas = (2 * dF) / (x_hi - x_lo)
     assert k_meas == pytest.approx(k_series * ratio ** 2, rel=5e-3)
