@@ -1,5 +1,6 @@
 /*
- * leg_mechanics.c -- the planar 2-DOF HyQ leg of paper 001 (eq. 9) on a fixed hip.
+ * leg_mechanics.c -- the planar 2-DOF HyQ leg of paper 001 (eq. 9) on a fixed hip, or
+ *                   (support_rig) on paper 000's rig: hip on a vertical slider, foot-ground contact.
  *
  * States (4): q1 = q_hip, q2 = q_knee, w1 = dq_hip, w2 = dq_knee.
  *   frame: x forward, y up, hip at the origin; q1 from the downward vertical
