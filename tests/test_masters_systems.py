@@ -46,7 +46,7 @@ HDU_TOL, LEG_TOL = 0.06, 0.03
 
 
 def tlm_system(name: str) -> bool:
-    return name.startswith("leg-position")
+    return name.startswith("leg-")   # every leg system couples valves and cylinders by TLM lines
 
 
 def nrmse(a, b) -> float:
