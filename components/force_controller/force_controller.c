@@ -13,8 +13,11 @@
  * i.e. the zero-order-hold discretisation of
  *   C(s) = (Kp + Ki/s + Kd s/(Td_f s + 1)) / (T_out s + 1)
  * (integral: forward Euler = ZOH of Ki/s; filters: exact exponentials).
- * The output is held between samples.  The PID arithmetic and the sample
- * clock are the shared ones of components/common/hl_pid.c.
+ * then the valve's dead-band inverse (u_db_pos / u_db_neg, 0 by default: the
+ * HDU's critically lapped servo valve; the hip's proportional valve needs it)
+ * and the limits: u = hl_deadband_inverse(u_k) (= u_k when both are 0).
+ * The output is held between samples.  The PID arithmetic, the dead-band
+ * inverse and the sample clock are the shared ones of components/common/hl_pid.c.
  */
 #include "ForceController_vars.h"
 #include "hl_pid.h"
@@ -63,7 +66,8 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
 
 static void outputs(const hl_core *c, double *y)
 {
-    y[Y_u] = c->st.pid.u;
+    y[Y_u] = hl_deadband_inverse(c->st.pid.u, c->p[P_u_db_pos], c->p[P_u_db_neg], c->p[P_u_eps],
+                                 c->p[P_u_min], c->p[P_u_max]);
     y[Y_e_V] = c->st.pid.e;
     y[Y_u_int] = c->st.pid.I;
 }

@@ -54,6 +54,29 @@ def fit_first_order(u, y, Ts: float) -> dict:
             "simulation_nrmse_pct": float(np.sqrt(np.mean((ym - y) ** 2)) / span * 100)}
 
 
+def fit_integrator(u, y, Ts: float, delay: int = 0) -> dict:
+    """The limit tau -> inf of the first-order model: y_{k+1} - y_k = b u_{k-delay} + c, least squares.
+
+    Returns Ki = b / Ts [unit of y per unit of u per second] and, for the IMC's first-order
+    model, K_m = Ki tau_m for a chosen large tau_m (see as_first_order)."""
+    u = np.asarray(u, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if u.shape != y.shape or u.ndim != 1 or len(u) < 10 + delay:
+        raise ValueError("u and y must be 1-D arrays of the same length (at least 10 samples)")
+    uu, yy = u[:len(u) - delay - 1], y[delay:]
+    dy = np.diff(yy)
+    X = np.column_stack([uu, np.ones(len(uu))])
+    (b, c), *_ = np.linalg.lstsq(X, dy, rcond=None)
+    resid = dy - X @ np.array([b, c])
+    return {"Ki": float(b / Ts), "c": float(c), "Ts": Ts, "delay": delay,
+            "one_step_fit_pct": float(np.sqrt(np.mean(resid ** 2)) / (np.std(dy) or 1.0) * 100)}
+
+
+def as_first_order(fit: dict, tau: float = 10.0) -> dict:
+    """An integrator fit as the IMC's first-order model with a long time constant tau."""
+    return {"K": fit["Ki"] * tau, "tau": tau, "simulation_nrmse_pct": math.nan, **fit}
+
+
 def parameter_set(fit: dict, name: str = "identified") -> str:
     return ('<?xml version="1.0" encoding="UTF-8"?>\n'
             f'<!-- IMC plant model identified by components/imc/identify.py: K = {fit["K"]!r} N/V, '
