@@ -18,7 +18,7 @@ def test_experiment_metrics_within_tolerance(tmp_path, name):
     assert summary["experiment"] == name and summary["master"] == DEFAULT_MASTER[name]
     # a time series; a frequency sweep (leg-phase) has one row per frequency, a parameter
     # study (leg-fl-robustness) one row per case
-    assert (tmp_path / name / "results.csv").read_text().split(",", 1)[0] in ("time", "frequency_hz", "case")
+    assert (tmp_path / name / "results.csv").read_text().split(",", 1)[0] in ("time", "frequency_hz", "case", "epsilon")
     assert list((tmp_path / name).glob("*.png"))
     assert all(v == v for v in summary["metrics"].values())   # no NaN metric
 

@@ -110,7 +110,15 @@ def imc_identify(out: Path, master: str = "gauss-seidel", step: float = STEP) ->
     model = as_first_order(best, tau=10.0)
     out.mkdir(parents=True, exist_ok=True)
     (out / "imc_identified.ssv").write_text(parameter_set(model))
-    write_columns_csv(out / "results.csv", r.time[idx], {"force_ctrl.u": u, "cyl_hip.F_hydraulic": y})
+    t_id = r.time[idx]
+    ym = y[0] + np.concatenate([[0.0], np.cumsum(best["Ki"] * 1e-3 * np.r_[np.zeros(best["delay"]), u][:len(u) - 1]
+                                                  + best["c"])])
+    write_columns_csv(out / "results.csv", t_id, {"force_ctrl.u": u, "cyl_hip.F_hydraulic": y,
+                                                  "model.F_open_loop": ym})
+    plot(out / "identification.png", t_id, [
+        ("flow command u [V]", {"u": u}, ""),
+        ("hip force [N]", {"measured": y, "integrator model, open loop on u": ym}, "")],
+        f"imc-identify: Ki = {best['Ki']:.4g} N/(V s), delay {best['delay']} samples")
     stored = _ssv(ROOT / "ssp" / "systems" / "leg-support-imc" / "force_ctrl.ssv")
     metrics = {"identified_Ki_N_per_V_s": best["Ki"], "identified_delay_samples": float(best["delay"]),
                "integrator_one_step_fit_pct": best["one_step_fit_pct"], "first_order_pole_a": pole,
