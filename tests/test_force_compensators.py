@@ -175,3 +175,22 @@ def test_identification_recovers_a_known_first_order_plant():
 def test_identification_refuses_what_is_not_a_stable_lag():
     with pytest.raises(ValueError, match="stable"):
         fit_first_order(np.ones(100), np.arange(100.0) ** 2, 1e-3)
+
+
+def test_mode_switch_blends_with_a_first_order_lag(raw_fmu):
+    """w follows the contact through exp(-h / T_blend); u is the convex blend of the two commands."""
+    p = table_defaults("ModeSwitch")
+    f = raw_fmu("ModeSwitch")
+    f.set("u_swing", 2.0)
+    f.set("u_support", -1.0)
+    h = 1e-3
+    f.set("contact", 1.0)
+    for k in range(1, 11):
+        assert f.step(h) == 0
+        w = 1.0 - math.exp(-k * h / p["T_blend"])
+        assert f.get("w") == pytest.approx(w, rel=1e-12)
+        assert f.get("u") == pytest.approx((1 - w) * 2.0 + w * -1.0, rel=1e-12)
+    f.set("contact", 0.2)                                   # below contact_level: back to swing
+    w0 = f.get("w")
+    assert f.step(h) == 0
+    assert f.get("w") == pytest.approx(w0 * math.exp(-h / p["T_blend"]), rel=1e-12)

@@ -27,7 +27,7 @@ from .. import systems
 MASTER_OPTIONS: dict = {}
 # systems coupled through transmission lines, whose delay is the communication step:
 # the adaptive master keeps the step fixed there unless --min-step / --max-step say otherwise
-FIXED_STEP_SYSTEMS = ("leg-position", "leg-position-lqr", "leg-position-fl", "leg-support",
+FIXED_STEP_SYSTEMS = ("leg-position", "leg-position-lqr", "leg-position-fl", "leg-support", "leg-support-phases",
                       "leg-support-pid", "leg-support-imc", "leg-support-improved-imc")
 
 

@@ -248,6 +248,95 @@ def imc_epsilon(out: Path, master: str = "gauss-seidel", step: float = STEP) -> 
                           "model_errors": "the IMC model's gain K_m x 1/1.5 and x 1.5, plant unchanged"})
 
 
-EXPERIMENTS = {"imc-identify": imc_identify, "imc-force": imc_force, "imc-epsilon": imc_epsilon}
+# ---------------------------------------------------------------- support-phases
+def contact_law_peak(m: float, v0: float, leg: dict, f_net: float = 0.0, dt: float = 1e-7) -> float:
+    """Peak normal force of the contact law alone: a rigid mass m landing at v0 on the ground
+    of `leg` (linear or Hunt-Crossley law, as leg_mechanics.c), with a net downward force f_net."""
+    d, v, peak = 0.0, v0, 0.0
+    k, c = leg["k_ground"], leg["c_ground"]
+    for _ in range(int(0.1 / dt)):
+        if leg["hunt_crossley"]:
+            dr = leg["d_ref_ground"]
+            F = k * dr * (max(d, 0.0) / dr) ** leg["n_ground"] * (1.0 + 1.5 * leg["alpha_ground"] * v) if d > 0 else 0.0
+        else:
+            F = k * d + c * v if d > 0 else 0.0
+        F = max(F, 0.0)
+        peak = max(peak, F)
+        v += (f_net - F) / m * dt
+        d += v * dt
+        if d < 0 and v < 0:
+            break
+    return peak
+
+
+def support_phases(out: Path, master: str = "gauss-seidel", step: float = STEP) -> Outcome:
+    """Swing -> touch-down -> support -> lift-off -> swing (ssp/systems/leg-support-phases).
+
+    The body hangs on a hoist with 0.9 W and falls 20 mm onto rigid (Hunt-Crossley) ground,
+    bounces, stands; at 1.5 s the hoist pulls 1.3 W and the foot lifts off.  The hip is
+    position controlled in swing and force controlled (F_ref = 0: IMC + compensators) in
+    support, ModeSwitch blending on the contact.  Checked: the contact never pulls, the
+    first touch-down peak converges with the step (0.25 vs 0.125 ms within 5 %: no
+    numerical spike), the phases happen, the swing pose is held."""
+    stop = 2.5
+    leg = {**_leg_defaults(), **_ssv(ROOT / "ssp" / "systems" / "leg-support-phases" / "leg.ssv")}
+    runs, wall = {}, 0.0
+    for h in (step, step / 2):
+        run = simulate("leg-support-phases", {}, stop, h, master)
+        runs[h], wall = run.result, wall + run.wall_time_s
+    r = runs[step]
+    t, F, c = r.time, r["leg.F_ground"], r["leg.contact"]
+    changes = t[1:][np.diff(c) != 0]
+    td = float(changes[0]) if len(changes) else math.nan
+    lifts = [x for x in changes[1:] if x > 1.5]
+    lo = float(lifts[0]) if lifts else math.nan
+    k0 = int(np.argmax(c > 0.5))
+    v0 = float(-r["leg.v_body"][k0 - 1])
+
+    def first_peak(res):
+        ci = np.asarray(res["leg.contact"])
+        k = int(np.argmax(ci > 0.5))
+        w = (res.time >= res.time[k]) & (res.time < res.time[k] + 0.03)
+        return float(np.max(np.asarray(res["leg.F_ground"])[w]))
+    peak, peak_fine = first_peak(runs[step]), first_peak(runs[step / 2])
+    W = (leg["m_body"] + leg["m_femur"] + leg["m_tibia"]) * leg["g"]
+    f_net = W - _ssv(ROOT / "ssp" / "systems" / "leg-support-phases" / "hoist.ssv")["offset"]
+    law_rigid = contact_law_peak(W / leg["g"], v0, leg, f_net)
+    law_tibia = contact_law_peak(leg["m_tibia"], v0, leg)
+    w_sw = np.asarray(r["switch.w"]) < 1e-3
+    swing_err = float(np.degrees(np.max(np.abs(np.asarray(r["leg.q_hip"])[w_sw] - leg["q_hip_start"]))))
+    stance = (t > 1.2) & (t < 1.5) & (np.asarray(r["switch.w"]) > 0.999)
+    metrics = {"touchdown_time_s": td, "liftoff_time_s": lo, "contact_changes": float(len(changes)),
+               "impact_velocity_m_s": v0, "touchdown_peak_force_N": peak,
+               "touchdown_peak_force_half_step_N": peak_fine,
+               "touchdown_peak_step_change_pct": (peak / peak_fine - 1.0) * 100.0,
+               "contact_law_peak_rigid_leg_N": law_rigid, "contact_law_peak_tibia_alone_N": law_tibia,
+               "min_ground_force_N": float(np.min(F)),
+               "swing_hip_angle_error_max_deg": swing_err,
+               "support_hip_force_rms_N": float(np.sqrt(np.mean((np.asarray(r["cyl_hip.F_hydraulic"])[stance]
+                                                                 - np.asarray(r["ref_force.y"])[stance]) ** 2)))
+               if stance.any() else math.nan,
+               "body_height_after_liftoff_mm": float(r["leg.y_body"][-1] * 1e3)}
+    tol = {"min_ground_force_N": (0.0, 1e9), "touchdown_peak_step_change_pct": (-5.0, 5.0),
+           "swing_hip_angle_error_max_deg": (0.0, 2.0), "touchdown_time_s": (0.1, 0.4),
+           "liftoff_time_s": (1.5, 1.7)}
+    out.mkdir(parents=True, exist_ok=True)
+    write_columns_csv(out / "results.csv", t, {c_: np.asarray(r[c_]) for c_ in (
+        "leg.y_body", "leg.F_ground", "leg.contact", "switch.w", "leg.q_hip", "leg.q_knee",
+        "cyl_hip.F_hydraulic", "ref_force.y")})
+    plot(out / "support_phases.png", t, [
+        ("body height [mm]", {"y_body": np.asarray(r["leg.y_body"]) * 1e3}, ""),
+        ("force [N]", {"F_ground": F, "F_hip": r["cyl_hip.F_hydraulic"]}, ""),
+        ("hip angle [deg]", {"q_hip": np.degrees(r["leg.q_hip"])}, ""),
+        ("mode", {"contact": c, "w (1 = force control)": r["switch.w"]}, "")],
+        "support-phases: swing -> touch-down -> support -> lift-off")
+    return Outcome("support-phases", metrics, {k: None for k in metrics}, tol, master, step, wall, 2 * stop,
+                   notes={"peak": "first touch-down, from the recorded F_ground (communication points); "
+                                  "contact_law_*: the ground law alone on a rigid mass (the whole rig, or the "
+                                  "tibia alone), landing at the measured impact velocity"})
+
+
+EXPERIMENTS = {"imc-identify": imc_identify, "imc-force": imc_force, "imc-epsilon": imc_epsilon,
+               "support-phases": support_phases}
 DEFAULT_MASTER = {n: "gauss-seidel" for n in EXPERIMENTS}
 DEFAULT_STEP = {n: STEP for n in EXPERIMENTS}

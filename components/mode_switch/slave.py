@@ -1,0 +1,11 @@
+"""pythonfmu slave of ModeSwitch: glue only, the equations are in the C core next to it.
+
+Variables, value references, units and ranges come from ModeSwitch.toml; all FMI and
+ctypes plumbing is in fmus/slave_base.py (shipped into the FMU under a hashed
+module name by fmus/build.py).
+"""
+from fmus.slave_base import CoreSlave as Fmi2Slave
+
+
+class ModeSwitch(Fmi2Slave):
+    description = "Swing / support controller blending (paper 000)."
