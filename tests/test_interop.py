@@ -20,7 +20,8 @@ MODELS = [next(d.glob("*.toml")).stem for d in build.component_dirs()]
 LEG_SYSTEMS = ("leg-position", "leg-position-fl", "leg-position-lqr")
 # the leg on paper 000's rig, dropped onto the ground: libcosim only (fmpy.ssp's zero start
 # throws the joints as for the other leg systems, and the contact makes that transient chaotic)
-SUPPORT_SYSTEMS = ("leg-support",)
+SUPPORT_SYSTEMS = ("leg-support", "leg-support-pid", "leg-support-imc", "leg-support-improved-imc",
+                   "leg-support-phases")
 STOP = {"hdu-step": 0.3, "hdu-compensation": 0.3, "hdu-variable-load": 2.0,
         **{n: 0.3 for n in LEG_SYSTEMS + SUPPORT_SYSTEMS}}
 STEP: dict[str, float] = {n: 2.5e-4 for n in LEG_SYSTEMS + SUPPORT_SYSTEMS}
@@ -166,5 +167,5 @@ def test_libcosim_runs_our_archives_unchanged(tmp_path, name):
     ours = simulate_ssp(str(systems.ssp_path(name)), STOP[name], STEP.get(name, 1e-3))
     err = _nrmse_by_column(theirs, ours, _outputs(name))
     assert len(err) >= 10 and max(err.values()) <= 1.0, err
-    ref = "ref_hip.y" if name in LEG_SYSTEMS + SUPPORT_SYSTEMS else "reference.y"
+    ref = next(c for c in ("ref_hip.y", "ref_force.y", "reference.y") if c in theirs.columns)
     assert theirs[ref].max() > 0                # libcosim applied the .ssv bindings itself
