@@ -101,4 +101,22 @@ void hl_format_range(const hl_var_info *info, char *buf, size_t n);
         return HL_OK;                                                          \
     }
 
+/* For a core whose outputs are an algebraic function of its inputs (no state
+ * but the time): it defines `static void compute(const hl_core *c, const
+ * double *u, double *y)` and a `st.t` member, then says this. */
+#define HL_ALGEBRAIC_STEP                                                      \
+    int hl_outputs(hl_core *c, const double *u, double *y)                     \
+    {                                                                          \
+        compute(c, u, y);                                                      \
+        return HL_OK;                                                          \
+    }                                                                          \
+    int hl_step(hl_core *c, double t, double h, const double *u, double *y)    \
+    {                                                                          \
+        int rc = hl_inputs_finite(INPUT_INFO, NU, u, c->err, sizeof c->err);   \
+        if (rc) return rc;                                                     \
+        c->st.t = t + h;                                                       \
+        compute(c, u, y);                                                      \
+        return HL_OK;                                                          \
+    }
+
 #endif

@@ -46,17 +46,4 @@ static void compute(const hl_core *c, const double *u, double *y)
     y[Y_Kq0] = c->Kq0;
 }
 
-int hl_outputs(hl_core *c, const double *u, double *y)
-{
-    compute(c, u, y);
-    return HL_OK;
-}
-
-int hl_step(hl_core *c, double t, double h, const double *u, double *y)
-{
-    int rc = hl_inputs_finite(INPUT_INFO, NU, u, c->err, sizeof c->err);
-    if (rc) return rc;
-    c->st.t = t + h;
-    compute(c, u, y);
-    return HL_OK;
-}
+HL_ALGEBRAIC_STEP
