@@ -100,10 +100,10 @@ def sine_fit(t, y, f) -> tuple[float, float]:
     return float(math.hypot(a, b)), float(math.atan2(b, a))
 
 
-def _sine_run(system, f, master, step, periods=2, settle=1.0):
+def _sine_run(system, f, master, step, periods=2, settle=1.0, amplitude=AMPLITUDE):
     ov = {}
     for j in ("hip", "knee"):
-        ov.update({f"ref_{j}.step_height": 0.0, f"ref_{j}.sine_amplitude": AMPLITUDE,
+        ov.update({f"ref_{j}.step_height": 0.0, f"ref_{j}.sine_amplitude": amplitude,
                    f"ref_{j}.sine_freq": f, f"ref_{j}.sine_start": STEP_TIME})
     stop = STEP_TIME + settle + periods / f
     stop = round(stop / step) * step
@@ -148,6 +148,10 @@ def leg_sine(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcome
 
 
 PHASE_FREQS = (0.5, 1.0, 2.0, 3.0, 4.0)
+# The phase sweep is a small-signal (Bode-style) measurement: 10 deg keeps every controller's
+# valve out of its limits up to 4 Hz (at 20 deg FL's hip command saturates at 4 Hz and its
+# lag jumps from 14 to 85 deg, an amplitude effect, not a phase property); leg-sine keeps 20 deg.
+PHASE_AMPLITUDE = 10.0 * DEG
 
 
 def leg_phase(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcome:
@@ -156,7 +160,7 @@ def leg_phase(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcom
     table = {}
     for ctrl, system in CONTROLLERS.items():
         for f in PHASE_FREQS:
-            res, run, r = _sine_run(system, f, master, step, periods=2, settle=0.6)
+            res, run, r = _sine_run(system, f, master, step, periods=2, settle=0.6, amplitude=PHASE_AMPLITUDE)
             wall += run.wall_time_s
             sim_s += r.time[-1]
             for j in ("hip", "knee"):
@@ -182,8 +186,20 @@ def leg_phase(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcom
     rows = np.array([[f] + [table[(c, j, f)] for c in CONTROLLERS for j in ("hip", "knee")] for f in PHASE_FREQS])
     header = ",".join(["frequency_hz"] + [f"{c}.{j}.phase_deg" for c in CONTROLLERS for j in ("hip", "knee")])
     np.savetxt(out / "results.csv", rows, delimiter=",", header=header, comments="", fmt="%.17g")
-    return Outcome("leg-phase", metrics, {k: None for k in metrics}, {}, master, step, wall, sim_s,
-                   notes={"frequencies_hz": list(PHASE_FREQS), "amplitude_deg": 20.0})
+    # paper 001's findings (2) and (3), checked: LQR lags PID at every frequency with a gap that
+    # grows with frequency; FL has the smallest phase delay (in magnitude) at every frequency
+    gaps = {j: [table[("lqr", j, f)] - table[("pid", j, f)] for f in PHASE_FREQS] for j in ("hip", "knee")}
+    metrics["lqr_lags_pid_more_at_higher_frequency"] = float(all(
+        min(g) > 0 and g[-1] > g[0] for g in gaps.values()))
+    metrics["fl_smallest_phase_delay_every_frequency"] = float(all(
+        abs(table[("fl", j, f)]) < min(abs(table[("pid", j, f)]), abs(table[("lqr", j, f)]))
+        for j in ("hip", "knee") for f in PHASE_FREQS))
+    paper = {k: None for k in metrics}
+    tol = {}
+    for k in ("lqr_lags_pid_more_at_higher_frequency", "fl_smallest_phase_delay_every_frequency"):
+        paper[k], tol[k] = 1.0, (1.0, 1.0)
+    return Outcome("leg-phase", metrics, paper, tol, master, step, wall, sim_s,
+                   notes={"frequencies_hz": list(PHASE_FREQS), "amplitude_deg": PHASE_AMPLITUDE / DEG})
 
 
 ROBUSTNESS = ("beta_eff", "Kd", "m_femur", "m_tibia")   # controller-model parameters put off by +-20 %
