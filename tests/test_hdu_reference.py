@@ -6,29 +6,21 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fmus.ccompile import load_core
-from fmus.reference.hdu_system import (PID, Plant, parameters, signal_value, simulate_monolithic,
-                                       static_balance)
+from fmus.reference.hdu_system import (
+    PID,
+    Plant,
+    parameters,
+    signal_value,
+    simulate_monolithic,
+    static_balance,
+)
+from fmus.reference.leg_system import NamedCore
 from ssp.experiments.common import nrmse_pct, simulate
 
 PRM = parameters()
 
 
-class Core:
-    """A bare C core (no FMU): named inputs and outputs."""
-
-    def __init__(self, model: str, params: dict):
-        self.c, t = load_core(model, params)
-        self.iu = {v.name: v.index for v in t.inputs}
-        self.iy = {v.name: v.index for v in t.outputs}
-
-    def step(self, t: float, h: float, **inputs) -> None:
-        for k, v in inputs.items():
-            self.c.u[self.iu[k]] = v
-        assert self.c.step(t, h) == 0, self.c.last_error()
-
-    def __getitem__(self, name: str) -> float:
-        return self.c.y[self.iy[name]]
+Core = NamedCore    # a bare C core with named inputs and outputs
 
 
 def test_reference_reads_the_system_parameters():

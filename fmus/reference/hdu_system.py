@@ -34,7 +34,6 @@ error only.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -42,7 +41,7 @@ from scipy.optimize import brentq
 
 from fmus import build
 from fmus.reference.hdu import PythonHDU
-from fmus.reference.leg_system import _table, read_ssv, system_components
+from fmus.reference.leg_system import system_components, system_parameters
 
 SYSTEMS_DIR = build.ROOT / "ssp" / "systems"
 I_Y1, I_XV, I_VV, I_P1, I_P2, I_X, I_V = range(7)
@@ -55,19 +54,7 @@ def parameters(overrides: dict | None = None, system: str = "hdu-step") -> dict[
     want = {"SignalSource", "ForceController", "VariableLoadHDU"}
     if set(comps.values()) != want:
         raise ValueError(f"{system}: the reference models {sorted(want)}, the system has {sorted(comps.values())}")
-    out = {}
-    for name, model in comps.items():
-        p = {v.name: float(v.start) for v in _table(model).parameters}
-        ssv = system_dir / f"{name}.ssv"
-        if ssv.exists():
-            p.update(read_ssv(ssv))
-        out[name] = p
-    for key, value in (overrides or {}).items():
-        cname, _, vname = key.partition(".")
-        if cname not in out or vname not in out[cname]:
-            raise KeyError(f"override {key!r}: expected '<component>.<parameter>' of {system}")
-        out[cname][vname] = float(value)
-    return out
+    return system_parameters(system_dir, overrides)
 
 
 def roles(system: str = "hdu-step") -> tuple[str, str, str]:

@@ -82,8 +82,9 @@ def system_components(system_dir: Path = SYSTEM_DIR) -> dict[str, str]:
             for c in root.iter(f"{{{_SSD_NS['ssd']}}}Component")}
 
 
-def parameters(overrides: dict | None = None, system_dir: Path = SYSTEM_DIR) -> dict[str, dict]:
-    """component -> {parameter: value}: TOML defaults, then the .ssv, then overrides."""
+def system_parameters(system_dir: Path, overrides: dict | None = None) -> dict[str, dict]:
+    """component -> {parameter: value} of an SSP system's sources: TOML defaults, then the
+    component's .ssv, then overrides '<component>.<parameter>' (shared by the references)."""
     comps = system_components(system_dir)
     out = {}
     for name, model in comps.items():
@@ -100,6 +101,12 @@ def parameters(overrides: dict | None = None, system_dir: Path = SYSTEM_DIR) -> 
         if vname not in out[cname]:
             raise KeyError(f"override {key!r}: {vname!r} is not a parameter of {comps[cname]}")
         out[cname][vname] = float(value)
+    return out
+
+
+def parameters(overrides: dict | None = None, system_dir: Path = SYSTEM_DIR) -> dict[str, dict]:
+    """component -> {parameter: value}: TOML defaults, then the .ssv, then overrides."""
+    out = system_parameters(system_dir, overrides)
     # lumped hoses in place of the transmission lines (see the module docstring)
     for j in JOINTS:
         cyl, tdef = out[f"cyl_{j}"], {v.name: v.start for v in _table("AsymmetricCylinder").parameters}
@@ -113,7 +120,9 @@ def parameters(overrides: dict | None = None, system_dir: Path = SYSTEM_DIR) -> 
 
 # ---------------------------------------------------------------- the C cores of the sampled parts
 
-class _Core:
+class NamedCore:
+    """A bare C core (no FMU) with named inputs and outputs."""
+
     def __init__(self, model: str, params: dict):
         self.c, t = load_core(model, params)
         self.iu = {v.name: v.index for v in t.inputs}
@@ -335,9 +344,9 @@ def simulate_monolithic(stop_time: float, overrides: dict | None = None, rtol: f
         if abs(prm[name]["Ts"] - Ts) > 1e-15:
             raise ValueError(f"{name}.Ts = {prm[name]['Ts']} differs from pid_hip.Ts = {Ts}: one sample clock only")
     plant = Plant(prm)
-    refs = [_Core("SignalSource", prm[f"ref_{j}"]) for j in JOINTS]
-    filt = _Core("ButterworthFilter", prm["filter"])
-    pids = [_Core("PID", prm[f"pid_{j}"]) for j in JOINTS]
+    refs = [NamedCore("SignalSource", prm[f"ref_{j}"]) for j in JOINTS]
+    filt = NamedCore("ButterworthFilter", prm["filter"])
+    pids = [NamedCore("PID", prm[f"pid_{j}"]) for j in JOINTS]
     n = int(round(stop_time / Ts))
     keys = (["leg.q_hip", "leg.q_knee", "leg.dq_hip", "leg.dq_knee", "filter.y1", "filter.y2", "filter.dy1",
              "filter.dy2"] + [f"{c}_{j}.{v}" for j in JOINTS for c, v in
