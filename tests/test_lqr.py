@@ -42,42 +42,106 @@ def _table_gains(p=P):
 
 
 # ---- the design ---------------------------------------------------------------
-def test_design_reproduces_the_table_defaults_and_the_json(design):
+def test_design_reproduces_the_table_defaults_the_json_and_the_full_state_set(design):
     K = np.array(design["K"])
     Ks, Ki = _table_gains()
     K_table = np.hstack([Ks, Ki])
     scale = np.max(np.abs(K), axis=0)            # columns have different units
-    assert np.all(np.abs(K_table - K) <= 1e-9 * np.maximum(np.abs(K), 1e-3 * scale))
+    assert np.all(np.abs(K_table - K) <= 1e-9 * np.maximum(np.abs(K), 1e-3 * np.maximum(scale, 1e-300)))
     F_hold = design["operating_point"]["F_hold"]
     assert [P["F_ref_hip"], P["F_ref_knee"]] == pytest.approx(F_hold, rel=1e-9)
     assert P["Ts"] == D.Ts and P["u_max"] == D.U_MAX
     stored = json.loads((LQR_DIR / "lqr_design.json").read_text())
-    for key in ("A", "B", "Q", "R", "K", "closed_loop_poles"):
+    for key in ("A", "B", "K", "closed_loop_poles"):
         np.testing.assert_allclose(np.array(stored[key]), np.array(design[key]), rtol=1e-9, atol=1e-12)
+    for key in ("A", "B", "Q", "R", "K"):
+        np.testing.assert_allclose(np.array(stored["design_model"][key]), np.array(design["design_model"][key]),
+                                   rtol=1e-9, atol=1e-12)
+    for key in ("Q", "R", "K"):
+        np.testing.assert_allclose(np.array(stored["full_state"][key]), np.array(design["full_state"][key]),
+                                   rtol=1e-9, atol=1e-15)
     for key in ("pole_radius_max", "gain_margin", "least_damped_oscillatory_pole"):
         np.testing.assert_allclose(stored["full_loop"][key], design["full_loop"][key], rtol=1e-6)
     assert stored["operating_point"]["q_deg"] == pytest.approx([30.0, -60.0])
+    # lqr_full_state.ssv holds the full-state design (written by the script), and the FMU takes it
+    path = LQR_DIR / "lqr_full_state.ssv"
+    schema = etree.XMLSchema(etree.parse(str(Path(fmpy.__file__).parent / "ssp" / "schema" /
+                                             "SystemStructureParameterValues.xsd")))
+    assert schema.validate(etree.parse(str(path))), schema.error_log
+    assert path.read_text() == D.full_state_ssv(design["full_state"]["K"])
+    values = {p.get("name"): float(p.find(f"{{{SSV_NS}}}Real").get("value"))
+              for p in ET.parse(path).getroot().iter(f"{{{SSV_NS}}}Parameter")}
+    np.testing.assert_allclose(np.hstack(_table_gains(values)), np.array(design["full_state"]["K"]), rtol=1e-15)
 
 
 def test_design_is_the_lqr_optimum(design):
-    """K = R^-1 B' P with P the stabilising solution of the Riccati equation (eq. 6)."""
+    """K = R^-1 B' P with P the stabilising solution of the Riccati equation (eq. 6), for the slow
+    design (the FMU's gains: no dq, no F gain) and for the full-state design."""
     from scipy.linalg import solve_continuous_are
-    Aa, Ba, Q, R = (np.array(design[k]) for k in ("A_aug", "B_aug", "Q", "R"))
-    Pm = solve_continuous_are(Aa, Ba, Q, R)
-    np.testing.assert_allclose(np.linalg.solve(R, Ba.T @ Pm), np.array(design["K"]), rtol=1e-6, atol=1e-12)
+    dm = design["design_model"]
+    Aa, Ba, Q, R = (np.array(dm[k]) for k in ("A_aug", "B_aug", "Q", "R"))
+    Kd = np.linalg.solve(R, Ba.T @ solve_continuous_are(Aa, Ba, Q, R))
+    np.testing.assert_allclose(Kd, np.array(dm["K"]), rtol=1e-6, atol=1e-12)
+    K = np.array(design["K"])
+    np.testing.assert_array_equal(K[:, 2:6], 0.0)
+    np.testing.assert_allclose(K[:, [0, 1, 6, 7]], Kd, rtol=0, atol=0)
+    fs = design["full_state"]
+    Aa, Ba, Q, R = (np.array(fs[k]) for k in ("A_aug", "B_aug", "Q", "R"))
+    np.testing.assert_allclose(np.linalg.solve(R, Ba.T @ solve_continuous_are(Aa, Ba, Q, R)), np.array(fs["K"]),
+                               rtol=1e-6, atol=1e-12)
 
 
-def test_closed_loop_is_stable_and_meets_the_step_specs(design):
-    poles = np.array([complex(*p) for p in design["closed_loop_poles"]])
-    assert np.all(poles.real < 0)
-    A, B, K = (np.array(design[k]) for k in ("A", "B", "K"))
-    cl_poles = np.linalg.eigvals(D.closed_loop(A, B, K).A)      # the tracking loop has the same poles
-    np.testing.assert_allclose(np.sort_complex(cl_poles), np.sort_complex(poles), rtol=1e-6)
-    assert design["sampled_closed_loop_pole_radius_max"] < 1.0      # sampled at Ts = 1 ms too
-    for joint, s in design["step_specs"].items():
+def test_slow_model_is_the_velocity_source_limit_of_the_reduced_model(design):
+    """The design model: under a constant command the 6-state reduced model's joints settle to the
+    constant speed B_s u (a velocity source, Ku u = Kv r dq), checked by integrating the reduced model."""
+    A, B = np.array(design["A"]), np.array(design["B"])
+    Bs = np.array(design["design_model"]["B"])
+    np.testing.assert_allclose(np.array(design["design_model"]["A"]), 0.0, atol=1e-9)
+    parts, lever = design["model_parts"], design["operating_point"]["lever"]
+    np.testing.assert_allclose(np.diag(Bs), np.array(parts["Ku"]) / (np.array(parts["Kv"]) * np.array(lever)),
+                               rtol=1e-9)
+    assert abs(Bs[0, 1]) < 1e-9 * Bs[0, 0] and abs(Bs[1, 0]) < 1e-9 * Bs[1, 1]
+    u = np.array([0.1, -0.05])
+    sol = solve_ivp(lambda t, x: A @ x + B @ u, (0.0, 4.0), np.zeros(6), method="LSODA",
+                    rtol=1e-10, atol=1e-12, dense_output=True)
+    t = np.linspace(3.0, 4.0, 20001)       # the hydraulic modes (decay 2 and 34 1/s) have died out
+    dq = sol.sol(t)[2:4].mean(axis=1)
+    np.testing.assert_allclose(dq, Bs @ u, rtol=2e-3)
+
+
+def test_weight_rule_picks_the_largest_weight_that_meets_the_specs_on_the_check_model(design):
+    dm = design["design_model"]
+    scan = dm["weight_scan"]
+    chosen = dm["Q"][0][0]
+    assert [r["Q_q"] for r in scan] == pytest.approx([1.0 / e ** 2 for e in D.E_Q_LADDER])
+    meets = [r for r in scan if r["meets"]]
+    assert chosen == pytest.approx(max(r["Q_q"] for r in meets))
+    heavier = [r for r in scan if r["Q_q"] > chosen]
+    assert heavier and not any(r["meets"] for r in heavier)        # the ladder goes past the limit
+    assert any(max(r["overshoot"]) > 10.0 for r in heavier)          # what the next weight breaks
+    assert dm["Q"][2][2] == D.Q_Z_SLOW
+
+
+def test_design_model_loop_meets_the_specs_and_the_reduced_model_loop_needs_the_lags(design):
+    """The slow design's own loop is stable and meets the specs; on the continuous 6-state reduced
+    model (no valve lag, no filter, no sampling) the same gains are unstable: the position gain
+    exceeds Merritt's limit 2 zeta_h omega_h of the barely damped hip mode; the check model (next
+    test) is the loop that runs."""
+    import control
+    dm = design["design_model"]
+    Aa, Ba, Kd = (np.array(dm[k]) for k in ("A_aug", "B_aug", "K"))
+    Bs = Ba[:2]
+    E = np.vstack([np.zeros((2, 2)), -np.eye(2)])
+    Acl = Aa - Ba @ Kd
+    sys_cl = control.ss(Acl, Ba @ Kd[:, :2] + E, np.hstack([np.eye(2), np.zeros((2, 2))]), np.zeros((2, 2)))
+    assert np.all(np.linalg.eigvals(Acl).real < 0)
+    for joint, s in D.step_specs(sys_cl, t_end=40.0).items():
         assert s["rise_80"] <= 0.3 and s["settling_5"] <= 0.5 and s["overshoot"] <= 10.0, (joint, s)
-        assert s["final"] == pytest.approx(1.0, abs=1e-3)          # the integrators remove the error
-        assert s["coupling_peak"] < 0.02
+    poles = np.array([complex(*p) for p in design["closed_loop_poles"]])
+    assert poles.real.max() > 0
+    ol = np.array([complex(*p) for p in design["open_loop_poles"]])
+    hip = ol[np.argmin(np.abs(np.abs(ol.imag) - 184.0))]
+    assert Kd[0, 0] * Bs[0, 0] > 2.0 * -hip.real      # 2 zeta omega = -2 Re(pole)
 
 
 def test_full_sampled_loop_with_valve_and_filter_is_stable_and_meets_the_specs(design):
@@ -85,14 +149,38 @@ def test_full_sampled_loop_with_valve_and_filter_is_stable_and_meets_the_specs(d
     30 Hz Butterworth on q and its difference quotient for dq, Ts = 1 ms, co-simulation latencies."""
     fl = design["full_loop"]
     assert fl["pole_radius_max"] < 1.0
-    assert fl["gain_margin"] > 1.4                   # stable up to 1.4 K (e.g. 0.8 Ku on retraction: < 1)
+    assert fl["gain_margin"] >= D.GAIN_MARGIN_MIN     # 6 dB
     sigma, omega = fl["least_damped_oscillatory_pole"]
-    assert sigma < 0.0 and 150.0 < omega < 250.0     # the hip's hydraulic mode, still damped
+    assert sigma < 0.0 and 150.0 < omega < 250.0     # the hip's hydraulic mode, damped
     for joint, s in fl["step_specs"].items():
         assert s["rise_80"] <= 0.3 and s["settling_5"] <= 0.5 and s["overshoot"] <= 10.0, (joint, s)
         assert s["y_end"] == pytest.approx(1.0, abs=0.01) and s["coupling_peak"] < 0.02
-    # the dominant poles stay far below the valve's bandwidth (the reason for the weights)
-    poles = np.array([complex(*p) for p in design["closed_loop_poles"]])
+    # not conditionally stable: every smaller gain is stable too
+    par = D.parameters()
+    A, B, parts = D.linear_model(par)
+    K = np.array(design["K"])
+    for c in (0.05, 0.2, 0.5, 0.8):
+        assert max(abs(np.linalg.eigvals(D.full_loop(c * K, par, A, B, parts)[0]))) < 1.0, c
+
+
+def test_full_state_design_is_stable_and_meets_the_specs(design):
+    """The full-state design (lqr_full_state.ssv): its velocity and force gains, small as they are,
+    cut the check model's gain margin to about 1.6; heavier weights are unstable there."""
+    fs = design["full_state"]
+    poles = np.array([complex(*p) for p in fs["lqr_poles"]])
+    assert np.all(poles.real < 0)
+    A, B, K = np.array(design["A"]), np.array(design["B"]), np.array(fs["K"])
+    cl_poles = np.linalg.eigvals(D.closed_loop(A, B, K).A)      # the tracking loop has the same poles
+    np.testing.assert_allclose(np.sort_complex(cl_poles), np.sort_complex(poles), rtol=1e-6)
+    assert fs["sampled_closed_loop_pole_radius_max"] < 1.0      # sampled at Ts = 1 ms too
+    for joint, s in fs["step_specs"].items():
+        assert s["rise_80"] <= 0.3 and s["settling_5"] <= 0.5 and s["overshoot"] <= 10.0, (joint, s)
+        assert s["final"] == pytest.approx(1.0, abs=1e-3)          # the integrators remove the error
+        assert s["coupling_peak"] < 0.02
+    fl = fs["full_loop"]
+    assert fl["pole_radius_max"] < 1.0 and 1.4 < fl["gain_margin"] < design["full_loop"]["gain_margin"]
+    for joint, s in fl["step_specs"].items():
+        assert s["rise_80"] <= 0.3 and s["settling_5"] <= 0.5 and s["overshoot"] <= 10.0, (joint, s)
     slow = poles[np.abs(poles) < 100.0]
     assert len(slow) == 4 and np.all(np.abs(slow) < 30.0)
     # the full loop of the old design (Q = diag(8, 8, 0.1, 0.1, 1e-7, 1e-7, 1, 1), poles at -550 +- 887j)

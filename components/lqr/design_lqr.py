@@ -1,6 +1,6 @@
 """Reproducible LQR design of the LQR component (paper 001, section IV.B, Fig. 5).
 
-    python components/lqr/design_lqr.py          # prints the design, writes lqr_design.json
+    python components/lqr/design_lqr.py          # prints the designs, writes lqr_design.json, lqr_full_state.ssv
     python components/lqr/design_lqr.py --toml   # also prints the gain lines of LQR.toml
 
 Reduced 6th-order linear model of the leg + two cylinders + two proportional
@@ -16,12 +16,20 @@ State X = [q_hip, q_knee, dq_hip, dq_knee, F_hip, F_knee] (F = Ap pA - alpha Ap 
 the cylinders' F_hydraulic), input U = [u_hip, u_knee] (valve voltages), both as
 deviations from the operating point (OPERATING_POINT below: at rest, gravity
 held by F0 = G(q0)/r(q0), valves at null, chamber pressures at their
-load-holding values).  Augmented with z' = q - q_ref (two integrators, Fig. 5),
-u = -K_s (X - X_ref) - K_i z, K = [K_s K_i] = control.lqr(A_aug, B_aug, Q, R).
-The weights keep the bandwidth below the valve's; the gains are checked on a 28-state sampled
-check model (full_loop: + solenoid, first stage and spool of each valve, the system's 30 Hz
-Butterworth on q with dq its difference quotient, Ts = 1 ms, the co-simulation's latencies).
-The README of this folder explains every term and assumption.
+load-holding values).  Control law u = -K_s (X - X_ref) - K_i z, z' = q - q_ref
+(two integrators, Fig. 5).  Two designs, both with control.lqr:
+
+- the FMU's default gains (LQR.toml): LQR on the slow subsystem of the reduced
+  model (singular perturbation, dq and F fast: the actuators are velocity sources),
+  states [q, z], so gains on q and z only; the angle weight is the largest of a
+  ladder whose check model meets the paper's step specs with 6 dB gain margin;
+- the full-state design (lqr_full_state.ssv): LQR on all 6 states + z, the paper's
+  structure, with weights that keep it stable on the check model.
+
+Both are checked on a 28-state sampled check model (full_loop: + solenoid, first
+stage and spool of each valve, the system's 30 Hz Butterworth on q with dq its
+difference quotient, Ts = 1 ms, the co-simulation's latencies).  The README of
+this folder explains every term and assumption.
 """
 from __future__ import annotations
 
@@ -55,6 +63,13 @@ Ts = 1.0e-3           # s, sample time of the FMU (used for the sampled-loop che
 # 220 rad/s; gain margin 1.58; the paper's step specs met with margin, linear and co-simulated.
 Q_DIAG = {"q": 4.0, "dq": 0.0, "F": 0.0, "z": 0.25}      # 1/rad^2, s^2/rad^2, 1/N^2, 1/(rad s)^2 (x V^2)
 R_DIAG = 1.0                                              # 1/V^2 (x V^2)
+# The default gains (README "Design"): LQR on the slow subsystem of the reduced model (q and the
+# integrators; dq and F fast, singular perturbation), so no velocity and no force feedback.
+# Q_q = 1/e_q^2 is the largest on this ladder whose check model (full_loop) meets the paper's step
+# specs with a gain margin of at least GAIN_MARGIN_MIN; Q_z = 1/e_z^2 with e_z = 1 rad s.
+E_Q_LADDER = (1 / 2, 1 / 3, 1 / 4, 1 / 5, 1 / 6)        # rad of angle error that costs 1 V
+Q_Z_SLOW = 1.0                                            # 1/(rad s)^2 (x V^2)
+GAIN_MARGIN_MIN = 2.0                                     # 6 dB
 H_COMM = 2.5e-4       # s, communication step of leg-position-lqr (Jacobi): the latencies of full_loop
 FILTER_SSV = ROOT / "ssp" / "systems" / "leg-position-lqr" / "filter.ssv"
 SPECS = {"rise_80": 0.3, "settling_5": 0.5, "overshoot": 10.0}   # paper 001, section IV.A
@@ -252,7 +267,7 @@ def step_specs(sys_cl, t_end=20.0, dt=1e-4):
         yf = float(dc[j, j])
         t80 = float(T[np.argmax(yj >= 0.8 * yf)])
         outside = np.nonzero(np.abs(yj - yf) > 0.05 * abs(yf))[0]
-        ts = float(T[outside[-1] + 1]) if len(outside) else 0.0
+        ts = (float(T[outside[-1] + 1]) if outside[-1] + 1 < len(T) else math.inf) if len(outside) else 0.0
         os_ = float(max(0.0, (yj.max() - yf) / abs(yf) * 100.0))
         other = y[1 - j, j, :]
         out[name] = dict(rise_80=t80, settling_5=ts, overshoot=os_, final=yf, y_end=float(yj[-1]),
@@ -407,40 +422,127 @@ def paper_eq8_poles(A, B) -> dict:
     return {"literal": ev(lit), "mapped": ev(mapped)}
 
 
-def design() -> dict:
+def slow_model(A, B):
+    """The slow subsystem of the reduced model (singular perturbation, Kokotovic, Khalil &
+    O'Reilly 1986): the joint angles q are slow, w = [dq, F] fast (the hydraulic modes at 184 and
+    739 rad/s); with w' = 0, 0 = A_wq q + A_ww w + B_w u gives w as a function of q and u, and
+    q' = A_s q + B_s u.  At the valve null (Kc = 0, leakage neglected) the force equation alone
+    fixes r dq = Ku u / Kv: each actuator is a velocity source, A_s = 0, B_s = diag(Ku / (Kv r))."""
+    Aqq, Aqw, Awq, Aww = A[:2, :2], A[:2, 2:], A[2:, :2], A[2:, 2:]
+    X = np.linalg.solve(Aww, np.hstack([Awq, B[2:]]))
+    return Aqq - Aqw @ X[:, :2], B[:2] - Aqw @ X[:, 2:]
+
+
+def augment_slow(As, Bs):
+    """[q, z] with z' = q - q_ref: 4 states."""
+    Aa = np.zeros((4, 4))
+    Aa[:2, :2] = As
+    Aa[2:, :2] = np.eye(2)
+    return Aa, np.vstack([Bs, np.zeros((2, 2))])
+
+
+def embed(Kd):
+    """The slow design's gains [K_q, K_z] (2x4) as the FMU's [K_s, K_i] (2x8): no dq, no F gain."""
+    K = np.zeros((2, 8))
+    K[:, 0:2], K[:, 6:8] = Kd[:, 0:2], Kd[:, 2:4]
+    return K
+
+
+def slow_design(As, Bs, Q_q: float, Q_z: float = Q_Z_SLOW):
     import control
-    par = parameters()
-    op = operating_point(par)
-    A, B, parts = linear_model(par, op)
-    Aa, Ba = augment(A, B)
-    Q, R = weights()
-    K, _, poles = control.lqr(Aa, Ba, Q, R)
-    K = np.asarray(K)
-    cl = closed_loop(A, B, K)
-    specs = step_specs(cl)
-    zp = sampled_poles(A, B, K)
+    Aa, Ba = augment_slow(As, Bs)
+    Q = np.diag([Q_q, Q_q, Q_z, Q_z])
+    R = R_DIAG * np.eye(2)
+    Kd, _, poles = control.lqr(Aa, Ba, Q, R)
+    return np.asarray(Kd), Aa, Ba, Q, R, np.asarray(poles)
+
+
+def check(K, par, A, B, parts) -> dict:
+    """The gains on the 6-state reduced model and on the 28-state sampled check model."""
     M, Br, C = full_loop(K, par, A, B, parts)
     zf = np.linalg.eigvals(M)
     zf = zf[np.abs(zf) > 1e-12]
     sf = np.log(zf.astype(complex)) / Ts            # equivalent continuous poles of the sampled loop
     osc = sf[np.abs(sf.imag) > 1.0]
-    full = {
-        "pole_radius_max": float(np.max(np.abs(zf))),
-        "gain_margin": gain_margin(K, par, A, B, parts),
-        "step_specs": full_loop_step_specs(M, Br, C),
-        "least_damped_oscillatory_pole": [float(osc[np.argmin(-osc.real / np.abs(osc))].real),
-                                          abs(float(osc[np.argmin(-osc.real / np.abs(osc))].imag))],
-        "gain_margin_without_valve": gain_margin(K, par, A, B, parts, valve=False),
-        "gain_margin_without_filter": gain_margin(K, par, A, B, parts, filt=False),
-        "h_comm": H_COMM,
-        "model": "reduced model + solenoid, first stage and spool of each valve (ZOH at Ts), 3rd-order "
-                 "Butterworth on q and its backward difference for dq (one sample late), u one "
-                 "communication step late",
+    least = osc[np.argmin(-osc.real / np.abs(osc))]
+    cl = closed_loop(A, B, K)
+    poles = np.linalg.eigvals(cl.A)
+    poles = poles[np.lexsort((poles.imag, poles.real))]
+    return {
+        "closed_loop_poles": poles,
+        # None: the continuous reduced-model loop is unstable (README: Merritt's limit)
+        "step_specs": step_specs(cl) if poles.real.max() < 0 else None,
+        "sampled_closed_loop_pole_radius_max": float(np.max(np.abs(sampled_poles(A, B, K)))),
+        "full_loop": {
+            "pole_radius_max": float(np.max(np.abs(zf))),
+            "gain_margin": gain_margin(K, par, A, B, parts),
+            "step_specs": full_loop_step_specs(M, Br, C),
+            "least_damped_oscillatory_pole": [float(least.real), abs(float(least.imag))],
+            "gain_margin_without_valve": gain_margin(K, par, A, B, parts, valve=False),
+            "gain_margin_without_filter": gain_margin(K, par, A, B, parts, filt=False),
+            "h_comm": H_COMM,
+            "model": "reduced model + solenoid, first stage and spool of each valve (ZOH at Ts), 3rd-order "
+                     "Butterworth on q and its backward difference for dq (one sample late), u one "
+                     "communication step late",
+        },
     }
+
+
+def _meets(fl: dict) -> bool:
+    """The weight rule of the slow design: the check model meets the paper's step specs and keeps
+    a gain margin of at least GAIN_MARGIN_MIN."""
+    return fl["gain_margin"] >= GAIN_MARGIN_MIN and all(
+        s["rise_80"] <= SPECS["rise_80"] and s["settling_5"] <= SPECS["settling_5"]
+        and s["overshoot"] <= SPECS["overshoot"] for s in fl["step_specs"].values())
+
+
+def weight_scan(As, Bs, par, A, B, parts) -> list[dict]:
+    """Q_q = 1/e_q^2 for each e_q of E_Q_LADDER, checked on the sampled check model."""
+    rows = []
+    for e_q in E_Q_LADDER:
+        Kd = slow_design(As, Bs, 1.0 / e_q ** 2)[0]
+        K = embed(Kd)
+        M, Br, C = full_loop(K, par, A, B, parts)
+        fl = {"gain_margin": gain_margin(K, par, A, B, parts), "step_specs": full_loop_step_specs(M, Br, C)}
+        rows.append({"e_q": e_q, "Q_q": 1.0 / e_q ** 2, "K_q": [float(Kd[0, 0]), float(Kd[1, 1])],
+                     "gain_margin": fl["gain_margin"],
+                     "overshoot": [fl["step_specs"][j]["overshoot"] for j in ("hip", "knee")],
+                     "settling_5": [fl["step_specs"][j]["settling_5"] for j in ("hip", "knee")],
+                     "meets": _meets(fl)})
+    return rows
+
+
+def _cplx(v):
+    return [[float(np.real(x)), float(np.imag(x))] for x in v]
+
+
+def _checked(chk: dict) -> dict:
+    return {"closed_loop_poles": _cplx(chk["closed_loop_poles"]), "step_specs": chk["step_specs"],
+            "sampled_closed_loop_pole_radius_max": chk["sampled_closed_loop_pole_radius_max"],
+            "full_loop": chk["full_loop"]}
+
+
+def design() -> dict:
+    import control
+    par = parameters()
+    op = operating_point(par)
+    A, B, parts = linear_model(par, op)
+    # the FMU's default gains: LQR on the slow subsystem, the largest weight of the ladder whose
+    # check model meets the specs
+    As, Bs = slow_model(A, B)
+    scan = weight_scan(As, Bs, par, A, B, parts)
+    chosen = max((r for r in scan if r["meets"]), key=lambda r: r["Q_q"])
+    Kd, Aa_s, Ba_s, Q_s, R_s, poles_s = slow_design(As, Bs, chosen["Q_q"])
+    K = embed(Kd)
+    chk = check(K, par, A, B, parts)
+    # the full-state design on the 6-state model (the paper's structure): lqr_full_state.ssv
+    Aa, Ba = augment(A, B)
+    Q, R = weights()
+    K_full, _, poles_full = control.lqr(Aa, Ba, Q, R)
+    K_full = np.asarray(K_full)
+    chk_full = check(K_full, par, A, B, parts)
     paper = paper_eq8_poles(A, B)
-    order = np.lexsort((np.imag(poles), np.real(poles)))
-    poles = np.asarray(poles)[order]
-    cplx = lambda v: [[float(np.real(x)), float(np.imag(x))] for x in v]
+    order = np.lexsort((np.imag(poles_s), np.real(poles_s)))
     return {
         "operating_point": {
             "q_hip": float(op["q"][0]), "q_knee": float(op["q"][1]), "dq_hip": 0.0, "dq_knee": 0.0,
@@ -452,15 +554,29 @@ def design() -> dict:
         },
         "model_parts": {k: (np.asarray(v).tolist()) for k, v in parts.items()},
         "states": STATE_NAMES, "inputs": ["u_hip", "u_knee"], "integrators": ["z_hip", "z_knee"],
-        "A": A.tolist(), "B": B.tolist(), "A_aug": Aa.tolist(), "B_aug": Ba.tolist(),
-        "open_loop_poles": cplx(np.linalg.eigvals(A)),
-        "Q": Q.tolist(), "R": R.tolist(),
+        "A": A.tolist(), "B": B.tolist(),
+        "open_loop_poles": _cplx(np.linalg.eigvals(A)),
+        "design_model": {
+            "what": "slow subsystem of the reduced model (singular perturbation: dq, F fast), states "
+                    "[q_hip, q_knee, z_hip, z_knee], z' = q - q_ref",
+            "A": As.tolist(), "B": Bs.tolist(), "A_aug": Aa_s.tolist(), "B_aug": Ba_s.tolist(),
+            "Q": Q_s.tolist(), "R": R_s.tolist(), "K": Kd.tolist(),
+            "poles": _cplx(np.asarray(poles_s)[order]),
+            "weight_rule": f"Q_q = 1/e_q^2, the largest on the ladder e_q = {list(E_Q_LADDER)} rad whose "
+                           f"check model meets the paper's step specs with gain margin >= {GAIN_MARGIN_MIN}",
+            "weight_scan": scan, "Q_z": Q_Z_SLOW,
+        },
         "K": K.tolist(), "K_s": K[:, :6].tolist(), "K_i": K[:, 6:].tolist(),
-        "closed_loop_poles": cplx(poles),
-        "sampled_closed_loop_pole_radius_max": float(np.max(np.abs(zp))), "Ts": Ts,
-        "step_specs": specs, "spec_targets": SPECS,
-        "full_loop": full,
-        "paper_eq8_closed_loop_poles": {k: cplx(v) for k, v in paper.items()},
+        **_checked(chk), "Ts": Ts, "spec_targets": SPECS,
+        "full_state": {
+            "what": "LQR on the 6-state reduced model plus the integrators (the paper's structure): "
+                    "parameter set lqr_full_state.ssv",
+            "A_aug": Aa.tolist(), "B_aug": Ba.tolist(), "Q": Q.tolist(), "R": R.tolist(),
+            "K": K_full.tolist(), "lqr_poles": _cplx(np.asarray(poles_full)[np.lexsort(
+                (np.imag(poles_full), np.real(poles_full)))]),
+            **_checked(chk_full),
+        },
+        "paper_eq8_closed_loop_poles": {k: _cplx(v) for k, v in paper.items()},
         "law": "u = -K_s (X - X_ref) - K_i z, z' = q - q_ref, X_ref = [q_ref, 0, 0, F_hold]",
     }
 
@@ -492,6 +608,47 @@ def toml_gain_lines(K, F_hold) -> str:
     return "\n".join(lines)
 
 
+FULL_STATE_SSV = HERE / "lqr_full_state.ssv"
+
+
+def full_state_ssv(K) -> str:
+    """The full-state design's gains as an SSP 1.0 parameter set for the LQR FMU."""
+    K = np.asarray(K)
+    rows = [f'    <ssv:Parameter name="Ks_{i + 1}_{j + 1}"><ssv:Real value="{fmi_float(K[i, j])!r}"/></ssv:Parameter>'
+            for i in range(2) for j in range(6)]
+    rows += [f'    <ssv:Parameter name="Ki_{i + 1}_{j + 1}"><ssv:Real value="{fmi_float(K[i, 6 + j])!r}"/></ssv:Parameter>'
+             for i in range(2) for j in range(2)]
+    return ("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<!--\n"
+            "  Written by components/lqr/design_lqr.py: do not edit.  LQR on the 6-state reduced model\n"
+            "  plus the two integrators (paper 001's structure: state feedback on q, dq and F),\n"
+            f"  Q = diag{tuple(float(w) for w in np.diag(weights()[0]))}, R = I.  The default gains of the FMU\n"
+            "  are the slow-subsystem design instead (README, \"Design\"); F_ref_*, u_max, Ts keep\n"
+            "  their defaults.\n-->\n"
+            '<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" '
+            'version="1.0" name="full-state">\n  <ssv:Parameters>\n' + "\n".join(rows) +
+            "\n  </ssv:Parameters>\n</ssv:ParameterSet>\n")
+
+
+def _print_check(title: str, d: dict) -> None:
+    print(f"{title}: closed-loop poles of the reduced model:",
+          np.round([complex(*p) for p in d["closed_loop_poles"]], 3))
+    print(f"  sampled loop (Ts = {Ts * 1e3:g} ms): largest |z| = {d['sampled_closed_loop_pole_radius_max']:.6f}")
+    if d["step_specs"] is None:
+        print("  reduced-model loop unstable (no valve lag, no filter, no sampling: see README)")
+    for j, s in (d["step_specs"] or {}).items():
+        print(f"  reduced-model step {j}: rise(80%) {s['rise_80']:.3f} s, settling(5%) {s['settling_5']:.3f} s, "
+              f"overshoot {s['overshoot']:.2f} %, coupling peak {s['coupling_peak']:.4f} rad/rad")
+    fl = d["full_loop"]
+    print(f"  check model (valve + filter + latencies): largest |z| = {fl['pole_radius_max']:.6f}, "
+          f"gain margin {fl['gain_margin']:.3f}, least damped pole {np.round(fl['least_damped_oscillatory_pole'], 2)}; "
+          f"gain margin without the valve dynamics {fl['gain_margin_without_valve']:.3f}, "
+          f"without the filter {fl['gain_margin_without_filter']:.3f}")
+    for j, s in fl["step_specs"].items():
+        print(f"  check-model step {j}: rise(80%) {s['rise_80']:.3f} s, settling(5%) {s['settling_5']:.3f} s, "
+              f"overshoot {s['overshoot']:.2f} %, coupling peak {s['coupling_peak']:.4f} rad/rad "
+              f"(targets {SPECS['rise_80']}, {SPECS['settling_5']}, <= {SPECS['overshoot']})")
+
+
 def main(argv=None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     d = design()
@@ -502,29 +659,29 @@ def main(argv=None) -> None:
           f"F_hold = {np.round(op['F_hold'], 4)} N")
     print(f"  pA = {np.round(np.array(op['pA']) / 1e5, 3)} bar, pB = {np.round(np.array(op['pB']) / 1e5, 3)} bar, "
           f"x_piston = {np.round(np.array(op['x_piston']) * 1e3, 3)} mm")
-    print("A =\n", np.array(d["A"]))
+    print("reduced model A =\n", np.array(d["A"]))
     print("B =\n", np.array(d["B"]))
     print("open-loop poles:", np.round([complex(*p) for p in d["open_loop_poles"]], 4))
-    print("Q = diag", np.round(np.diag(d["Q"]), 6), " R = diag", np.diag(d["R"]))
+    dm = d["design_model"]
+    print("slow subsystem (design model): A_s =\n", np.array(dm["A"]), "\nB_s =\n", np.array(dm["B"]))
+    print(f"weight scan ({dm['weight_rule']}):")
+    for r in dm["weight_scan"]:
+        print(f"  e_q = {r['e_q']:.4f} rad, Q_q = {r['Q_q']:6.2f}: K_q = {np.round(r['K_q'], 4)} V/rad, "
+              f"gain margin {r['gain_margin']:.2f}, overshoot {np.round(r['overshoot'], 2)} %, "
+              f"settling {np.round(r['settling_5'], 3)} s -> {'meets' if r['meets'] else 'fails'}")
+    print("Q = diag", np.round(np.diag(dm["Q"]), 6), " R = diag", np.diag(dm["R"]))
     print("K_s =\n", np.array(d["K_s"]))
     print("K_i =\n", np.array(d["K_i"]))
-    print("closed-loop poles:", np.round([complex(*p) for p in d["closed_loop_poles"]], 4))
+    print("design-model poles:", np.round([complex(*p) for p in dm["poles"]], 4))
+    _print_check("default (slow-subsystem) design", d)
+    fs = d["full_state"]
+    print("full-state design, Q = diag", np.round(np.diag(fs["Q"]), 6), "\nK =\n", np.array(fs["K"]))
+    _print_check("full-state design", fs)
     for k, v in d["paper_eq8_closed_loop_poles"].items():
         print(f"paper eq. 8 gains on this model ({k}): max Re(pole) = {max(p[0] for p in v):.4g} 1/s")
-    print(f"sampled loop (Ts = {Ts * 1e3:g} ms): largest |z| = {d['sampled_closed_loop_pole_radius_max']:.6f}")
-    fl = d["full_loop"]
-    print(f"full sampled loop (valve + filter + latencies): largest |z| = {fl['pole_radius_max']:.6f}, "
-          f"gain margin {fl['gain_margin']:.3f}, least damped pole {fl['least_damped_oscillatory_pole']}; "
-          f"gain margin without the valve dynamics {fl['gain_margin_without_valve']:.3f}, without the filter {fl['gain_margin_without_filter']:.3f}")
-    for j, s in fl["step_specs"].items():
-        print(f"  full-loop step {j}: rise(80%) {s['rise_80']:.3f} s, settling(5%) {s['settling_5']:.3f} s, "
-              f"overshoot {s['overshoot']:.2f} %, coupling peak {s['coupling_peak']:.4f} rad/rad")
-    for j, s in d["step_specs"].items():
-        print(f"step {j}: rise(80%) {s['rise_80']:.3f} s, settling(5%) {s['settling_5']:.3f} s, "
-              f"overshoot {s['overshoot']:.2f} %, coupling peak {s['coupling_peak']:.4f} rad/rad "
-              f"(targets {SPECS['rise_80']}, {SPECS['settling_5']}, <= {SPECS['overshoot']})")
     JSON_OUT.write_text(json.dumps(d, indent=1) + "\n")
-    print(f"wrote {JSON_OUT.relative_to(ROOT)}")
+    FULL_STATE_SSV.write_text(full_state_ssv(fs["K"]))
+    print(f"wrote {JSON_OUT.relative_to(ROOT)}, {FULL_STATE_SSV.relative_to(ROOT)}")
     if "--toml" in argv:
         print(toml_gain_lines(d["K"], d["operating_point"]["F_hold"]))
 

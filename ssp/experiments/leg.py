@@ -90,6 +90,17 @@ def leg_step(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcome
 # controller -> SSP system with that controller in the loop (same plant, same wiring of the plant)
 CONTROLLERS = {"pid": "leg-position", "lqr": "leg-position-lqr", "fl": "leg-position-fl"}
 AMPLITUDE = 20.0 * DEG
+# paper 001, finding (1): "LQR and PID have comparable performance" at 1 Hz, read as the LQR's RMS
+# tracking error within a factor COMPARABLE of the PID's on each joint
+COMPARABLE = 1.5
+
+
+def lqr_full_state() -> dict:
+    """Overrides of the LQR's full-state design (components/lqr/lqr_full_state.ssv, design_lqr.py):
+    state feedback on q, dq and F as in the paper; reported next to the default slow-subsystem design."""
+    from ..reader import read_ssv
+    path = Path(__file__).resolve().parents[2] / "components" / "lqr" / "lqr_full_state.ssv"
+    return {f"lqr.{k}": v for k, v in read_ssv(path).items()}
 
 
 def sine_fit(t, y, f) -> tuple[float, float]:
@@ -100,8 +111,8 @@ def sine_fit(t, y, f) -> tuple[float, float]:
     return float(math.hypot(a, b)), float(math.atan2(b, a))
 
 
-def _sine_run(system, f, master, step, periods=2, settle=1.0, amplitude=AMPLITUDE):
-    ov = {}
+def _sine_run(system, f, master, step, periods=2, settle=1.0, amplitude=AMPLITUDE, extra=None):
+    ov = dict(extra or {})
     for j in ("hip", "knee"):
         ov.update({f"ref_{j}.step_height": 0.0, f"ref_{j}.sine_amplitude": amplitude,
                    f"ref_{j}.sine_freq": f, f"ref_{j}.sine_start": STEP_TIME})
@@ -135,6 +146,22 @@ def leg_sine(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcome
                 paper[f"{ctrl}_{j}_{k}"] = None
             cols[f"{ctrl}.{j}.q"] = r[f"leg.q_{j}"]
             cols.setdefault(f"ref.{j}", r[f"ref_{j}.y"])
+    # the LQR's full-state design (the paper's state-feedback structure), reported, not checked
+    res, run, r = _sine_run(CONTROLLERS["lqr"], 1.0, master, step, extra=lqr_full_state())
+    wall += run.wall_time_s
+    sim_s += r.time[-1]
+    for j, m in res.items():
+        for k, v in m.items():
+            metrics[f"lqr_full_state_{j}_{k}"] = v
+            paper[f"lqr_full_state_{j}_{k}"] = None
+    # paper 001's finding (1), checked: PID and LQR comparable at 1 Hz
+    for c in ("lqr", "lqr_full_state"):
+        for j in ("hip", "knee"):
+            metrics[f"{c}_over_pid_{j}_rms_error"] = metrics[f"{c}_{j}_rms_error_deg"] / metrics[f"pid_{j}_rms_error_deg"]
+            paper[f"{c}_over_pid_{j}_rms_error"] = None
+    metrics["pid_lqr_comparable_at_1hz"] = float(all(
+        1.0 / COMPARABLE <= metrics[f"lqr_over_pid_{j}_rms_error"] <= COMPARABLE for j in ("hip", "knee")))
+    paper["pid_lqr_comparable_at_1hz"], tol["pid_lqr_comparable_at_1hz"] = 1.0, (1.0, 1.0)
     out.mkdir(parents=True, exist_ok=True)
     write_columns_csv(out / "results.csv", t_plot, cols)
     plot(out / "leg_sine.png", t_plot, [
@@ -144,7 +171,11 @@ def leg_sine(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcome
     return Outcome("leg-sine", metrics, paper, tol, master, step, wall, sim_s,
                    notes={"phase_deg": "phase delay of the joint angle behind the reference at the reference "
                                        "frequency, from a least-squares sine fit over the last 2 periods",
-                          "controllers": list(CONTROLLERS)})
+                          "controllers": list(CONTROLLERS),
+                          "lqr": "default gains: LQR on the slow subsystem (components/lqr/README.md)",
+                          "lqr_full_state": "the LQR's full-state design, lqr_full_state.ssv (reported)",
+                          "pid_lqr_comparable_at_1hz": f"LQR / PID RMS error within 1/{COMPARABLE} .. {COMPARABLE} "
+                                                       "on both joints (paper 001, finding 1)"})
 
 
 PHASE_FREQS = (0.5, 1.0, 2.0, 3.0, 4.0)
@@ -158,9 +189,12 @@ def leg_phase(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcom
     """Phase delay of joint angle behind the reference, 0.5 to 4 Hz, for each controller (Bode-style plot)."""
     metrics, wall, sim_s = {}, 0.0, 0.0
     table = {}
-    for ctrl, system in CONTROLLERS.items():
+    runs = {**{c: (s_, None) for c, s_ in CONTROLLERS.items()},
+            "lqr_full_state": (CONTROLLERS["lqr"], lqr_full_state())}
+    for ctrl, (system, extra) in runs.items():
         for f in PHASE_FREQS:
-            res, run, r = _sine_run(system, f, master, step, periods=2, settle=0.6, amplitude=PHASE_AMPLITUDE)
+            res, run, r = _sine_run(system, f, master, step, periods=2, settle=0.6, amplitude=PHASE_AMPLITUDE,
+                                    extra=extra)
             wall += run.wall_time_s
             sim_s += r.time[-1]
             for j in ("hip", "knee"):
@@ -173,7 +207,7 @@ def leg_phase(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcom
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.5), sharey=True)
     for a, j in zip(ax, ("hip", "knee")):
-        for ctrl in CONTROLLERS:
+        for ctrl in runs:
             a.semilogx(PHASE_FREQS, [table[(ctrl, j, f)] for f in PHASE_FREQS], "o-", label=ctrl)
         a.set_title(j)
         a.set_xlabel("frequency [Hz]")
@@ -183,14 +217,20 @@ def leg_phase(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcom
     fig.tight_layout()
     fig.savefig(out / "leg_phase.png", dpi=110)
     plt.close(fig)
-    rows = np.array([[f] + [table[(c, j, f)] for c in CONTROLLERS for j in ("hip", "knee")] for f in PHASE_FREQS])
-    header = ",".join(["frequency_hz"] + [f"{c}.{j}.phase_deg" for c in CONTROLLERS for j in ("hip", "knee")])
+    rows = np.array([[f] + [table[(c, j, f)] for c in runs for j in ("hip", "knee")] for f in PHASE_FREQS])
+    header = ",".join(["frequency_hz"] + [f"{c}.{j}.phase_deg" for c in runs for j in ("hip", "knee")])
     np.savetxt(out / "results.csv", rows, delimiter=",", header=header, comments="", fmt="%.17g")
-    # paper 001's findings (2) and (3), checked: LQR lags PID at every frequency with a gap that
-    # grows with frequency; FL has the smallest phase delay (in magnitude) at every frequency
+    # paper 001's findings (2) and (3), checked.  (2) "at higher frequencies LQR has a larger phase
+    # delay than the PID": at the highest frequency LQR lags PID, by more than at the lowest, on both
+    # joints (the gap at every frequency is reported: lqr_minus_pid_*).  (3) FL has the smallest phase
+    # delay (in magnitude) at every frequency.
     gaps = {j: [table[("lqr", j, f)] - table[("pid", j, f)] for f in PHASE_FREQS] for j in ("hip", "knee")}
+    for c in ("lqr", "lqr_full_state"):
+        for j in ("hip", "knee"):
+            for f in PHASE_FREQS:
+                metrics[f"{c}_minus_pid_{j}_phase_deg_{f:g}hz".replace(".", "p")] = table[(c, j, f)] - table[("pid", j, f)]
     metrics["lqr_lags_pid_more_at_higher_frequency"] = float(all(
-        min(g) > 0 and g[-1] > g[0] for g in gaps.values()))
+        g[-1] > 0 and g[-1] > g[0] for g in gaps.values()))
     metrics["fl_smallest_phase_delay_every_frequency"] = float(all(
         abs(table[("fl", j, f)]) < min(abs(table[("pid", j, f)]), abs(table[("lqr", j, f)]))
         for j in ("hip", "knee") for f in PHASE_FREQS))
