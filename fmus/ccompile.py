@@ -10,7 +10,7 @@ from . import table as tbl
 
 ROOT = Path(__file__).resolve().parent.parent
 COMMON = ROOT / "components" / "common"
-COMMON_SOURCES = ("hl_common.c", "hl_integrator.c", "hl_valve.c", "hl_pid.c", "hl_imc.c")
+COMMON_SOURCES = ("hl_common.c", "hl_integrator.c", "hl_valve.c", "hl_pid.c", "hl_imc.c", "hl_line.c")
 CFLAGS = ["-O2", "-std=c99", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror",
           "-fno-fast-math", "-D_POSIX_C_SOURCE=200809L"]
 

@@ -16,21 +16,26 @@ VALVE = read_ssv("ssp/parameter_sets/servo_valve_proportional.ssv")
 V_HOSE, BETA = 2e-6, 8e8     # the cylinder's default hose volume and bulk modulus
 
 
-def run(mode, h, stop=0.2, u_amp=8.0, x_amp=0.002):
+def run(mode, h, stop=0.2, u_amp=8.0, x_amp=0.002, T_line=0.0, steps=None):
+    """Jacobi exchange at the step h, or over the step sizes `steps` (cycled) when given; TLM lines
+    of delay h (T_line = 0: the step is the delay) or of the fixed delay T_line."""
     cyl_p, vp = {}, dict(VALVE)
     if mode == "tlm":
-        Zc = BETA * h / V_HOSE           # the line carries the hose volume; delay = h
-        cyl_p = {"tlm": True, "Zc_A": Zc, "Zc_B": Zc, "V_hoseA": 0.0, "V_hoseB": 0.0}
-        vp.update(tlm=True, Zc_A=Zc, Zc_B=Zc)
+        Zc = BETA * (T_line or h) / V_HOSE    # the line carries the hose volume
+        cyl_p = {"tlm": True, "Zc_A": Zc, "Zc_B": Zc, "V_hoseA": 0.0, "V_hoseB": 0.0, "T_line": T_line}
+        vp.update(tlm=True, Zc_A=Zc, Zc_B=Zc, T_line=T_line)
     cyl = RawFMU("AsymmetricCylinder", cyl_p, instance="cyl")
     pA0, pB0 = cyl.get("pA", "pB")
     vp.update(pA=pA0, pB=pB0)            # the valve's start values: the line at rest
     val = RawFMU("ServoValve", vp, instance="valve")
     assert cyl.status == 0 and val.status == 0
     rows = []
+    seq = steps or [h]
+    t, k = 0.0, 0
     try:
-        for k in range(int(round(stop / h))):
-            t = k * h
+        while t < stop - 1e-12:
+            h = seq[k % len(seq)]
+            k += 1
             x = 0.035 + x_amp * math.sin(2 * math.pi * t)
             v = x_amp * 2 * math.pi * math.cos(2 * math.pi * t)
             qA, qB, pAp, pBp = val.get("qA", "qB", "pA_port", "pB_port")   # Jacobi: both at t
@@ -41,9 +46,10 @@ def run(mode, h, stop=0.2, u_amp=8.0, x_amp=0.002):
             for n, value in (("qA", qA), ("qB", qB), ("pA_port", pAp), ("pB_port", pBp),
                              ("x_piston", x), ("v_piston", v)):
                 cyl.set(n, value)
-            assert val.step(h) == 0 and cyl.step(h) == 0
+            assert val.step(h) == 0 and cyl.step(h) == 0, (val.log, cyl.log)
             val.t = cyl.t
-            rows.append([t + h] + cyl.get("pA", "pB", "F_hydraulic"))
+            t = cyl.t
+            rows.append([t] + cyl.get("pA", "pB", "F_hydraulic"))
     finally:
         val.close()
         cyl.close()
@@ -81,3 +87,55 @@ def test_tlm_with_the_valve_closed_equals_the_lumped_model():
     assert np.ptp(lumped[:, 1]) > 1e4                              # leakage really acts
     # the lossless line rings a little (0.6 % of the swing here)
     assert np.max(np.abs(tlm[:, 1:3] - lumped[:, 1:3])) < 1e-2 * np.ptp(lumped[:, 1])
+
+
+# ---- lines of a fixed delay T_line (communication steps that vary, adaptive master) ----------
+T = 1e-4
+VARYING = [T, T / 2, T / 2, T / 4, T / 4, T / 4, T / 4, 0.7 * T, 0.3 * T, T / 8, 7 * T / 8]
+
+
+def test_fixed_delay_line_at_its_own_step_equals_the_one_step_form():
+    one_step = run("tlm", T)
+    fixed = run("tlm", T, T_line=T)
+    np.testing.assert_array_equal(one_step[:, 0], fixed[:, 0])
+    # the same but for the end point of the first step, where the first wave arrives (the one-step
+    # form holds the line at rest through all of the first step): 1.5 Pa in 16 MPa, measured
+    assert np.max(np.abs(fixed[:, 1:3] - one_step[:, 1:3])) < 1e-6 * VALVE["ps"]
+
+
+def test_fixed_delay_line_keeps_its_delay_when_the_step_varies(reference):
+    """Steps from T/8 to T: with T_line = T the line still delays by T and matches its Zc, so the
+    result is as accurate as at the fixed step T; the one-step form (delay = whatever the step
+    is, Zc sized for T) is not."""
+    fixed_step = nrmse(run("tlm", T), reference)
+    varying = nrmse(run("tlm", T, T_line=T, steps=VARYING), reference)
+    one_step_varying = nrmse(run("tlm", T, steps=VARYING), reference)
+    assert varying < 0.3 and varying < 1.5 * fixed_step
+    assert one_step_varying > 2.0 * varying
+
+
+def test_a_step_longer_than_the_line_delay_is_an_error():
+    Zc = BETA * T / V_HOSE
+    for model, extra in (("AsymmetricCylinder", {"V_hoseA": 0.0, "V_hoseB": 0.0}), ("ServoValve", dict(VALVE))):
+        f = RawFMU(model, {**extra, "tlm": True, "Zc_A": Zc, "Zc_B": Zc, "T_line": T}, instance=model)
+        try:
+            assert f.step(T) == 0 and f.step(T / 2) == 0
+            assert f.step(1.5 * T) == 3                               # fmi2Error
+            msg = [m for st, m in f.log if st == 3][-1]
+            assert "T_line" in msg and "exceeds the line delay" in msg and "(0, T_line]" in msg, msg
+        finally:
+            f.close()
+
+
+def test_too_many_steps_within_the_line_delay_is_an_error():
+    Zc = BETA * T / V_HOSE
+    f = RawFMU("AsymmetricCylinder", {"tlm": True, "Zc_A": Zc, "Zc_B": Zc, "T_line": T,
+                                      "V_hoseA": 0.0, "V_hoseB": 0.0}, instance="cyl")
+    try:
+        h = T / 200                                                  # 200 steps within T > 127 kept
+        status = [f.step(h) for _ in range(200)]
+        assert 3 in status
+        msg = [m for st, m in f.log if st == 3][-1]
+        assert "T_line" in msg and "too short for the line history" in msg, msg
+    finally:
+        f.close()

@@ -27,6 +27,7 @@
  */
 #include "AsymmetricCylinder_vars.h"
 #include "hl_integrator.h"
+#include "hl_line.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -45,6 +46,7 @@ struct hl_core {
         double t;
         double tlm_live;   /* 0 until the first step: the lines start at rest */
         double cA_prev, cB_prev; /* TLM waves received one step earlier */
+        hl_line line;      /* TLM with a fixed delay T_line > 0: the waves received */
         double x[NS];
         hl_ode ode;
     } st;
@@ -79,7 +81,17 @@ static double beta_of(const hl_core *c, double pr, double q)
  * sent from the valve end one communication step (the line delay) earlier */
 static void inflows(const hl_core *c, double pA, double pB, double *qA, double *qB)
 {
-    if (c->p[P_tlm] != 0.0 && c->st.tlm_live == 0.0) {
+    double w[2];
+    if (c->p[P_tlm] != 0.0 && c->p[P_T_line] > 0.0) {
+        /* fixed delay: the wave sent at t' - T_line, from the history (at rest
+         * until the first wave has travelled the line) */
+        if (hl_line_at(&c->st.line, c->p[P_T_line], c->t_eval, w)) {
+            *qA = *qB = 0.0;
+        } else {
+            *qA = (w[0] - pA) / c->p[P_Zc_A];
+            *qB = (w[1] - pB) / c->p[P_Zc_B];
+        }
+    } else if (c->p[P_tlm] != 0.0 && c->st.tlm_live == 0.0) {
         /* lines at rest until the first exchange: the valve's first outputs come
          * from its start values, not from a wave that travelled the line */
         *qA = *qB = 0.0;
@@ -197,6 +209,20 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
 {
     int rc = hl_inputs_finite(INPUT_INFO, NU, u, c->err, sizeof c->err);
     if (rc) return rc;
+    if (c->p[P_tlm] != 0.0 && c->p[P_T_line] > 0.0) {
+        const double T = c->p[P_T_line];
+        if (h > T * (1.0 + 1e-9)) {
+            snprintf(c->err, sizeof c->err, "communication step %.9g s at t = %.9g s exceeds the line delay "
+                     "T_line = %.9g s (valid steps (0, T_line]): the wave it needs is not sent yet", h, t, T);
+            return HL_ERR_INPUT;
+        }
+        if (hl_line_push(&c->st.line, T, t, u[U_pA_port] + c->p[P_Zc_A] * u[U_qA],
+                         u[U_pB_port] + c->p[P_Zc_B] * u[U_qB])) {
+            snprintf(c->err, sizeof c->err, "communication step %.9g s at t = %.9g s is too short for the line "
+                     "history: more than %d steps within T_line = %.9g s", h, t, HL_LINE_HIST - 1, T);
+            return HL_ERR_INPUT;
+        }
+    }
     memcpy(c->u, u, sizeof c->u);
     c->t0 = t;
     c->h = h;

@@ -9,6 +9,7 @@
 #include "ServoValve_vars.h"
 #include "hl_integrator.h"
 #include "hl_valve.h"
+#include "hl_line.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -18,7 +19,12 @@ struct hl_core {
     double p[NP];
     hl_valve_params valve;
     double u;
-    struct { double x[HL_VALVE_NSTATES_MAX]; hl_ode ode; } st;
+    struct {
+        double x[HL_VALVE_NSTATES_MAX];
+        hl_ode ode;
+        double t;          /* time of the last communication point */
+        hl_line line;      /* TLM with a fixed delay T_line > 0: the waves received */
+    } st;
     char err[HL_ERRLEN];
 };
 
@@ -71,8 +77,19 @@ int hl_outputs(hl_core *c, const double *u, double *y)
     if (c->p[P_tlm] != 0.0) {
         /* wave arriving from the chamber end: c = p_far - Zc q_far (both from the
          * previous communication point, i.e. delayed by the line delay) */
-        const double cA = u[U_pA] - c->p[P_Zc_A] * u[U_qA_line];
-        const double cB = u[U_pB] - c->p[P_Zc_B] * u[U_qB_line];
+        double cA = u[U_pA] - c->p[P_Zc_A] * u[U_qA_line];
+        double cB = u[U_pB] - c->p[P_Zc_B] * u[U_qB_line];
+        if (c->p[P_T_line] > 0.0 && c->st.line.n > 0) {
+            /* fixed delay: the wave sent at t - T_line; before the first one has
+             * travelled the line, the first one received (the lines start at rest) */
+            double w[2];
+            if (hl_line_at(&c->st.line, c->p[P_T_line], c->st.t, w)) {
+                w[0] = c->st.line.c[0][0];
+                w[1] = c->st.line.c[1][0];
+            }
+            cA = w[0];
+            cB = w[1];
+        }
         y[Y_qA] = hl_valve_tlm_flow(&c->valve, c->st.x[1], 0, cA, c->p[P_Zc_A], &y[Y_pA_port]);
         y[Y_qB] = hl_valve_tlm_flow(&c->valve, c->st.x[1], 1, cB, c->p[P_Zc_B], &y[Y_pB_port]);
     } else {
@@ -87,10 +104,25 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
 {
     int rc = hl_inputs_finite(INPUT_INFO, NU, u, c->err, sizeof c->err);
     if (rc) return rc;
+    if (c->p[P_tlm] != 0.0 && c->p[P_T_line] > 0.0) {
+        const double T = c->p[P_T_line];
+        if (h > T * (1.0 + 1e-9)) {
+            snprintf(c->err, sizeof c->err, "communication step %.9g s at t = %.9g s exceeds the line delay "
+                     "T_line = %.9g s (valid steps (0, T_line]): the wave it needs is not sent yet", h, t, T);
+            return HL_ERR_INPUT;
+        }
+        if (hl_line_push(&c->st.line, T, t, u[U_pA] - c->p[P_Zc_A] * u[U_qA_line],
+                         u[U_pB] - c->p[P_Zc_B] * u[U_qB_line])) {
+            snprintf(c->err, sizeof c->err, "communication step %.9g s at t = %.9g s is too short for the line "
+                     "history: more than %d steps within T_line = %.9g s", h, t, HL_LINE_HIST - 1, T);
+            return HL_ERR_INPUT;
+        }
+    }
     c->u = u[U_u];
     if (hl_ode_advance(&c->st.ode, rhs, c, t, h, c->st.x)) {
         snprintf(c->err, sizeof c->err, "solver diverged at t = %.9g s (spool state not finite)", t + h);
         return HL_ERR_SOLVER;
     }
+    c->st.t = t + h;
     return hl_outputs(c, u, y);
 }

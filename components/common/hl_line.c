@@ -1,0 +1,42 @@
+/* hl_line.c -- fixed-delay transmission-line history (see hl_line.h). */
+#include "hl_line.h"
+
+#include <string.h>
+
+int hl_line_push(hl_line *l, double T, double t, double cA, double cB)
+{
+    int n = (int)l->n;
+    while (n > 0 && l->t[n - 1] >= t) --n;          /* redone step: replace */
+    int drop = 0;                                    /* keep one entry at or before t - T */
+    while (drop + 1 < n && l->t[drop + 1] <= t - T) ++drop;
+    if (drop > 0) {
+        memmove(l->t, l->t + drop, (size_t)(n - drop) * sizeof l->t[0]);
+        memmove(l->c[0], l->c[0] + drop, (size_t)(n - drop) * sizeof l->c[0][0]);
+        memmove(l->c[1], l->c[1] + drop, (size_t)(n - drop) * sizeof l->c[1][0]);
+        n -= drop;
+    }
+    if (n >= HL_LINE_HIST) { l->n = n; return -1; }
+    l->t[n] = t;
+    l->c[0][n] = cA;
+    l->c[1][n] = cB;
+    l->n = n + 1;
+    return 0;
+}
+
+int hl_line_at(const hl_line *l, double T, double s, double c[2])
+{
+    const int n = (int)l->n;
+    const double ts = s - T;
+    if (n == 0 || ts < l->t[0] - 1e-12 * (T > 0.0 ? T : 1.0)) return 1;
+    int i = 0;
+    while (i + 1 < n && l->t[i + 1] <= ts) ++i;
+    if (i + 1 >= n || ts <= l->t[i]) {
+        c[0] = l->c[0][i];
+        c[1] = l->c[1][i];
+        return 0;
+    }
+    const double w = (ts - l->t[i]) / (l->t[i + 1] - l->t[i]);
+    c[0] = l->c[0][i] + (l->c[0][i + 1] - l->c[0][i]) * w;
+    c[1] = l->c[1][i] + (l->c[1][i + 1] - l->c[1][i]) * w;
+    return 0;
+}
