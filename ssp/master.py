@@ -48,6 +48,12 @@ MASTERS = ("jacobi", "gauss-seidel", "multirate", "iterative", "adaptive")
 _TOLERANCES = {"iterative": (1e-8, 1e-10), "adaptive": (1e-3, 1e-6)}
 # step controller of the adaptive master: H_new = H clamp(SAFETY err^-1/2, FMIN, FMAX)
 _SAFETY, _FMIN, _FMAX = 0.9, 0.2, 2.0
+# IQN-ILS accelerator of the iterative master (see Simulation.run): the first update of a step
+# is an under-relaxation by _IQN_OMEGA0; then the secant pairs of the step, at most the newest
+# _IQN_MAX_COLUMNS (the map is far from linear in the cylinders' Stribeck friction: older pairs,
+# or pairs of earlier steps, made it stall or diverge on the leg-support systems); singular values
+# below _IQN_RCOND times the largest are dropped in the least-squares solve (dependent columns)
+_IQN_OMEGA0, _IQN_MAX_COLUMNS, _IQN_RCOND = 0.5, 4, 1e-10
 
 
 # which options of Simulation.run each tolerance-driven master reads
@@ -404,11 +410,27 @@ class Simulation:
         publishes its outputs right after its step.  For a sampled component whose
         sample time is m_i x step_size that is the same result as single rate;
         or "iterative" = each macro step repeated from the saved FMU states
-        (fmi2GetFMUstate / fmi2SetFMUstate) with the inputs held at the latest
-        outputs at t + h, until the Real outputs change by at most
-        atol + rtol |y| between iterations (a fixed point: the coupling is
-        implicit); more than max_iterations raises CosimError (rtol, atol default
-        1e-8, 1e-10);
+        (fmi2GetFMUstate / fmi2SetFMUstate) until every input equals, to
+        atol + rtol |y|, the output at t + h it is connected to (a fixed point:
+        the coupling is implicit); more than max_iterations iterations raise
+        CosimError naming the worst signal (rtol, atol default 1e-8, 1e-10).
+        Connections annotated org.hydroleg.delay-line (transmission lines whose
+        delay is the communication step) are not iterated: they carry the
+        value of the start of the step, as in Jacobi.  An iteration steps the
+        FMUs in order (SSD order or ``order``), each with the outputs this
+        iteration already gave (Gauss-Seidel within the step); the values that
+        enter an FMU stepped before their source are the unknowns x, and
+        x = H(x) is solved by IQN-ILS (interface quasi-Newton with least
+        squares, Degroote et al. 2009, as in preCICE) on the residual
+        (H(x) - x) / (atol + rtol |x|): first an under-relaxed step
+        (x + 0.5 (H(x) - x)), then x = H(x) + W alpha with alpha the least
+        squares solution of V alpha = -r over the newest 4 secant pairs
+        (differences of residuals V and of H(x) W within the step).  It
+        converges where plain fixed-point iteration diverges (loop gain > 1,
+        e.g. the cylinder friction slope x h / mass of the leg systems, about
+        1.1); Integer / Boolean couplings are iterated plainly.  Result.stats
+        holds iterations (total), max_iterations_used, delay_lines and
+        iterated_signals;
         or "adaptive" = error-controlled Jacobi macro steps with rejection and
         rollback (fmi2GetFMUstate / fmi2SetFMUstate), see below.
 
@@ -915,9 +937,109 @@ class Simulation:
                                   "through within a step)", RuntimeWarning, stacklevel=3)
                 return st_
 
+            def run_iterative():
+                """Implicit coupling: each macro step repeated from the FMU states saved at t
+                until the iterated inputs equal the outputs at t + h; IQN-ILS (see run)."""
+                n_o = n_out_region
+                pos = {p[0].name: i for i, p in enumerate(plan)}
+                # iterated: connections from an output that are not delay lines and enter an FMU
+                # stepped before (or as) their source within an iteration; the others see this
+                # iteration's value (forward) or the value at t (delay line)
+                it_conns = [c for c in self.system.connections if not c.delay_line and
+                            self._by_name[c.start_element].comp.connector(c.start_connector).kind == "output"]
+                def is_real(c):
+                    return self._by_name[c.start_element].conn_types[c.start_connector] == _REAL
+                x_slots = np.asarray(sorted({slot[(c.start_element, c.start_connector)] for c in it_conns
+                                             if is_real(c) and pos[c.end_element] <= pos[c.start_element]}),
+                                     dtype=np.intp)
+                o_slots = np.asarray(sorted({slot[(c.start_element, c.start_connector)] for c in it_conns
+                                             if not is_real(c)}), dtype=np.intp)
+                # Real inputs read feed = [this iteration's values | the outputs at t (delay lines)]
+                feed = np.zeros(2 * max(n_o, 1))
+                held_in = {(c.end_element, c.end_connector) for c in self.system.connections if c.delay_line}
+                for c in self.system.connections:
+                    if c.delay_line and not is_real(c):
+                        raise SSPError(f"connection {c}: a delay line (org.hydroleg.delay-line) must be Real")
+                idx_it = [np.asarray([slot[feeds[(p[0].name, cn)]] + (n_o if (p[0].name, cn) in held_in else 0)
+                                      for cn in p[0].real_in], dtype=np.intp) for p in plan]
+                slot_name = {v: f"{a}.{b}" for (a, b), v in slot.items()}
+                y_t = np.empty(n_o)
+                st_ = {"accepted": n_steps, "rejected": 0, "iterations": 0, "max_iterations_used": 0,
+                       "rtol": rtol, "atol": atol, "max_iterations": max_iterations,
+                       "delay_lines": len(held_in), "iterated_signals": len(x_slots) + len(o_slots)}
+
+                def evaluate(t, x, o):
+                    """One pass over the FMUs in order from the states at t, the iterated values x, o."""
+                    out_region[x_slots] = x
+                    out_region[o_slots] = o
+                    feed[:n_o] = out_region
+                    for p, ix in zip(plan, idx_it):
+                        if p[5]:
+                            take(feed, ix, out=p[7], mode="clip")
+                            rc = p[2](p[1], p[8], p[5], p[9])
+                            if rc > 1:
+                                raise self._fail(p[0], "fmi2SetReal", rc, t, result_fn)
+                        if p[15]:
+                            set_slow(p[0], t)
+                        do_step(p, t)
+                        get_outputs(p, t + h)
+                        u = p[0]
+                        feed[u.out_start:u.out_start + u.n_real_out] = p[13]
+                    return out_region[x_slots].copy(), out_region[o_slots].copy()
+
+                for k in range(n_steps):
+                    t = start_time + k * h
+                    y_t[:] = out_region
+                    feed[n_o:n_o + n_o] = y_t
+                    save_states(t)
+                    x, o = y_t[x_slots], y_t[o_slots]    # first guess: the values at t (Jacobi)
+                    dR: collections.deque = collections.deque(maxlen=_IQN_MAX_COLUMNS)   # columns of V
+                    dX: collections.deque = collections.deque(maxlen=_IQN_MAX_COLUMNS)   # columns of W
+                    s = r_prev = xt_prev = None
+                    converged = False
+                    for it in range(max_iterations):
+                        xt, ot = evaluate(t, x, o)
+                        change = np.abs(xt - x) / (atol + rtol * np.abs(xt))
+                        o_change = np.where(ot == o, 0.0, np.inf)
+                        if np.all(change <= 1.0) and np.all(o_change <= 1.0):
+                            converged = True
+                            break
+                        if not np.all(np.isfinite(change)):
+                            break
+                        restore_states(t)
+                        # IQN-ILS on the residual r = (H(x) - x) / s, s = atol + rtol |x| per signal
+                        if s is None:
+                            s = atol + rtol * np.maximum(np.abs(x), np.abs(xt))
+                        r = (xt - x) / s
+                        if r_prev is not None:
+                            dR.append(r - r_prev)
+                            dX.append(xt - xt_prev)
+                        r_prev, xt_prev = r, xt
+                        if dR:
+                            alpha = np.linalg.lstsq(np.array(dR).T, -r, rcond=_IQN_RCOND)[0]
+                            x = xt + np.array(dX).T @ alpha
+                        else:
+                            x = x + _IQN_OMEGA0 * (xt - x)
+                        o = ot
+                    if not converged:
+                        allc = np.full(n_o, -np.inf)
+                        allc[x_slots] = change
+                        allc[o_slots] = o_change
+                        allc = np.where(np.isnan(allc), np.inf, allc)
+                        worst = int(np.argmax(allc))
+                        raise CosimError(f"iterative master: no fixed point after {it + 1} iterations at t={t!r} "
+                                         f"(largest change relative to atol + rtol |y|: "
+                                         f"{slot_name.get(worst, str(worst))}, {float(allc[worst]):.3g})",
+                                         result=result_fn(), time=t)
+                    st_["iterations"] += it + 1
+                    st_["max_iterations_used"] = max(st_["max_iterations_used"], it + 1)
+                    free_states()
+                    record(k + 1, start_time + (k + 1) * h)
+                return st_
+
             # the fixed-step masters run their hot loop in C (ssp/kernel) when they can:
             # same calls, same order, same arithmetic as the Python loop below
-            kern = None if adaptive else _kernel.prepare(units, plan_mult, signals, master, rec, perm_a, every,
+            kern = None if adaptive or iterative else _kernel.prepare(units, plan_mult, signals, master, rec, perm_a, every,
                                    slow=any(p[15] or p[16] for p in plan))
             if kern is not None:
                 chunk = every if on_row is not None else 2048
@@ -938,8 +1060,13 @@ class Simulation:
                     k = k1
                 n_loop = 0
             else:
-                n_loop = 0 if adaptive else n_steps
-            stats = run_adaptive() if adaptive else {"accepted": n_steps, "rejected": 0}
+                n_loop = 0 if adaptive or iterative else n_steps
+            if adaptive:
+                stats = run_adaptive()
+            elif iterative:
+                stats, n_loop = run_iterative(), 0
+            else:
+                stats = {"accepted": n_steps, "rejected": 0}
             for k in range(n_loop):
                 t = start_time + k * h
                 if gs:   # each FMU sees the outputs its predecessors computed in this step
@@ -955,29 +1082,6 @@ class Simulation:
                         do_step(p, t, m * h)
                     for p, m in due:
                         get_outputs(p, t + h)
-                elif iterative:   # fixed point of the step: inputs = outputs at t + h
-                    save_states(t)
-                    last = None
-                    for it in range(max_iterations):
-                        for p in plan:
-                            set_inputs(p, t)
-                        for p in plan:
-                            do_step(p, t)
-                        for p in plan:
-                            get_outputs(p, t + h)
-                        if last is not None:
-                            change = np.abs(out_region - last) / (atol + rtol * np.abs(out_region))
-                            if np.all(change <= 1.0):
-                                break
-                        last = out_region.copy()
-                        restore_states(t)
-                    else:
-                        worst = int(np.argmax(change))
-                        name = next((f"{a}.{b}" for (a, b), v in slot.items() if v == worst), str(worst))
-                        raise CosimError(f"iterative master: no fixed point after {max_iterations} iterations "
-                                         f"at t={t!r} (largest change relative to atol + rtol |y|: {name}, "
-                                         f"{float(change[worst]):.3g})", result=result_fn(), time=t)
-                    free_states()
                 else:    # Jacobi: every FMU sees the outputs of the previous communication point
                     for p in plan:
                         set_inputs(p, t)

@@ -58,6 +58,7 @@ class Connection:
     start_connector: str
     end_element: str
     end_connector: str
+    delay_line: bool = False   # a transmission line whose delay is the communication step
 
     def __str__(self) -> str:
         return (f"{self.start_element}.{self.start_connector} -> "
@@ -223,6 +224,18 @@ def _sampled(el) -> bool:
     return any(ann.get("type") == SAMPLED_ANNOTATION for ann in el.iterfind("ssd:Annotations/ssc:Annotation", NS))
 
 
+DELAY_LINE_ANNOTATION = "org.hydroleg.delay-line"
+
+
+def _delay_line(el) -> bool:
+    """<ssd:Connection ...><ssd:Annotations><ssc:Annotation type="org.hydroleg.delay-line"/>:
+    the connection is one end of a transmission line (TLM) whose delay is the communication
+    step: the value sent at t is the one to use over [t, t + h].  The iterative master feeds
+    it its value at the start of the step (as Jacobi) instead of iterating it."""
+    return any(ann.get("type") == DELAY_LINE_ANNOTATION
+               for ann in el.iterfind("ssd:Annotations/ssc:Annotation", NS))
+
+
 def read_ssd(folder) -> System:
     """Parse ``folder/SystemStructure.ssd`` of an extracted SSP into a :class:`System`."""
     root = Path(folder)
@@ -282,7 +295,7 @@ def read_ssd(folder) -> System:
     connected_inputs: dict[tuple[str, str], Connection] = {}
     for c in sys_el.iterfind("ssd:Connections/ssd:Connection", NS):
         conn = Connection(c.get("startElement") or "", c.get("startConnector") or "",
-                          c.get("endElement") or "", c.get("endConnector") or "")
+                          c.get("endElement") or "", c.get("endConnector") or "", _delay_line(c))
         ends = []
         for role, elem, cname in (("start", conn.start_element, conn.start_connector),
                                   ("end", conn.end_element, conn.end_connector)):

@@ -182,6 +182,57 @@ def test_iterative_finds_the_algebraic_fixed_point(algebraic):
     assert abs(jac["ft1.y"][1] - y1) > 1e-3
 
 
+def test_iterative_accelerator_converges_where_plain_iteration_diverges(analytic_fmus, tmp_path):
+    """ft1 <-> ft2 with loop gain G1 G2 = -3: plain fixed-point iteration multiplies the error
+    by 3 per iteration (diverges); the IQN-ILS accelerator solves the linear loop exactly."""
+    g1, r1, g2, r2 = 2.0, 1.0, -1.5, 0.5
+    comps = [component("ft1", "resources/ft.fmu", FT_CONNS, inline_binding({"g": g1, "r": r1})),
+             component("ft2", "resources/ft.fmu", FT_CONNS, inline_binding({"g": g2, "r": r2}))]
+    p = write_ssp(tmp_path / "gain3.ssp", ssd(comps, [("ft1", "y", "ft2", "x"), ("ft2", "y", "ft1", "x")],
+                                               name="gain3"),
+                  {"resources/ft.fmu": analytic_fmus["feedthrough"]})
+    y1 = (r1 + g1 * r2) / (1.0 - g1 * g2)
+    with open_ssp(p) as folder:
+        res = Simulation(read_ssd(folder)).run(0.3, 0.1, master="iterative", rtol=1e-12, atol=1e-12)
+    assert abs(g1 * g2) > 1
+    assert res["ft1.y"][1:] == pytest.approx(y1, rel=1e-10)
+    assert res["ft2.y"][1:] == pytest.approx(g2 * y1 + r2, rel=1e-10)
+    assert res.stats["max_iterations_used"] <= 6, res.stats
+
+
+def _coupled_with(analytic_fmus, path, delay_lines):
+    comps = [component("s1", "resources/first_order.fmu", FIRST_ORDER_CONNS,
+                       inline_binding({"a": A1, "b": B1, "y0": float(X0[0])})),
+             component("s2", "resources/first_order.fmu", FIRST_ORDER_CONNS,
+                       inline_binding({"a": A2, "b": B2, "y0": float(X0[1])}))]
+    conns = [("s1", "y", "s2", "u"), ("s2", "y", "s1", "u")]
+    conns = [c + ("delay-line",) if c[0] in delay_lines else c for c in conns]
+    return write_ssp(path, ssd(comps, conns, name="coupled"),
+                     {"resources/first_order.fmu": analytic_fmus["first_order"]})
+
+
+def test_iterative_holds_delay_lines_at_the_step_start(analytic_fmus, tmp_path):
+    """Connections annotated org.hydroleg.delay-line carry the value of the start of the step:
+    every connection a delay line -> nothing is iterated, Jacobi bit for bit; only s1 -> s2 a
+    delay line -> s2 sees s1(t), s1 sees s2(t + H): Gauss-Seidel in the order s2, s1."""
+    with open_ssp(_coupled_with(analytic_fmus, tmp_path / "all.ssp", {"s1", "s2"})) as folder:
+        sim = Simulation(read_ssd(folder))
+        assert [c.delay_line for c in sim.system.connections] == [True, True]
+        it = sim.run(T, T / 40, master="iterative")
+        jac = sim.run(T, T / 40, master="jacobi")
+    assert np.array_equal(it.data, jac.data)
+    assert it.stats["iterations"] == 40 and it.stats["delay_lines"] == 2 and it.stats["iterated_signals"] == 0
+    with open_ssp(_coupled_with(analytic_fmus, tmp_path / "one.ssp", {"s1"})) as folder:
+        sim = Simulation(read_ssd(folder))
+        it = sim.run(T, T / 40, master="iterative", rtol=1e-13, atol=1e-15)
+        gs = sim.run(T, T / 40, master="gauss-seidel", order=["s2", "s1"])
+        gs_other = sim.run(T, T / 40, master="gauss-seidel", order=["s1", "s2"])
+        plain = sim.run(T, T / 40, master="iterative", rtol=1e-13, atol=1e-15, order=["s2", "s1"])
+    np.testing.assert_allclose(it.data, gs.data, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(plain.data, gs.data, rtol=1e-12, atol=1e-14)   # the order does not matter
+    assert np.max(np.abs(gs_other.data - gs.data)) > 1e-4                     # (it would for Gauss-Seidel)
+
+
 def test_gauss_seidel_breaks_a_cycle_where_nothing_feeds_through(analytic_fmus, tmp_path):
     """lag -> ft1 -> ft2 -> lag, listed ft2, ft1, lag: not an algebraic loop (lag has no
     feedthrough); the cycle is broken before lag, so ft1 and ft2 see this step's values."""

@@ -19,11 +19,17 @@ at t = 0, 50 ms: 54759 steps down to 7e-8 s, 14 s wall, with the default
 options).  On the leg systems it therefore runs with min_step = max_step = step, where it
 is a Jacobi step with an error estimate that keeps two half steps: Jacobi at
 step / 2 to the last bits of the step times, which this test checks on the
-ten-FMU systems (a check of the rollback over all of their FMUs).  The
-iterative master cannot run them at all: iterating a step to "inputs =
-outputs at t + h" removes the line's one-step delay, i.e. exactly the stiff
-algebraic valve-cylinder coupling the lines are there to cut, and the fixed
-point iteration diverges; it must say so by name.
+ten-FMU systems (a check of the rollback over all of their FMUs).
+
+The iterative master runs them too: the SSDs mark the valve <-> cylinder line
+connections as delay lines (annotation org.hydroleg.delay-line), which it feeds
+their value at the start of the step, as Jacobi does (the line delay), and
+iterates only the other couplings (cylinder <-> leg, sensors, controllers) with
+the IQN-ILS accelerator, which converges where plain fixed-point iteration
+does not (cylinder friction slope x h / knee mass ~ 1.1).  Measured at 0.25 ms,
+50 ms: joint-angle NRMSE against Jacobi 0.4-0.8 % on leg-position(-lqr, -fl),
+hence 1.5 % for it; on the support rigs within 0.005 deg; 4-6 iterations a
+step on average, at most 12 (30 allowed).
 """
 from __future__ import annotations
 
@@ -32,7 +38,7 @@ import pytest
 
 from ssp import systems
 from ssp.archive import open_ssp
-from ssp.master import MASTERS, CosimError, Simulation
+from ssp.master import MASTERS, Simulation
 from ssp.reader import read_ssd
 
 STOP, STEP = 0.05, 2.5e-4
@@ -42,7 +48,7 @@ MOVE = {  # overrides that make the system move within STOP
     "leg-position-lqr": {"ref_hip.step_time": 0.0, "ref_knee.step_time": 0.0},
     "leg-position-fl": {"ref_hip.step_time": 0.0, "ref_knee.step_time": 0.0},
 }
-HDU_TOL, LEG_TOL = 0.06, 0.03
+HDU_TOL, LEG_TOL, LEG_TOL_ITERATIVE = 0.06, 0.03, 0.015
 
 
 def tlm_system(name: str) -> bool:
@@ -78,10 +84,6 @@ def test_all_masters_run_every_system(built, name):
         for master in MASTERS:
             if master == "jacobi":
                 continue
-            if master == "iterative" and tlm_system(name):
-                with pytest.raises(CosimError, match="iterative master: no fixed point"):
-                    sim.run(STOP, STEP, master="iterative")
-                continue
             kw = {"min_step": STEP, "max_step": STEP} if master == "adaptive" and tlm_system(name) else {}
             res = sim.run(STOP, STEP, master=master, **kw)
             assert np.array_equal(res.time, ref.time), (name, master)
@@ -100,13 +102,13 @@ def test_all_masters_run_every_system(built, name):
                 tol = np.radians(0.2)
             elif tlm_system(name):
                 errs = {q: nrmse(res[q], ref[q]) for q in ("leg.q_hip", "leg.q_knee")}
-                tol = LEG_TOL
+                tol = LEG_TOL_ITERATIVE if master == "iterative" else LEG_TOL
             else:
                 errs = {c: nrmse(res[c], ref[c]) for c in moving}
                 tol = HDU_TOL
             worst = max(errs, key=errs.get)
             print(f"{name} {master}: worst NRMSE vs jacobi {errs[worst]:.3g} ({worst})"
-                  + (f"; {res.stats}" if master == "adaptive" else ""))
+                  + (f"; {res.stats}" if master in ("adaptive", "iterative") else ""))
             assert errs[worst] <= tol, (name, master, worst, errs[worst])
             if master == "adaptive" and tlm_system(name):
                 # the same arithmetic as Jacobi at STEP / 2 but for the times (t + H/2 against
@@ -120,6 +122,11 @@ def test_all_masters_run_every_system(built, name):
                 # no crawl at min_step: the jumps of the sampled controller's output that the
                 # compensator passes on within a step are accepted as "stalled" (hdu-compensation)
                 assert res.stats["forced"] == 0, res.stats
+            if master == "iterative":
+                # converged at every step (else it raises), with the line connections held
+                assert res.stats["accepted"] == round(STOP / STEP)
+                assert res.stats["max_iterations_used"] < res.stats["max_iterations"], res.stats
+                assert res.stats["delay_lines"] == (16 if tlm_system(name) else 0), res.stats
 
 
 def _cli(*args):
@@ -162,3 +169,23 @@ def test_adaptive_samples_the_controller_at_grid_points_with_fresh_inputs(built)
     expect = k_f * (res["reference.y"][:-1] - res["hdu.F_out"][:-1])
     np.testing.assert_allclose(sampled, expect, rtol=1e-12, atol=1e-15)
     assert res.stats["h_min"] < 1e-4 and np.ptp(res["hdu.F_out"]) > 100.0
+
+
+LINE_PORTS = {("ServoValve", "AsymmetricCylinder"): {"qA", "qB", "pA_port", "pB_port"},
+              ("AsymmetricCylinder", "ServoValve"): {"pA", "pB", "qA_line", "qB_line"}}
+
+
+@pytest.mark.parametrize("name", systems.names())
+def test_delay_lines_are_the_tlm_connections(built, name):
+    """The SSD's org.hydroleg.delay-line connections are exactly the valve <-> cylinder line
+    ports of the components with tlm = true (what the iterative master must not iterate)."""
+    with open_ssp(systems.ssp_path(name)) as folder:
+        system = read_ssd(folder)
+        model = {c.name: c.source.rsplit("/", 1)[-1].removesuffix(".fmu") for c in system.components}
+        tlm = {c.name for c in system.components if c.parameter_values.get("tlm")}
+        expect = {str(c) for c in system.connections
+                  if c.start_connector in LINE_PORTS.get((model[c.start_element], model[c.end_element]), ())
+                  and c.start_connector == c.end_connector and {c.start_element, c.end_element} <= tlm}
+        marked = {str(c) for c in system.connections if c.delay_line}
+    assert marked == expect
+    assert bool(marked) == tlm_system(name)

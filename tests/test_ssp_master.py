@@ -171,9 +171,15 @@ def ssv_file(params):
             f'<ssv:Parameters>{p}</ssv:Parameters></ssv:ParameterSet>\n')
 
 
+DELAY_LINE = ('<ssd:Annotations><ssc:Annotation type="org.hydroleg.delay-line"/></ssd:Annotations>'
+              '</ssd:Connection>')
+
+
 def ssd(components, connections, name="loop", experiment=""):
+    """connections: (start element, start connector, end element, end connector[, "delay-line"])"""
     conns = "".join(f'<ssd:Connection startElement="{a}" startConnector="{b}" '
-                    f'endElement="{c}" endConnector="{d}"/>' for a, b, c, d in connections)
+                    f'endElement="{c}" endConnector="{d}"' + (">" + DELAY_LINE if rest == ["delay-line"] else "/>")
+                    for a, b, c, d, *rest in map(tuple, connections))
     return (HEADER.format(name=name) + f'<ssd:System name="{name}"><ssd:Elements>\n'
             + "".join(components) + f'</ssd:Elements><ssd:Connections>{conns}</ssd:Connections>'
             '</ssd:System>' + experiment + '</ssd:SystemStructureDescription>\n')
@@ -518,8 +524,24 @@ def test_iterative_master_finds_the_implicit_fixed_point(loop_ssp):
 
 
 def test_iterative_master_reports_no_fixed_point(loop_ssp):
-    """A loop gain k g h > 1 has no convergent fixed-point iteration: stopped, named, rows kept."""
-    with open_ssp(loop_ssp(k=1e4)) as folder:
-        with pytest.raises(CosimError, match="no fixed point") as e:
+    """k g h = 1: the step's equations y = y_n + k h g y have no solution whatever the
+    accelerator does: stopped after max_iterations, the signal named, rows kept."""
+    with open_ssp(loop_ssp(k=1.0 / (G * H), name="singular.ssp")) as folder:
+        with pytest.raises(CosimError, match=r"no fixed point after 8 iterations at t=0\.0 .*(gain|integ)\.y") as e:
             Simulation(read_ssd(folder)).run(5 * H, H, master="iterative", max_iterations=8)
     assert e.value.result is not None and len(e.value.result.time) >= 1
+
+
+def test_iterative_master_converges_where_plain_iteration_diverges(loop_ssp):
+    """k g h = 500: plain fixed-point iteration multiplies the error by k g h = 500 per
+    iteration; IQN-ILS solves the (linear) step in a few iterations, to implicit Euler."""
+    n, k = 5, 1e4
+    with open_ssp(loop_ssp(k=k, name="stiff.ssp")) as folder:
+        sim = Simulation(read_ssd(folder))
+        r = sim.run(n * H, H, master="iterative", rtol=1e-12, atol=1e-30)   # y falls to 3e-14
+        # too few iterations for the accelerator: the same clear error
+        with pytest.raises(CosimError, match=r"no fixed point after 2 iterations at t=0\.0"):
+            sim.run(n * H, H, master="iterative", max_iterations=2)
+    exact = Y0 / (1.0 - k * G * H) ** np.arange(n + 1)
+    assert np.max(np.abs(r["integ.y"] - exact) / np.abs(exact)) < 1e-9
+    assert r.stats["max_iterations_used"] <= 6, r.stats
