@@ -1,7 +1,7 @@
 """Co-simulation accuracy of leg-position against its monolithic reference.
 
 The leg-step scenario (the SSP's own references: +20 deg hip, -20 deg knee at
-0.1 s), 1.0 s, run in the co-simulation with the Jacobi and Gauss-Seidel
+0.1 s), 1.0 s, run in the co-simulation with the Jacobi, Gauss-Seidel and iterative
 masters at the communication steps STEPS, and once in the monolithic
 reference fmus/reference/leg_system.py (one stiff ODE of the plant with
 lumped hoses, sampled parts at Ts = 1 ms without communication delay).  For
@@ -25,7 +25,7 @@ from .common import Outcome, nrmse_pct, plot, simulate, write_columns_csv
 
 STOP = 1.0
 STEPS = (2.5e-4, 1.25e-4)
-MASTERS = ("jacobi", "gauss-seidel")
+MASTERS = ("jacobi", "gauss-seidel", "iterative")
 BETA_EFF = 8.0e8     # Pa: the cylinder's beta_eff (TOML default, not overridden by the .ssv)
 V_HOSE = 2.0e-6      # m^3: the cylinder's default hose volume, carried by the line in the SSP
 DEG = np.pi / 180.0
@@ -99,7 +99,7 @@ def leg_cosim_accuracy(out: Path, master: str = "jacobi", step: float = 2.5e-4) 
                      "and PID C cores sampled at Ts = 1 ms, no delay between them, commands held (ZOH)",
         "tlm": "Zc_A = Zc_B = beta_eff h / V_hose for each communication step h (line volume = hose volume)",
         "metric": "RMS(q_cosim - q_ref) / ptp(q_ref) x 100 at the 1 ms samples, the worse of hip and knee; "
-                  "nrmse_pct_jacobi / nrmse_pct_gauss_seidel at the default step",
+                  "nrmse_pct_jacobi / nrmse_pct_gauss_seidel / nrmse_pct_iterative at the default step",
         "jacobi_floor": "Jacobi puts one communication step between filter and PID, so the PID at t_k sees the "
                         "filter sample of t_(k-1): a 1 ms measurement delay that does not shrink with h",
         "reference_wall_time_s": wall_ref})
