@@ -206,14 +206,12 @@ def realtime_factors() -> dict:
     from .master import MASTERS
     for system, step, sim_s in (("hdu-step", 1e-3, 5.0), ("leg-position", 2.5e-4, 1.0)):
         for master in MASTERS:
-            # the leg's transmission lines fix the step (delay = step): adaptive there keeps it
-            kw = {"min_step": step, "max_step": step} if master == "adaptive" and system.startswith("leg") else {}
 
             def once():
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", RuntimeWarning)   # forced steps, counted in stats
                     with open_ssp(systems.ssp_path(system)) as folder:
-                        return Simulation(read_ssd(folder)).run(sim_s, step, master=master, **kw).wall_time_s
+                        return Simulation(read_ssd(folder)).run(sim_s, step, master=master).wall_time_s
             key = f"{system.replace('-', '_')}_{master.replace('-', '_')}_realtime_factor"
             try:
                 res[key] = sim_s / best_of(once)

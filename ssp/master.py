@@ -54,6 +54,9 @@ _SAFETY, _FMIN, _FMAX = 0.9, 0.2, 2.0
 # or pairs of earlier steps, made it stall or diverge on the leg-support systems); singular values
 # below _IQN_RCOND times the largest are dropped in the least-squares solve (dependent columns)
 _IQN_OMEGA0, _IQN_MAX_COLUMNS, _IQN_RCOND = 0.5, 4, 1e-10
+# communication points a fixed-delay transmission line keeps (HL_LINE_HIST, components/common/hl_line.h)
+_LINE_HISTORY = 128
+_LINE_MIN_STEP_DIV = 32   # the adaptive master's smallest step on line systems: T_line / 32
 
 
 # which options of Simulation.run each tolerance-driven master reads
@@ -188,6 +191,23 @@ class Simulation:
         self.order: list[str] = self.topological_order()
 
     # ------------------------------------------------------------------ helpers
+    def _line_delays(self, max_step: float) -> dict[str, float]:
+        """Adaptive master: the delays T_line of the transmission-line components (those at an end
+        of an org.hydroleg.delay-line connection with a T_line parameter).  A line whose T_line is 0
+        (its delay is the communication step, for fixed-step masters) gets T_line = max_step for
+        the run: under a varying step its delay stays fixed (the component keeps the waves it
+        received, components/common/hl_line.h).  Returns {component: T_line}."""
+        ends = {e for c in self.system.connections if getattr(c, "delay_line", False)
+                for e in (c.start_element, c.end_element)}
+        out = {}
+        for name in sorted(ends):
+            u = self._by_name[name]
+            if "T_line" not in u.vars or not self.parameter_values[name].get("tlm", False):
+                continue
+            T = float(self.parameter_values[name].get("T_line", u.vars["T_line"].start or 0.0))
+            out[name] = T if T > 0.0 else float(max_step)
+        return out
+
     def _check_parameter(self, u: _Unit, vname: str, value):
         v = u.vars.get(vname)
         if v is None:
@@ -330,14 +350,21 @@ class Simulation:
     def _make_callbacks(self, u: _Unit) -> fmi2CallbackFunctions:
         user_logger = self.logger
 
+        by_name = self._by_name
+
         def log(component_environment, instance_name, status, category, message):
+            # fmpy's logger proxy (fmpy.logging.addLoggerProxy) keeps ONE Python logger for the
+            # process, the last one added: the message belongs to the instance it names
+            # (instanceName = the component name), not to the unit this closure was made for
             try:
+                name = instance_name.decode("utf-8", "replace") if instance_name else u.name
+                w = by_name.get(name, u)
                 msg = message.decode("utf-8", "replace") if message else ""
                 cat = category.decode("utf-8", "replace") if category else ""
-                u.logs.append(f"[{status_name(status)}] {cat}: {msg}" if cat else
+                w.logs.append(f"[{status_name(status)}] {cat}: {msg}" if cat else
                               f"[{status_name(status)}] {msg}")
                 if user_logger is not None:
-                    user_logger(u.name, status, cat, msg)
+                    user_logger(w.name, status, cat, msg)
             except Exception:  # never propagate into the FMU
                 pass
 
@@ -471,12 +498,20 @@ class Simulation:
         tolerance the next H is the first one tried at that point (or twice the
         accepted one), so that an unmeetable error does not pin H at min_step.
         Multipliers are not used; the C hot loop (ssp/kernel) is not either.
-        Not for transmission-line couplings (the leg systems): a line's delay
-        is the communication step, and with a variable one the lines ring; give
-        min_step = max_step = step_size there (Jacobi at step_size / 2 with an
-        error estimate).
+        Transmission lines (the components at the ends of org.hydroleg.delay-line
+        connections, ServoValve / AsymmetricCylinder with tlm = true): a line
+        whose T_line is 0 takes the communication step as its delay, which
+        would vary here; for the run it gets the fixed delay T_line = max_step
+        (its Zc unchanged, as in a fixed-step run at max_step), and the
+        components interpolate the waves they received over that delay
+        (components/common/hl_line.h).  Steps then stay within
+        [T_line / 32, T_line] (the default min_step there is T_line / 16; a
+        line keeps 127 FMU steps of history and a step H is judged by two
+        FMU steps of H / 2); a max_step above a given T_line or a min_step
+        below T_line / 32 is a ValueError.
         ``Result.stats`` holds accepted, rejected, forced, stalled,
-        do_steps, h_min, h_max (of accepted steps), the tolerances and
+        do_steps, h_min, h_max (of accepted steps), line_delay (the lines'
+        T_line, or None), the tolerances and
         ``limiting``: the coupling signals that most often had the largest error
         in rejected or forced steps, with their counts.
         """
@@ -508,14 +543,29 @@ class Simulation:
             raise ValueError(f"rtol, atol must be finite, >= 0 and not both 0, got {rtol!r}, {atol!r}")
         if master == "adaptive":
             max_step = float(step_size if max_step is None else max_step)
-            min_step = float(1e-3 * step_size if min_step is None else min_step)
+            line_delay = self._line_delays(max_step)
+            T_min = min(line_delay.values()) if line_delay else None
+            if min_step is None:   # with transmission lines: T_line / 16 (their history, below)
+                min_step = max(1e-3 * step_size, T_min / 16) if line_delay else 1e-3 * step_size
+            min_step = float(min_step)
             if not (0 < min_step <= max_step and math.isfinite(max_step)):
                 raise ValueError(f"adaptive master: need 0 < min_step <= max_step, got {min_step!r}, {max_step!r}")
             if max_step > step_size * (1 + 1e-12):
                 raise ValueError(f"adaptive master: max_step {max_step!r} exceeds step_size {step_size!r}, "
                                  "the output interval and communication grid: use a larger step_size")
+            if line_delay and max_step > T_min * (1 + 1e-9):
+                raise ValueError(f"adaptive master: max_step {max_step!r} exceeds the delay T_line = {T_min!r} "
+                                 "of a transmission line: steps up to the line delay only")
+            # a step H is judged by two FMU steps of H/2 (step doubling), and a line keeps the
+            # waves of _LINE_HISTORY - 1 FMU steps within its delay: H >= T_line / 32 leaves room
+            if line_delay and min_step < T_min / _LINE_MIN_STEP_DIV * (1 - 1e-9):
+                raise ValueError(f"adaptive master: min_step {min_step!r} is below T_line / {_LINE_MIN_STEP_DIV} = "
+                                 f"{T_min / _LINE_MIN_STEP_DIV!r}: a transmission line keeps the waves of "
+                                 f"{_LINE_HISTORY - 1} FMU steps (half steps of the adaptive master) within its delay")
         elif min_step is not None or max_step is not None:
             raise ValueError(f"min_step / max_step apply to the adaptive master, not to {master!r}")
+        if master != "adaptive":
+            line_delay = {}
         if master in ("iterative", "adaptive"):
             lacking = [u.name for u in self.units if not u.md.coSimulation.canGetAndSetFMUstate]
             if lacking:
@@ -728,7 +778,10 @@ class Simulation:
                             f["fmi2SetupExperiment"](u.handle, 0, 0.0, float(start_time), 0, 0.0), t, result_fn)
                 self._check(u, "fmi2EnterInitializationMode",
                             f["fmi2EnterInitializationMode"](u.handle), t, result_fn)
-                for vname, value in self.parameter_values[u.name].items():
+                values = self.parameter_values[u.name]
+                if u.name in line_delay:   # adaptive master: the lines' fixed delay (_line_delays)
+                    values = {**values, "T_line": line_delay[u.name]}
+                for vname, value in values.items():
                     self._set_parameter(u, vname, value, t, result_fn)
             # Initial exchange inside initialization mode (FMI 2.0 lets a master
             # get outputs and set inputs there), repeated until the connected
@@ -836,7 +889,8 @@ class Simulation:
                 tiny = 1e-9 * hmin
                 st_ = {"accepted": 0, "rejected": 0, "forced": 0, "stalled": 0, "do_steps": 0,
                        "h_min": math.inf, "h_max": 0.0, "rtol": rtol, "atol": atol,
-                       "min_step": hmin, "max_step": hmax}
+                       "min_step": hmin, "max_step": hmax,
+                       "line_delay": min(line_delay.values()) if line_delay else None}
                 nu = len(plan)
                 slot_name = {v: f"{a}.{b}" for (a, b), v in slot.items()}
                 limiting: dict[str, int] = {}

@@ -82,6 +82,22 @@ def test_master_stops_and_prints_the_fmu_line(tmp_path):
     assert "beta_e" in p.stderr and "(0, inf)" in p.stderr and "hdu" in p.stderr, p.stderr
 
 
+def test_the_log_line_is_the_failing_fmus_own(tmp_path):
+    """Ten FMUs, the second one fails: its line, not another's, is in the message (fmpy's logger
+    proxy keeps one logger per process, the last one added; the master routes each message by
+    the instance name it carries)."""
+    from ssp.archive import open_ssp
+    from ssp.master import CosimError, Simulation
+    from ssp.reader import read_ssd
+    with open_ssp(systems.ssp_path("leg-position")) as folder:
+        sim = Simulation(read_ssd(folder), parameters={"valve_hip.T_line": 1e-4, "cyl_hip.T_line": 1e-4})
+        with pytest.raises(CosimError) as e:
+            sim.run(0.01, 2.5e-4, master="jacobi")
+    assert e.value.component == "valve_hip"
+    assert any("exceeds the line delay T_line = 0.0001 s" in m for m in e.value.log), e.value.log
+    assert "exceeds the line delay" in str(e.value) and "valve_hip" in str(e.value)
+
+
 def test_master_reports_an_infinite_value_on_a_connection(tmp_path):
     """Finite parameters whose sum overflows: the reference output becomes inf at t = 0.02 s."""
     out = tmp_path / "r.csv"

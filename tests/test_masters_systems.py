@@ -12,14 +12,16 @@ the transmission lines differ by up to 20-30 % between masters: the lines are
 sized for a delay of one communication step (Zc = beta T / V) and react to
 anything that changes what arrives within a step.
 
-Transmission lines fix the step: with a variable step the line delay no longer
-matches Zc and the port pressures ring from step to step, so the adaptive
-master's error hardly falls with the step (measured on leg-position, hip step
-at t = 0, 50 ms: 54759 steps down to 7e-8 s, 14 s wall, with the default
-options).  On the leg systems it therefore runs with min_step = max_step = step, where it
-is a Jacobi step with an error estimate that keeps two half steps: Jacobi at
-step / 2 to the last bits of the step times, which this test checks on the
-ten-FMU systems (a check of the rollback over all of their FMUs).
+Transmission lines and the adaptive master: a line whose delay is the
+communication step would change its delay with every step (and no longer match
+its Zc; measured on leg-position, 50 ms: 54759 steps down to 7e-8 s, 14 s wall).
+The adaptive master therefore gives every line the fixed delay T_line = max_step
+(ssp.master.Simulation._line_delays; the components keep the waves they received,
+components/common/hl_line.h) and adapts the step in [T_line / 16, T_line].  Checked
+here: it adapts on every leg system and stays within the same tolerance of Jacobi;
+and with min_step = max_step = step it is, on the ten-FMU systems, Jacobi at
+step / 2 with the same fixed-delay lines to the last bits of the step times (a check
+of the rollback over all their FMUs, line histories included).
 
 The iterative master runs them too: the SSDs mark the valve <-> cylinder line
 connections as delay lines (annotation org.hydroleg.delay-line), which it feeds
@@ -84,8 +86,7 @@ def test_all_masters_run_every_system(built, name):
         for master in MASTERS:
             if master == "jacobi":
                 continue
-            kw = {"min_step": STEP, "max_step": STEP} if master == "adaptive" and tlm_system(name) else {}
-            res = sim.run(STOP, STEP, master=master, **kw)
+            res = sim.run(STOP, STEP, master=master)
             assert np.array_equal(res.time, ref.time), (name, master)
             assert np.all(np.isfinite(res.data)), (name, master)
             if master == "multirate":
@@ -111,12 +112,20 @@ def test_all_masters_run_every_system(built, name):
                   + (f"; {res.stats}" if master in ("adaptive", "iterative") else ""))
             assert errs[worst] <= tol, (name, master, worst, errs[worst])
             if master == "adaptive" and tlm_system(name):
-                # the same arithmetic as Jacobi at STEP / 2 but for the times (t + H/2 against
-                # (2k + 1) STEP / 2, H - H/2 against STEP / 2: last-bit differences, 5e-11 here)
-                half = sim.run(STOP, STEP / 2, master="jacobi")
+                # the lines got the fixed delay max_step = STEP, and the step adapted below it
+                assert res.stats["line_delay"] == STEP and res.stats["min_step"] == STEP / 16, res.stats
+                assert res.stats["accepted"] > round(STOP / STEP) and res.stats["h_min"] < STEP, res.stats
+                # at a fixed step: the same arithmetic as Jacobi at STEP / 2 with lines of delay STEP
+                # but for the times (t + H/2 against (2k + 1) STEP / 2: last-bit differences, which
+                # enter the lines' interpolation weights; largest 1.4e-7, the ground force of
+                # leg-support-pid on its 2e7 N/m ground)
+                fixed = sim.run(STOP, STEP, master="adaptive", min_step=STEP, max_step=STEP)
+                lines = {f"{c.name}.T_line": STEP for c in sim.system.components if c.parameter_values.get("tlm")}
+                half = Simulation(sim.system, parameters={**MOVE.get(name, {}), **lines}).run(
+                    STOP, STEP / 2, master="jacobi")
                 for c in moving:
-                    dev = np.max(np.abs(res[c] - half[c][::2])) / np.ptp(half[c][::2])
-                    assert dev < 1e-7, (name, c, dev)
+                    dev = np.max(np.abs(fixed[c] - half[c][::2])) / max(np.ptp(half[c][::2]), 1e-300)
+                    assert dev < 1e-6, (name, c, dev)
             elif master == "adaptive":
                 assert res.stats["accepted"] >= round(STOP / STEP)
                 # no crawl at min_step: the jumps of the sampled controller's output that the

@@ -25,10 +25,6 @@ from .. import systems
 # run of the experiments; `hydroleg run --rtol ...` sets them.  Each run gets the
 # ones its master uses (ssp.master.options_for).
 MASTER_OPTIONS: dict = {}
-# systems coupled through transmission lines, whose delay is the communication step:
-# the adaptive master keeps the step fixed there unless --min-step / --max-step say otherwise
-FIXED_STEP_SYSTEMS = ("leg-position", "leg-position-lqr", "leg-position-fl", "leg-support", "leg-support-phases",
-                      "leg-support-pid", "leg-support-imc", "leg-support-improved-imc")
 
 
 @dataclass
@@ -51,8 +47,6 @@ def simulate(system: str, overrides: dict, stop: float, step: float, master: str
     with open_ssp(path) as folder:
         sim = Simulation(read_ssd(folder), parameters=overrides)
         opts = options_for(master, MASTER_OPTIONS)
-        if master == "adaptive" and system in FIXED_STEP_SYSTEMS:
-            opts = {"min_step": step, "max_step": step, **opts}
         result = sim.run(stop, step, master=master, **opts)
     return Run(system, overrides, stop, step, master, result, time.perf_counter() - t0)
 
