@@ -109,3 +109,38 @@ def test_c_hot_loop_records_every_nth_row_and_calls_on_row():
         r = Simulation(read_ssd(folder)).run(0.1, 1e-3, recorder=Recorder(every=10, on_row=lambda t, row: rows.append(t)))
     assert np.allclose(r.time, np.arange(11) * 0.01)
     assert np.allclose(rows, np.arange(11) * 0.01)
+
+
+@pytest.mark.parametrize("master", ["iterative", "adaptive"])
+def test_rollback_masters_are_bit_identical_with_the_state_in_c(request, master):
+    """With the fast path on the shim copies the FMU state itself (buffers + core state); with it
+    off pythonfmu does (fmus/slave_base.py): the rollback masters give the same bits."""
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        fast = simulate_ssp(str(systems.ssp_path("leg-position-fl")), 0.02, 2.5e-4, master=master)
+        request.getfixturevalue("python_path")
+        slow = simulate_ssp(str(systems.ssp_path("leg-position-fl")), 0.02, 2.5e-4, master=master)
+    assert fast.columns == slow.columns
+    assert np.array_equal(np.asarray(fast.data), np.asarray(slow.data))
+
+
+def test_state_copy_is_refused_after_reset_and_bad_bytes_are_refused(raw_fmu):
+    import ctypes
+    from fmpy.fmi2 import fmi2FMUstate
+    f = raw_fmu("AsymmetricCylinder")
+    f.run({"qA": 1e-6}, 0.002, 1e-4)
+    st = fmi2FMUstate()
+    assert f.f["fmi2GetFMUstate"](f.c, ctypes.byref(st)) == 0
+    # serialized: a copy of the buffers and the core state; a truncated copy is an error, no crash
+    size = ctypes.c_size_t()
+    assert f.f["fmi2SerializedFMUstateSize"](f.c, st, ctypes.byref(size)) == 0
+    buf = (ctypes.c_char * size.value)()
+    assert f.f["fmi2SerializeFMUstate"](f.c, st, buf, size) == 0
+    st2 = fmi2FMUstate()
+    assert f.f["fmi2DeSerializeFMUstate"](f.c, buf, size.value - 8, ctypes.byref(st2)) == FMI_ERROR
+    assert any("malformed state" in m for s, m in f.log if s == FMI_ERROR), f.log
+    assert f.f["fmi2Reset"](f.c) == 0
+    assert f.f["fmi2SetFMUstate"](f.c, st) == FMI_ERROR
+    assert any("cannot be restored after fmi2Reset" in m for s, m in f.log if s == FMI_ERROR), f.log
+    assert f.f["fmi2FreeFMUstate"](f.c, ctypes.byref(st)) == 0 and not st

@@ -22,8 +22,10 @@
  * buffer and index holds the variable.  From then on fmi2SetReal on inputs,
  * fmi2GetReal on Real variables and fmi2DoStep go straight to the C core
  * (hl_step) without entering Python: the same memory the Python slave reads
- * and writes, so every other call (parameters, FMU state, Integer/Boolean,
- * anything the map does not cover) keeps working through pythonfmu.  The
+ * and writes, so every other call (parameters, Integer/Boolean, anything the
+ * map does not cover) keeps working through pythonfmu.  fmi2GetFMUstate /
+ * SetFMUstate (and their serialisation) copy the buffers and the core's state
+ * struct in C too while the fast path is on (end of this file).  The
  * shim drops the fast path before fmi2Terminate, fmi2Reset and
  * fmi2FreeInstance (the Python side frees or recreates the core there) and
  * when the slave announces "detach".  A failing hl_step logs
@@ -43,6 +45,10 @@
 
 typedef int (*hl_step_fn)(void *core, double t, double h, const double *u, double *y);
 typedef const char *(*hl_last_error_fn)(const void *core);
+typedef int (*hl_count_fn)(void);
+typedef size_t (*hl_state_size_fn)(void);
+typedef void (*hl_get_state_fn)(const void *core, void *buf);
+typedef void (*hl_set_state_fn)(void *core, const void *buf);
 
 typedef struct {
     int on;
@@ -50,6 +56,9 @@ typedef struct {
     void *core;                        /* hl_core *                                        */
     hl_step_fn step;
     hl_last_error_fn last_error;
+    hl_get_state_fn get_state;         /* FMU state in C (below): NULL if the core lacks it  */
+    hl_set_state_fn set_state;
+    size_t np, nu, ny, ns;             /* buffer lengths, core state bytes                  */
     double *p, *u, *y;                 /* the core's buffers, owned by the Python slave     */
     size_t nvr;
     char *sec;                         /* per value reference: 'p', 'u', 'y' or 0 (not Real) */
@@ -117,6 +126,21 @@ static void fast_attach(Shim *s, const char *msg)
     hl_step_fn step = (hl_step_fn)dlsym(h, "hl_step");
     hl_last_error_fn err = (hl_last_error_fn)dlsym(h, "hl_last_error");
     if (!step || !err) { dlclose(h); return; }
+    hl_count_fn num_p = (hl_count_fn)dlsym(h, "hl_num_params");
+    hl_count_fn num_u = (hl_count_fn)dlsym(h, "hl_num_inputs");
+    hl_count_fn num_y = (hl_count_fn)dlsym(h, "hl_num_outputs");
+    hl_state_size_fn ssz = (hl_state_size_fn)dlsym(h, "hl_state_size");
+    f->get_state = (hl_get_state_fn)dlsym(h, "hl_get_state");
+    f->set_state = (hl_set_state_fn)dlsym(h, "hl_set_state");
+    if (num_p && num_u && num_y && ssz && f->get_state && f->set_state) {
+        f->np = (size_t)num_p();
+        f->nu = (size_t)num_u();
+        f->ny = (size_t)num_y();
+        f->ns = ssz();
+    } else {
+        f->get_state = NULL;
+        f->set_state = NULL;
+    }
     size_t nvr = 1;
     for (const char *q = map + 5; *q && *q != ' '; ++q) nvr += (*q == ',');
     char *sec = calloc(nvr, 1);
@@ -257,12 +281,7 @@ FWD(fmi2GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fm
 FWD(fmi2SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]), (s->inner, vr, n, v))
 FWD(fmi2SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]), (s->inner, vr, n, v))
 FWD(fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]), (s->inner, vr, n, v))
-FWD(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *st), (s->inner, st))
-FWD(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate st), (s->inner, st))
-FWD(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *st), (s->inner, st))
-FWD(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate st, size_t *n), (s->inner, st, n))
-FWD(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate st, fmi2Byte b[], size_t n), (s->inner, st, b, n))
-FWD(fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *st), (s->inner, b, n, st))
+/* fmi2GetFMUstate ... fmi2DeSerializeFMUstate: below (C fast path) */
 FWD(fmi2GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference k[], size_t nk, const fmi2Real dk[], fmi2Real du[]), (s->inner, u, nu, k, nk, dk, du))
 FWD(fmi2SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[], const fmi2Real v[]), (s->inner, vr, n, o, v))
 FWD(fmi2GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[], fmi2Real v[]), (s->inner, vr, n, o, v))
@@ -352,4 +371,213 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean nsp)
     fmi2DoStepTYPE *f = INNER(fmi2DoStep);
     if (!f) return fmi2Error;
     return result(s, f(s->inner, t, h, nsp));
+}
+
+/* ------------------------------------------------------- FMU state in C
+ * While the fast path is on (and no error was logged), the Python slave's
+ * FMU state is exactly its parameter, input and output buffers plus the
+ * core's state struct (fmus/slave_base.py _get_fmu_state, with
+ * initialised = true, failed = false): the shim copies those itself.  Every
+ * state the importer holds is a ShimState: either such a copy (fast = 1) or
+ * a wrapper of pythonfmu's own state (fast = 0, taken before the fast path
+ * was on, or with it off).  A copy restores only while the fast path is on
+ * (not after fmi2Reset / fmi2Terminate: fmi2Error with a log line).
+ * Serialized: a copy as "HLFS" + sizes + the bytes, pythonfmu's as its own. */
+#define SHIM_STATE_MAGIC 0x53464c48u   /* "HLFS" */
+
+typedef struct {
+    uint32_t magic;
+    int fast;
+    void *inner;                       /* pythonfmu's fmi2FMUstate (fast = 0) */
+    size_t np, nu, ny, ns;             /* what the copy holds (fast = 1)      */
+    unsigned char data[];              /* p, u, y (doubles), core state       */
+} ShimState;
+
+static size_t state_bytes(size_t np, size_t nu, size_t ny, size_t ns)
+{
+    return (np + nu + ny) * sizeof(double) + ns;
+}
+
+static int fast_state_ok(const Shim *s)
+{
+    return s->fast.on && s->fast.get_state && !s->error;
+}
+
+static fmi2Status free_inner(Shim *s, ShimState *ss)
+{
+    if (ss->fast || !ss->inner) return fmi2OK;
+    fmi2FreeFMUstateTYPE *f = INNER(fmi2FreeFMUstate);
+    if (!f) return fmi2Error;
+    fmi2FMUstate in = ss->inner;
+    ss->inner = NULL;
+    return result(s, f(s->inner, &in));
+}
+
+static ShimState *own_state(fmi2FMUstate st)
+{
+    ShimState *ss = st;
+    return ss && ss->magic == SHIM_STATE_MAGIC ? ss : NULL;
+}
+
+static void state_error(Shim *s, const char *msg)
+{
+    forward_log(s, s->instance, fmi2Error, "logStatusError", msg);
+}
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *st)
+{
+    if (!c || !st) return fmi2Error;
+    Shim *s = c;
+    Fast *f = &s->fast;
+    ShimState *old = own_state(*st);
+    if (*st && !old) { state_error(s, "fmi2GetFMUstate: the state to overwrite is not one of this FMU's"); return fmi2Error; }
+    if (fast_state_ok(s)) {
+        const size_t bytes = state_bytes(f->np, f->nu, f->ny, f->ns);
+        ShimState *ss = old;
+        if (!(ss && ss->fast && ss->np == f->np && ss->nu == f->nu && ss->ny == f->ny && ss->ns == f->ns)) {
+            if (ss) { if (free_inner(s, ss) != fmi2OK) return fmi2Error; free(ss); *st = NULL; }
+            ss = malloc(sizeof *ss + bytes);
+            if (!ss) { state_error(s, "fmi2GetFMUstate: out of memory"); return fmi2Error; }
+            ss->magic = SHIM_STATE_MAGIC;
+            ss->fast = 1;
+            ss->inner = NULL;
+            ss->np = f->np; ss->nu = f->nu; ss->ny = f->ny; ss->ns = f->ns;
+        }
+        unsigned char *d = ss->data;
+        memcpy(d, f->p, f->np * sizeof(double)); d += f->np * sizeof(double);
+        memcpy(d, f->u, f->nu * sizeof(double)); d += f->nu * sizeof(double);
+        memcpy(d, f->y, f->ny * sizeof(double)); d += f->ny * sizeof(double);
+        f->get_state(f->core, d);
+        *st = ss;
+        return fmi2OK;
+    }
+    fmi2GetFMUstateTYPE *g = INNER(fmi2GetFMUstate);
+    if (!g) return fmi2Error;
+    ShimState *ss = old;
+    if (ss && ss->fast) { free(ss); *st = NULL; ss = NULL; }
+    if (!ss) {
+        ss = calloc(1, sizeof *ss);
+        if (!ss) { state_error(s, "fmi2GetFMUstate: out of memory"); return fmi2Error; }
+        ss->magic = SHIM_STATE_MAGIC;
+    }
+    fmi2Status r = result(s, g(s->inner, &ss->inner));
+    if (r > fmi2Warning && !ss->inner) { if (ss != old) free(ss); else { free(ss); *st = NULL; } return r; }
+    *st = ss;
+    return r;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate st)
+{
+    if (!c) return fmi2Error;
+    Shim *s = c;
+    Fast *f = &s->fast;
+    ShimState *ss = own_state(st);
+    if (!ss) { state_error(s, "fmi2SetFMUstate: not a state of this FMU"); return fmi2Error; }
+    if (ss->fast) {
+        if (!fast_state_ok(s) || ss->np != f->np || ss->nu != f->nu || ss->ny != f->ny || ss->ns != f->ns) {
+            if (!s->error)
+                state_error(s, "fmi2SetFMUstate: this state was taken while the FMU was initialised; "
+                               "it cannot be restored after fmi2Reset or fmi2Terminate");
+            return fmi2Error;
+        }
+        const unsigned char *d = ss->data;
+        memcpy(f->p, d, f->np * sizeof(double)); d += f->np * sizeof(double);
+        memcpy(f->u, d, f->nu * sizeof(double)); d += f->nu * sizeof(double);
+        memcpy(f->y, d, f->ny * sizeof(double)); d += f->ny * sizeof(double);
+        f->set_state(f->core, d);
+        return fmi2OK;
+    }
+    fmi2SetFMUstateTYPE *g = INNER(fmi2SetFMUstate);
+    if (!g) return fmi2Error;
+    return result(s, g(s->inner, ss->inner));
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *st)
+{
+    if (!c || !st) return fmi2Error;
+    Shim *s = c;
+    if (!*st) return fmi2OK;
+    ShimState *ss = own_state(*st);
+    if (!ss) { state_error(s, "fmi2FreeFMUstate: not a state of this FMU"); return fmi2Error; }
+    fmi2Status r = free_inner(s, ss);
+    ss->magic = 0;
+    free(ss);
+    *st = NULL;
+    return r;
+}
+
+/* serialized copy: "HLFS", then np, nu, ny, ns as uint64, then the bytes */
+#define SER_HEADER (4 + 4 * 8)
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate st, size_t *n)
+{
+    if (!c || !n) return fmi2Error;
+    Shim *s = c;
+    ShimState *ss = own_state(st);
+    if (!ss) { state_error(s, "fmi2SerializedFMUstateSize: not a state of this FMU"); return fmi2Error; }
+    if (ss->fast) { *n = SER_HEADER + state_bytes(ss->np, ss->nu, ss->ny, ss->ns); return fmi2OK; }
+    fmi2SerializedFMUstateSizeTYPE *g = INNER(fmi2SerializedFMUstateSize);
+    if (!g) return fmi2Error;
+    return result(s, g(s->inner, ss->inner, n));
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate st, fmi2Byte b[], size_t n)
+{
+    if (!c || !b) return fmi2Error;
+    Shim *s = c;
+    ShimState *ss = own_state(st);
+    if (!ss) { state_error(s, "fmi2SerializeFMUstate: not a state of this FMU"); return fmi2Error; }
+    if (ss->fast) {
+        const size_t bytes = state_bytes(ss->np, ss->nu, ss->ny, ss->ns);
+        if (n < SER_HEADER + bytes) { state_error(s, "fmi2SerializeFMUstate: buffer too small"); return fmi2Error; }
+        const uint32_t m = SHIM_STATE_MAGIC;
+        const uint64_t sz[4] = {ss->np, ss->nu, ss->ny, ss->ns};
+        memcpy(b, &m, 4);
+        memcpy(b + 4, sz, sizeof sz);
+        memcpy(b + SER_HEADER, ss->data, bytes);
+        return fmi2OK;
+    }
+    fmi2SerializeFMUstateTYPE *g = INNER(fmi2SerializeFMUstate);
+    if (!g) return fmi2Error;
+    return result(s, g(s->inner, ss->inner, b, n));
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *st)
+{
+    if (!c || !b || !st) return fmi2Error;
+    Shim *s = c;
+    uint32_t m = 0;
+    if (n >= 4) memcpy(&m, b, 4);
+    ShimState *old = own_state(*st);
+    if (*st && !old) { state_error(s, "fmi2DeSerializeFMUstate: the state to overwrite is not one of this FMU's"); return fmi2Error; }
+    if (old) { fmi2FMUstate tmp = old; if (fmi2FreeFMUstate(c, &tmp) != fmi2OK) return fmi2Error; *st = NULL; }
+    if (m == SHIM_STATE_MAGIC) {
+        uint64_t sz[4];
+        if (n < SER_HEADER) { state_error(s, "fmi2DeSerializeFMUstate: truncated state"); return fmi2Error; }
+        memcpy(sz, b + 4, sizeof sz);
+        const size_t bytes = state_bytes(sz[0], sz[1], sz[2], sz[3]);
+        if (sz[0] > (1u << 20) || sz[1] > (1u << 20) || sz[2] > (1u << 20) || sz[3] > (1u << 28)
+            || n != SER_HEADER + bytes) {
+            state_error(s, "fmi2DeSerializeFMUstate: malformed state (sizes do not match its length)");
+            return fmi2Error;
+        }
+        ShimState *ss = malloc(sizeof *ss + bytes);
+        if (!ss) { state_error(s, "fmi2DeSerializeFMUstate: out of memory"); return fmi2Error; }
+        ss->magic = SHIM_STATE_MAGIC;
+        ss->fast = 1;
+        ss->inner = NULL;
+        ss->np = sz[0]; ss->nu = sz[1]; ss->ny = sz[2]; ss->ns = sz[3];
+        memcpy(ss->data, b + SER_HEADER, bytes);
+        *st = ss;
+        return fmi2OK;
+    }
+    fmi2DeSerializeFMUstateTYPE *g = INNER(fmi2DeSerializeFMUstate);
+    if (!g) return fmi2Error;
+    ShimState *ss = calloc(1, sizeof *ss);
+    if (!ss) { state_error(s, "fmi2DeSerializeFMUstate: out of memory"); return fmi2Error; }
+    ss->magic = SHIM_STATE_MAGIC;
+    fmi2Status r = result(s, g(s->inner, b, n, &ss->inner));
+    if (r > fmi2Warning) { free(ss); return r; }
+    *st = ss;
+    return r;
 }
