@@ -497,7 +497,8 @@ class Simulation:
         and counted (stats["stalled"], warned).  After a step accepted above
         tolerance the next H is the first one tried at that point (or twice the
         accepted one), so that an unmeetable error does not pin H at min_step.
-        Multipliers are not used; the C hot loop (ssp/kernel) is not either.
+        Multipliers are not used; each Jacobi attempt runs in the C hot loop (ssp/kernel) when the
+        fixed-step masters would (no Integer/Boolean connections).
         Transmission lines (the components at the ends of org.hydroleg.delay-line
         connections, ServoValve / AsymmetricCylinder with tlm = true): a line
         whose T_line is 0 takes the communication step as its delay, which
@@ -895,7 +896,18 @@ class Simulation:
                 slot_name = {v: f"{a}.{b}" for (a, b), v in slot.items()}
                 limiting: dict[str, int] = {}
 
+                # the Jacobi step in C (ssp/kernel: the same calls, order and arithmetic) when it can
+                akern = _kernel.prepare(units, [1] * len(units), signals, "jacobi", np.zeros((1, 1)),
+                                        np.zeros(0, dtype=np.intp), 1 << 62,
+                                        slow=any(p[15] or p[16] for p in plan))
+
                 def jacobi(t0, hh):
+                    if akern is not None:
+                        _, fail = akern.run(t0, hh, 0, 1, 0)
+                        if fail.unit >= 0 and fail.function != 4:   # 4: non-finite, the caller judges
+                            raise self._fail(units[fail.unit], _kernel.FUNCTIONS[fail.function], fail.status,
+                                             t0 + hh if fail.function == 3 else t0, result_fn)
+                        return
                     for p in plan:
                         set_inputs(p, t0)
                     for p in plan:
