@@ -7,6 +7,7 @@ import ctypes
 import math
 import tempfile
 import time as _time
+import types
 import warnings
 from ctypes import POINTER, byref, c_double
 from pathlib import Path
@@ -1034,8 +1035,39 @@ class Simulation:
                        "rtol": rtol, "atol": atol, "max_iterations": max_iterations,
                        "delay_lines": len(held_in), "iterated_signals": len(x_slots) + len(o_slots)}
 
+                # the pass in C (ssp/kernel, Gauss-Seidel over one step) when it can: its own signal
+                # array [outputs | inputs | outputs at t], the delay lines reading the last part
+                n_sig = len(signals)
+                ikern = None
+                if not any(p[15] or p[16] for p in plan):
+                    sig2 = np.zeros(n_sig + n_o)
+                    wrapped = [types.SimpleNamespace(
+                        fmu=p[0].fmu, handle=p[0].handle, n_real_in=p[0].n_real_in, in_vr=p[0].in_vr,
+                        in_start=p[0].in_start, n_real_out=p[0].n_real_out, out_vr=p[0].out_vr,
+                        out_start=p[0].out_start,
+                        in_idx=np.asarray([slot[feeds[(p[0].name, cn)]] + (n_sig if (p[0].name, cn) in held_in else 0)
+                                           for cn in p[0].real_in], dtype=np.intp)) for p in plan]
+                    ikern = _kernel.prepare(wrapped, [1] * len(plan), sig2, "gauss-seidel", np.zeros((1, 1)),
+                                            np.zeros(0, dtype=np.intp), 1 << 62, slow=False)
+
+                def evaluate_c(t, x, o):
+                    out_region[x_slots] = x
+                    sig2[:n_o] = out_region
+                    sig2[n_sig:] = y_t
+                    _, fail = ikern.run(t, h, 0, 1, 0)
+                    signals[:] = sig2[:n_sig]
+                    if fail.unit >= 0:
+                        u = units[fail.unit]
+                        if fail.function == 4:
+                            raise nonfinite(u, u.real_out[fail.slot], float(signals[u.out_start + fail.slot]), t + h)
+                        raise self._fail(u, _kernel.FUNCTIONS[fail.function], fail.status,
+                                         t + h if fail.function == 3 else t, result_fn)
+                    return out_region[x_slots].copy(), out_region[o_slots].copy()
+
                 def evaluate(t, x, o):
                     """One pass over the FMUs in order from the states at t, the iterated values x, o."""
+                    if ikern is not None:
+                        return evaluate_c(t, x, o)
                     out_region[x_slots] = x
                     out_region[o_slots] = o
                     feed[:n_o] = out_region

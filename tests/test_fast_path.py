@@ -86,10 +86,11 @@ def python_master():
 
 
 @pytest.mark.filterwarnings("ignore:adaptive master:RuntimeWarning")
-@pytest.mark.parametrize("master", ["jacobi", "gauss-seidel", "multirate", "adaptive"])
+@pytest.mark.parametrize("master", ["jacobi", "gauss-seidel", "multirate", "adaptive", "iterative"])
 @pytest.mark.parametrize("name,stop,step", [("hdu-compensation", 0.05, 1e-3), ("leg-position", 0.12, 2.5e-4)])
 def test_c_hot_loop_is_bit_identical_to_the_python_loop(request, master, name, stop, step):
-    """(adaptive: its Jacobi attempts run in C, the step control in Python)"""
+    """(adaptive: its Jacobi attempts run in C, the step control in Python; iterative: each
+    pass over the FMUs in C, the IQN-ILS update in Python)"""
     from ssp import kernel
     assert kernel.library() is not None      # a C compiler is part of the build environment
     fast = simulate_ssp(str(systems.ssp_path(name)), stop, step, master=master)
