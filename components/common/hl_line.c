@@ -5,7 +5,7 @@
 
 int hl_line_push(hl_line *l, double T, double t, double cA, double cB)
 {
-    int n = (int)l->n;
+    int n = l->n;
     while (n > 0 && l->t[n - 1] >= t) --n;          /* redone step: replace */
     int drop = 0;                                    /* keep one entry at or before t - T */
     while (drop + 1 < n && l->t[drop + 1] <= t - T) ++drop;
@@ -25,7 +25,7 @@ int hl_line_push(hl_line *l, double T, double t, double cA, double cB)
 
 int hl_line_at(const hl_line *l, double T, double s, double c[2])
 {
-    const int n = (int)l->n;
+    const int n = l->n;
     const double ts = s - T;
     if (n == 0 || ts < l->t[0] - 1e-12 * (T > 0.0 ? T : 1.0)) return 1;
     int i = 0;

@@ -21,7 +21,7 @@
 #define HL_LINE_HIST 128   /* communication points kept: steps down to about T / 127 */
 
 typedef struct {
-    double n;                      /* entries held (a double: the struct is copied as state) */
+    int n;                         /* entries held */
     double t[HL_LINE_HIST];        /* times of the communication points, increasing */
     double c[2][HL_LINE_HIST];     /* the waves received there, ports A and B */
 } hl_line;

@@ -461,7 +461,11 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *st)
         ss->magic = SHIM_STATE_MAGIC;
     }
     fmi2Status r = result(s, g(s->inner, &ss->inner));
-    if (r > fmi2Warning && !ss->inner) { if (ss != old) free(ss); else { free(ss); *st = NULL; } return r; }
+    if (r > fmi2Warning && !ss->inner) {
+        if (ss == old) *st = NULL;
+        free(ss);
+        return r;
+    }
     *st = ss;
     return r;
 }
@@ -546,11 +550,8 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n
 {
     if (!c || !b || !st) return fmi2Error;
     Shim *s = c;
-    uint32_t m = 0;
+    uint32_t m = 0;   /* a new state: whatever *st held stays the importer's to free */
     if (n >= 4) memcpy(&m, b, 4);
-    ShimState *old = own_state(*st);
-    if (*st && !old) { state_error(s, "fmi2DeSerializeFMUstate: the state to overwrite is not one of this FMU's"); return fmi2Error; }
-    if (old) { fmi2FMUstate tmp = old; if (fmi2FreeFMUstate(c, &tmp) != fmi2OK) return fmi2Error; *st = NULL; }
     if (m == SHIM_STATE_MAGIC) {
         uint64_t sz[4];
         if (n < SER_HEADER) { state_error(s, "fmi2DeSerializeFMUstate: truncated state"); return fmi2Error; }
