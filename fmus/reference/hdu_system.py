@@ -52,8 +52,9 @@ def parameters(overrides: dict | None = None, system: str = "hdu-step") -> dict[
     system_dir = SYSTEMS_DIR / system
     comps = system_components(system_dir)
     want = {"SignalSource", "ForceController", "VariableLoadHDU"}
-    if set(comps.values()) != want:
-        raise ValueError(f"{system}: the reference models {sorted(want)}, the system has {sorted(comps.values())}")
+    if set(comps.values()) not in (want, want | {"LoadCompensator"}):
+        raise ValueError(f"{system}: the reference models {sorted(want)} (and a LoadCompensator), "
+                         f"the system has {sorted(comps.values())}")
     return system_parameters(system_dir, overrides)
 
 
@@ -61,6 +62,12 @@ def roles(system: str = "hdu-step") -> tuple[str, str, str]:
     """Names of the (SignalSource, ForceController, VariableLoadHDU) components of the system."""
     by_model = {m: n for n, m in system_components(SYSTEMS_DIR / system).items()}
     return by_model["SignalSource"], by_model["ForceController"], by_model["VariableLoadHDU"]
+
+
+def compensator(system: str = "hdu-step") -> str | None:
+    """Name of the system's LoadCompensator component (hdu-compensation), or None."""
+    by_model = {m: n for n, m in system_components(SYSTEMS_DIR / system).items()}
+    return by_model.get("LoadCompensator")
 
 
 # ---------------------------------------------------------------- sampled parts (ported from C)
@@ -158,7 +165,17 @@ def simulate_monolithic(stop_time: float, overrides: dict | None = None, system:
         raise ValueError(f"stop_time {stop_time} is not a multiple of the controller's Ts = {Ts}")
     plant = Plant(prm[hname])
     pid = PID(prm[cname])
+    comp_name = compensator(system)
+    comp = None
+    if comp_name is not None:
+        # the sampled compensator (hdu-compensation): its C core, stepped at the sample instants
+        # with the same u_k and F(t_k) as the controller; the valve gets u_out = u_k + u_c,k
+        from fmus.reference.leg_system import NamedCore
+        if abs(prm[comp_name]["Ts"] - Ts) > 1e-15:
+            raise ValueError(f"{comp_name}.Ts = {prm[comp_name]['Ts']} differs from {cname}.Ts = {Ts}")
+        comp = NamedCore("LoadCompensator", prm[comp_name])
     pid.I = pid.f = pid.u = initial_command   # e = 0: integrator = filter = output
+    u_prev = initial_command                  # the command of the previous sample (command_delay)
     s = plant.initial_state() if initial_state is None else np.array(initial_state, float)
     atol = plant.atol()
     m = n * substeps + 1
@@ -177,9 +194,13 @@ def simulate_monolithic(stop_time: float, overrides: dict | None = None, system:
         ref = signal_value(prm[rname], t)
         F = plant.outputs(s)["F_out"]
         if k < n:
-            u_prev = pid.u
             pid.sample(signal_value(prm[rname], t + reference_lead * Ts), F)   # u_k from the plant at t_k
-            plant.u = u_prev if command_delay else pid.u                      # no delay in the reference
+            u_k = pid.u
+            if comp is not None:
+                comp.step(t, Ts, u_in=u_k, F_meas=F)
+                u_k = comp["u_out"]
+            plant.u = u_prev if command_delay else u_k                        # no delay in the reference
+            u_prev = u_k
         put(k * substeps, s, ref)
         if k == n:
             break

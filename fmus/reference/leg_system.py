@@ -328,30 +328,56 @@ class Plant:
         return ds
 
 
+CONTROLLERS = {("PID", "PID"): "pid", ("LQR",): "lqr", ("FeedbackLinearisation",): "fl"}
+
+
+def controller_kind(system_dir: Path) -> tuple[str, list[str]]:
+    """Which of the leg-position controllers the system has: ("pid" | "lqr" | "fl", names)."""
+    comps = system_components(system_dir)
+    ctrl = sorted((n for n, m in comps.items() if m in ("PID", "LQR", "FeedbackLinearisation")))
+    kind = CONTROLLERS.get(tuple(sorted(comps[n] for n in ctrl)))
+    expected = {"SignalSource", "ButterworthFilter", "ServoValve", "AsymmetricCylinder", "LegMechanics"}
+    if kind is None or set(comps.values()) - expected - {"PID", "LQR", "FeedbackLinearisation"}:
+        raise ValueError(f"{system_dir.name}: the reference models leg-position with two PIDs, one LQR or "
+                         f"one FeedbackLinearisation; the system has {sorted(set(comps.values()))}")
+    return kind, ctrl
+
+
 def simulate_monolithic(stop_time: float, overrides: dict | None = None, rtol: float = 1e-9,
-                        method: str = "Radau", filter_to_pid_delay: int = 0) -> dict:
-    """Monolithic reference of leg-position; arrays at every sample t_k = k Ts, k = 0 .. stop/Ts.
+                        method: str = "Radau", filter_to_pid_delay: int = 0,
+                        system: str = "leg-position") -> dict:
+    """Monolithic reference of leg-position (or leg-position-lqr / -fl: the same plant under the
+    LQR or the FL controller core); arrays at every sample t_k = k Ts, k = 0 .. stop/Ts.
 
     Keys: time, leg.q_hip/q_knee/dq_hip/dq_knee, ref_<j>.y, filter.y1/y2/dy1/dy2,
-    pid_<j>.u/u_pid, valve_<j>.xv/qA/qB, cyl_<j>.pA/pB/F_piston (values at t_k; the
-    controller outputs are the ones computed at t_k and held over [t_k, t_k + Ts)).
-    filter_to_pid_delay = 1 (diagnostic only, not the reference): the PIDs at t_k get the
+    valve_<j>.xv/qA/qB, cyl_<j>.pA/pB/F_piston and the controller's commands: pid_<j>.u/u_pid,
+    or lqr.u_<j>, or fl.u_<j> (values at t_k; the controller outputs are the ones computed at
+    t_k and held over [t_k, t_k + Ts)).  The LQR gets F_<j> = the cylinder's F_hydraulic
+    (Ap pA - alpha Ap pB) at t_k, the FL the chamber pressures at t_k, as their SSP connections.
+    filter_to_pid_delay = 1 (diagnostic only, not the reference): the controller at t_k gets the
     filter output of t_{k-1}, the one-sample delay a Jacobi co-simulation puts between them.
     """
-    prm = parameters(overrides)
-    Ts = prm["pid_hip"]["Ts"]
-    for name in ("pid_knee", "filter"):
+    system_dir = SYSTEM_DIR.parent / system
+    kind, cnames = controller_kind(system_dir)
+    prm = parameters(overrides, system_dir)
+    Ts = prm[cnames[0]]["Ts"]
+    for name in cnames[1:] + ["filter"]:
         if abs(prm[name]["Ts"] - Ts) > 1e-15:
-            raise ValueError(f"{name}.Ts = {prm[name]['Ts']} differs from pid_hip.Ts = {Ts}: one sample clock only")
+            raise ValueError(f"{name}.Ts = {prm[name]['Ts']} differs from {cnames[0]}.Ts = {Ts}: one sample clock only")
     plant = Plant(prm)
     refs = [NamedCore("SignalSource", prm[f"ref_{j}"]) for j in JOINTS]
     filt = NamedCore("ButterworthFilter", prm["filter"])
-    pids = [NamedCore("PID", prm[f"pid_{j}"]) for j in JOINTS]
+    if kind == "pid":
+        pids = [NamedCore("PID", prm[f"pid_{j}"]) for j in JOINTS]
+    else:
+        ctrl = NamedCore("LQR" if kind == "lqr" else "FeedbackLinearisation", prm[kind])
     n = int(round(stop_time / Ts))
+    cmd_keys = ([f"pid_{j}.{v}" for j in JOINTS for v in ("u", "u_pid")] if kind == "pid"
+                else [f"{kind}.u_{j}" for j in JOINTS])
     keys = (["leg.q_hip", "leg.q_knee", "leg.dq_hip", "leg.dq_knee", "filter.y1", "filter.y2", "filter.dy1",
-             "filter.dy2"] + [f"{c}_{j}.{v}" for j in JOINTS for c, v in
-                              (("ref", "y"), ("pid", "u"), ("pid", "u_pid"), ("valve", "xv"), ("valve", "qA"),
-                               ("valve", "qB"), ("cyl", "pA"), ("cyl", "pB"), ("cyl", "F_piston"))])
+             "filter.dy2"] + cmd_keys + [f"{c}_{j}.{v}" for j in JOINTS for c, v in
+                                         (("ref", "y"), ("valve", "xv"), ("valve", "qA"), ("valve", "qB"),
+                                          ("cyl", "pA"), ("cyl", "pB"), ("cyl", "F_piston"))])
     rec = {k: np.empty(n + 1) for k in keys}
     rec["time"] = np.arange(n + 1) * Ts
     s = plant.initial_state()
@@ -366,9 +392,22 @@ def simulate_monolithic(stop_time: float, overrides: dict | None = None, rtol: f
         filt.step(t, Ts, x1=s[I_LEG], x2=s[I_LEG + 1])
         if not filter_to_pid_delay:
             held = [(filt[f"y{i + 1}"], filt[f"dy{i + 1}"]) for i in range(2)]
-        for i, pid in enumerate(pids):
-            pid.step(t, Ts, q_ref=ref[i], q_meas=held[i][0], dq_meas=held[i][1])
-            plant.u[i] = pid["u"]
+        if kind == "pid":
+            for i, pid in enumerate(pids):
+                pid.step(t, Ts, q_ref=ref[i], q_meas=held[i][0], dq_meas=held[i][1])
+                plant.u[i] = pid["u"]
+        else:
+            meas = {}
+            for i, j in enumerate(JOINTS):
+                meas.update({f"q_ref_{j}": ref[i], f"q_{j}": held[i][0], f"dq_{j}": held[i][1]})
+                pA, pB = s[6 * i + 4], s[6 * i + 5]
+                if kind == "lqr":
+                    cyl = plant.cyls[i]
+                    meas[f"F_{j}"] = cyl.Ap * pA - cyl.alpha * cyl.Ap * pB
+                else:
+                    meas.update({f"pA_{j}": pA, f"pB_{j}": pB})
+            ctrl.step(t, Ts, **meas)
+            plant.u[:] = [ctrl[f"u_{j}"] for j in JOINTS]
         parts = plant.parts(s)
         rec["leg.q_hip"][k], rec["leg.q_knee"][k], rec["leg.dq_hip"][k], rec["leg.dq_knee"][k] = s[I_LEG:]
         for c in ("y1", "y2", "dy1", "dy2"):
@@ -376,8 +415,11 @@ def simulate_monolithic(stop_time: float, overrides: dict | None = None, rtol: f
         for i, j in enumerate(JOINTS):
             x, v, qA, qB, F = parts[i]
             rec[f"ref_{j}.y"][k] = ref[i]
-            rec[f"pid_{j}.u"][k] = pids[i]["u"]
-            rec[f"pid_{j}.u_pid"][k] = pids[i]["u_pid"]
+            if kind == "pid":
+                rec[f"pid_{j}.u"][k] = pids[i]["u"]
+                rec[f"pid_{j}.u_pid"][k] = pids[i]["u_pid"]
+            else:
+                rec[f"{kind}.u_{j}"][k] = ctrl[f"u_{j}"]
             rec[f"valve_{j}.xv"][k] = plant.valves[i].limit(s[6 * i + 1])
             rec[f"valve_{j}.qA"][k], rec[f"valve_{j}.qB"][k] = qA, qB
             rec[f"cyl_{j}.pA"][k], rec[f"cyl_{j}.pB"][k] = s[6 * i + 4], s[6 * i + 5]

@@ -80,14 +80,35 @@ STUDIES = {
 }
 
 
+# The other systems with a monolithic reference, checked at their default master and step only
+# (every master is run there once, at that step): the same plants under the LoadCompensator, a
+# variable load, the LQR and the FL controller.  The leg-support systems have none (the support
+# rig's body slider and ground contact are not in fmus/reference/leg_system.py); they are
+# compared with OSP libcosim instead (tests/test_interop.py).
+CHECKS = {
+    "hdu_variable_load": Study("hdu-variable-load", 3.0, (), ("hdu.F_out",), "hdu-variable-load",
+                               _no_overrides, "hdu-variable-load: output force"),
+    "hdu_compensation": Study("hdu-compensation", 0.3, (), ("hdu.F_out",), "hdu-compensation",
+                              _no_overrides, "hdu-compensation: output force"),
+    "leg_position_lqr": Study("leg-position-lqr", 1.0, (), ("leg.q_hip", "leg.q_knee"), "leg-step",
+                              tlm_overrides, "leg-position-lqr (leg-step references): joint angles"),
+    "leg_position_fl": Study("leg-position-fl", 1.0, (), ("leg.q_hip", "leg.q_knee"), "leg-step",
+                             tlm_overrides, "leg-position-fl (leg-step references): joint angles"),
+}
+
+
+def study(name: str) -> Study:
+    return STUDIES[name] if name in STUDIES else CHECKS[name]
+
+
 def reference(name: str, **kw) -> dict:
-    """The monolithic reference of a study at its 1 ms samples."""
-    st = STUDIES[name]
-    if name == "hdu":
+    """The monolithic reference of a study (or check) at its 1 ms samples."""
+    st = study(name)
+    if st.system.startswith("hdu"):
         from fmus.reference.hdu_system import simulate_monolithic
     else:
         from fmus.reference.leg_system import simulate_monolithic
-    return simulate_monolithic(st.stop, **kw)
+    return simulate_monolithic(st.stop, system=st.system, **kw)
 
 
 def masters() -> tuple:
@@ -97,7 +118,7 @@ def masters() -> tuple:
 
 def system_defaults(name: str) -> tuple[str, float]:
     from . import DEFAULT_MASTER, DEFAULT_STEP
-    exp = STUDIES[name].defaults_of
+    exp = study(name).defaults_of
     return DEFAULT_MASTER[exp], DEFAULT_STEP[exp]
 
 
@@ -158,7 +179,7 @@ def _simulate(system: str, overrides: dict, stop: float, h: float, master: str, 
 
 
 def run_one(name: str, master: str, h: float, ref: dict, deadline: float = math.inf) -> RunRecord:
-    st = STUDIES[name]
+    st = study(name)
     t0 = time.perf_counter()
     if t0 > deadline:
         return RunRecord(name, master, h, "skipped", math.nan, {}, {}, False, 0.0,
@@ -244,24 +265,43 @@ def cosim_accuracy(out: Path, master: str | None = PER_SYSTEM, step: float | Non
         else:
             metrics[what] = None
 
+    # the other systems: every master at the system's default step, the default checked
+    checks = {}
+    for name, st in CHECKS.items():
+        m_def, h_def = system_defaults(name)
+        m_def, h_def = master or m_def, step or h_def
+        defaults[name] = (m_def, h_def)
+        t0 = time.perf_counter()
+        ref = reference(name)
+        ref_wall[name] = time.perf_counter() - t0
+        sim_s += st.stop
+        for m in dict.fromkeys(all_masters + (m_def,)):
+            r = checks[(name, m, h_def)] = run_one(name, m, h_def, ref, time.perf_counter() + RUN_BUDGET_S)
+            sim_s += st.stop if r.series else 0.0
+            metrics[f"{name}_{mkey(m)}_nrmse_pct"] = _none_if_nan(r.nrmse)
+        metrics[f"{name}_default_nrmse_pct"] = _none_if_nan(checks[(name, m_def, h_def)].nrmse)
+
     out.mkdir(parents=True, exist_ok=True)
-    _write_results(out, records)
+    _write_results(out, {**records, **checks})
     _write_timeseries(out, refs, records, defaults)
     _plot_error_vs_step(out / "cosim_accuracy.png", records, defaults)
     _plot_timeseries(out, refs, records, defaults)
-    (out / "table.md").write_text(markdown_tables(records, defaults))
+    (out / "table.md").write_text(markdown_tables(records, defaults) + "\n" + checks_table(checks, defaults))
 
     met = {n: (metrics[f"{n}_default_nrmse_pct"] is not None and metrics[f"{n}_default_nrmse_pct"] <= TARGET_NRMSE_PCT)
-           for n in STUDIES}
-    tolerance = {"leg_default_nrmse_pct": (0.0, TARGET_NRMSE_PCT), "hdu_default_nrmse_pct": (0.0, TARGET_NRMSE_PCT)}
+           for n in (*STUDIES, *CHECKS)}
+    tolerance = {f"{n}_default_nrmse_pct": (0.0, TARGET_NRMSE_PCT) for n in (*STUDIES, *CHECKS)}
     paper = {k: None for k in metrics}
-    for (n, m, h), r in records.items():
+    for (n, m, h), r in {**records, **checks}.items():
         if not r.stable:
             notes_runs[f"{n} {m} {h:g}"] = r.status + (f": {r.message}" if r.message else "")
     return Outcome("cosim-accuracy", metrics, paper, tolerance, master or PER_SYSTEM,
                    {n: d[1] for n, d in defaults.items()}, time.perf_counter() - wall0, sim_s, notes={
-                       "defaults": {n: {"master": d[0], "step_s": d[1], "from_experiment": STUDIES[n].defaults_of}
+                       "defaults": {n: {"master": d[0], "step_s": d[1], "from_experiment": study(n).defaults_of}
                                     for n, d in defaults.items()},
+                       "checked_at_the_default_step_only": {n: st.system for n, st in CHECKS.items()},
+                       "no_monolithic_reference": "leg-support, leg-support-pid, -imc, -improved-imc, -phases "
+                                                  "(compared with OSP libcosim: tests/test_interop.py)",
                        "target_1pct_met_at_default": met,
                        "masters": list(all_masters),
                        "steps_s": {n: sorted({r.step for (nn, _, _), r in records.items() if nn == n})
@@ -283,13 +323,14 @@ def cosim_accuracy(out: Path, master: str | None = PER_SYSTEM, step: float | Non
 # ------------------------------------------------------------------ outputs
 
 def _write_results(out: Path, records: dict) -> None:
-    outputs = [c for st in STUDIES.values() for c in st.outputs]
+    outputs = list(dict.fromkeys(c for st in (*STUDIES.values(), *CHECKS.values()) for c in st.outputs))
     with open(out / "results.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["case", "system", "master", "step_s", "status", "nrmse_pct"] +
                    [f"nrmse_pct_{c}" for c in outputs] + ["interpolated", "wall_time_s", "message"])
         order = list(dict.fromkeys(m for (_, m, _) in records))
-        for (n, m, h), r in sorted(records.items(), key=lambda kv: (list(STUDIES).index(kv[0][0]),
+        names = [*STUDIES, *CHECKS]
+        for (n, m, h), r in sorted(records.items(), key=lambda kv: (names.index(kv[0][0]),
                                                                     order.index(kv[0][1]), kv[0][2])):
             w.writerow([f"{n}/{m}/{h:g}", n, m, repr(h), r.status,
                         "" if not math.isfinite(r.nrmse) else repr(r.nrmse)] +
@@ -394,6 +435,19 @@ def markdown_tables(records: dict, defaults: dict) -> str:
             lines.append(f"| {m} | " + " | ".join(cells) + f" | {'none' if mss is None else f'{mss * 1e3:g} ms'} |")
         lines.append("")
     return "\n".join(lines)
+
+
+def checks_table(checks: dict, defaults: dict) -> str:
+    """The other systems: one row each, NRMSE [%] per master at the system's default step."""
+    ms = list(dict.fromkeys(m for (_, m, _) in checks))
+    lines = ["**Other systems at their default step** (NRMSE [%] against their monolithic references; "
+             "the default master in bold)", "",
+             "| system | step | " + " | ".join(ms) + " |", "|---|---|" + "---|" * len(ms)]
+    for n, st in CHECKS.items():
+        m_def, h_def = defaults[n]
+        cells = [(f"**{_fmt(checks[(n, m, h_def)])}**" if m == m_def else _fmt(checks[(n, m, h_def)])) for m in ms]
+        lines.append(f"| {st.system} | {h_def * 1e3:g} ms | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 EXPERIMENTS = {"cosim-accuracy": cosim_accuracy}
