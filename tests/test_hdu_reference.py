@@ -179,3 +179,20 @@ def test_cosim_at_Ts_is_the_reference_with_a_one_sample_shift(master, kw):
     once, so it is the delay-free reference itself."""
     ref = simulate_monolithic(0.3, **kw)
     assert _cosim_nrmse(master, 1e-3, ref) < 0.005
+
+
+@pytest.mark.parametrize("system,stop", [("hdu-compensation", 0.3), ("hdu-variable-load", 3.0)])
+def test_compensation_and_variable_load_at_their_default(system, stop):
+    """hdu-compensation (its sampled LoadCompensator core stepped at the sample instants with the
+    controller's u_k and F(t_k)) and hdu-variable-load's own 3 s scenario: the default
+    (Gauss-Seidel, 1 ms) within 0.01 % of the reference (measured 1.7e-5 % / 1.0e-3 %);
+    Jacobi's one-sample command delay shows (measured 3.45 % / 0.34 %)."""
+    from ssp.experiments import DEFAULT_MASTER, DEFAULT_STEP
+    from ssp.experiments.common import simulate
+    ref = simulate_monolithic(stop, system=system)
+    e = {}
+    for m in (DEFAULT_MASTER[system], "jacobi"):
+        r = simulate(system, {}, stop, DEFAULT_STEP[system], m).result
+        idx = np.searchsorted(r.time, ref["time"] - 1e-9)
+        e[m] = nrmse_pct(np.asarray(r["hdu.F_out"])[idx], ref["hdu.F_out"])
+    assert e[DEFAULT_MASTER[system]] < 0.01 and e["jacobi"] > 0.1, e

@@ -105,3 +105,24 @@ def test_cosim_jacobi_within_one_percent_of_reference(tmp_path):
     for master in ("jacobi", "gauss_seidel"):
         assert m[f"nrmse_pct_{master}_0p000125"] <= m[f"nrmse_pct_{master}_0p00025"] * 1.01
     assert (tmp_path / "results.csv").exists() and (tmp_path / "leg_cosim_accuracy.png").exists()
+
+
+@pytest.mark.parametrize("system,ctrl", [("leg-position-lqr", "lqr"), ("leg-position-fl", "fl")])
+def test_lqr_and_fl_references_and_their_cosim_at_the_default(system, ctrl):
+    """The same plant under the LQR / FL core: at rest (no leakage, references held) nothing moves
+    and the commands stay constant inside the valve's overlap (LQR at the null, FL at -0.11 V: its
+    model's holding term); the default co-simulation (Jacobi, 0.25 ms, leg-step
+    references) is within 1 % of the reference (measured 0.44 / 0.35 %), Gauss-Seidel closer."""
+    from ssp.experiments.common import simulate
+    rest = simulate_monolithic(0.05, {"cyl_hip.C_leak": 0.0, "cyl_knee.C_leak": 0.0}, system=system)
+    for j in ("hip", "knee"):
+        assert np.max(np.abs(rest[f"leg.q_{j}"] - rest[f"leg.q_{j}"][0])) < 1e-8
+        assert np.ptp(rest[f"{ctrl}.u_{j}"]) < 1e-6 and np.max(np.abs(rest[f"{ctrl}.u_{j}"])) < 0.5
+    ref = simulate_monolithic(0.6, system=system)
+    e = {}
+    for m in ("jacobi", "gauss-seidel"):
+        r = simulate(system, {}, 0.6, 2.5e-4, m).result
+        idx = np.searchsorted(r.time, ref["time"] - 1e-12)
+        e[m] = max(np.sqrt(np.mean((r[q][idx] - ref[q]) ** 2)) / np.ptp(ref[q]) * 100
+                   for q in ("leg.q_hip", "leg.q_knee"))
+    assert 0.0 < e["gauss-seidel"] < e["jacobi"] < 1.0, e
