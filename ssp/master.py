@@ -55,9 +55,9 @@ _SAFETY, _FMIN, _FMAX = 0.9, 0.2, 2.0
 # or pairs of earlier steps, made it stall or diverge on the leg-support systems); singular values
 # below _IQN_RCOND times the largest are dropped in the least-squares solve (dependent columns)
 _IQN_OMEGA0, _IQN_MAX_COLUMNS, _IQN_RCOND = 0.5, 4, 1e-10
-# its noise-floor acceptance: the change fell to _STALL_DROP of the first iteration's and has not
-# halved for _STALL_ITERS iterations (see run_iterative)
-_STALL_DROP, _STALL_ITERS = 1e-3, 5
+# its acceptance of a stalled step: the change has not halved for _STALL_ITERS iterations and each
+# iterated signal agrees with its input to _STALL_REL of its magnitude (see run_iterative)
+_STALL_REL, _STALL_ITERS = 1e-3, 5
 # communication points a fixed-delay transmission line keeps (HL_LINE_HIST, components/common/hl_line.h)
 _LINE_HISTORY = 128
 _LINE_MIN_STEP_DIV = 32   # the adaptive master's smallest step on line systems: T_line / 32
@@ -459,13 +459,17 @@ class Simulation:
         (differences of residuals V and of H(x) W within the step).  It
         converges where plain fixed-point iteration diverges (loop gain > 1,
         e.g. the cylinder friction slope x h / mass of the leg systems, about
-        1.1); Integer / Boolean couplings are iterated plainly.  A step whose
-        change fell to 1e-3 of the first iteration's and then did not halve
-        for 5 iterations is accepted at the FMUs' noise floor (an FMU with an
-        adaptive integrator moves its outputs by its solver tolerance when its
-        inputs move by less: hdu-variable-load, F_out to 5e-8 N at 0.014 N),
-        counted in stats["stalled"] with the worst change and signals
-        (stalled_worst, stalled_on) and warned once per run.  Result.stats
+        1.1); Integer / Boolean couplings are iterated plainly.  A step where
+        the change then does not halve for 5 iterations while every iterated
+        signal agrees with its input to 1e-3 of its magnitude (its largest so
+        far) is accepted: the iteration has stalled at the FMUs' noise floor
+        (an FMU with an adaptive integrator moves its outputs by its solver
+        tolerance when its inputs move by less: hdu-variable-load, F_out by
+        5e-8 N at 0.014 N) or at a discontinuity of the coupled map (a switching
+        law, where H(x) jumps across x: hdu-compensation's direction-aware
+        compensator, F_out jumping by 0.21 N at 1358 N); counted in
+        stats["stalled"] with the worst change and signals (stalled_worst,
+        stalled_on) and warned once per run.  Result.stats
         holds iterations (total), max_iterations_used, delay_lines,
         iterated_signals, stalled;
         or "adaptive" = error-controlled Jacobi macro steps with rejection and
@@ -1041,6 +1045,7 @@ class Simulation:
                 slot_name = {v: f"{a}.{b}" for (a, b), v in slot.items()}
                 y_t = np.empty(n_o)
                 stalled_on: dict[str, int] = {}
+                peak = np.zeros(len(x_slots))     # largest |value| of each iterated signal so far
                 st_ = {"accepted": n_steps, "rejected": 0, "iterations": 0, "max_iterations_used": 0,
                        "stalled": 0, "stalled_worst": 0.0,
                        "rtol": rtol, "atol": atol, "max_iterations": max_iterations,
@@ -1106,8 +1111,9 @@ class Simulation:
                     dX: collections.deque = collections.deque(maxlen=_IQN_MAX_COLUMNS)   # columns of W
                     s = r_prev = xt_prev = None
                     converged = False
-                    first = best = math.inf
+                    best = math.inf
                     since_best = 0
+                    np.maximum(peak, np.abs(y_t[x_slots]), out=peak)
                     for it in range(max_iterations):
                         xt, ot = evaluate(t, x, o)
                         change = np.abs(xt - x) / (atol + rtol * np.abs(xt))
@@ -1117,19 +1123,19 @@ class Simulation:
                             break
                         if not np.all(np.isfinite(change)):
                             break
-                        # the FMUs' own noise floor: an FMU with an adaptive integrator returns outputs
-                        # that move by its solver tolerance when its inputs move by less (the step
-                        # sequence changes); below that no iteration converges.  Accepted when the
-                        # change fell by _STALL_DROP from the first iteration's and has not fallen
-                        # for _STALL_ITERS iterations (counted, warned; integer couplings settled)
+                        # a step the iteration cannot resolve further: the FMUs' own noise floor (an FMU
+                        # with an adaptive integrator moves its outputs by its solver tolerance when its
+                        # inputs move by less) or a discontinuity of the coupled map (a switching law:
+                        # H(x) jumps across x).  Accepted when the change has not halved for
+                        # _STALL_ITERS iterations and every iterated signal agrees with its input to
+                        # _STALL_REL of its magnitude (its largest so far); counted and warned
                         c_max = float(change.max()) if len(change) else 0.0
-                        first = c_max if it == 0 else first
                         if c_max < 0.5 * best:
                             best, since_best = c_max, 0
                         else:
                             since_best += 1
-                        if (since_best >= _STALL_ITERS and best <= _STALL_DROP * first
-                                and c_max <= 10.0 * best and np.all(o_change <= 1.0)):
+                        if (since_best >= _STALL_ITERS and np.all(o_change <= 1.0) and np.all(
+                                np.abs(xt - x) <= _STALL_REL * np.maximum(np.abs(xt), peak))):
                             worst = slot_name.get(int(x_slots[int(np.argmax(change))]), "?")
                             st_["stalled"] += 1
                             st_["stalled_worst"] = max(st_["stalled_worst"], c_max)
@@ -1167,9 +1173,10 @@ class Simulation:
                     record(k + 1, start_time + (k + 1) * h)
                 if st_["stalled"]:
                     st_["stalled_on"] = dict(sorted(stalled_on.items(), key=lambda kv: -kv[1])[:5])
-                    warnings.warn(f"iterative master: {st_['stalled']} step(s) accepted at the FMUs' noise floor "
-                                  f"(the change stopped falling at up to {st_['stalled_worst']:.3g} x atol + rtol |y|, "
-                                  f"on {', '.join(st_['stalled_on'])})", RuntimeWarning, stacklevel=3)
+                    warnings.warn(f"iterative master: {st_['stalled']} step(s) accepted where the iteration stalled "
+                                  f"(noise floor of the FMUs or a discontinuity; change up to "
+                                  f"{st_['stalled_worst']:.3g} x atol + rtol |y|, within {_STALL_REL:g} of the "
+                                  f"signal; on {', '.join(st_['stalled_on'])})", RuntimeWarning, stacklevel=3)
                 return st_
 
             # the fixed-step masters run their hot loop in C (ssp/kernel) when they can:

@@ -204,12 +204,12 @@ def test_iterative_accepts_the_fmus_noise_floor_and_says_so(built):
     """hdu-variable-load's default scenario: when the ramp starts (t = 0.1 s) the HDU's adaptive
     integrator returns F_out to about 5e-8 N for inputs that move by less (its step sequence
     changes), 250 x the master's default tolerance at F_out = 0.014 N.  The master accepts such a
-    step (the change fell by 1e5 from the first iteration and then stopped falling), counts it
-    and warns; the result stays near Gauss-Seidel's (measured NRMSE 0.5 % of the force's range:
+    step (the change stopped halving, and F_out agrees with its input to 1e-3 of its magnitude),
+    counts it and warns; the result stays near Gauss-Seidel's (measured NRMSE 0.5 % of the force's range:
     iterative gives the controller the force at the end of the step, a look-ahead)."""
     with open_ssp(systems.ssp_path("hdu-variable-load")) as folder:
         sim = Simulation(read_ssd(folder))
-        with pytest.warns(RuntimeWarning, match="noise floor"):
+        with pytest.warns(RuntimeWarning, match="iteration stalled"):
             it = sim.run(0.15, 1e-3, master="iterative")
         gs = sim.run(0.15, 1e-3, master="gauss-seidel")
     st = it.stats
