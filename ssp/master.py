@@ -448,9 +448,14 @@ class Simulation:
         Connections annotated org.hydroleg.delay-line (transmission lines whose
         delay is the communication step) are not iterated: they carry the
         value of the start of the step, as in Jacobi.  An iteration steps the
-        FMUs in order (SSD order or ``order``), each with the outputs this
-        iteration already gave (Gauss-Seidel within the step); the values that
-        enter an FMU stepped before their source are the unknowns x, and
+        FMUs in Gauss-Seidel's order (``topological_order``: components
+        annotated org.hydroleg.sampled first; or ``order``), each with the
+        outputs this iteration already gave; a sampled component samples at
+        t, so its inputs from components stepped after it also carry their
+        value at t (stats["sampled_held"]; in the HDU systems every loop runs
+        through a sampled controller and iterative is Gauss-Seidel bit for
+        bit).  The values that enter a non-sampled FMU stepped before their
+        source are the unknowns x, and
         x = H(x) is solved by IQN-ILS (interface quasi-Newton with least
         squares, Degroote et al. 2009, as in preCICE) on the residual
         (H(x) - x) / (atol + rtol |x|): first an under-relaxed step
@@ -464,14 +469,13 @@ class Simulation:
         signal agrees with its input to 1e-3 of its magnitude (its largest so
         far) is accepted: the iteration has stalled at the FMUs' noise floor
         (an FMU with an adaptive integrator moves its outputs by its solver
-        tolerance when its inputs move by less: hdu-variable-load, F_out by
-        5e-8 N at 0.014 N) or at a discontinuity of the coupled map (a switching
-        law, where H(x) jumps across x: hdu-compensation's direction-aware
-        compensator, F_out jumping by 0.21 N at 1358 N); counted in
-        stats["stalled"] with the worst change and signals (stalled_worst,
-        stalled_on) and warned once per run.  Result.stats
+        tolerance when its inputs move by less) or at a discontinuity of the
+        coupled map (a switching law, where H(x) jumps across x; tested with
+        one in tests/test_masters_analytic.py); counted in stats["stalled"]
+        with the worst change and signals (stalled_worst, stalled_on) and
+        warned once per run.  Result.stats
         holds iterations (total), max_iterations_used, delay_lines,
-        iterated_signals, stalled;
+        sampled_held, iterated_signals, stalled;
         or "adaptive" = error-controlled Jacobi macro steps with rejection and
         rollback (fmi2GetFMUstate / fmi2SetFMUstate), see below.
 
@@ -593,7 +597,7 @@ class Simulation:
                     f"gauss-seidel: algebraic loop (direct feedthrough declared in every FMU of the "
                     f"cycle) through components {desc}: a sequential master cannot order it; use "
                     f"--master iterative (fixed point) or jacobi", loops)
-        if master in ("jacobi", "multirate", "iterative", "adaptive"):
+        if master in ("jacobi", "multirate", "adaptive"):
             run_order = list(names) if order is None else list(order)
         else:
             run_order = self.topological_order() if order is None else list(order)
@@ -1022,13 +1026,23 @@ class Simulation:
                 until the iterated inputs equal the outputs at t + h; IQN-ILS (see run)."""
                 n_o = n_out_region
                 pos = {p[0].name: i for i, p in enumerate(plan)}
-                # iterated: connections from an output that are not delay lines and enter an FMU
-                # stepped before (or as) their source within an iteration; the others see this
-                # iteration's value (forward) or the value at t (delay line)
-                it_conns = [c for c in self.system.connections if not c.delay_line and
-                            self._by_name[c.start_element].comp.connector(c.start_connector).kind == "output"]
                 def is_real(c):
                     return self._by_name[c.start_element].conn_types[c.start_connector] == _REAL
+
+                def from_output(c):
+                    return self._by_name[c.start_element].comp.connector(c.start_connector).kind == "output"
+                # held at the value of the start of the step (not iterated): the delay lines, and the
+                # Real inputs of a sampled component (org.hydroleg.sampled) from a component stepped
+                # at or after it -- a digital controller samples at t, as in Gauss-Seidel, whose
+                # order (sampled first) the pass uses
+                sampled_held = {id(c) for c in self.system.connections
+                                if from_output(c) and is_real(c) and not c.delay_line
+                                and self._by_name[c.end_element].comp.sampled
+                                and pos[c.end_element] <= pos[c.start_element]}
+                # iterated: the other connections from an output that enter an FMU stepped before
+                # (or as) their source within an iteration; the rest see this iteration's value
+                it_conns = [c for c in self.system.connections if not c.delay_line and from_output(c)
+                            and id(c) not in sampled_held]
                 x_slots = np.asarray(sorted({slot[(c.start_element, c.start_connector)] for c in it_conns
                                              if is_real(c) and pos[c.end_element] <= pos[c.start_element]}),
                                      dtype=np.intp)
@@ -1036,7 +1050,8 @@ class Simulation:
                                              if not is_real(c)}), dtype=np.intp)
                 # Real inputs read feed = [this iteration's values | the outputs at t (delay lines)]
                 feed = np.zeros(2 * max(n_o, 1))
-                held_in = {(c.end_element, c.end_connector) for c in self.system.connections if c.delay_line}
+                held_in = {(c.end_element, c.end_connector) for c in self.system.connections
+                           if c.delay_line or id(c) in sampled_held}
                 for c in self.system.connections:
                     if c.delay_line and not is_real(c):
                         raise SSPError(f"connection {c}: a delay line (org.hydroleg.delay-line) must be Real")
@@ -1049,7 +1064,8 @@ class Simulation:
                 st_ = {"accepted": n_steps, "rejected": 0, "iterations": 0, "max_iterations_used": 0,
                        "stalled": 0, "stalled_worst": 0.0,
                        "rtol": rtol, "atol": atol, "max_iterations": max_iterations,
-                       "delay_lines": len(held_in), "iterated_signals": len(x_slots) + len(o_slots)}
+                       "delay_lines": sum(1 for c in self.system.connections if c.delay_line),
+                       "sampled_held": len(sampled_held), "iterated_signals": len(x_slots) + len(o_slots)}
 
                 # the pass in C (ssp/kernel, Gauss-Seidel over one step) when it can: its own signal
                 # array [outputs | inputs | outputs at t], the delay lines reading the last part

@@ -131,11 +131,48 @@ class HlaSpring(Fmi2Slave):
         return True
 '''
 
+# y = base - jump sign(x - centre) at once (sign(0) = 1): a switching law whose loop with y -> x has no
+# fixed point (the map jumps across the diagonal at x = centre).
+SWITCH = '''
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+
+
+class HlaSwitch(Fmi2Slave):
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.x = 0.0
+        self.y = 0.0
+        self.base = 0.0
+        self.jump = 1.0
+        self.centre = 0.0
+        self.register_variable(Real("x", causality=Fmi2Causality.input, setter=self._set_x))
+        self.register_variable(Real("y", causality=Fmi2Causality.output))
+        for p in ("base", "jump", "centre"):
+            self.register_variable(Real(p, causality=Fmi2Causality.parameter,
+                                        variability=Fmi2Variability.tunable))
+
+    def _law(self):
+        d = self.x - self.centre
+        return self.base - self.jump * (1.0 if d >= 0 else -1.0)
+
+    def _set_x(self, value):
+        self.x = value
+        self.y = self._law()
+
+    def exit_initialization_mode(self):
+        self.y = self._law()
+
+    def do_step(self, current_time, step_size):
+        self.y = self._law()
+        return True
+'''
+
 SLAVES = {  # key: (module name, source, {output: [inputs it depends on directly]})
     "first_order": ("hla_first_order.py", FIRST_ORDER, {"y": []}),
     "feedthrough": ("hla_feedthrough.py", FEEDTHROUGH, {"y": ["x"]}),
     "mass": ("hla_mass.py", MASS, {"x": [], "v": []}),
     "spring": ("hla_spring.py", SPRING, {"F": []}),
+    "switch": ("hla_switch.py", SWITCH, {"y": ["x"]}),
 }
 
 

@@ -384,3 +384,27 @@ def test_rollback_restores_bit_for_bit_hydroleg_fmus(built, model, inputs, h):
     outs, first, second = _raw_roundtrip(built / f"{model}.fmu", inputs, {}, h, n=8)
     assert np.array_equal(first, second), model
     assert np.ptp(first, axis=0).max() > 0
+
+
+@pytest.mark.parametrize("jump,accepted", [(0.1, True), (10.0, False)])
+def test_iterative_accepts_a_stalled_switch_within_1e3_of_the_signal_else_raises(analytic_fmus, tmp_path,
+                                                                                 jump, accepted):
+    """ft (y = x) <-> switch (y = 1000 - jump sign(x - 1000)): no fixed point, the map jumps by
+    2 jump across x = 1000.  The iteration closes in on 1000 and stalls with |H(x) - x| = jump:
+    accepted (counted, warned) when that is within 1e-3 of the signal (1 here), raised otherwise."""
+    comps = [component("ft", "resources/ft.fmu", FT_CONNS, inline_binding({"g": 1.0, "r": 0.0})),
+             component("sw", "resources/sw.fmu", FT_CONNS,
+                       inline_binding({"base": 1000.0, "jump": jump, "centre": 1000.0}))]
+    p = write_ssp(tmp_path / "switch.ssp", ssd(comps, [("ft", "y", "sw", "x"), ("sw", "y", "ft", "x")],
+                                                 name="switch"),
+                  {"resources/ft.fmu": analytic_fmus["feedthrough"], "resources/sw.fmu": analytic_fmus["switch"]})
+    with open_ssp(p) as folder:
+        sim = Simulation(read_ssd(folder))
+        if accepted:
+            with pytest.warns(RuntimeWarning, match="iteration stalled"):
+                res = sim.run(0.3, 0.1, master="iterative")
+            assert res.stats["stalled"] == 3 and set(res.stats["stalled_on"]) <= {"ft.y", "sw.y"}, res.stats
+            assert res["ft.y"][1:] == pytest.approx(1000.0, abs=jump * 1.01)
+        else:
+            with pytest.raises(CosimError, match="no fixed point after 30 iterations"):
+                sim.run(0.3, 0.1, master="iterative")

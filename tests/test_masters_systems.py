@@ -200,18 +200,16 @@ def test_delay_lines_are_the_tlm_connections(built, name):
     assert bool(marked) == tlm_system(name)
 
 
-def test_iterative_accepts_the_fmus_noise_floor_and_says_so(built):
-    """hdu-variable-load's default scenario: when the ramp starts (t = 0.1 s) the HDU's adaptive
-    integrator returns F_out to about 5e-8 N for inputs that move by less (its step sequence
-    changes), 250 x the master's default tolerance at F_out = 0.014 N.  The master accepts such a
-    step (the change stopped halving, and F_out agrees with its input to 1e-3 of its magnitude),
-    counts it and warns; the result stays near Gauss-Seidel's (measured NRMSE 0.5 % of the force's range:
-    iterative gives the controller the force at the end of the step, a look-ahead)."""
-    with open_ssp(systems.ssp_path("hdu-variable-load")) as folder:
+@pytest.mark.parametrize("name", ["hdu-step", "hdu-compensation", "hdu-variable-load"])
+def test_iterative_samples_the_controllers_at_the_start_of_the_step(built, name):
+    """A sampled component (org.hydroleg.sampled) samples at t under the iterative master too:
+    in the HDU systems every loop passes through the sampled controller (and compensator), so
+    nothing is left to iterate and iterative is Gauss-Seidel (same order, sampled first) bit for
+    bit, over the systems' own scenarios (hdu-variable-load's ramp from 0.1 s)."""
+    with open_ssp(systems.ssp_path(name)) as folder:
         sim = Simulation(read_ssd(folder))
-        with pytest.warns(RuntimeWarning, match="iteration stalled"):
-            it = sim.run(0.15, 1e-3, master="iterative")
-        gs = sim.run(0.15, 1e-3, master="gauss-seidel")
-    st = it.stats
-    assert 1 <= st["stalled"] <= 3 and st["stalled_worst"] < 1e3 and "hdu.F_out" in st["stalled_on"], st
-    assert nrmse(it["hdu.F_out"], gs["hdu.F_out"]) < 0.02, nrmse(it["hdu.F_out"], gs["hdu.F_out"])
+        it = sim.run(0.3, 1e-3, master="iterative")
+        gs = sim.run(0.3, 1e-3, master="gauss-seidel")
+    assert it.stats["iterated_signals"] == 0 and it.stats["sampled_held"] >= 1, it.stats
+    assert it.stats["max_iterations_used"] == 1 and it.stats["stalled"] == 0, it.stats
+    assert np.array_equal(it.data, gs.data)
