@@ -206,7 +206,6 @@ def realtime_factors() -> dict:
     from .master import MASTERS
     for system, step, sim_s in (("hdu-step", 1e-3, 5.0), ("leg-position", 2.5e-4, 1.0)):
         for master in MASTERS:
-
             def once():
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", RuntimeWarning)   # forced steps, counted in stats
