@@ -652,7 +652,14 @@ class Simulation:
                     perm.append(slot[(u.name, c.name)])
         perm_a = np.asarray(perm, dtype=np.intp)
 
-        signals = np.zeros(max(n_signals, 1), dtype=np.float64)
+        # Gauss-Seidel feeds a delay line (org.hydroleg.delay-line) the value of the start of the
+        # step, as Jacobi does: a copy of the outputs at t after the signals ([..| held]).  Else
+        # the component stepped second would see the line's wave without delay (the line then
+        # holds half its oil: its one-way delays are 0 and h instead of h and h)
+        held_in = ({(c.end_element, c.end_connector) for c in self.system.connections if c.delay_line}
+                   if master == "gauss-seidel" else set())
+        hold_off, n_hold = max(n_signals, 1), (n_out_region if held_in else 0)
+        signals = np.zeros(hold_off + n_hold, dtype=np.float64)
         out_region = signals[:max(n_out_region, 1)]
         base = signals.ctypes.data
         dptr = POINTER(c_double)
@@ -668,7 +675,8 @@ class Simulation:
             u.out_zero = np.zeros(u.n_real_out)
             u.n_real_in = len(u.real_in)
             u.in_vr = vr_array(u, u.real_in)
-            u.in_idx = np.asarray([slot[feeds[(u.name, c)]] for c in u.real_in], dtype=np.intp)
+            u.in_idx = np.asarray([slot[feeds[(u.name, c)]] + (hold_off if (u.name, c) in held_in else 0)
+                                   for c in u.real_in], dtype=np.intp)
             u.in_buf = signals[u.in_start:u.in_start + u.n_real_in]
             u.in_ptr = ctypes.cast(base + 8 * u.in_start, dptr)
             # slow paths (Integer / Boolean, constant sources, unconnected inputs)
@@ -752,7 +760,7 @@ class Simulation:
 
         def set_inputs(u, t):
             if u.n_real_in:
-                np.take(out_region, u.in_idx, out=u.in_buf, mode="clip")
+                np.take(signals, u.in_idx, out=u.in_buf, mode="clip")
                 st = u.fmu._functions["fmi2SetReal"](u.handle, u.in_vr, u.n_real_in, u.in_ptr)
                 if st > _FMI2_WARNING:
                     raise self._fail(u, "fmi2SetReal", st, t, result_fn)
@@ -814,6 +822,8 @@ class Simulation:
                     get_outputs(u, t)
                     get_slow(u, u.const_spec, t)
                     get_slow(u, u.free_in_spec, t)
+                if n_hold:
+                    signals[hold_off:] = out_region
                 for u in units:
                     set_inputs(u, t)
 
@@ -868,7 +878,7 @@ class Simulation:
             def set_inputs(p, t):
                 u, c, setr, nin, idx, ibuf, ivr, iptr, slow_in = p[0], p[1], p[2], p[5], p[6], p[7], p[8], p[9], p[15]
                 if nin:
-                    take(out_region, idx, out=ibuf, mode="clip")
+                    take(signals, idx, out=ibuf, mode="clip")
                     st = setr(c, ivr, nin, iptr)
                     if st > 1:
                         raise self._fail(u, "fmi2SetReal", st, t, result_fn)
@@ -1198,7 +1208,8 @@ class Simulation:
             # the fixed-step masters run their hot loop in C (ssp/kernel) when they can:
             # same calls, same order, same arithmetic as the Python loop below
             kern = None if adaptive or iterative else _kernel.prepare(units, plan_mult, signals, master, rec, perm_a, every,
-                                   slow=any(p[15] or p[16] for p in plan))
+                                   slow=any(p[15] or p[16] for p in plan),
+                                   hold=(hold_off, n_hold))
             if kern is not None:
                 chunk = every if on_row is not None else 2048
                 k = 0
@@ -1228,6 +1239,8 @@ class Simulation:
             for k in range(n_loop):
                 t = start_time + k * h
                 if gs:   # each FMU sees the outputs its predecessors computed in this step
+                    if n_hold:   # the delay lines: the outputs at t
+                        signals[hold_off:] = out_region
                     for p in plan:
                         set_inputs(p, t)
                         do_step(p, t)

@@ -233,6 +233,23 @@ def test_iterative_holds_delay_lines_at_the_step_start(analytic_fmus, tmp_path):
     assert np.max(np.abs(gs_other.data - gs.data)) > 1e-4                     # (it would for Gauss-Seidel)
 
 
+def test_gauss_seidel_feeds_delay_lines_their_step_start_value(analytic_fmus, tmp_path):
+    """Gauss-Seidel gives a delay line (a transmission line whose delay is the step) the value of
+    the start of the step, as Jacobi: both connections delay lines -> Jacobi bit for bit in either
+    order (in the C loop and in the Python loop alike, tests/test_fast_path.py); only s1 -> s2 ->
+    s2 sees s1(t) whatever the order, so the order s1, s2 is Jacobi too."""
+    with open_ssp(_coupled_with(analytic_fmus, tmp_path / "all.ssp", {"s1", "s2"})) as folder:
+        sim = Simulation(read_ssd(folder))
+        jac = sim.run(T, T / 40, master="jacobi")
+        for order in (["s1", "s2"], ["s2", "s1"]):
+            assert np.array_equal(sim.run(T, T / 40, master="gauss-seidel", order=order).data, jac.data), order
+    with open_ssp(_coupled_with(analytic_fmus, tmp_path / "one.ssp", {"s1"})) as folder:
+        sim = Simulation(read_ssd(folder))
+        jac = sim.run(T, T / 40, master="jacobi")
+        assert np.array_equal(sim.run(T, T / 40, master="gauss-seidel", order=["s1", "s2"]).data, jac.data)
+        assert not np.array_equal(sim.run(T, T / 40, master="gauss-seidel", order=["s2", "s1"]).data, jac.data)
+
+
 def test_gauss_seidel_breaks_a_cycle_where_nothing_feeds_through(analytic_fmus, tmp_path):
     """lag -> ft1 -> ft2 -> lag, listed ft2, ft1, lag: not an algebraic loop (lag has no
     feedthrough); the cycle is broken before lag, so ft1 and ft2 see this step's values."""

@@ -139,3 +139,24 @@ def test_too_many_steps_within_the_line_delay_is_an_error():
         assert "T_line" in msg and "too short for the line history" in msg, msg
     finally:
         f.close()
+
+
+def test_gauss_seidel_tlm_converges_to_the_lumped_hoses_in_a_system():
+    """leg-support-pid (standing, the hip force loop starting from zero force), 0.1 s under
+    Gauss-Seidel: the transmission lines (Zc = beta h / V_hose at each step h) against the same
+    system with plain exchange and the hoses lumped into the chambers at 5 us.  The lines get
+    their start-of-step value, so they hold their whole hose volume and the difference falls
+    with h (measured 0.26 / 0.070 / 0.017 % of the hip force's range at 250 / 62.5 / 15.6 us);
+    fed without delay one way, a line held half its oil and the difference stayed at 6.8 %."""
+    from ssp.experiments.common import simulate
+    from ssp.experiments.leg_accuracy import tlm_overrides
+    plain = {f"{c}_{j}.tlm": False for c in ("cyl", "valve") for j in ("hip", "knee")}
+    plain.update({f"cyl_{j}.V_hose{s}": V_HOSE for j in ("hip", "knee") for s in "AB"})
+    ref = simulate("leg-support-pid", plain, 0.1, 5e-6, "gauss-seidel").result
+    e = []
+    for h in (2.5e-4, 6.25e-5):
+        r = simulate("leg-support-pid", tlm_overrides(h), 0.1, h, "gauss-seidel").result
+        idx = np.searchsorted(r.time, ref.time[::200] - 1e-12)
+        F, F_ref = r["cyl_hip.F_hydraulic"][idx], ref["cyl_hip.F_hydraulic"][::200]
+        e.append(float(np.sqrt(np.mean((F - F_ref) ** 2)) / np.ptp(F_ref) * 100))
+    assert e[0] < 0.5 and e[1] < 0.4 * e[0], e

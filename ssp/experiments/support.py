@@ -269,14 +269,20 @@ def contact_law_peak(m: float, v0: float, leg: dict, f_net: float = 0.0, dt: flo
     return peak
 
 
-def support_phases(out: Path, master: str = "gauss-seidel", step: float = STEP) -> Outcome:
+# support-phases resolves the touch-down impact at half the step of the other experiments: with the
+# transmission lines fed their start-of-step value under Gauss-Seidel (their full hose volume), the
+# first peak changes by -6.2 % from 0.25 to 0.125 ms and by -3.5 % from 0.125 to 0.0625 ms
+PHASES_STEP = STEP / 2
+
+
+def support_phases(out: Path, master: str = "gauss-seidel", step: float = PHASES_STEP) -> Outcome:
     """Swing -> touch-down -> support -> lift-off -> swing (ssp/systems/leg-support-phases).
 
     The body hangs on a hoist with 0.9 W and falls 20 mm onto rigid (Hunt-Crossley) ground,
     bounces, stands; at 1.5 s the hoist pulls 1.3 W and the foot lifts off.  The hip is
     position controlled in swing and force controlled (F_ref = 0: IMC + compensators) in
     support, ModeSwitch blending on the contact.  Checked: the contact never pulls, the
-    first touch-down peak converges with the step (0.25 vs 0.125 ms within 5 %: no
+    first touch-down peak converges with the step (0.125 vs 0.0625 ms within 5 %: no
     numerical spike), the phases happen, the swing pose is held."""
     stop = 2.5
     leg = {**_leg_defaults(), **_ssv(ROOT / "ssp" / "systems" / "leg-support-phases" / "leg.ssv")}
@@ -339,4 +345,4 @@ def support_phases(out: Path, master: str = "gauss-seidel", step: float = STEP) 
 EXPERIMENTS = {"imc-identify": imc_identify, "imc-force": imc_force, "imc-epsilon": imc_epsilon,
                "support-phases": support_phases}
 DEFAULT_MASTER = {n: "gauss-seidel" for n in EXPERIMENTS}
-DEFAULT_STEP = {n: STEP for n in EXPERIMENTS}
+DEFAULT_STEP = {**{n: STEP for n in EXPERIMENTS}, "support-phases": PHASES_STEP}

@@ -74,7 +74,7 @@ def library():
             lib.hl_master_run.argtypes = [ctypes.POINTER(Unit), ctypes.c_long, _c_double_p, ctypes.c_int,
                                           ctypes.c_double, ctypes.c_double, ctypes.c_long, ctypes.c_long,
                                           _c_double_p, ctypes.c_long, _c_long_p, ctypes.c_long, _c_long_p,
-                                          ctypes.POINTER(Fail)]
+                                          ctypes.c_long, ctypes.c_long, ctypes.POINTER(Fail)]
             lib.hl_master_run.restype = ctypes.c_int
             lib.hl_master_time_unit.argtypes = [ctypes.POINTER(Unit), _c_double_p, ctypes.c_long,
                                                 ctypes.c_long, ctypes.c_double]
@@ -89,8 +89,9 @@ class Kernel:
     """One run's units, laid out for hl_master_run."""
 
     def __init__(self, lib, units, mults, signals: np.ndarray, mode: str, rec: np.ndarray, perm: np.ndarray,
-                 every: int):
+                 every: int, hold: tuple[int, int] = (0, 0)):
         self.lib = lib
+        self.hold_off, self.n_hold = hold   # Gauss-Seidel: outputs copied to signals[hold_off:] each step
         self.units = units
         self.arr = (Unit * len(units))()
         self._keep = []
@@ -128,17 +129,19 @@ class Kernel:
         self.rows.value = rows_done
         self.lib.hl_master_run(self.arr, len(self.units), self.signals, self.mode, t0, h, k0, k1,
                                self.rec_p, self.n_cols, self.perm_p, self.every, ctypes.byref(self.rows),
-                               ctypes.byref(self.fail))
+                               self.hold_off, self.n_hold, ctypes.byref(self.fail))
         return self.rows.value, self.fail
 
 
-def prepare(units, mults, signals, mode, rec, perm, every, slow: bool):
+def prepare(units, mults, signals, mode, rec, perm, every, slow: bool, hold: tuple[int, int] = (0, 0)):
     if slow or mode not in MODES:
         return None
     lib = library()
     if lib is None:
         return None
-    return Kernel(lib, units, mults, signals, mode, rec, perm, every)
+    if hold[1] and (mode != "gauss-seidel" or hold[0] + hold[1] > len(signals)):
+        raise ValueError(f"kernel: a held copy {hold} is for Gauss-Seidel within the signal array")
+    return Kernel(lib, units, mults, signals, mode, rec, perm, every, hold)
 
 
 def time_unit(fmu, in_vr, in_buf, out_vr, out_buf, series: np.ndarray, n_steps: int, h: float) -> float:

@@ -5,7 +5,9 @@
  * Python loop (Jacobi, Gauss-Seidel, multirate): per FMU, gather its Real
  * inputs from the signal array, fmi2SetReal, fmi2DoStep, fmi2GetReal into the
  * signal array; check every output for NaN/Inf; copy a row of the recorded
- * signals every `every` steps.  No FMI headers needed: the function pointers
+ * signals every `every` steps.  Gauss-Seidel with delay lines: the outputs are
+ * copied to signals[hold_off ..] at the start of each step and the delay-line
+ * inputs read that copy (their value at t, as in Jacobi).  No FMI headers needed: the function pointers
  * are fmpy's, passed in by ssp/kernel.py.  Stops at the first FMI status
  * above fmi2Warning or the first non-finite output and says where
  * (hl_fail); the Python side turns that into the same CosimError.
@@ -13,6 +15,7 @@
  */
 #include <math.h>
 #include <stddef.h>
+#include <string.h>
 
 typedef int (*hl_set_real)(void *c, const unsigned *vr, size_t n, const double *v);
 typedef int (*hl_do_step)(void *c, double t, double h, int new_step);
@@ -77,12 +80,14 @@ static int out_or_fail(hl_unit *u, long ui, long k, hl_fail *fail)
 int hl_master_run(hl_unit *units, long n_units, double *signals, int mode,
                   double t0, double h, long k0, long k1,
                   double *rec, long n_cols, const long *perm, long every, long *rows_done,
-                  hl_fail *fail)
+                  long hold_off, long n_hold, hl_fail *fail)
 {
     fail->unit = -1;
     for (long k = k0; k < k1; ++k) {
         const double t = t0 + k * h;
         if (mode == MODE_GAUSS_SEIDEL) {
+            /* delay lines read the outputs of the start of the step: their copy */
+            if (n_hold) memcpy(signals + hold_off, signals, (size_t)n_hold * sizeof(double));
             for (long i = 0; i < n_units; ++i) {
                 hl_unit *u = &units[i];
                 int st = set_inputs(u, signals);
