@@ -271,36 +271,129 @@ class Leg:
         det = B0 * B2 - B1 * B1
         return (B2 * tau[0] - B1 * tau[1]) / det, (B0 * tau[1] - B1 * tau[0]) / det
 
+    # ---- support rig (leg_mechanics.c rig_forces, rig_coupling, rhs_rig), support_rig = true
+    def rig_forces(self, q1, q2, w1, w2, yb, vb, zt):
+        """Foot position / velocity (world), penetration d, normal Fn and tangential Ft force on
+        the foot, the tangential spring's stretch rate z_dot and the slider end-stop force."""
+        p = self.p
+        l1, l2 = p["l_femur"], p["l_tibia"]
+        q12, w12 = q1 + q2, w1 + w2
+        s1, c1, s12, c12 = math.sin(q1), math.cos(q1), math.sin(q12), math.cos(q12)
+        xf = l1 * s1 + l2 * s12
+        yf = yb - l1 * c1 - l2 * c12
+        vxf = l1 * c1 * w1 + l2 * c12 * w12
+        vyf = vb + l1 * s1 * w1 + l2 * s12 * w12
+        d = p["y_ground"] - yf
+        dd = -vyf
+        Fn = 0.0
+        if d > 0.0:
+            if p["hunt_crossley"] != 0.0:
+                dref = p["d_ref_ground"]
+                Fn = p["k_ground"] * dref * (d / dref) ** p["n_ground"] * (1.0 + 1.5 * p["alpha_ground"] * dd)
+            else:
+                Fn = p["k_ground"] * d + p["c_ground"] * dd
+            if Fn < 0.0:
+                Fn = 0.0
+        kt, ct, lim = p["k_ground_t"], p["c_ground_t"], p["mu_ground"] * Fn
+        Fc = kt * zt + ct * vxf
+        if Fc > lim:
+            Fc = lim
+        elif Fc < -lim:
+            Fc = -lim
+        k, dmp = p["k_slider_stop"], p["d_slider_stop"]
+        F_stop = 0.0
+        if yb < p["y_body_min"]:
+            F_stop = max(0.0, k * (p["y_body_min"] - yb) - dmp * vb)
+        elif yb > p["y_body_max"]:
+            F_stop = min(0.0, k * (p["y_body_max"] - yb) - dmp * vb)
+        return {"xf": xf, "yf": yf, "vxf": vxf, "vyf": vyf, "d": d, "Fn": Fn, "Ft": 0.0 - Fc,
+                "z_dot": (Fc - kt * zt) / ct, "F_stop": F_stop}
 
-# state layout: per joint j (0 hip, 1 knee) valve at 6 j + 0..3, pA at 6 j + 4, pB at 6 j + 5; leg at 12..15
+    def rig_accel(self, q1, q2, w1, w2, yb, vb, zt, F1, F2, F_body, r=None):
+        """(a_hip, a_knee, a_body, z_dot) of the 3-DOF rig: the full mass matrix solved by Cholesky."""
+        p = self.p
+        l1, l2, m1, m2 = p["l_femur"], p["l_tibia"], p["m_femur"], p["m_tibia"]
+        d1, d2 = p["c_femur"] * l1, p["c_tibia"] * l2
+        I1, I2, g = p["I_femur"], p["I_tibia"], p["g"]
+        c2, h = math.cos(q2), m2 * l1 * d2 * math.sin(q2)
+        B0 = I1 + m1 * d1 * d1 + I2 + m2 * (l1 * l1 + d2 * d2 + 2.0 * l1 * d2 * c2)
+        B1 = I2 + m2 * (d2 * d2 + l1 * d2 * c2)
+        B2 = I2 + m2 * d2 * d2
+        cq = (-h * (2.0 * w1 * w2 + w2 * w2), h * w1 * w1)
+        q12, w12 = q1 + q2, w1 + w2
+        s12 = math.sin(q12)
+        G = (g * (m1 * d1 + m2 * l1) * math.sin(q1) + g * m2 * d2 * s12, g * m2 * d2 * s12)
+        B01 = (m1 * d1 + m2 * l1) * math.sin(q1) + m2 * d2 * s12
+        B02 = m2 * d2 * s12
+        c0 = (m1 * d1 + m2 * l1) * math.cos(q1) * w1 * w1 + m2 * d2 * math.cos(q12) * w12 * w12
+        r = r or self.rig_forces(q1, q2, w1, w2, yb, vb, zt)
+        c12 = math.cos(q12)
+        jx1, jx2 = l1 * math.cos(q1) + l2 * c12, l2 * c12
+        jy1, jy2 = l1 * math.sin(q1) + l2 * s12, l2 * s12
+        M = p["m_body"] + m1 + m2
+        f0 = r["Fn"] + F_body - p["c_slider"] * vb + r["F_stop"] - M * g - c0
+        f = []
+        for i, (q, w, F) in enumerate(((q1, w1, F1), (q2, w2, F2))):
+            f.append(F * self.lever(i, q) - self.j[i]["damp"] * w + self.limit_torque(i, q, w) - cq[i] - G[i])
+        f[0] += jy1 * r["Fn"] + jx1 * r["Ft"]
+        f[1] += jy2 * r["Fn"] + jx2 * r["Ft"]
+        L00 = math.sqrt(M)
+        L10, L20 = B01 / L00, B02 / L00
+        L11 = math.sqrt(B0 - L10 * L10)
+        L21 = (B1 - L20 * L10) / L11
+        L22 = math.sqrt(B2 - L20 * L20 - L21 * L21)
+        y0 = f0 / L00
+        y1 = (f[0] - L10 * y0) / L11
+        y2 = (f[1] - L20 * y0 - L21 * y1) / L22
+        a2 = y2 / L22
+        a1 = (y1 - L21 * a2) / L11
+        a0 = (y0 - L10 * a1 - L20 * a2) / L00
+        return a1, a2, a0, r["z_dot"]
+
+
+# state layout: per joint j (0 hip, 1 knee) valve at 6 j + 0..3, pA at 6 j + 4, pB at 6 j + 5; leg at 12..15;
+# support rig: y_body, v_body, z (tangential contact spring) at 16..18; then the continuous
+# non-plant states (ModeSwitch w)
 NS = 16
 I_LEG = 12
+I_RIG = 16
 
 
 class Plant:
-    def __init__(self, prm: dict):
+    def __init__(self, prm: dict, n_extra: int = 0):
         self.valves = [Valve(prm[f"valve_{j}"]) for j in JOINTS]
         self.cyls = [Cylinder(prm[f"cyl_{j}"]) for j in JOINTS]
         self.leg = Leg(prm["leg"])
+        self.rig = prm["leg"].get("support_rig", 0.0) != 0.0
+        self.ns = (NS + 3 if self.rig else NS) + n_extra
+        self.i_extra = NS + 3 if self.rig else NS
         self.u = [0.0, 0.0]
+        self.F_body = 0.0
+        self.network = None      # callable(t, s) -> derivatives of the extra states; sets u, F_body
+        self.n_extra = n_extra
 
     def initial_state(self) -> np.ndarray:
-        s = np.zeros(NS)
+        s = np.zeros(self.ns)
         for i in range(2):
             s[6 * i + 4] = self.cyls[i].p["pA_start"]
             s[6 * i + 5] = self.cyls[i].p["pB_start"]
         lp = self.leg.p
-        s[I_LEG:] = (lp["q_hip_start"], lp["q_knee_start"], lp["dq_hip_start"], lp["dq_knee_start"])
+        s[I_LEG:I_LEG + 4] = (lp["q_hip_start"], lp["q_knee_start"], lp["dq_hip_start"], lp["dq_knee_start"])
+        if self.rig:
+            s[I_RIG:I_RIG + 3] = (lp["y_body_start"], lp["v_body_start"], 0.0)
         return s
 
     def atol(self) -> np.ndarray:
-        a = np.empty(NS)
+        a = np.empty(self.ns)
         for i, v in enumerate(self.valves):
             sc = v.p["xv_max"] * 1e-6
             a[6 * i:6 * i + 4] = (sc, sc, sc * v.p["omega_mf"], sc / v.p["Kxv"])
             a[6 * i + 4:6 * i + 6] = 1.0     # Pa (pressures ~ 1e7: rtol dominates)
         a[I_LEG:I_LEG + 2] = 1e-10
-        a[I_LEG + 2:] = 1e-9
+        a[I_LEG + 2:I_LEG + 4] = 1e-9
+        if self.rig:
+            a[I_RIG:I_RIG + 3] = (1e-10, 1e-9, 1e-10)   # m, m/s, m
+        a[self.i_extra:] = 1e-9
         return a
 
     def parts(self, s):
@@ -315,8 +408,32 @@ class Plant:
             out.append((x, v, qA, qB, F))
         return out
 
+    def signals(self, s, parts=None) -> dict:
+        """The plant's output connectors at state s ('<component>.<connector>'), as the C cores
+        compute them: leg (joint, piston, rig), cylinders (pressures, forces), valves (spool, flows)."""
+        parts = parts or self.parts(s)
+        q1, q2, w1, w2 = s[I_LEG:I_LEG + 4]
+        out = {"leg.q_hip": q1, "leg.q_knee": q2, "leg.dq_hip": w1, "leg.dq_knee": w2}
+        for i, j in enumerate(JOINTS):
+            x, v, qA, qB, F = parts[i]
+            pA, pB = s[6 * i + 4], s[6 * i + 5]
+            cyl = self.cyls[i]
+            out.update({f"leg.x_{j}": x, f"leg.v_{j}": v, f"leg.lever_{j}": self.leg.lever(i, s[I_LEG + i]),
+                        f"cyl_{j}.pA": pA, f"cyl_{j}.pB": pB, f"cyl_{j}.F_piston": F,
+                        f"cyl_{j}.F_hydraulic": cyl.Ap * pA - cyl.alpha * cyl.Ap * pB,
+                        f"valve_{j}.xv": self.valves[i].limit(s[6 * i + 1]),
+                        f"valve_{j}.qA": qA, f"valve_{j}.qB": qB})
+        if self.rig:
+            r = self.leg.rig_forces(q1, q2, w1, w2, *s[I_RIG:I_RIG + 3])
+            out.update({"leg.y_body": s[I_RIG], "leg.v_body": s[I_RIG + 1], "leg.F_ground": r["Fn"],
+                        "leg.F_ground_t": r["Ft"], "leg.contact": 1.0 if r["Fn"] > 0.0 else 0.0,
+                        "leg.penetration": r["d"], "leg.foot_x_world": r["xf"], "leg.foot_y_world": r["yf"]})
+        return out
+
     def rhs(self, t, s):
-        ds = np.empty(NS)
+        ds = np.empty(self.ns)
+        if self.network is not None:
+            ds[self.i_extra:] = self.network(t, s)
         parts = self.parts(s)
         for i in range(2):
             x, v, qA, qB, F = parts[i]
@@ -324,7 +441,13 @@ class Plant:
             ds[6 * i + 4:6 * i + 6] = self.cyls[i].derivs(s[6 * i + 4], s[6 * i + 5], qA, qB, x, v)
         ds[I_LEG] = s[I_LEG + 2]
         ds[I_LEG + 1] = s[I_LEG + 3]
-        ds[I_LEG + 2:] = self.leg.accel(*s[I_LEG:I_LEG + 4], parts[0][4], parts[1][4])
+        if self.rig:
+            a1, a2, a0, zd = self.leg.rig_accel(*s[I_LEG:I_LEG + 4], *s[I_RIG:I_RIG + 3],
+                                                parts[0][4], parts[1][4], self.F_body)
+            ds[I_LEG + 2], ds[I_LEG + 3] = a1, a2
+            ds[I_RIG], ds[I_RIG + 1], ds[I_RIG + 2] = s[I_RIG + 1], a0, zd
+        else:
+            ds[I_LEG + 2:I_LEG + 4] = self.leg.accel(*s[I_LEG:I_LEG + 4], parts[0][4], parts[1][4])
         return ds
 
 
@@ -343,91 +466,218 @@ def controller_kind(system_dir: Path) -> tuple[str, list[str]]:
     return kind, ctrl
 
 
+# ---------------------------------------------------------------- the network of the SSD
+
+PLANT_MODELS = ("ServoValve", "AsymmetricCylinder", "LegMechanics")
+PLANT_INPUTS = {("LegMechanics", "F_body")} | {("ServoValve", "u")}
+ALGEBRAIC_MODELS = ("VelocityCompensator", "FlowCompensator")   # stateless cores: y(t) = f(u(t))
+SAMPLED_ANNOTATION = "org.hydroleg.sampled"
+
+
+def system_network(system_dir: Path) -> tuple[dict, set, list]:
+    """(component -> model, the sampled components, connections (a, out, b, in)) of the SSD."""
+    root = ET.parse(system_dir / "SystemStructure.ssd").getroot()
+    comps, sampled = {}, set()
+    for c in root.iter(f"{{{_SSD_NS['ssd']}}}Component"):
+        comps[c.get("name")] = Path(c.get("source")).stem
+        if any(a.get("type") == SAMPLED_ANNOTATION for a in c.iter() if a.tag.endswith("Annotation")):
+            sampled.add(c.get("name"))
+    conns = [(c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
+             for c in root.iter(f"{{{_SSD_NS['ssd']}}}Connection")]
+    return comps, sampled, conns
+
+
+def _order(names: list, conns: list) -> list:
+    """Kahn's algorithm over the connections among `names`, ties by SSD order (as the master)."""
+    pos = {n: i for i, n in enumerate(names)}
+    succ = {n: set() for n in names}
+    for a, _, b, _ in conns:
+        if a in succ and b in succ and a != b:
+            succ[a].add(b)
+    indeg = {n: 0 for n in names}
+    for a in names:
+        for b in succ[a]:
+            indeg[b] += 1
+    out, remaining = [], set(names)
+    while remaining:
+        ready = [n for n in remaining if indeg[n] == 0]
+        if not ready:
+            raise ValueError(f"the reference cannot order the cycle among {sorted(remaining)}")
+        pick = min(ready, key=pos.__getitem__)
+        remaining.discard(pick)
+        out.append(pick)
+        for b in succ[pick]:
+            indeg[b] -= 1
+    return out
+
+
+class ModeSwitchState:
+    """mode_switch.c as a continuous state: dw/dt = (s - w) / T_blend, s = contact > contact_level
+    (the core's exact lag over a step, as h -> 0), u = (1 - w) u_swing + w u_support."""
+
+    def __init__(self, p: dict):
+        self.p = p
+
+    def deriv(self, w, contact):
+        s = 1.0 if contact > self.p["contact_level"] else 0.0
+        return (s - w) / self.p["T_blend"]
+
+    @staticmethod
+    def outputs(w, u):
+        return {"u": (1.0 - w) * u["u_swing"] + w * u["u_support"], "w": w}
+
+
 def simulate_monolithic(stop_time: float, overrides: dict | None = None, rtol: float = 1e-9,
                         method: str = "Radau", filter_to_pid_delay: int = 0,
                         system: str = "leg-position") -> dict:
-    """Monolithic reference of leg-position (or leg-position-lqr / -fl: the same plant under the
-    LQR or the FL controller core); arrays at every sample t_k = k Ts, k = 0 .. stop/Ts.
+    """Monolithic reference of a leg system (leg-position, -lqr, -fl and the support rig's
+    leg-support, -pid, -imc, -improved-imc, -phases); arrays at every sample t_k = k Ts,
+    k = 0 .. stop/Ts.
 
-    Keys: time, leg.q_hip/q_knee/dq_hip/dq_knee, ref_<j>.y, filter.y1/y2/dy1/dy2,
-    valve_<j>.xv/qA/qB, cyl_<j>.pA/pB/F_piston and the controller's commands: pid_<j>.u/u_pid,
-    or lqr.u_<j>, or fl.u_<j> (values at t_k; the controller outputs are the ones computed at
-    t_k and held over [t_k, t_k + Ts)).  The LQR gets F_<j> = the cylinder's F_hydraulic
-    (Ap pA - alpha Ap pB) at t_k, the FL the chamber pressures at t_k, as their SSP connections.
-    filter_to_pid_delay = 1 (diagnostic only, not the reference): the controller at t_k gets the
-    filter output of t_{k-1}, the one-sample delay a Jacobi co-simulation puts between them.
+    The network is read from the system's SSD.  The plant (valves, cylinders, leg; the rig's
+    body slider and ground contact when leg.support_rig) is one ODE.  Every component annotated
+    org.hydroleg.sampled is its C core stepped at t_k (h = Ts), in topological order, its inputs
+    the plant's outputs at t_k, the SignalSources' value at t_k and the outputs of the sampled
+    cores stepped before it at t_k (no communication delay), its outputs held over
+    [t_k, t_k + Ts).  The continuous non-plant components -- VelocityCompensator and
+    FlowCompensator (their stateless C cores) and the ModeSwitch (its blend weight a state of the
+    ODE), and SignalSources feeding them or the plant (a hoist on leg.F_body) -- are evaluated
+    inside the ODE at every time, as the co-simulation does as h -> 0.
+
+    Keys: time, every plant output connector of Plant.signals ("leg.q_hip", "cyl_hip.F_hydraulic",
+    "leg.F_ground", ...), every output of every sampled core ("filter.y1", "pid_hip.u", "lqr.u_hip",
+    "force_ctrl.u", ...), the SignalSources' "<name>.y" and the continuous components' outputs
+    ("flc.u", "switch.w", ...), all at t_k (the controller outputs are the ones computed at t_k).
+    filter_to_pid_delay = 1 (diagnostic only, not the reference): the sampled consumers of the
+    filter get its output of t_{k-1}, the one-sample delay a Jacobi co-simulation puts between them.
     """
     system_dir = SYSTEM_DIR.parent / system
-    kind, cnames = controller_kind(system_dir)
+    comps, sampled, conns = system_network(system_dir)
     prm = parameters(overrides, system_dir)
-    Ts = prm[cnames[0]]["Ts"]
-    for name in cnames[1:] + ["filter"]:
+    names = list(comps)
+    sources = [n for n in names if comps[n] == "SignalSource"]
+    plant_names = [n for n in names if comps[n] in PLANT_MODELS]
+    smp = [n for n in names if n in sampled]
+    cont = [n for n in names if n not in sampled and n not in sources and n not in plant_names]
+    for n in cont:
+        if comps[n] not in ALGEBRAIC_MODELS + ("ModeSwitch",):
+            raise ValueError(f"{system}: the reference has no continuous model of {n} ({comps[n]})")
+    Ts = prm[smp[0]]["Ts"]
+    for name in smp[1:]:
         if abs(prm[name]["Ts"] - Ts) > 1e-15:
-            raise ValueError(f"{name}.Ts = {prm[name]['Ts']} differs from {cnames[0]}.Ts = {Ts}: one sample clock only")
-    plant = Plant(prm)
-    refs = [NamedCore("SignalSource", prm[f"ref_{j}"]) for j in JOINTS]
-    filt = NamedCore("ButterworthFilter", prm["filter"])
-    if kind == "pid":
-        pids = [NamedCore("PID", prm[f"pid_{j}"]) for j in JOINTS]
-    else:
-        ctrl = NamedCore("LQR" if kind == "lqr" else "FeedbackLinearisation", prm[kind])
+            raise ValueError(f"{name}.Ts = {prm[name]['Ts']} differs from {smp[0]}.Ts = {Ts}: one sample clock only")
+    smp = _order(smp, conns)
+    cont = _order(cont, conns)
+    feeds: dict[str, dict[str, tuple[str, str]]] = {n: {} for n in names}   # consumer -> input -> producer
+    for a, ao, b, bi in conns:
+        if a in plant_names and b in plant_names:
+            continue                      # inside the plant ODE
+        if b in plant_names and (comps[b], bi) not in PLANT_INPUTS:
+            raise ValueError(f"{system}: {b}.{bi} fed from {a}.{ao} is not a plant input of the reference")
+        feeds[b][bi] = (a, ao)
+    for n in smp:
+        for bi, (a, ao) in feeds[n].items():
+            if a in cont:
+                raise ValueError(f"{system}: sampled {n}.{bi} reads the continuous {a}.{ao}: not modelled")
+    switches = {n: ModeSwitchState(prm[n]) for n in cont if comps[n] == "ModeSwitch"}
+    i_sw = {n: k for k, n in enumerate(switches)}
+    plant = Plant(prm, n_extra=len(switches))
+    cores = {n: NamedCore(comps[n], prm[n]) for n in smp + sources}
+    # continuous evaluation: the algebraic cores and a second instance of each source (y = value(t))
+    ccores = {n: NamedCore(comps[n], prm[n]) for n in cont if n not in switches}
+    srcs_t = {n: NamedCore("SignalSource", prm[n]) for n in sources
+              if any(feeds[b].get(i, ("",))[0] == n for b in cont + plant_names for i in feeds[b])}
+    held: dict[str, float] = {}           # '<sampled>.<out>' over the current sample
+    plant_in = [(b, bi, feeds[b][bi]) for b in plant_names for bi in feeds[b]]
+    valve_index = {f"valve_{j}": i for i, j in enumerate(JOINTS)}
+
+    def evaluate(t, s, sig):
+        """The continuous non-plant components at (t, s): '<comp>.<out>' values."""
+        val = {}
+        for n in srcs_t:
+            srcs_t[n].step(t, 0.0)
+            val[f"{n}.y"] = srcs_t[n]["y"]
+
+        def get(a, ao):
+            k = f"{a}.{ao}"
+            return val[k] if k in val else (held[k] if k in held else sig[k])
+        for n in cont:
+            u = {bi: get(a, ao) for bi, (a, ao) in feeds[n].items()}
+            if n in switches:
+                for k, v in ModeSwitchState.outputs(s[plant.i_extra + i_sw[n]], u).items():
+                    val[f"{n}.{k}"] = v
+            else:
+                c = ccores[n]
+                c.step(t, 0.0, **u)
+                for k in c.iy:
+                    val[f"{n}.{k}"] = c[k]
+        return val, get
+
+    def network(t, s):
+        sig = plant.signals(s)
+        val, get = evaluate(t, s, sig)
+        for b, bi, (a, ao) in plant_in:
+            if b in valve_index:
+                plant.u[valve_index[b]] = get(a, ao)
+            else:
+                plant.F_body = get(a, ao)
+        ds = np.empty(len(switches))
+        for n, i in i_sw.items():
+            a, ao = feeds[n]["contact"]
+            ds[i] = switches[n].deriv(s[plant.i_extra + i], get(a, ao))
+        return ds
+
+    if cont or srcs_t:
+        plant.network = network
     n = int(round(stop_time / Ts))
-    cmd_keys = ([f"pid_{j}.{v}" for j in JOINTS for v in ("u", "u_pid")] if kind == "pid"
-                else [f"{kind}.u_{j}" for j in JOINTS])
-    keys = (["leg.q_hip", "leg.q_knee", "leg.dq_hip", "leg.dq_knee", "filter.y1", "filter.y2", "filter.dy1",
-             "filter.dy2"] + cmd_keys + [f"{c}_{j}.{v}" for j in JOINTS for c, v in
-                                         (("ref", "y"), ("valve", "xv"), ("valve", "qA"), ("valve", "qB"),
-                                          ("cyl", "pA"), ("cyl", "pB"), ("cyl", "F_piston"))])
-    rec = {k: np.empty(n + 1) for k in keys}
-    rec["time"] = np.arange(n + 1) * Ts
+    rec: dict[str, np.ndarray] = {}
+    times = np.arange(n + 1) * Ts
     s = plant.initial_state()
+    for k, sw in enumerate(switches.values()):
+        s[plant.i_extra + k] = sw.p["w_start"]
     atol = plant.atol()
+
+    def put(key, k, v):
+        if key not in rec:
+            rec[key] = np.empty(n + 1)
+        rec[key][k] = v
     for k in range(n + 1):
         t = k * Ts
-        # sampled parts at t_k, in signal order, with the plant state at t_k
-        ref = [r["y"] for r in refs]        # value(t_k): the source's current output
-        for r in refs:
-            r.step(t, Ts)                   # -> value(t_{k+1}) for the next sample
-        held = [(filt[f"y{i + 1}"], filt[f"dy{i + 1}"]) for i in range(2)]
-        filt.step(t, Ts, x1=s[I_LEG], x2=s[I_LEG + 1])
-        if not filter_to_pid_delay:
-            held = [(filt[f"y{i + 1}"], filt[f"dy{i + 1}"]) for i in range(2)]
-        if kind == "pid":
-            for i, pid in enumerate(pids):
-                pid.step(t, Ts, q_ref=ref[i], q_meas=held[i][0], dq_meas=held[i][1])
-                plant.u[i] = pid["u"]
-        else:
-            meas = {}
-            for i, j in enumerate(JOINTS):
-                meas.update({f"q_ref_{j}": ref[i], f"q_{j}": held[i][0], f"dq_{j}": held[i][1]})
-                pA, pB = s[6 * i + 4], s[6 * i + 5]
-                if kind == "lqr":
-                    cyl = plant.cyls[i]
-                    meas[f"F_{j}"] = cyl.Ap * pA - cyl.alpha * cyl.Ap * pB
+        sig = plant.signals(s)
+        # the sources' value(t_k): their current output (each step gives value(t_{k+1}))
+        src = {f"{m}.y": cores[m]["y"] for m in sources}
+        for m in sources:
+            cores[m].step(t, Ts)
+        before = {f"filter.{o}": cores["filter"][o] for o in cores["filter"].iy} if (
+            filter_to_pid_delay and "filter" in cores) else {}
+        # the sampled parts at t_k, in signal order, with the plant state at t_k
+        now: dict[str, float] = {}
+        for m in smp:
+            inp = {}
+            for bi, (a, ao) in feeds[m].items():
+                key = f"{a}.{ao}"
+                inp[bi] = before[key] if key in before else (
+                    src[key] if key in src else (now[key] if key in now else sig[key]))
+            cores[m].step(t, Ts, **inp)
+            for o in cores[m].iy:
+                now[f"{m}.{o}"] = cores[m][o]
+        held.clear()
+        held.update(now)
+        for b, bi, (a, ao) in plant_in:   # the sampled commands held over the sample
+            if f"{a}.{ao}" in held:
+                if b in valve_index:
+                    plant.u[valve_index[b]] = held[f"{a}.{ao}"]
                 else:
-                    meas.update({f"pA_{j}": pA, f"pB_{j}": pB})
-            ctrl.step(t, Ts, **meas)
-            plant.u[:] = [ctrl[f"u_{j}"] for j in JOINTS]
-        parts = plant.parts(s)
-        rec["leg.q_hip"][k], rec["leg.q_knee"][k], rec["leg.dq_hip"][k], rec["leg.dq_knee"][k] = s[I_LEG:]
-        for c in ("y1", "y2", "dy1", "dy2"):
-            rec[f"filter.{c}"][k] = filt[c]
-        for i, j in enumerate(JOINTS):
-            x, v, qA, qB, F = parts[i]
-            rec[f"ref_{j}.y"][k] = ref[i]
-            if kind == "pid":
-                rec[f"pid_{j}.u"][k] = pids[i]["u"]
-                rec[f"pid_{j}.u_pid"][k] = pids[i]["u_pid"]
-            else:
-                rec[f"{kind}.u_{j}"][k] = ctrl[f"u_{j}"]
-            rec[f"valve_{j}.xv"][k] = plant.valves[i].limit(s[6 * i + 1])
-            rec[f"valve_{j}.qA"][k], rec[f"valve_{j}.qB"][k] = qA, qB
-            rec[f"cyl_{j}.pA"][k], rec[f"cyl_{j}.pB"][k] = s[6 * i + 4], s[6 * i + 5]
-            rec[f"cyl_{j}.F_piston"][k] = F
+                    plant.F_body = held[f"{a}.{ao}"]
+        cval = evaluate(t, s, sig)[0] if cont or srcs_t else {}
+        for d in (sig, now, src, cval):
+            for key, v in d.items():
+                put(key, k, v)
         if k == n:
             break
         sol = solve_ivp(plant.rhs, (t, t + Ts), s, method=method, rtol=rtol, atol=atol)
         if not sol.success:
             raise RuntimeError(f"monolithic reference: solver failed on [{t}, {t + Ts}]: {sol.message}")
         s = sol.y[:, -1].copy()
+    rec["time"] = times
     return rec
