@@ -272,6 +272,10 @@ class Leg:
         return (B2 * tau[0] - B1 * tau[1]) / det, (B0 * tau[1] - B1 * tau[0]) / det
 
     # ---- support rig (leg_mechanics.c rig_forces, rig_coupling, rhs_rig), support_rig = true
+    # contact_mode: None = the C law (contact where d > 0); True / False = the law of the contact /
+    # flight phase continued across d = 0 (the hybrid integration in _integrate switches it at d = 0)
+    contact_mode = None
+
     def rig_forces(self, q1, q2, w1, w2, yb, vb, zt):
         """Foot position / velocity (world), penetration d, normal Fn and tangential Ft force on
         the foot, the tangential spring's stretch rate z_dot and the slider end-stop force."""
@@ -286,10 +290,10 @@ class Leg:
         d = p["y_ground"] - yf
         dd = -vyf
         Fn = 0.0
-        if d > 0.0:
+        if (d > 0.0) if self.contact_mode is None else self.contact_mode:
             if p["hunt_crossley"] != 0.0:
                 dref = p["d_ref_ground"]
-                Fn = p["k_ground"] * dref * (d / dref) ** p["n_ground"] * (1.0 + 1.5 * p["alpha_ground"] * dd)
+                Fn = p["k_ground"] * dref * (max(d, 0.0) / dref) ** p["n_ground"] * (1.0 + 1.5 * p["alpha_ground"] * dd)
             else:
                 Fn = p["k_ground"] * d + p["c_ground"] * dd
             if Fn < 0.0:
@@ -675,9 +679,46 @@ def simulate_monolithic(stop_time: float, overrides: dict | None = None, rtol: f
                 put(key, k, v)
         if k == n:
             break
-        sol = solve_ivp(plant.rhs, (t, t + Ts), s, method=method, rtol=rtol, atol=atol)
-        if not sol.success:
-            raise RuntimeError(f"monolithic reference: solver failed on [{t}, {t + Ts}]: {sol.message}")
-        s = sol.y[:, -1].copy()
+        s = _integrate(plant, t, t + Ts, s, method, rtol, atol)
     rec["time"] = times
     return rec
+
+
+def _integrate(plant: Plant, t0: float, t1: float, s, method: str, rtol: float, atol) -> np.ndarray:
+    """The plant over [t0, t1].  On the rig, as a hybrid system: the contact phase's law (or the
+    flight phase's, no normal force) continued across d = 0 while the solver locates the crossing
+    (a terminal event), then the other phase's from there.  The linear law's force jumps at d = 0
+    (c d' of the landing velocity): a stiff solver cannot step across it, only start at it."""
+    if not plant.rig:
+        sol = solve_ivp(plant.rhs, (t0, t1), s, method=method, rtol=rtol, atol=atol)
+        if not sol.success:
+            raise RuntimeError(f"monolithic reference: solver failed on [{t0}, {t1}]: {sol.message}")
+        return sol.y[:, -1].copy()
+    leg = plant.leg
+
+    def touch(t, x):
+        p = leg.p
+        q1, q12 = x[I_LEG], x[I_LEG] + x[I_LEG + 1]
+        return p["y_ground"] - (x[I_RIG] - p["l_femur"] * math.cos(q1) - p["l_tibia"] * math.cos(q12))
+    touch.terminal = True
+    ta, stuck = t0, 0
+    if leg.contact_mode is None:
+        leg.contact_mode = touch(t0, s) > 0.0
+    try:
+        while True:
+            touch.direction = -1.0 if leg.contact_mode else 1.0
+            sol = solve_ivp(plant.rhs, (ta, t1), s, method=method, rtol=rtol, atol=atol, events=touch)
+            if not sol.success:
+                raise RuntimeError(f"monolithic reference: solver failed on [{ta}, {t1}]: {sol.message}")
+            s = sol.y[:, -1].copy()
+            if sol.status == 0:
+                return s
+            leg.contact_mode = not leg.contact_mode        # touch-down or lift-off at sol.t[-1]
+            stuck = stuck + 1 if sol.t[-1] - ta < 1e-12 else 0
+            if stuck > 4:
+                raise RuntimeError(f"monolithic reference: contact chatters at t = {ta}")
+            ta = sol.t[-1]
+            if t1 - ta <= 1e-15:
+                return s
+    finally:
+        pass
