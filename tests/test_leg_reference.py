@@ -126,3 +126,68 @@ def test_lqr_and_fl_references_and_their_cosim_at_the_default(system, ctrl):
         e[m] = max(np.sqrt(np.mean((r[q][idx] - ref[q]) ** 2)) / np.ptp(ref[q]) * 100
                    for q in ("leg.q_hip", "leg.q_knee"))
     assert 0.0 < e["gauss-seidel"] < e["jacobi"] < 1.0, e
+
+
+# ---------------------------------------------------------------- the support rig (support_rig = true)
+
+RIG = parameters(system_dir=__import__("fmus.reference.leg_system", fromlist=["SYSTEM_DIR"]).SYSTEM_DIR.parent
+                 / "leg-support-phases")["leg"]
+
+
+@pytest.mark.parametrize("hunt_crossley", [0.0, 1.0])
+@pytest.mark.parametrize("q1,q2,w1,w2,yb,vb,F1,F2,Fb", [
+    (0.5236, -1.0472, 0.0, 0.0, -0.012, -0.3, 500.0, -300.0, 0.0),      # in the air
+    (0.5236, -1.0472, 0.0, 0.0, -0.0205, -0.3, 500.0, -300.0, 0.0),     # landing, 0.5 mm penetration
+    (0.5236, -1.0472, 0.3, -0.5, -0.0215, 0.1, -100.0, 200.0, 150.0),   # in contact, foot sliding
+    (0.7, -1.3, 1.0, -2.0, -0.05, 0.2, -100.0, 200.0, 150.0)])
+def test_rig_port_matches_leg_core(q1, q2, w1, w2, yb, vb, F1, F2, Fb, hunt_crossley):
+    """Leg.rig_forces / rig_accel against the LegMechanics core with support_rig: the foot, the
+    contact forces and the accelerations of one tiny step (Radau of the port over the same step)."""
+    from fmus.reference.leg_system import NamedCore
+    p = dict(RIG, q_hip_start=q1, q_knee_start=q2, dq_hip_start=w1, dq_knee_start=w2, y_body_start=yb,
+             v_body_start=vb, hunt_crossley=hunt_crossley)
+    c = NamedCore("LegMechanics", p)
+    leg = Leg(p)
+    h = 1e-9
+    c.step(0.0, h, F_hip=F1, F_knee=F2, F_body=Fb)
+
+    def rhs(t, s):
+        a1, a2, a0, zd = leg.rig_accel(*s, F1, F2, Fb)
+        return [s[2], s[3], a1, a2, s[5], a0, zd]
+    sol = solve_ivp(rhs, (0, h), [q1, q2, w1, w2, yb, vb, 0.0], method="Radau", rtol=1e-12, atol=1e-16)
+    x = sol.y[:, -1]
+    a_core = ((c["dq_hip"] - w1) / h, (c["dq_knee"] - w2) / h, (c["v_body"] - vb) / h)
+    a_mono = ((x[2] - w1) / h, (x[3] - w2) / h, (x[5] - vb) / h)
+    for i in range(3):
+        assert a_core[i] == pytest.approx(a_mono[i], rel=1e-5, abs=1e-4)
+    r = leg.rig_forces(*x)
+    assert c["F_ground"] == pytest.approx(r["Fn"], rel=1e-6, abs=1e-6)
+    assert c["F_ground_t"] == pytest.approx(r["Ft"], rel=1e-5, abs=1e-6)
+    assert c["contact"] == (1.0 if r["Fn"] > 0 else 0.0)
+    assert c["penetration"] == pytest.approx(r["d"], rel=1e-9, abs=1e-12)
+    assert c["foot_x_world"] == pytest.approx(r["xf"], rel=1e-9, abs=1e-12)
+    assert c["foot_y_world"] == pytest.approx(r["yf"], rel=1e-9, abs=1e-12)
+
+
+def test_support_reference_falls_and_stands():
+    """leg-support: the body falls 10 mm onto the (linear) ground, bounces and stands: at 0.5 s the
+    ground carries the weight of the rig and the body rests at its static penetration."""
+    r = simulate_monolithic(0.5, system="leg-support")
+    p = RIG
+    W = (p["m_body"] + p["m_femur"] + p["m_tibia"]) * p["g"]
+    assert r["leg.contact"][0] == 0.0 and r["leg.F_ground"].max() > 2 * W
+    assert r["leg.F_ground"][-1] == pytest.approx(W, rel=2e-3)
+    assert abs(r["leg.v_body"][-1]) < 1e-3
+    assert np.min(r["leg.F_ground"]) >= 0.0
+
+
+@pytest.mark.xfail(strict=True, reason="measured 3.5 % (q), 3.1 % (F_hip) for Gauss-Seidel 0.25 ms; not within 1 %; "
+                                       "see docs/cosim-accuracy.md")
+def test_support_pid_default_cosim_within_one_percent():
+    from ssp.experiments.common import simulate, nrmse_pct
+    from ssp.experiments.leg_accuracy import tlm_overrides
+    ref = simulate_monolithic(0.3, system="leg-support-pid")
+    r = simulate("leg-support-pid", tlm_overrides(2.5e-4), 0.3, 2.5e-4, "gauss-seidel").result
+    idx = np.searchsorted(r.time, ref["time"] - 1e-9)
+    e = max(nrmse_pct(np.asarray(r[q])[idx], ref[q]) for q in ("leg.q_hip", "leg.q_knee", "cyl_hip.F_hydraulic"))
+    assert e < 1.0, e

@@ -82,9 +82,10 @@ STUDIES = {
 
 # The other systems with a monolithic reference, checked at their default master and step only
 # (every master is run there once, at that step): the same plants under the LoadCompensator, a
-# variable load, the LQR and the FL controller.  The leg-support systems have none (the support
-# rig's body slider and ground contact are not in fmus/reference/leg_system.py); they are
-# compared with OSP libcosim instead (tests/test_interop.py).
+# variable load, the LQR and the FL controller, and the support rig's five systems (body slider and
+# ground contact in fmus/reference/leg_system.py; their own references, 0.5 s: the fall onto the
+# ground or the force loop's settling to 300 N; -phases: its touch-down and standing, not the
+# lift-off at 1.5 s, to keep the wall time).
 CHECKS = {
     "hdu_variable_load": Study("hdu-variable-load", 3.0, (), ("hdu.F_out",), "hdu-variable-load",
                                _no_overrides, "hdu-variable-load: output force"),
@@ -94,6 +95,14 @@ CHECKS = {
                               tlm_overrides, "leg-position-lqr (leg-step references): joint angles"),
     "leg_position_fl": Study("leg-position-fl", 1.0, (), ("leg.q_hip", "leg.q_knee"), "leg-step",
                              tlm_overrides, "leg-position-fl (leg-step references): joint angles"),
+    "leg_support": Study("leg-support", 0.5, (), ("leg.q_hip", "leg.q_knee"), "imc-force",
+                         tlm_overrides, "leg-support (10 mm fall onto the ground): joint angles"),
+    **{n.replace("-", "_"): Study(n, 0.5, (), ("leg.q_hip", "leg.q_knee", "cyl_hip.F_hydraulic"), "imc-force",
+                                  tlm_overrides, f"{n} (300 N hip force reference): joint angles, hip force")
+       for n in ("leg-support-pid", "leg-support-imc", "leg-support-improved-imc")},
+    "leg_support_phases": Study("leg-support-phases", 0.6, (), ("leg.q_hip", "leg.q_knee", "cyl_hip.F_hydraulic"),
+                                "support-phases", tlm_overrides,
+                                "leg-support-phases (fall, touch-down, standing): joint angles, hip force"),
 }
 
 
@@ -300,8 +309,8 @@ def cosim_accuracy(out: Path, master: str | None = PER_SYSTEM, step: float | Non
                        "defaults": {n: {"master": d[0], "step_s": d[1], "from_experiment": study(n).defaults_of}
                                     for n, d in defaults.items()},
                        "checked_at_the_default_step_only": {n: st.system for n, st in CHECKS.items()},
-                       "no_monolithic_reference": "leg-support, leg-support-pid, -imc, -improved-imc, -phases "
-                                                  "(compared with OSP libcosim: tests/test_interop.py)",
+                       "support_rig": "leg-support*: reference fmus/reference/leg_system.py with the rig "
+                                      "(hybrid contact integration); force systems also compare cyl_hip.F_hydraulic",
                        "target_1pct_met_at_default": met,
                        "masters": list(all_masters),
                        "steps_s": {n: sorted({r.step for (nn, _, _), r in records.items() if nn == n})
