@@ -704,7 +704,7 @@ def _integrate(plant: Plant, t0: float, t1: float, s, method: str, rtol: float, 
     ta, stuck = t0, 0
     if leg.contact_mode is None:
         leg.contact_mode = touch(t0, s) > 0.0
-    try:
+    if True:
         while True:
             touch.direction = -1.0 if leg.contact_mode else 1.0
             sol = solve_ivp(plant.rhs, (ta, t1), s, method=method, rtol=rtol, atol=atol, events=touch)
@@ -715,10 +715,12 @@ def _integrate(plant: Plant, t0: float, t1: float, s, method: str, rtol: float, 
                 return s
             leg.contact_mode = not leg.contact_mode        # touch-down or lift-off at sol.t[-1]
             stuck = stuck + 1 if sol.t[-1] - ta < 1e-12 else 0
-            if stuck > 4:
-                raise RuntimeError(f"monolithic reference: contact chatters at t = {ta}")
             ta = sol.t[-1]
+            if stuck > 4:     # the crossing found again and again at one instant: the C law (d > 0) to t1
+                leg.contact_mode = None
+                sol = solve_ivp(plant.rhs, (ta, t1), s, method=method, rtol=rtol, atol=atol)
+                if not sol.success:
+                    raise RuntimeError(f"monolithic reference: contact chatters at t = {ta}: {sol.message}")
+                return sol.y[:, -1].copy()
             if t1 - ta <= 1e-15:
                 return s
-    finally:
-        pass
