@@ -768,7 +768,6 @@ class Simulation:
                 set_slow(u, t)
 
         t_wall0 = _time.perf_counter()
-        tmp = tempfile.TemporaryDirectory(prefix="ssp_fmus_")
         t = start_time
         # inf * 0 in the finiteness probe is meant to give nan: no warning for it
         np_err = np.seterr(invalid="ignore")
@@ -777,10 +776,8 @@ class Simulation:
             for i, u in enumerate(self.units):
                 u.logs.clear()
                 u.instantiated = u.initialized = u.failed_hard = False
-                unzipdir = Path(tmp.name) / f"{i:03d}"
                 try:
-                    check_archive(u.fmu_path)  # FMUs inside the SSP are untrusted too
-                    fmpy.extract(str(u.fmu_path), unzipdir=str(unzipdir))
+                    unzipdir = _extracted(u.fmu_path)
                     u.fmu = FMU2Slave(guid=u.md.guid, unzipDirectory=str(unzipdir),
                                       modelIdentifier=u.md.coSimulation.modelIdentifier,
                                       instanceName=u.name)
@@ -1270,10 +1267,6 @@ class Simulation:
         finally:
             np.seterr(**np_err)
             self._free_all()
-            try:
-                tmp.cleanup()
-            except OSError:
-                pass
 
     def _free_all(self):
         for u in reversed(self.units):
@@ -1299,6 +1292,32 @@ class Simulation:
                 u.fmu = None
                 u.handle = None
                 u.instantiated = u.initialized = False
+
+
+# Extracted FMUs, one folder per content (sha256) for the life of the process.  Every FMU
+# instance loads the shim, pythonfmu's library (never unloaded: it owns the interpreter state)
+# and its C core from its folder; a fresh folder per run would map them anew each time (about
+# 18 mappings per FMU), and a long process (the test suite, `hydroleg run all`) would reach the
+# kernel's limit of 65530 mappings ("failed to map segment from shared object").  The same
+# content in the same folder is mapped once; instances share the libraries, not their state.
+_EXTRACT_ROOT: tempfile.TemporaryDirectory | None = None
+_EXTRACTED: dict[str, Path] = {}
+
+
+def _extracted(fmu_path: Path) -> Path:
+    global _EXTRACT_ROOT
+    import hashlib
+    digest = hashlib.sha256(Path(fmu_path).read_bytes()).hexdigest()
+    d = _EXTRACTED.get(digest)
+    if d is not None and d.is_dir():
+        return d
+    if _EXTRACT_ROOT is None:
+        _EXTRACT_ROOT = tempfile.TemporaryDirectory(prefix="ssp_fmus_")
+    d = Path(_EXTRACT_ROOT.name) / digest[:24]
+    check_archive(fmu_path)  # FMUs inside the SSP are untrusted too
+    fmpy.extract(str(fmu_path), unzipdir=str(d))
+    _EXTRACTED[digest] = d
+    return d
 
 
 def simulate_ssp(path, stop_time: float | None = None, step_size: float | None = None,

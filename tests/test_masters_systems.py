@@ -213,3 +213,21 @@ def test_iterative_samples_the_controllers_at_the_start_of_the_step(built, name)
     assert it.stats["iterated_signals"] == 0 and it.stats["sampled_held"] >= 1, it.stats
     assert it.stats["max_iterations_used"] == 1 and it.stats["stalled"] == 0, it.stats
     assert np.array_equal(it.data, gs.data)
+
+
+def test_repeated_runs_do_not_map_the_fmu_libraries_again(built):
+    """Every run used to extract its FMUs to a fresh folder, so each FMU instance mapped the shim,
+    pythonfmu's library (never unloaded) and its C core anew: about 18 mappings per FMU and run,
+    and a long process (this test suite) ran into the kernel's 65530 ("failed to map segment from
+    shared object").  The extraction is now kept per content: after the first run the count of
+    mappings stays where it is."""
+    def n_maps():
+        with open("/proc/self/maps") as f:
+            return sum(1 for _ in f)
+    with open_ssp(systems.ssp_path("leg-position")) as folder:
+        sim = Simulation(read_ssd(folder))
+        sim.run(0.005, STEP, master="jacobi")
+        before = n_maps()
+        for _ in range(5):
+            sim.run(0.005, STEP, master="jacobi")
+    assert n_maps() - before < 20, (before, n_maps())
