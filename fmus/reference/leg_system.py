@@ -684,13 +684,23 @@ def simulate_monolithic(stop_time: float, overrides: dict | None = None, rtol: f
     return rec
 
 
+def _solve(plant: Plant, span, s, method: str, rtol: float, atol, **kw):
+    """solve_ivp with `method`; where it fails on an interval, LSODA on that interval (Radau cannot
+    step leg-support-phases' Hunt-Crossley contact near d = 0, where d^n has an unbounded slope;
+    LSODA switches to a non-stiff method there: both give the same first peak to 1e-4)."""
+    sol = solve_ivp(plant.rhs, span, s, method=method, rtol=rtol, atol=atol, **kw)
+    if not sol.success and method != "LSODA":
+        sol = solve_ivp(plant.rhs, span, s, method="LSODA", rtol=rtol, atol=atol, **kw)
+    return sol
+
+
 def _integrate(plant: Plant, t0: float, t1: float, s, method: str, rtol: float, atol) -> np.ndarray:
     """The plant over [t0, t1].  On the rig, as a hybrid system: the contact phase's law (or the
     flight phase's, no normal force) continued across d = 0 while the solver locates the crossing
     (a terminal event), then the other phase's from there.  The linear law's force jumps at d = 0
     (c d' of the landing velocity): a stiff solver cannot step across it, only start at it."""
     if not plant.rig:
-        sol = solve_ivp(plant.rhs, (t0, t1), s, method=method, rtol=rtol, atol=atol)
+        sol = _solve(plant, (t0, t1), s, method, rtol, atol)
         if not sol.success:
             raise RuntimeError(f"monolithic reference: solver failed on [{t0}, {t1}]: {sol.message}")
         return sol.y[:, -1].copy()
@@ -704,23 +714,22 @@ def _integrate(plant: Plant, t0: float, t1: float, s, method: str, rtol: float, 
     ta, stuck = t0, 0
     if leg.contact_mode is None:
         leg.contact_mode = touch(t0, s) > 0.0
-    if True:
-        while True:
-            touch.direction = -1.0 if leg.contact_mode else 1.0
-            sol = solve_ivp(plant.rhs, (ta, t1), s, method=method, rtol=rtol, atol=atol, events=touch)
+    while True:
+        touch.direction = -1.0 if leg.contact_mode else 1.0
+        sol = _solve(plant, (ta, t1), s, method, rtol, atol, events=touch)
+        if not sol.success:
+            raise RuntimeError(f"monolithic reference: solver failed on [{ta}, {t1}]: {sol.message}")
+        s = sol.y[:, -1].copy()
+        if sol.status == 0:
+            return s
+        leg.contact_mode = not leg.contact_mode        # touch-down or lift-off at sol.t[-1]
+        stuck = stuck + 1 if sol.t[-1] - ta < 1e-12 else 0
+        ta = sol.t[-1]
+        if stuck > 4:     # the crossing found again and again at one instant: the C law (d > 0) to t1
+            leg.contact_mode = None
+            sol = _solve(plant, (ta, t1), s, method, rtol, atol)
             if not sol.success:
-                raise RuntimeError(f"monolithic reference: solver failed on [{ta}, {t1}]: {sol.message}")
-            s = sol.y[:, -1].copy()
-            if sol.status == 0:
-                return s
-            leg.contact_mode = not leg.contact_mode        # touch-down or lift-off at sol.t[-1]
-            stuck = stuck + 1 if sol.t[-1] - ta < 1e-12 else 0
-            ta = sol.t[-1]
-            if stuck > 4:     # the crossing found again and again at one instant: the C law (d > 0) to t1
-                leg.contact_mode = None
-                sol = solve_ivp(plant.rhs, (ta, t1), s, method=method, rtol=rtol, atol=atol)
-                if not sol.success:
-                    raise RuntimeError(f"monolithic reference: contact chatters at t = {ta}: {sol.message}")
-                return sol.y[:, -1].copy()
-            if t1 - ta <= 1e-15:
-                return s
+                raise RuntimeError(f"monolithic reference: contact chatters at t = {ta}: {sol.message}")
+            return sol.y[:, -1].copy()
+        if t1 - ta <= 1e-15:
+            return s

@@ -84,8 +84,8 @@ STUDIES = {
 # (every master is run there once, at that step): the same plants under the LoadCompensator, a
 # variable load, the LQR and the FL controller, and the support rig's five systems (body slider and
 # ground contact in fmus/reference/leg_system.py; their own references, 0.5 s: the fall onto the
-# ground or the force loop's settling to 300 N).  leg-support-phases is not checked: its
-# reference's stiff solver fails in the Hunt-Crossley contact (0.507 s, after the touch-down).
+# ground or the force loop's settling to 300 N; leg-support-phases: its 2.5 s of swing,
+# touch-down, support and lift-off).
 CHECKS = {
     "hdu_variable_load": Study("hdu-variable-load", 3.0, (), ("hdu.F_out",), "hdu-variable-load",
                                _no_overrides, "hdu-variable-load: output force"),
@@ -101,6 +101,10 @@ CHECKS = {
     **{n.replace("-", "_"): Study(n, 0.5, (), ("leg.q_hip", "leg.q_knee", "cyl_hip.F_hydraulic"), "imc-force",
                                   tlm_overrides, f"{n} (300 N hip force reference): joint angles, hip force")
        for n in ("leg-support-pid", "leg-support-imc", "leg-support-improved-imc")},
+    # swing, touch-down onto Hunt-Crossley ground, support, lift-off: the whole 2.5 s experiment
+    "leg_support_phases": Study("leg-support-phases", 2.5, (), ("leg.q_hip", "leg.q_knee", "cyl_hip.F_hydraulic"),
+                                "support-phases", tlm_overrides,
+                                "leg-support-phases (swing, touch-down, support, lift-off): joint angles, hip force"),
 }
 
 
