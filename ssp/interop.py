@@ -17,6 +17,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
 import tempfile
 import time
@@ -91,6 +92,11 @@ def run_libcosim(path, stop_time: float, step_size: float) -> Result:
             t_ns, _, vals = obs.time_series_real_samples(idx, ref, 1, n_steps)
             cols.append(np.asarray(vals, float))
             time_s = np.asarray(t_ns, float) / 1e9 if time_s is None else time_s
+        # free the execution (and with it our FMU instances, whose slaves live in this same
+        # interpreter) now, not during interpreter shutdown: left to the end it intermittently
+        # corrupted the heap at exit ("corrupted double-linked list", about 1 run in 10)
+        del obs, ex
+        gc.collect()
         return Result(time=time_s, columns=[s[0] for s in series], data=np.column_stack(cols), wall_time_s=wall)
 
 

@@ -201,7 +201,7 @@ class Simulation:
         (its delay is the communication step, for fixed-step masters) gets T_line = max_step for
         the run: under a varying step its delay stays fixed (the component keeps the waves it
         received, components/common/hl_line.h).  Returns {component: T_line}."""
-        ends = {e for c in self.system.connections if getattr(c, "delay_line", False)
+        ends = {e for c in self.system.connections if c.delay_line
                 for e in (c.start_element, c.end_element)}
         out = {}
         for name in sorted(ends):
@@ -773,7 +773,7 @@ class Simulation:
         np_err = np.seterr(invalid="ignore")
         try:
             # ------------------------------------------------------ instantiate
-            for i, u in enumerate(self.units):
+            for u in self.units:
                 u.logs.clear()
                 u.instantiated = u.initialized = u.failed_hard = False
                 try:
@@ -922,9 +922,7 @@ class Simulation:
                 limiting: dict[str, int] = {}
 
                 # the Jacobi step in C (ssp/kernel: the same calls, order and arithmetic) when it can
-                akern = _kernel.prepare(units, [1] * len(units), signals, "jacobi", np.zeros((1, 1)),
-                                        np.zeros(0, dtype=np.intp), 1 << 62,
-                                        slow=any(p[15] or p[16] for p in plan))
+                akern = None if any(p[15] or p[16] for p in plan) else _kernel.prepare_step(units, signals, "jacobi")
 
                 def jacobi(t0, hh):
                     if akern is not None:
@@ -1086,8 +1084,7 @@ class Simulation:
                         out_start=p[0].out_start,
                         in_idx=np.asarray([slot[feeds[(p[0].name, cn)]] + (n_sig if (p[0].name, cn) in held_in else 0)
                                            for cn in p[0].real_in], dtype=np.intp)) for p in plan]
-                    ikern = _kernel.prepare(wrapped, [1] * len(plan), sig2, "gauss-seidel", np.zeros((1, 1)),
-                                            np.zeros(0, dtype=np.intp), 1 << 62, slow=False)
+                    ikern = _kernel.prepare_step(wrapped, sig2, "gauss-seidel")
 
                 def evaluate_c(t, x, o):
                     out_region[x_slots] = x

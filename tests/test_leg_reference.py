@@ -187,15 +187,13 @@ def test_support_pid_default_cosim_within_one_percent():
     Gauss-Seidel with plain exchange and lumped hoses at 10 us agrees with it to 0.02 %.  Before
     Gauss-Seidel fed the transmission lines their start-of-step value the TLM figure was 3.5 %."""
     from ssp.experiments.common import simulate, nrmse_pct
-    from ssp.experiments.leg_accuracy import tlm_overrides
+    from ssp.experiments.leg_accuracy import plain_overrides, tlm_overrides
     ref = simulate_monolithic(0.3, system="leg-support-pid")
     r = simulate("leg-support-pid", tlm_overrides(2.5e-4), 0.3, 2.5e-4, "gauss-seidel").result
     idx = np.searchsorted(r.time, ref["time"] - 1e-9)
     e = max(nrmse_pct(np.asarray(r[q])[idx], ref[q]) for q in ("leg.q_hip", "leg.q_knee", "cyl_hip.F_hydraulic"))
     assert e < 1.0, e
-    plain = {f"{c}_{j}.tlm": False for c in ("cyl", "valve") for j in ("hip", "knee")}
-    plain.update({f"cyl_{j}.V_hose{s}": 2e-6 for j in ("hip", "knee") for s in "AB"})
-    r = simulate("leg-support-pid", plain, 0.3, 1e-5, "gauss-seidel").result
+    r = simulate("leg-support-pid", plain_overrides(), 0.3, 1e-5, "gauss-seidel").result
     idx = np.searchsorted(r.time, ref["time"] - 1e-9)
     e = max(nrmse_pct(np.asarray(r[q])[idx], ref[q]) for q in ("leg.q_hip", "leg.q_knee", "cyl_hip.F_hydraulic"))
     assert e < 0.05, e

@@ -149,10 +149,8 @@ def test_gauss_seidel_tlm_converges_to_the_lumped_hoses_in_a_system():
     with h (measured 0.26 / 0.070 / 0.017 % of the hip force's range at 250 / 62.5 / 15.6 us);
     fed without delay one way, a line held half its oil and the difference stayed at 6.8 %."""
     from ssp.experiments.common import simulate
-    from ssp.experiments.leg_accuracy import tlm_overrides
-    plain = {f"{c}_{j}.tlm": False for c in ("cyl", "valve") for j in ("hip", "knee")}
-    plain.update({f"cyl_{j}.V_hose{s}": V_HOSE for j in ("hip", "knee") for s in "AB"})
-    ref = simulate("leg-support-pid", plain, 0.1, 5e-6, "gauss-seidel").result
+    from ssp.experiments.leg_accuracy import plain_overrides, tlm_overrides
+    ref = simulate("leg-support-pid", plain_overrides(), 0.1, 5e-6, "gauss-seidel").result
     e = []
     for h in (2.5e-4, 6.25e-5):
         r = simulate("leg-support-pid", tlm_overrides(h), 0.1, h, "gauss-seidel").result

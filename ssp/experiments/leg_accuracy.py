@@ -36,6 +36,14 @@ def tlm_overrides(h: float) -> dict:
     return {f"{c}_{j}.{z}": zc for c in ("valve", "cyl") for j in JOINTS for z in ("Zc_A", "Zc_B")}
 
 
+def plain_overrides() -> dict:
+    """The lumped counterpart of the transmission lines: plain valve-cylinder exchange with the
+    hose volume V_HOSE in the chambers (what the monolithic references model)."""
+    ov = {f"{c}_{j}.tlm": False for c in ("cyl", "valve") for j in JOINTS}
+    ov.update({f"cyl_{j}.V_hose{side}": V_HOSE for j in JOINTS for side in "AB"})
+    return ov
+
+
 def _key(master: str, step: float) -> str:
     return f"{master.replace('-', '_')}_{step:g}".replace(".", "p").replace("-", "m")
 

@@ -144,6 +144,13 @@ def prepare(units, mults, signals, mode, rec, perm, every, slow: bool, hold: tup
     return Kernel(lib, units, mults, signals, mode, rec, perm, every, hold)
 
 
+def prepare_step(units, signals, mode: str):
+    """A kernel for single unrecorded steps (kern.run(t, h, 0, 1, 0)): the adaptive master's
+    Jacobi attempts and the iterative master's passes; None where prepare would give none."""
+    return prepare(units, [1] * len(units), signals, mode, np.zeros((1, 1)), np.zeros(0, dtype=np.intp),
+                   1 << 62, slow=False)
+
+
 def time_unit(fmu, in_vr, in_buf, out_vr, out_buf, series: np.ndarray, n_steps: int, h: float) -> float:
     """Seconds per step of setReal + doStep + getReal on one instantiated fmpy FMU2Slave, called
     from C like the hot loop calls them (the benchmark's FMI-call floor)."""
