@@ -3,22 +3,27 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 OUT    ?= out
+# The lock: the exact versions CI tested, for the packages and for pip's isolated build environments
+LOCK   := .ci/constraints.txt
+export PIP_CONSTRAINT       := $(abspath $(LOCK))
+export PIP_BUILD_CONSTRAINT := $(abspath $(LOCK))
+export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: env build run test bench soak clean
+.PHONY: env build run test bench soak clean lock
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml $(LOCK)
 	@# OSP libcosim (libcosimpy, used by the interoperability tests) needs Debian's libtbb12
 	@ldconfig -p | grep -q 'libtbb.so.12' || (apt-get update -qq && apt-get install -y -qq libtbb12) || \
 		echo "warning: libtbb12 missing and not installable here; the libcosim tests will be skipped"
 	python3 -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q pip setuptools
 	$(PY) -m pip install -q -e '.[test]'
 	touch $(STAMP)
 
 env: $(STAMP)
 
 build: env
-	$(PY) -m fmus.build
+	$(VENV)/bin/hydroleg build
 
 run: build
 	$(VENV)/bin/hydroleg run all --out $(OUT)
@@ -34,3 +39,15 @@ soak: build
 
 clean:
 	rm -rf build $(OUT)
+
+# Refresh the lock: resolve pyproject.toml's ranges anew in a scratch venv and freeze it.
+# Then `make test` (it reinstalls .venv from the new lock) and commit .ci/constraints.txt.
+lock: export PIP_CONSTRAINT :=
+lock: export PIP_BUILD_CONSTRAINT :=
+lock:
+	rm -rf .venv-lock && python3 -m venv .venv-lock
+	.venv-lock/bin/pip install -q --upgrade pip setuptools build
+	.venv-lock/bin/pip install -q '.[test]'
+	{ sed -n '/^#/p' $(LOCK); .venv-lock/bin/pip freeze --all --exclude hydroleg; } > $(LOCK).new
+	mv $(LOCK).new $(LOCK) && rm -rf .venv-lock
+	@echo "lock refreshed: review 'git diff $(LOCK)', run 'make test', commit"

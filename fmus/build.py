@@ -1,4 +1,4 @@
-"""Build every component into an FMI 2.0 co-simulation FMU, and pack the SSP systems.
+"""Build every component into an FMI 2.0 co-simulation FMU (pythonfmu, with the C core inside).
 
 For each folder under components/ (with a <Model>.toml, a C core and slave.py):
   1. generate the C header from the table and compile the core (system cc);
@@ -25,14 +25,14 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
-from . import ccompile, table as tbl
+from . import ccompile, paths, table as tbl
 from .units import BASE, base_unit
 
-ROOT = ccompile.ROOT
-COMPONENTS = ROOT / "components"
-BUILD = Path(os.environ.get("HYDROLEG_BUILD", ROOT / "build"))
-FMU_DIR = BUILD / "fmus"
-SSP_DIR = BUILD / "ssp"
+ROOT = paths.ROOT
+COMPONENTS = paths.COMPONENTS
+BUILD = paths.BUILD
+FMU_DIR = paths.FMU_DIR
+SSP_DIR = paths.SSP_DIR
 HERE = Path(__file__).resolve().parent
 
 
@@ -115,7 +115,7 @@ def _annotate_model_description(xml_bytes: bytes, table: tbl.Table) -> bytes:
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
 
 
-IMPORT_LINE = "from fmus.slave_base import CoreSlave as Fmi2Slave"
+IMPORT_LINE = "from hydroleg.fmus.slave_base import CoreSlave as Fmi2Slave"
 
 
 def slave_module(slave_py: Path) -> str:
@@ -184,10 +184,7 @@ def build_all(out_dir: Path = FMU_DIR) -> list[Path]:
 
 def main() -> None:
     for p in build_all():
-        print(f"built {p.relative_to(ROOT)}")
-    from ssp import systems
-    for p in systems.pack_all():
-        print(f"packed {p.relative_to(ROOT)}")
+        print(f"built {p}")
 
 
 if __name__ == "__main__":

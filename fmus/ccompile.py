@@ -6,10 +6,10 @@ import shutil
 import subprocess
 from pathlib import Path
 
-from . import table as tbl
+from . import paths, table as tbl
 
-ROOT = Path(__file__).resolve().parent.parent
-COMMON = ROOT / "components" / "common"
+ROOT = paths.ROOT
+COMMON = paths.COMMON
 COMMON_SOURCES = ("hl_common.c", "hl_integrator.c", "hl_valve.c", "hl_pid.c", "hl_imc.c", "hl_line.c")
 CFLAGS = ["-O2", "-std=c99", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror",
           "-fno-fast-math", "-D_POSIX_C_SOURCE=200809L"]
@@ -48,7 +48,7 @@ _BUILT: dict[str, tuple[Path, tbl.Table]] = {}
 
 def component_dir(model: str) -> Path:
     """The folder under components/ whose table is <model>.toml."""
-    for d in sorted((ROOT / "components").iterdir()):
+    for d in sorted(paths.COMPONENTS.iterdir()):
         if (d / f"{model}.toml").exists():
             return d
     raise KeyError(f"no component with a table {model}.toml")
@@ -57,10 +57,10 @@ def component_dir(model: str) -> Path:
 def load_core(model: str, params: dict | None = None, build_dir: Path | None = None):
     """A created C core (fmus.slave_base.CCore) of one component, outside any FMU:
     for benchmarks, references and tests.  Compiled once per process into
-    build_dir (default build/cores/<model>); parameters = table defaults + params."""
+    build_dir (default paths.CORES_DIR/<model>); parameters = table defaults + params."""
     from .slave_base import CCore
     if model not in _BUILT:
-        out = build_dir or ROOT / "build" / "cores" / model
+        out = build_dir or paths.CORES_DIR / model
         _BUILT[model] = compile_core(component_dir(model), out)
     lib, table = _BUILT[model]
     core = CCore(str(lib))

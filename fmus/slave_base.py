@@ -6,7 +6,7 @@ one interpreter.  Depends on the standard library and pythonfmu only.
 
 A component slave is glue only::
 
-    from fmus.slave_base import CoreSlave as Fmi2Slave
+    from hydroleg.fmus.slave_base import CoreSlave as Fmi2Slave
 
     class VariableLoadHDU(Fmi2Slave):
         description = "..."

@@ -29,12 +29,12 @@ from pathlib import Path
 
 import numpy as np
 
-from fmus import build, table
-from fmus.ccompile import load_core
-from fmus.reference.hdu import PythonHDU
-from fmus.slave_base import CCore
+from hydroleg.fmus import build, table
+from hydroleg.fmus.ccompile import load_core
+from hydroleg.fmus.reference.hdu import PythonHDU
+from hydroleg.fmus.slave_base import CCore
 
-from . import kernel, systems
+from . import kernel, packing
 from .archive import open_ssp
 from .master import CosimError, Simulation
 from .reader import read_ssd
@@ -49,7 +49,7 @@ def _core(model: str, params: dict) -> tuple[CCore, table.Table]:
 
 
 def _ssv_params(system: str, component: str) -> dict:
-    with open_ssp(systems.ssp_path(system)) as folder:
+    with open_ssp(packing.ssp_path(system)) as folder:
         s = read_ssd(folder)
         return dict(next(c for c in s.components if c.name == component).parameter_values)
 
@@ -74,7 +74,7 @@ def _measure_cosim() -> tuple[dict, object]:
     best = None
     for _ in range(REPEAT):
         t0 = time.perf_counter()
-        with open_ssp(systems.ssp_path("hdu-step")) as folder:
+        with open_ssp(packing.ssp_path("hdu-step")) as folder:
             sim = Simulation(read_ssd(folder))
             r = sim.run(SIM_S, STEP, master=HDU_MASTER)
         total = time.perf_counter() - t0
@@ -168,7 +168,7 @@ def other_engines(system: str = "hdu-step", step: float = STEP, sim_s: float = 5
     import sys
     import tempfile
     from .interop import run_fmpy_ssp
-    path = systems.ssp_path(system)
+    path = packing.ssp_path(system)
     res = {}
     f1 = best_of(lambda: run_fmpy_ssp(path, 1.0, step).wall_time_s)
     f2 = best_of(lambda: run_fmpy_ssp(path, 1.0 + sim_s, step).wall_time_s)
@@ -176,7 +176,7 @@ def other_engines(system: str = "hdu-step", step: float = STEP, sim_s: float = 5
     try:
         def lc():
             with tempfile.TemporaryDirectory() as td:
-                p = subprocess.run([sys.executable, "-m", "ssp.interop", "libcosim", str(path), "--stop", str(sim_s),
+                p = subprocess.run([sys.executable, "-m", "hydroleg.ssp.interop", "libcosim", str(path), "--stop", str(sim_s),
                                     "--step", str(step), "--out", str(Path(td) / "lc.csv")], capture_output=True,
                                    text=True, check=True, env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
                 return float(p.stdout.strip().rsplit("wall_time_s=", 1)[1])
@@ -192,7 +192,7 @@ def leg_engine_ratios(sim_s: float = 1.0) -> dict:
     engines = other_engines("leg-position", step, sim_s)
 
     def once():
-        with open_ssp(systems.ssp_path("leg-position")) as folder:
+        with open_ssp(packing.ssp_path("leg-position")) as folder:
             return Simulation(read_ssd(folder)).run(sim_s, step, master="jacobi").wall_time_s
     ours_s = best_of(once) / sim_s
     return {"leg_position_fmpy_ssp_over_ours": engines["fmpy_ssp_wall_s_per_sim_s"] / ours_s,
@@ -209,7 +209,7 @@ def realtime_factors() -> dict:
             def once():
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", RuntimeWarning)   # forced steps, counted in stats
-                    with open_ssp(systems.ssp_path(system)) as folder:
+                    with open_ssp(packing.ssp_path(system)) as folder:
                         return Simulation(read_ssd(folder)).run(sim_s, step, master=master).wall_time_s
             key = f"{system.replace('-', '_')}_{master.replace('-', '_')}_realtime_factor"
             try:

@@ -49,16 +49,16 @@ def cmd_list(args) -> int:
 
 
 def cmd_build(args) -> int:
-    from fmus.build import main
-    main()
+    from .packing import build_everything
+    build_everything()
     return 0
 
 
 def _ensure_built() -> None:
-    from . import systems
-    if not all(systems.ssp_path(n).exists() for n in systems.names()):
-        from fmus.build import main
-        main()
+    from . import packing
+    if not all(packing.ssp_path(n).exists() for n in packing.names()):
+        from .packing import build_everything
+        build_everything()
 
 
 def print_table(outcomes) -> None:
@@ -130,8 +130,18 @@ def cmd_run(args) -> int:
     return 0
 
 
+def _system_archive(text: str) -> str:
+    """SYSTEM.ssp as given, or a system's name (`hydroleg simulate hdu-step ...`): its built archive."""
+    from . import packing
+    if Path(text).exists() or text.endswith(".ssp") or text not in packing.names():
+        return text
+    _ensure_built()
+    return str(packing.ssp_path(text))
+
+
 def cmd_simulate(args) -> int:
     from .master import CosimError, simulate_ssp
+    args.system = _system_archive(args.system)
     params = {}
     for item in args.param or []:
         if "=" not in item:
@@ -203,7 +213,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="hydroleg", description="hydroleg: FMI co-simulation of hydraulic legged-robot actuators")
     sub = ap.add_subparsers(dest="cmd", required=True)
     sub.add_parser("list", help="list the experiments").set_defaults(fn=cmd_list)
-    sub.add_parser("build", help="build every FMU and SSP archive into build/").set_defaults(fn=cmd_build)
+    sub.add_parser("build", help="build every FMU and SSP archive into the build folder "
+                   "($HYDROLEG_BUILD; build/ in a checkout; else ~/.cache/hydroleg/VERSION)").set_defaults(fn=cmd_build)
     r = sub.add_parser("run", help="run an experiment (or all)")
     r.add_argument("name")
     r.add_argument("--out", default="out")
@@ -214,7 +225,7 @@ def main(argv=None) -> int:
     _add_tolerance_options(r)
     r.set_defaults(fn=cmd_run)
     s = sub.add_parser("simulate", help="run any SSP archive")
-    s.add_argument("system")
+    s.add_argument("system", help="an SSP archive, or the name of one of our systems (its built archive)")
     s.add_argument("--stop", type=float, required=True)
     s.add_argument("--step", type=float, required=True)
     s.add_argument("--master", choices=MASTERS, default="jacobi")

@@ -10,7 +10,7 @@
   both fmpy and libcosim in one process, and (1 run in 3 with four different
   FMUs) glibc freeing the thread-local storage of OpenBLAS's worker threads,
   which numpy started before libcosim loaded the FMUs' libraries.  So run
-  libcosim in its own process (`python -m ssp.interop libcosim ...`) with
+  libcosim in its own process (`python -m hydroleg.ssp.interop libcosim ...`) with
   OPENBLAS_NUM_THREADS=1 (no worker threads): 0 crashes in 12 runs, 4 in 12
   without it.
 """
@@ -128,7 +128,7 @@ def compare(path, stop_time: float, step_size: float) -> dict[str, dict[str, flo
     res = {"fmpy": nrmse_by_column(run_fmpy_ssp(path, stop_time, step_size), ours, cols)}
     with tempfile.TemporaryDirectory() as td:
         csv = Path(td) / "lc.csv"
-        subprocess.run([sys.executable, "-m", "ssp.interop", "libcosim", str(path), "--stop", str(stop_time),
+        subprocess.run([sys.executable, "-m", "hydroleg.ssp.interop", "libcosim", str(path), "--stop", str(stop_time),
                         "--step", str(step_size), "--out", str(csv)], check=True, capture_output=True,
                        env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
         res["libcosim"] = nrmse_by_column(read_csv(csv), ours, cols)
@@ -136,7 +136,7 @@ def compare(path, stop_time: float, step_size: float) -> dict[str, dict[str, flo
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m ssp.interop")
+    ap = argparse.ArgumentParser(prog="python -m hydroleg.ssp.interop")
     ap.add_argument("engine", choices=["libcosim", "fmpy", "compare"])
     ap.add_argument("system")
     ap.add_argument("--stop", type=float, required=True)

@@ -12,7 +12,7 @@ import resource
 import time
 from pathlib import Path
 
-from . import systems
+from . import packing
 from .archive import open_ssp
 from .master import Simulation
 from .reader import read_ssd
@@ -30,7 +30,7 @@ def main(out: Path, system: str = "hdu-step", minutes: float = 60.0, step: float
     every = max(1, int(round(1.0 / step)))        # one recorded row per simulated second
     rec = Recorder(every=every, on_row=lambda t, row: samples.append((t, rss_mib())))
     t0 = time.perf_counter()
-    with open_ssp(systems.ssp_path(system)) as folder:
+    with open_ssp(packing.ssp_path(system)) as folder:
         r = Simulation(read_ssd(folder)).run(minutes * 60.0, step, recorder=rec)
     wall = time.perf_counter() - t0
 

@@ -20,8 +20,8 @@ from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE, f
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real, fmi2ValueReference)
 from fmpy import calloc, free
 
-from fmus import build
-from ssp import systems
+from hydroleg.fmus import build
+from hydroleg.ssp import packing
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -31,8 +31,8 @@ def built():
     """Build every FMU and SSP once if `make build` has not."""
     models = [t.stem for d in build.component_dirs() for t in d.glob("*.toml")]
     if not all((build.FMU_DIR / f"{m}.fmu").exists() for m in models) or \
-            not all(systems.ssp_path(n).exists() for n in systems.names()):
-        build.main()
+            not all(packing.ssp_path(n).exists() for n in packing.names()):
+        packing.build_everything()
     return build.FMU_DIR
 
 
@@ -124,7 +124,7 @@ def raw_fmu():
 
 
 def table_defaults(model: str) -> dict:
-    from fmus import table
+    from hydroleg.fmus import table
     d = next(p for p in (ROOT / "components").glob(f"*/{model}.toml"))
     return {v.name: v.start for v in table.load(d).parameters}
 

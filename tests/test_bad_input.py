@@ -5,8 +5,8 @@ import sys
 
 import pytest
 
-from fmus import build
-from ssp import systems
+from hydroleg.fmus import build
+from hydroleg.ssp import packing
 
 FMI_ERROR = 3
 
@@ -71,12 +71,12 @@ def test_a_good_instance_is_not_affected_by_a_bad_one(raw_fmu):
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "ssp.cli", *args], capture_output=True, text=True, timeout=300)
+    return subprocess.run([sys.executable, "-m", "hydroleg.ssp.cli", *args], capture_output=True, text=True, timeout=300)
 
 
 def test_master_stops_and_prints_the_fmu_line(tmp_path):
     out = tmp_path / "r.csv"
-    p = _cli("simulate", str(systems.ssp_path("hdu-step")), "--stop", "0.05", "--step", "1e-3",
+    p = _cli("simulate", str(packing.ssp_path("hdu-step")), "--stop", "0.05", "--step", "1e-3",
              "--param", "hdu.beta_e=-8e8", "--out", str(out))
     assert p.returncode != 0
     assert "beta_e" in p.stderr and "(0, inf)" in p.stderr and "hdu" in p.stderr, p.stderr
@@ -86,10 +86,10 @@ def test_the_log_line_is_the_failing_fmus_own(tmp_path):
     """Ten FMUs, the second one fails: its line, not another's, is in the message (fmpy's logger
     proxy keeps one logger per process, the last one added; the master routes each message by
     the instance name it carries)."""
-    from ssp.archive import open_ssp
-    from ssp.master import CosimError, Simulation
-    from ssp.reader import read_ssd
-    with open_ssp(systems.ssp_path("leg-position")) as folder:
+    from hydroleg.ssp.archive import open_ssp
+    from hydroleg.ssp.master import CosimError, Simulation
+    from hydroleg.ssp.reader import read_ssd
+    with open_ssp(packing.ssp_path("leg-position")) as folder:
         sim = Simulation(read_ssd(folder), parameters={"valve_hip.T_line": 1e-4, "cyl_hip.T_line": 1e-4})
         with pytest.raises(CosimError) as e:
             sim.run(0.01, 2.5e-4, master="jacobi")
@@ -101,7 +101,7 @@ def test_the_log_line_is_the_failing_fmus_own(tmp_path):
 def test_master_reports_an_infinite_value_on_a_connection(tmp_path):
     """Finite parameters whose sum overflows: the reference output becomes inf at t = 0.02 s."""
     out = tmp_path / "r.csv"
-    p = _cli("simulate", str(systems.ssp_path("hdu-step")), "--stop", "0.1", "--step", "1e-3",
+    p = _cli("simulate", str(packing.ssp_path("hdu-step")), "--stop", "0.1", "--step", "1e-3",
              "--param", "reference.step_height=1e308", "--param", "reference.ramp_height=1e308",
              "--param", "reference.ramp_start=0", "--param", "reference.ramp_duration=0.01",
              "--param", "reference.step_time=0.02", "--out", str(out))
@@ -128,7 +128,7 @@ def test_solver_divergence_is_fmi2Error(raw_fmu):
 def test_master_stops_when_a_solver_diverges(tmp_path):
     """Retract into an end stop that is far too stiff: the HDU core diverges, the master names it."""
     out = tmp_path / "r.csv"
-    p = _cli("simulate", str(systems.ssp_path("hdu-step")), "--stop", "0.5", "--step", "1e-3",
+    p = _cli("simulate", str(packing.ssp_path("hdu-step")), "--stop", "0.5", "--step", "1e-3",
              "--param", "hdu.L0=0", "--param", "hdu.k_endstop=1e300",
              "--param", "reference.step_height=-1000", "--out", str(out))
     assert p.returncode == 1
@@ -139,7 +139,7 @@ def test_master_stops_when_a_solver_diverges(tmp_path):
 def test_hostile_fmu_inside_an_archive_is_refused_before_extraction(tmp_path):
     """An SSP whose FMU carries a zip-slip entry: refused, nothing written outside the temp folder."""
     import zipfile
-    from ssp.master import CosimError, simulate_ssp
+    from hydroleg.ssp.master import CosimError, simulate_ssp
     evil_fmu = tmp_path / "evil.fmu"
     with zipfile.ZipFile(evil_fmu, "w") as z:
         with zipfile.ZipFile(build.FMU_DIR / "SignalSource.fmu") as good:
@@ -147,7 +147,7 @@ def test_hostile_fmu_inside_an_archive_is_refused_before_extraction(tmp_path):
                 z.writestr(n, good.read(n))
         z.writestr("../../hydroleg_escaped.txt", "x")
     ssp = tmp_path / "evil.ssp"
-    with zipfile.ZipFile(systems.ssp_path("hdu-step")) as src, zipfile.ZipFile(ssp, "w") as dst:
+    with zipfile.ZipFile(packing.ssp_path("hdu-step")) as src, zipfile.ZipFile(ssp, "w") as dst:
         for n in src.namelist():
             dst.writestr(n, evil_fmu.read_bytes() if n == "resources/SignalSource.fmu" else src.read(n))
     with pytest.raises(CosimError, match=r"reference.*hydroleg_escaped.*'\.\.' path component"):

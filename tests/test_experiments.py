@@ -3,7 +3,7 @@ import json
 
 import pytest
 
-from ssp.experiments import DEFAULT_MASTER, DEFAULT_STEP, EXPERIMENTS
+from hydroleg.ssp.experiments import DEFAULT_MASTER, DEFAULT_STEP, EXPERIMENTS
 
 KEYS = {"experiment", "metrics", "paper", "master", "step_s", "wall_time_s", "simulated_time_s"}
 
@@ -26,7 +26,7 @@ def test_experiment_metrics_within_tolerance(tmp_path, name):
 def test_step_metrics_on_a_known_curve():
     """The metric code itself: an exact first-order response has rise time tau ln 9, no overshoot."""
     import numpy as np
-    from ssp.experiments.common import nrmse_pct, step_metrics
+    from hydroleg.ssp.experiments.common import nrmse_pct, step_metrics
     t = np.linspace(0, 0.2, 20001)
     tau = 0.004
     y = np.where(t >= 0.01, 1000 * (1 - np.exp(-(t - 0.01) / tau)), 0.0)
@@ -41,7 +41,7 @@ def test_cosim_accuracy_pieces():
     'every swept step up to h'; grids without the reference samples are interpolated."""
     import math
     import numpy as np
-    from ssp.experiments import cosim_accuracy as ca
+    from hydroleg.ssp.experiments import cosim_accuracy as ca
 
     ref = {"time": np.arange(0.0, 0.3005, 1e-3)}
     r = ca.run_one("hdu", "no-such-master", 1e-3, ref)

@@ -5,8 +5,8 @@ import os
 import numpy as np
 import pytest
 
-from ssp import systems
-from ssp.master import simulate_ssp
+from hydroleg.ssp import packing
+from hydroleg.ssp.master import simulate_ssp
 
 FMI_ERROR = 3
 
@@ -20,7 +20,7 @@ def python_path():
 
 
 def _run(name, stop, step):
-    r = simulate_ssp(str(systems.ssp_path(name)), stop, step)
+    r = simulate_ssp(str(packing.ssp_path(name)), stop, step)
     return r.columns, np.asarray(r.data)
 
 
@@ -91,24 +91,24 @@ def python_master():
 def test_c_hot_loop_is_bit_identical_to_the_python_loop(request, master, name, stop, step):
     """(adaptive: its Jacobi attempts run in C, the step control in Python; iterative: each
     pass over the FMUs in C, the IQN-ILS update in Python)"""
-    from ssp import kernel
+    from hydroleg.ssp import kernel
     assert kernel.library() is not None      # a C compiler is part of the build environment
-    fast = simulate_ssp(str(systems.ssp_path(name)), stop, step, master=master)
+    fast = simulate_ssp(str(packing.ssp_path(name)), stop, step, master=master)
     request.getfixturevalue("python_master")
     assert kernel.library() is None
-    slow = simulate_ssp(str(systems.ssp_path(name)), stop, step, master=master)
+    slow = simulate_ssp(str(packing.ssp_path(name)), stop, step, master=master)
     assert fast.columns == slow.columns
     assert np.array_equal(np.asarray(fast.data), np.asarray(slow.data))
     assert np.array_equal(fast.time, slow.time)
 
 
 def test_c_hot_loop_records_every_nth_row_and_calls_on_row():
-    from ssp.archive import open_ssp
-    from ssp.master import Simulation
-    from ssp.reader import read_ssd
-    from ssp.recorder import Recorder
+    from hydroleg.ssp.archive import open_ssp
+    from hydroleg.ssp.master import Simulation
+    from hydroleg.ssp.reader import read_ssd
+    from hydroleg.ssp.recorder import Recorder
     rows = []
-    with open_ssp(systems.ssp_path("hdu-step")) as folder:
+    with open_ssp(packing.ssp_path("hdu-step")) as folder:
         r = Simulation(read_ssd(folder)).run(0.1, 1e-3, recorder=Recorder(every=10, on_row=lambda t, row: rows.append(t)))
     assert np.allclose(r.time, np.arange(11) * 0.01)
     assert np.allclose(rows, np.arange(11) * 0.01)
@@ -121,9 +121,9 @@ def test_rollback_masters_are_bit_identical_with_the_state_in_c(request, master)
     import warnings
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        fast = simulate_ssp(str(systems.ssp_path("leg-position-fl")), 0.02, 2.5e-4, master=master)
+        fast = simulate_ssp(str(packing.ssp_path("leg-position-fl")), 0.02, 2.5e-4, master=master)
         request.getfixturevalue("python_path")
-        slow = simulate_ssp(str(systems.ssp_path("leg-position-fl")), 0.02, 2.5e-4, master=master)
+        slow = simulate_ssp(str(packing.ssp_path("leg-position-fl")), 0.02, 2.5e-4, master=master)
     assert fast.columns == slow.columns
     assert np.array_equal(np.asarray(fast.data), np.asarray(slow.data))
 

@@ -349,12 +349,12 @@ def test_cross_check_fails_at_initialisation(raw_fmu, params, name):
 # 0.25 ms.  Figures measured with the tuned defaults (README "Closed loop"), asserted with a margin.
 @pytest.fixture(scope="module")
 def fl_step():
-    from ssp.experiments.common import simulate
+    from hydroleg.ssp.experiments.common import simulate
     return simulate("leg-position-fl", {}, 1.5, 2.5e-4, "jacobi").result
 
 
 def step_of(r):
-    from ssp.experiments.leg import step_specs
+    from hydroleg.ssp.experiments.leg import step_specs
     out = {}
     for j in ("hip", "knee"):
         ref = r[f"ref_{j}.y"]
@@ -374,7 +374,7 @@ def test_closed_loop_step_meets_the_specs(fl_step):
 
 
 def test_closed_loop_sine_beats_the_pid():
-    from ssp.experiments.leg import _sine_run
+    from hydroleg.ssp.experiments.leg import _sine_run
     res, _, _ = _sine_run("leg-position-fl", 1.0, "jacobi", 2.5e-4)
     # measured: RMS 1.074 / 1.100 deg, phase -3.20 / -3.32 deg (the angle leads the reference by ~3 deg);
     # the tuned PID (leg-position): 3.63 / 2.74 deg RMS, 14.6 / 11.0 deg phase delay
@@ -387,7 +387,7 @@ def test_closed_loop_sine_beats_the_pid():
 def test_table2_literal_gains_do_not_track():
     """The documented reading: Table II's modified set as SI volts is unstable-ish on this plant (knee
     k_p/k_d = 3750 rad/s; measured 99 / 153 % overshoot, never settles)."""
-    from ssp.experiments.common import simulate
+    from hydroleg.ssp.experiments.common import simulate
     r = simulate("leg-position-fl", {f"fl.{k}": v for k, v in TABLE2_MODIFIED.items()}, 0.6, 2.5e-4, "jacobi").result
     s = step_of(r)
     assert s["hip"]["overshoot_pct"] > 50 and s["knee"]["overshoot_pct"] > 50, s

@@ -1,7 +1,6 @@
 """Paper 000's force-loop controllers through FMI: FlowCompensator, VelocityCompensator, IMC,
 ImprovedIMC, and the least-squares identification of the IMC's model."""
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -10,8 +9,7 @@ from scipy.signal import lfilter
 
 from conftest import table_defaults
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "components" / "imc"))
-from identify import fit_first_order  # noqa: E402
+from hydroleg.components.imc.identify import fit_first_order
 
 FLC = table_defaults("FlowCompensator")
 KQ0 = FLC["Kd"] * FLC["Ka"] * FLC["Kxv"] * math.sqrt(FLC["dp_ref"])

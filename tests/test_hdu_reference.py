@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fmus.reference.hdu_system import (
+from hydroleg.fmus.reference.hdu_system import (
     PID,
     Plant,
     parameters,
@@ -14,8 +14,8 @@ from fmus.reference.hdu_system import (
     simulate_monolithic,
     static_balance,
 )
-from fmus.reference.leg_system import NamedCore
-from ssp.experiments.common import nrmse_pct, simulate
+from hydroleg.fmus.reference.leg_system import NamedCore
+from hydroleg.ssp.experiments.common import nrmse_pct, simulate
 
 PRM = parameters()
 
@@ -159,7 +159,7 @@ def test_hdu_cosim_within_1pct_of_the_reference(mono, master, step):
 def test_hdu_cosim_at_the_default_step(mono):
     """hdu-step's default (Gauss-Seidel with the sampled controller first, 1 ms) is the
     delay-free reference up to the integrators' tolerances: issue 5's 1 % target with room."""
-    from ssp.experiments import DEFAULT_MASTER, DEFAULT_STEP
+    from hydroleg.ssp.experiments import DEFAULT_MASTER, DEFAULT_STEP
     assert DEFAULT_MASTER["hdu-step"] == "gauss-seidel"
     e = _cosim_nrmse(DEFAULT_MASTER["hdu-step"], DEFAULT_STEP["hdu-step"], mono)
     assert e < 0.01
@@ -187,8 +187,8 @@ def test_compensation_and_variable_load_at_their_default(system, stop):
     controller's u_k and F(t_k)) and hdu-variable-load's own 3 s scenario: the default
     (Gauss-Seidel, 1 ms) within 0.01 % of the reference (measured 1.7e-5 % / 1.0e-3 %);
     Jacobi's one-sample command delay shows (measured 3.45 % / 0.34 %)."""
-    from ssp.experiments import DEFAULT_MASTER, DEFAULT_STEP
-    from ssp.experiments.common import simulate
+    from hydroleg.ssp.experiments import DEFAULT_MASTER, DEFAULT_STEP
+    from hydroleg.ssp.experiments.common import simulate
     ref = simulate_monolithic(stop, system=system)
     e = {}
     for m in (DEFAULT_MASTER[system], "jacobi"):

@@ -10,11 +10,11 @@ import pytest
 from fmpy.validation import validate_fmu
 from lxml import etree
 
-from fmus import build
-from ssp import systems
-from ssp.interop import nrmse_by_column, output_columns, run_fmpy_ssp
-from ssp.master import simulate_ssp
-from ssp.recorder import read_csv
+from hydroleg.fmus import build
+from hydroleg.ssp import packing
+from hydroleg.ssp.interop import nrmse_by_column, output_columns, run_fmpy_ssp
+from hydroleg.ssp.master import simulate_ssp
+from hydroleg.ssp.recorder import read_csv
 
 MODELS = [next(d.glob("*.toml")).stem for d in build.component_dirs()]
 LEG_SYSTEMS = ("leg-position", "leg-position-fl", "leg-position-lqr")
@@ -105,19 +105,19 @@ def test_reset_clears_an_error(raw_fmu):
     assert f.step(1e-3) == 0
 
 
-@pytest.mark.parametrize("name", systems.names())
+@pytest.mark.parametrize("name", packing.names())
 def test_packed_archive_validates(name):
     import fmpy
     from pathlib import Path
     xsd = Path(fmpy.__file__).parent / "ssp" / "schema" / "SystemStructureDescription.xsd"
     schema = etree.XMLSchema(etree.parse(str(xsd)))
-    with zipfile.ZipFile(systems.ssp_path(name)) as z:
+    with zipfile.ZipFile(packing.ssp_path(name)) as z:
         doc = etree.fromstring(z.read("SystemStructure.ssd"))
     assert schema.validate(doc), schema.error_log
 
 
 def _outputs(name):
-    return output_columns(systems.ssp_path(name))
+    return output_columns(packing.ssp_path(name))
 
 
 def _nrmse_by_column(other, ours, columns):
@@ -127,8 +127,8 @@ def _nrmse_by_column(other, ours, columns):
 @pytest.mark.parametrize("name", FMPY_SYSTEMS)
 def test_fmpy_ssp_runs_our_archives_with_bindings_passed(name):
     h = STEP.get(name, 1e-3)
-    ours = simulate_ssp(str(systems.ssp_path(name)), STOP[name], h)
-    theirs = run_fmpy_ssp(systems.ssp_path(name), STOP[name], h)
+    ours = simulate_ssp(str(packing.ssp_path(name)), STOP[name], h)
+    theirs = run_fmpy_ssp(packing.ssp_path(name), STOP[name], h)
     err = _nrmse_by_column(theirs, ours, _outputs(name))
     assert max(err.values()) <= 1.0, err
     assert theirs["reference.y"].max() > 0      # the bindings were applied
@@ -142,8 +142,8 @@ def test_fmpy_ssp_runs_the_leg_archives_from_its_zero_start(name):
     reference step) the joints follow our run to within 1.5 deg (measured
     0.1-1.1 deg; the bound references are 50 / -80 deg, the FMUs' own 0)."""
     h = STEP[name]
-    ours = simulate_ssp(str(systems.ssp_path(name)), STOP[name], h)
-    theirs = run_fmpy_ssp(systems.ssp_path(name), STOP[name], h)
+    ours = simulate_ssp(str(packing.ssp_path(name)), STOP[name], h)
+    theirs = run_fmpy_ssp(packing.ssp_path(name), STOP[name], h)
     t = theirs.time
     late = t > 0.2
     for j in ("hip", "knee"):
@@ -159,12 +159,12 @@ def test_libcosim_runs_our_archives_unchanged(tmp_path, name):
     pytest.importorskip("libcosimpy")
     out = tmp_path / "lc.csv"
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}   # see ssp/interop.py
-    p = subprocess.run([sys.executable, "-m", "ssp.interop", "libcosim", str(systems.ssp_path(name)),
+    p = subprocess.run([sys.executable, "-m", "hydroleg.ssp.interop", "libcosim", str(packing.ssp_path(name)),
                         "--stop", str(STOP[name]), "--step", str(STEP.get(name, 1e-3)), "--out", str(out)],
                        capture_output=True, text=True, timeout=300, env=env)
     assert p.returncode == 0, p.stderr[-2000:]
     theirs = read_csv(out)
-    ours = simulate_ssp(str(systems.ssp_path(name)), STOP[name], STEP.get(name, 1e-3))
+    ours = simulate_ssp(str(packing.ssp_path(name)), STOP[name], STEP.get(name, 1e-3))
     err = _nrmse_by_column(theirs, ours, _outputs(name))
     assert len(err) >= 10 and max(err.values()) <= 1.0, err
     ref = next(c for c in ("ref_hip.y", "ref_force.y", "reference.y") if c in theirs.columns)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from fmus.reference.leg_system import (Cylinder, Leg, Valve, parameters, simulate_monolithic)
+from hydroleg.fmus.reference.leg_system import (Cylinder, Leg, Valve, parameters, simulate_monolithic)
 
 PRM = parameters()
 
@@ -95,7 +95,7 @@ def test_reference_at_rest_stays_at_rest():
 
 
 def test_cosim_jacobi_within_one_percent_of_reference(tmp_path):
-    from ssp.experiments.leg_accuracy import leg_cosim_accuracy
+    from hydroleg.ssp.experiments.leg_accuracy import leg_cosim_accuracy
     o = leg_cosim_accuracy(tmp_path)
     assert o.failures() == []
     m = o.metrics
@@ -113,7 +113,7 @@ def test_lqr_and_fl_references_and_their_cosim_at_the_default(system, ctrl):
     and the commands stay constant inside the valve's overlap (LQR at the null, FL at -0.11 V: its
     model's holding term); the default co-simulation (Jacobi, 0.25 ms, leg-step
     references) is within 1 % of the reference (measured 0.44 / 0.35 %), Gauss-Seidel closer."""
-    from ssp.experiments.common import simulate
+    from hydroleg.ssp.experiments.common import simulate
     rest = simulate_monolithic(0.05, {"cyl_hip.C_leak": 0.0, "cyl_knee.C_leak": 0.0}, system=system)
     for j in ("hip", "knee"):
         assert np.max(np.abs(rest[f"leg.q_{j}"] - rest[f"leg.q_{j}"][0])) < 1e-8
@@ -130,7 +130,7 @@ def test_lqr_and_fl_references_and_their_cosim_at_the_default(system, ctrl):
 
 # ---------------------------------------------------------------- the support rig (support_rig = true)
 
-RIG = parameters(system_dir=__import__("fmus.reference.leg_system", fromlist=["SYSTEM_DIR"]).SYSTEM_DIR.parent
+RIG = parameters(system_dir=__import__("hydroleg.fmus.reference.leg_system", fromlist=["SYSTEM_DIR"]).SYSTEM_DIR.parent
                  / "leg-support-phases")["leg"]
 
 
@@ -143,7 +143,7 @@ RIG = parameters(system_dir=__import__("fmus.reference.leg_system", fromlist=["S
 def test_rig_port_matches_leg_core(q1, q2, w1, w2, yb, vb, F1, F2, Fb, hunt_crossley):
     """Leg.rig_forces / rig_accel against the LegMechanics core with support_rig: the foot, the
     contact forces and the accelerations of one tiny step (Radau of the port over the same step)."""
-    from fmus.reference.leg_system import NamedCore
+    from hydroleg.fmus.reference.leg_system import NamedCore
     p = dict(RIG, q_hip_start=q1, q_knee_start=q2, dq_hip_start=w1, dq_knee_start=w2, y_body_start=yb,
              v_body_start=vb, hunt_crossley=hunt_crossley)
     c = NamedCore("LegMechanics", p)
@@ -186,8 +186,8 @@ def test_support_pid_default_cosim_within_one_percent():
     reference on the joint angles and the hip force (measured 0.37 / 0.30 % over 0.5 s), and
     Gauss-Seidel with plain exchange and lumped hoses at 10 us agrees with it to 0.02 %.  Before
     Gauss-Seidel fed the transmission lines their start-of-step value the TLM figure was 3.5 %."""
-    from ssp.experiments.common import simulate, nrmse_pct
-    from ssp.experiments.leg_accuracy import plain_overrides, tlm_overrides
+    from hydroleg.ssp.experiments.common import simulate, nrmse_pct
+    from hydroleg.ssp.experiments.leg_accuracy import plain_overrides, tlm_overrides
     ref = simulate_monolithic(0.3, system="leg-support-pid")
     r = simulate("leg-support-pid", tlm_overrides(2.5e-4), 0.3, 2.5e-4, "gauss-seidel").result
     idx = np.searchsorted(r.time, ref["time"] - 1e-9)

@@ -15,7 +15,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from conftest import table_defaults
-from ssp.reader import read_ssv
+from hydroleg.ssp.reader import read_ssv
 
 HERE = Path(__file__).resolve().parent
 COMP = HERE.parent / "components" / "leg_mechanics"
@@ -484,15 +484,15 @@ def test_leg_support_system_lands_and_stands_on_its_pids():
     times, F_ground up to about 4 kN), then stands: in the last 0.4 s of 1 s the ground carries
     W within 8 % (a slow hunting of the knee PID at its valve's dead band, +-7 %, measured), the
     joints hold 30 / -60 deg within 0.3 deg, the body moves less than 0.5 mm."""
-    from ssp import systems
-    from ssp.master import simulate_ssp
-    from ssp.reader import read_ssd
-    from ssp.archive import open_ssp
-    with open_ssp(systems.ssp_path("leg-support")) as folder:
+    from hydroleg.ssp import packing
+    from hydroleg.ssp.master import simulate_ssp
+    from hydroleg.ssp.reader import read_ssd
+    from hydroleg.ssp.archive import open_ssp
+    with open_ssp(packing.ssp_path("leg-support")) as folder:
         leg = read_ssd(folder).component("leg").parameter_values
     for k, v in RIGID.items():                                   # the system uses the rigid set
         assert leg[k] == v, k
-    r = simulate_ssp(str(systems.ssp_path("leg-support")), 1.0, 2.5e-4, "jacobi")
+    r = simulate_ssp(str(packing.ssp_path("leg-support")), 1.0, 2.5e-4, "jacobi")
     t, F, contact = r.time, r["leg.F_ground"], r["leg.contact"]
     assert np.all(F >= 0.0) and contact[0] == 0.0 and np.any(contact == 1.0)
     late = t > 0.6

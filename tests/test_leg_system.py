@@ -4,17 +4,17 @@ import math
 import numpy as np
 import pytest
 
-from ssp import systems
-from ssp.archive import open_ssp
-from ssp.master import Simulation
-from ssp.reader import read_ssd
+from hydroleg.ssp import packing
+from hydroleg.ssp.archive import open_ssp
+from hydroleg.ssp.master import Simulation
+from hydroleg.ssp.reader import read_ssd
 
 H = 2.5e-4   # the step its transmission lines are sized for (0.5 ms chatters)
 
 
 @pytest.fixture(scope="module")
 def run():
-    with open_ssp(systems.ssp_path("leg-position")) as folder:
+    with open_ssp(packing.ssp_path("leg-position")) as folder:
         return Simulation(read_ssd(folder)).run(0.8, H, master="jacobi")
 
 
@@ -51,7 +51,7 @@ def test_pressures_stay_physical(run):
 
 def test_multirate_master_equals_jacobi_for_sampled_components():
     """filter and PIDs (Ts = 1 ms) step every 4th point in multirate: same outputs, bit for bit."""
-    with open_ssp(systems.ssp_path("leg-position")) as folder:
+    with open_ssp(packing.ssp_path("leg-position")) as folder:
         system = read_ssd(folder)
         assert {c.name: c.step_multiplier for c in system.components}["pid_hip"] == 4   # SSD annotation
         a = Simulation(system).run(0.2, H, master="jacobi")

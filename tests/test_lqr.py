@@ -13,6 +13,7 @@ from lxml import etree
 from scipy.integrate import solve_ivp
 
 from conftest import ROOT, table_defaults
+from tolerances import REL_FORMULA, assert_normwise
 
 FMI_ERROR = 3
 LQR_DIR = ROOT / "components" / "lqr"
@@ -43,35 +44,37 @@ def _table_gains(p=P):
 
 # ---- the design ---------------------------------------------------------------
 def test_design_reproduces_the_table_defaults_the_json_and_the_full_state_set(design):
+    """The stored gains (table defaults, lqr_design.json, lqr_full_state.ssv) are what the script
+    computes now. The gains come from LAPACK's Riccati solver: compared normwise (tolerances.py),
+    because their small cross terms change in the 8th digit between numpy/scipy builds."""
     K = np.array(design["K"])
     Ks, Ki = _table_gains()
-    K_table = np.hstack([Ks, Ki])
-    scale = np.max(np.abs(K), axis=0)            # columns have different units
-    assert np.all(np.abs(K_table - K) <= 1e-9 * np.maximum(np.abs(K), 1e-3 * np.maximum(scale, 1e-300)))
+    assert_normwise(np.hstack([Ks, Ki]), K, what="table defaults vs design K")
     F_hold = design["operating_point"]["F_hold"]
-    assert [P["F_ref_hip"], P["F_ref_knee"]] == pytest.approx(F_hold, rel=1e-9)
+    assert [P["F_ref_hip"], P["F_ref_knee"]] == pytest.approx(F_hold, rel=REL_FORMULA)
     assert P["Ts"] == D.Ts and P["u_max"] == D.U_MAX
     stored = json.loads((LQR_DIR / "lqr_design.json").read_text())
     for key in ("A", "B", "K", "closed_loop_poles"):
-        np.testing.assert_allclose(np.array(stored[key]), np.array(design[key]), rtol=1e-9, atol=1e-12)
+        assert_normwise(np.array(stored[key]), np.array(design[key]), what=key)
     for key in ("A", "B", "Q", "R", "K"):
-        np.testing.assert_allclose(np.array(stored["design_model"][key]), np.array(design["design_model"][key]),
-                                   rtol=1e-9, atol=1e-12)
+        assert_normwise(np.array(stored["design_model"][key]), np.array(design["design_model"][key]),
+                        what=f"design_model.{key}")
     for key in ("Q", "R", "K"):
-        np.testing.assert_allclose(np.array(stored["full_state"][key]), np.array(design["full_state"][key]),
-                                   rtol=1e-9, atol=1e-15)
+        assert_normwise(np.array(stored["full_state"][key]), np.array(design["full_state"][key]),
+                        what=f"full_state.{key}")
     for key in ("pole_radius_max", "gain_margin", "least_damped_oscillatory_pole"):
         np.testing.assert_allclose(stored["full_loop"][key], design["full_loop"][key], rtol=1e-6)
     assert stored["operating_point"]["q_deg"] == pytest.approx([30.0, -60.0])
-    # lqr_full_state.ssv holds the full-state design (written by the script), and the FMU takes it
+    # lqr_full_state.ssv holds the full-state design in the script's format, and the FMU takes it
     path = LQR_DIR / "lqr_full_state.ssv"
     schema = etree.XMLSchema(etree.parse(str(Path(fmpy.__file__).parent / "ssp" / "schema" /
                                              "SystemStructureParameterValues.xsd")))
     assert schema.validate(etree.parse(str(path))), schema.error_log
-    assert path.read_text() == D.full_state_ssv(design["full_state"]["K"])
     values = {p.get("name"): float(p.find(f"{{{SSV_NS}}}Real").get("value"))
               for p in ET.parse(path).getroot().iter(f"{{{SSV_NS}}}Parameter")}
-    np.testing.assert_allclose(np.hstack(_table_gains(values)), np.array(design["full_state"]["K"]), rtol=1e-15)
+    K_file = np.hstack(_table_gains(values))
+    assert path.read_text() == D.full_state_ssv(K_file.tolist())     # written by the script, bit for bit
+    assert_normwise(K_file, np.array(design["full_state"]["K"]), what="lqr_full_state.ssv vs design")
 
 
 def test_design_is_the_lqr_optimum(design):
@@ -197,8 +200,8 @@ def test_full_state_design_is_stable_and_meets_the_specs(design):
 def test_cosimulated_step_meets_the_paper_specs():
     """leg-position-lqr (nonlinear plant FMUs, dead band compensated 1.0 / 1.1 V), the table gains:
     +20 deg hip / -20 deg knee at 0.1 s from (30, -60) deg, 1.5 s at 0.25 ms (Jacobi)."""
-    from ssp.experiments.common import simulate
-    from ssp.experiments.leg import step_specs
+    from hydroleg.ssp.experiments.common import simulate
+    from hydroleg.ssp.experiments.leg import step_specs
     r = simulate("leg-position-lqr", {}, 1.5, 2.5e-4, "jacobi").result
     for j in ("hip", "knee"):
         ref = r[f"ref_{j}.y"]

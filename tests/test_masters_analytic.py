@@ -23,9 +23,9 @@ import pytest
 from scipy.linalg import expm
 
 from analytic_fmus import build_all
-from ssp.archive import open_ssp
-from ssp.master import AlgebraicLoopError, CosimError, Simulation
-from ssp.reader import read_ssd
+from hydroleg.ssp.archive import open_ssp
+from hydroleg.ssp.master import AlgebraicLoopError, CosimError, Simulation
+from hydroleg.ssp.reader import read_ssd
 from test_ssp_master import component, inline_binding, ssd, write_ssp
 
 # x1' = -A1 x1 + B1 x2,  x2' = -A2 x2 + B2 x1 (s1, s2): a contracting coupled pair
@@ -273,9 +273,9 @@ def test_gauss_seidel_breaks_a_cycle_where_nothing_feeds_through(analytic_fmus, 
 
 
 def test_no_algebraic_loop_in_our_systems():
-    from ssp import systems
-    for name in systems.names():
-        with open_ssp(systems.ssp_path(name)) as folder:
+    from hydroleg.ssp import packing
+    for name in packing.names():
+        with open_ssp(packing.ssp_path(name)) as folder:
             sim = Simulation(read_ssd(folder))
             assert sim.algebraic_loops() == [], name
 

@@ -38,10 +38,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ssp import systems
-from ssp.archive import open_ssp
-from ssp.master import MASTERS, Simulation
-from ssp.reader import read_ssd
+from hydroleg.ssp import packing
+from hydroleg.ssp.archive import open_ssp
+from hydroleg.ssp.master import MASTERS, Simulation
+from hydroleg.ssp.reader import read_ssd
 
 STOP, STEP = 0.05, 2.5e-4
 MOVE = {  # overrides that make the system move within STOP
@@ -75,9 +75,9 @@ def test_every_master_is_tested():
 
 
 @pytest.mark.filterwarnings("ignore:adaptive master:RuntimeWarning")
-@pytest.mark.parametrize("name", systems.names())
+@pytest.mark.parametrize("name", packing.names())
 def test_all_masters_run_every_system(built, name):
-    with open_ssp(systems.ssp_path(name)) as folder:
+    with open_ssp(packing.ssp_path(name)) as folder:
         sim = Simulation(read_ssd(folder), parameters=MOVE.get(name, {}))
         ref = sim.run(STOP, STEP, master="jacobi")
         outs = output_columns(sim, ref)
@@ -141,13 +141,13 @@ def test_all_masters_run_every_system(built, name):
 def _cli(*args):
     import subprocess
     import sys
-    return subprocess.run([sys.executable, "-m", "ssp.cli", *args], capture_output=True, text=True, timeout=300)
+    return subprocess.run([sys.executable, "-m", "hydroleg.ssp.cli", *args], capture_output=True, text=True, timeout=300)
 
 
 def test_cli_adaptive_writes_the_output_grid(built, tmp_path):
-    from ssp.recorder import read_csv
+    from hydroleg.ssp.recorder import read_csv
     out = tmp_path / "adaptive.csv"
-    p = _cli("simulate", str(systems.ssp_path("hdu-step")), "--stop", "0.05", "--step", "1e-3",
+    p = _cli("simulate", str(packing.ssp_path("hdu-step")), "--stop", "0.05", "--step", "1e-3",
              "--master", "adaptive", "--rtol", "1e-3", "--atol", "1e-6", "--min-step", "1e-6",
              "--max-step", "1e-3", "--out", str(out))
     assert p.returncode == 0, p.stderr
@@ -156,10 +156,10 @@ def test_cli_adaptive_writes_the_output_grid(built, tmp_path):
     np.testing.assert_allclose(res.time, np.arange(51) * 1e-3, atol=1e-15)
     assert np.all(np.isfinite(res.data)) and "hdu.F_out" in res.columns
     # options that the master does not use are bad usage
-    p = _cli("simulate", str(systems.ssp_path("hdu-step")), "--stop", "0.01", "--step", "1e-3",
+    p = _cli("simulate", str(packing.ssp_path("hdu-step")), "--stop", "0.01", "--step", "1e-3",
              "--min-step", "1e-5")
     assert p.returncode == 2 and "--min-step" in p.stderr
-    p = _cli("simulate", str(systems.ssp_path("hdu-step")), "--stop", "0.01", "--step", "1e-3",
+    p = _cli("simulate", str(packing.ssp_path("hdu-step")), "--stop", "0.01", "--step", "1e-3",
              "--master", "adaptive", "--max-step", "2e-3")
     assert p.returncode == 2 and "max_step" in p.stderr
     p = _cli("run", "--help")
@@ -170,7 +170,7 @@ def test_adaptive_samples_the_controller_at_grid_points_with_fresh_inputs(built)
     """The grid (multiples of --step = the controller's Ts) is always a communication
     point: the error the controller samples at t_k is K_F (F_ref - F_out) of the outputs
     at t_k exactly, although the steps in between adapt (down to tens of us here)."""
-    with open_ssp(systems.ssp_path("hdu-step")) as folder:
+    with open_ssp(packing.ssp_path("hdu-step")) as folder:
         sim = Simulation(read_ssd(folder))
         res = sim.run(0.1, 1e-3, master="adaptive")
     k_f = 7.7e-4   # ForceController.toml default, not overridden by hdu-step's controller.ssv
@@ -184,11 +184,11 @@ LINE_PORTS = {("ServoValve", "AsymmetricCylinder"): {"qA", "qB", "pA_port", "pB_
               ("AsymmetricCylinder", "ServoValve"): {"pA", "pB", "qA_line", "qB_line"}}
 
 
-@pytest.mark.parametrize("name", systems.names())
+@pytest.mark.parametrize("name", packing.names())
 def test_delay_lines_are_the_tlm_connections(built, name):
     """The SSD's org.hydroleg.delay-line connections are exactly the valve <-> cylinder line
     ports of the components with tlm = true (what the iterative master must not iterate)."""
-    with open_ssp(systems.ssp_path(name)) as folder:
+    with open_ssp(packing.ssp_path(name)) as folder:
         system = read_ssd(folder)
         model = {c.name: c.source.rsplit("/", 1)[-1].removesuffix(".fmu") for c in system.components}
         tlm = {c.name for c in system.components if c.parameter_values.get("tlm")}
@@ -206,7 +206,7 @@ def test_iterative_samples_the_controllers_at_the_start_of_the_step(built, name)
     in the HDU systems every loop passes through the sampled controller (and compensator), so
     nothing is left to iterate and iterative is Gauss-Seidel (same order, sampled first) bit for
     bit, over the systems' own scenarios (hdu-variable-load's ramp from 0.1 s)."""
-    with open_ssp(systems.ssp_path(name)) as folder:
+    with open_ssp(packing.ssp_path(name)) as folder:
         sim = Simulation(read_ssd(folder))
         it = sim.run(0.3, 1e-3, master="iterative")
         gs = sim.run(0.3, 1e-3, master="gauss-seidel")
@@ -224,7 +224,7 @@ def test_repeated_runs_do_not_map_the_fmu_libraries_again(built):
     def n_maps():
         with open("/proc/self/maps") as f:
             return sum(1 for _ in f)
-    with open_ssp(systems.ssp_path("leg-position")) as folder:
+    with open_ssp(packing.ssp_path("leg-position")) as folder:
         sim = Simulation(read_ssd(folder))
         sim.run(0.005, STEP, master="jacobi")
         before = n_maps()

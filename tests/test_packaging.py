@@ -8,10 +8,10 @@ import pytest
 from fmpy import read_model_description
 from lxml import etree
 
-from fmus import build, table
-from ssp import systems
-from ssp.archive import open_ssp
-from ssp.reader import read_ssd
+from hydroleg.fmus import build, table
+from hydroleg.ssp import packing
+from hydroleg.ssp.archive import open_ssp
+from hydroleg.ssp.reader import read_ssd
 
 MODELS = [(d, next(d.glob("*.toml"))) for d in build.component_dirs()]
 FMI2_XSD = Path(fmpy.__file__).parent / "schema" / "fmi2" / "fmi2ModelDescription.xsd"
@@ -46,7 +46,7 @@ def test_model_description_is_valid_and_carries_the_table(comp, toml):
                     assert float(mv.min) == v.lo
     # SI base units where FMI can say them (integer exponents)
     for u in md.unitDefinitions:
-        from fmus.units import base_unit
+        from hydroleg.fmus.units import base_unit
         exps = base_unit(u.name)
         if exps is not None:
             assert u.baseUnit is not None, u.name
@@ -65,7 +65,7 @@ def test_every_table_parameter_has_unit_range_and_description():
 
 
 def test_unit_strings_map_to_si_base_units():
-    from fmus.units import base_unit
+    from hydroleg.fmus.units import base_unit
     assert base_unit("Pa") == {"kg": 1, "m": -1, "s": -2}
     assert base_unit("N.s/m") == {"kg": 1, "s": -1}
     assert base_unit("m3/(s.Pa)") == {"m": 4, "s": 1, "kg": -1}
@@ -89,15 +89,15 @@ def test_table_rejects_bad_entries(tmp_path):
         table.load(bad)
 
 
-@pytest.mark.parametrize("name", systems.names())
+@pytest.mark.parametrize("name", packing.names())
 def test_ssp_sources_validate_and_match_the_fmus(name):
     ssd_schema = etree.XMLSchema(etree.parse(str(SSP_XSD / "SystemStructureDescription.xsd")))
     ssv_schema = etree.XMLSchema(etree.parse(str(SSP_XSD / "SystemStructureParameterValues.xsd")))
-    src = systems.SOURCES / name
+    src = packing.SOURCES / name
     assert ssd_schema.validate(etree.parse(str(src / "SystemStructure.ssd"))), ssd_schema.error_log
     for ssv in src.glob("*.ssv"):
         assert ssv_schema.validate(etree.parse(str(ssv))), (ssv, ssv_schema.error_log)
-    with open_ssp(systems.ssp_path(name)) as folder:
+    with open_ssp(packing.ssp_path(name)) as folder:
         system = read_ssd(folder)
         connected = {(c.end_element, c.end_connector) for c in system.connections}
         for comp in system.components:

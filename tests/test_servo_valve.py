@@ -147,7 +147,7 @@ def test_solenoid_lag_step_response_is_analytic(raw_fmu):
 
 
 def proportional_set():
-    from ssp.reader import read_ssv
+    from hydroleg.ssp.reader import read_ssv
     return read_ssv(PS_FILE)
 
 
@@ -215,6 +215,6 @@ def test_proportional_set_is_a_valid_ssp_parameter_set():
     doc = etree.parse(str(PS_FILE))
     assert schema.validate(doc), schema.error_log
     assert doc.getroot().get("name") == "proportional"
-    names = {v.name for v in __import__("fmus.table", fromlist=["load"]).load(
+    names = {v.name for v in __import__("hydroleg.fmus.table", fromlist=["load"]).load(
         PS_FILE.parent.parent.parent / "components" / "servo_valve" / "ServoValve.toml").parameters}
     assert set(proportional_set()) <= names

@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ssp.archive import ArchiveError, extract_archive, open_ssp
-from ssp.master import CosimError, Simulation, simulate_ssp
-from ssp.reader import SSPError, read_ssd
+from hydroleg.ssp.archive import ArchiveError, extract_archive, open_ssp
+from hydroleg.ssp.master import CosimError, Simulation, simulate_ssp
+from hydroleg.ssp.reader import SSPError, read_ssd
 
 # --------------------------------------------------------------------------- FMUs
 

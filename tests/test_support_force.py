@@ -1,17 +1,14 @@
 """Paper 000's support-phase force loop as a system: what the compensators do, and the
 identified model the IMC systems carry."""
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "components" / "imc"))
-from identify import fit_integrator  # noqa: E402
-
-from ssp.experiments.common import simulate  # noqa: E402
-from ssp.experiments.support import F0, supports  # noqa: E402
-from ssp.reader import read_ssv  # noqa: E402
+from hydroleg.components.imc.identify import fit_integrator
+from hydroleg.ssp.experiments.common import simulate
+from hydroleg.ssp.experiments.support import F0, supports
+from hydroleg.ssp.reader import read_ssv
 
 ROOT = Path(__file__).resolve().parent.parent
 

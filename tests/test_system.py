@@ -2,15 +2,15 @@
 import numpy as np
 import pytest
 
-from ssp import systems
-from ssp.archive import open_ssp
-from ssp.experiments.hdu import static_displacement
-from ssp.master import Simulation
-from ssp.reader import read_ssd
+from hydroleg.ssp import packing
+from hydroleg.ssp.archive import open_ssp
+from hydroleg.ssp.experiments.hdu import static_displacement
+from hydroleg.ssp.master import Simulation
+from hydroleg.ssp.reader import read_ssd
 
 
 def run(name, overrides=None, stop=0.3, step=1e-3, master="jacobi"):
-    with open_ssp(systems.ssp_path(name)) as folder:
+    with open_ssp(packing.ssp_path(name)) as folder:
         return Simulation(read_ssd(folder), parameters=overrides or {}).run(stop, step, master=master)
 
 
@@ -28,7 +28,7 @@ def test_parameter_bindings_reach_the_fmus():
 
 def test_every_connector_is_recorded_with_fmpy_style_names():
     r = run("hdu-step", stop=0.01)
-    with open_ssp(systems.ssp_path("hdu-step")) as folder:
+    with open_ssp(packing.ssp_path("hdu-step")) as folder:
         system = read_ssd(folder)
     expected = [f"{c.name}.{k.name}" for c in system.components for k in c.connectors
                 if k.kind in ("input", "output")]
@@ -72,11 +72,11 @@ def test_runs_are_bitwise_reproducible(tmp_path):
 
 
 def test_decimated_recording_keeps_the_same_values():
-    from ssp.recorder import Recorder
+    from hydroleg.ssp.recorder import Recorder
     full = run("hdu-step", stop=0.1)
     seen = []
     rec = Recorder(every=10, on_row=lambda t, row: seen.append(t))
-    with open_ssp(systems.ssp_path("hdu-step")) as folder:
+    with open_ssp(packing.ssp_path("hdu-step")) as folder:
         dec = Simulation(read_ssd(folder)).run(0.1, 1e-3, recorder=rec)
     assert len(dec.time) == 11 and seen == list(dec.time)
     assert np.array_equal(dec.data, full.data[::10])

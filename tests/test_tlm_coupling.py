@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from conftest import RawFMU
-from ssp.reader import read_ssv
+from hydroleg.ssp.reader import read_ssv
 
 VALVE = read_ssv("ssp/parameter_sets/servo_valve_proportional.ssv")
 V_HOSE, BETA = 2e-6, 8e8     # the cylinder's default hose volume and bulk modulus
@@ -148,8 +148,8 @@ def test_gauss_seidel_tlm_converges_to_the_lumped_hoses_in_a_system():
     their start-of-step value, so they hold their whole hose volume and the difference falls
     with h (measured 0.26 / 0.070 / 0.017 % of the hip force's range at 250 / 62.5 / 15.6 us);
     fed without delay one way, a line held half its oil and the difference stayed at 6.8 %."""
-    from ssp.experiments.common import simulate
-    from ssp.experiments.leg_accuracy import plain_overrides, tlm_overrides
+    from hydroleg.ssp.experiments.common import simulate
+    from hydroleg.ssp.experiments.leg_accuracy import plain_overrides, tlm_overrides
     ref = simulate("leg-support-pid", plain_overrides(), 0.1, 5e-6, "gauss-seidel").result
     e = []
     for h in (2.5e-4, 6.25e-5):

@@ -6,7 +6,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from conftest import table_defaults
-from fmus.reference.hdu import PythonHDU
+from hydroleg.fmus.reference.hdu import PythonHDU
 
 P = table_defaults("VariableLoadHDU")
 OUT = ("F_out", "x_piston", "v_piston", "p1", "p2", "Q1", "Q2", "xv", "K_load", "B_load")
@@ -155,7 +155,7 @@ def test_fmu_state_restores_the_full_core_state(raw_fmu):
 
 def test_step_series_equals_single_steps():
     """The batch entry point of the C API (used by C drivers and the benchmark) is the same stepping."""
-    from fmus.ccompile import load_core
+    from hydroleg.fmus.ccompile import load_core
     cores = [load_core("VariableLoadHDU")[0] for _ in range(2)]
     u = np.array([[_command(k, 1e-3)] for k in range(50)])
     for k in range(50):
@@ -189,7 +189,7 @@ def test_emulated_rig_settles_on_the_static_root_of_eq6(raw_fmu, variable):
     K = P["K0"] + (P["M"] * abs(xF) ** 3 if variable else 0.0)
     assert K * xF == pytest.approx(F, rel=2e-3)
     if variable:   # the root of K0 x + M x^4 = F, found independently
-        from ssp.experiments.hdu import static_displacement
+        from hydroleg.ssp.experiments.hdu import static_displacement
         assert xF == pytest.approx(static_displacement(F), rel=2e-3)
     assert abs(xs - xF) < 0.02 * xF                        # position loop tracks x_F
     assert (x - xs) * 1e8 == pytest.approx(F, rel=1e-3)    # sensor law, k_sensor = 1e8 N/m, at rest

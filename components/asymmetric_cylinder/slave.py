@@ -4,7 +4,7 @@ Variables, value references, units and ranges come from AsymmetricCylinder.toml;
 ctypes plumbing is in fmus/slave_base.py (shipped into the FMU under a hashed
 module name by fmus/build.py).
 """
-from fmus.slave_base import CoreSlave as Fmi2Slave
+from hydroleg.fmus.slave_base import CoreSlave as Fmi2Slave
 
 
 class AsymmetricCylinder(Fmi2Slave):

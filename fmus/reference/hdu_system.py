@@ -39,11 +39,11 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from fmus import build
-from fmus.reference.hdu import PythonHDU
-from fmus.reference.leg_system import system_components, system_parameters
+from hydroleg.fmus import build, paths
+from hydroleg.fmus.reference.hdu import PythonHDU
+from hydroleg.fmus.reference.leg_system import system_components, system_parameters
 
-SYSTEMS_DIR = build.ROOT / "ssp" / "systems"
+SYSTEMS_DIR = paths.SYSTEMS
 I_Y1, I_XV, I_VV, I_P1, I_P2, I_X, I_V = range(7)
 
 
@@ -170,7 +170,7 @@ def simulate_monolithic(stop_time: float, overrides: dict | None = None, system:
     if comp_name is not None:
         # the sampled compensator (hdu-compensation): its C core, stepped at the sample instants
         # with the same u_k and F(t_k) as the controller; the valve gets u_out = u_k + u_c,k
-        from fmus.reference.leg_system import NamedCore
+        from hydroleg.fmus.reference.leg_system import NamedCore
         if abs(prm[comp_name]["Ts"] - Ts) > 1e-15:
             raise ValueError(f"{comp_name}.Ts = {prm[comp_name]['Ts']} differs from {cname}.Ts = {Ts}")
         comp = NamedCore("LoadCompensator", prm[comp_name])

@@ -49,10 +49,10 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from fmus import build, table as tbl
-from fmus.ccompile import component_dir, load_core
+from hydroleg.fmus import build, paths, table as tbl
+from hydroleg.fmus.ccompile import component_dir, load_core
 
-SYSTEM_DIR = build.ROOT / "ssp" / "systems" / "leg-position"
+SYSTEM_DIR = paths.SYSTEMS / "leg-position"
 JOINTS = ("hip", "knee")
 _SSD_NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
            "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}

@@ -18,7 +18,7 @@ import numpy as np
 from ..archive import open_ssp
 from ..master import Simulation, options_for
 from ..reader import read_ssd
-from .. import systems
+from .. import packing
 
 
 # Options of the tolerance-driven masters (rtol, atol, min_step, max_step) for every
@@ -40,7 +40,7 @@ class Run:
 
 
 def simulate(system: str, overrides: dict, stop: float, step: float, master: str):
-    path = systems.ssp_path(system)
+    path = packing.ssp_path(system)
     if not path.exists():
         raise FileNotFoundError(f"{path} is not built: run `make build` (or `hydroleg build`)")
     t0 = time.perf_counter()

@@ -27,7 +27,7 @@ largest swept step h such that the runs at h and at every smaller swept step
 are stable (null if the smallest is not).
 
 The default master and step of each system are those of its experiments
-(hdu-step; leg-step), read from ssp.experiments at run time; --master and
+(hdu-step; leg-step), read from hydroleg.ssp.experiments at run time; --master and
 --step override both systems' (the step is then added to both sweeps).
 """
 from __future__ import annotations
@@ -41,7 +41,7 @@ from typing import Callable
 
 import numpy as np
 
-from .. import systems
+from .. import packing
 from ..archive import open_ssp
 from ..master import Simulation
 from ..reader import read_ssd
@@ -116,9 +116,9 @@ def reference(name: str, **kw) -> dict:
     """The monolithic reference of a study (or check) at its 1 ms samples."""
     st = study(name)
     if st.system.startswith("hdu"):
-        from fmus.reference.hdu_system import simulate_monolithic
+        from hydroleg.fmus.reference.hdu_system import simulate_monolithic
     else:
-        from fmus.reference.leg_system import simulate_monolithic
+        from hydroleg.fmus.reference.leg_system import simulate_monolithic
     return simulate_monolithic(st.stop, system=st.system, **kw)
 
 
@@ -181,7 +181,7 @@ def _simulate(system: str, overrides: dict, stop: float, h: float, master: str, 
     def guard(t, row):
         if time.perf_counter() > deadline:
             raise _OverBudget(f"wall-time budget spent at t = {t:g} s")
-    path = systems.ssp_path(system)
+    path = packing.ssp_path(system)
     if not path.exists():
         raise FileNotFoundError(f"{path} is not built: run `make build` (or `hydroleg build`)")
     with open_ssp(path) as folder:

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fmus.reference.leg_system import JOINTS, simulate_monolithic
+from hydroleg.fmus.reference.leg_system import JOINTS, simulate_monolithic
 
 from .common import Outcome, nrmse_pct, plot, simulate, write_columns_csv
 

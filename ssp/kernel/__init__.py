@@ -43,9 +43,10 @@ _tried = False
 
 
 def _compile() -> Path:
-    from fmus.ccompile import CFLAGS, ROOT, compiler
+    from hydroleg.fmus import paths
+    from hydroleg.fmus.ccompile import CFLAGS, compiler
     digest = hashlib.sha256(SOURCE.read_bytes()).hexdigest()[:12]
-    for d in (Path(os.environ.get("HYDROLEG_BUILD", ROOT / "build")) / "kernel",
+    for d in (paths.KERNEL_DIR,
               Path(tempfile.gettempdir()) / "hydroleg_kernel"):
         lib = d / f"hl_master_{digest}.so"
         if lib.exists():

@@ -10,9 +10,7 @@ import re
 import zipfile
 from pathlib import Path
 
-from fmus.build import FMU_DIR, SSP_DIR
-
-SOURCES = Path(__file__).resolve().parent / "systems"
+from hydroleg.fmus.paths import FMU_DIR, SSP_DIR, SYSTEMS as SOURCES
 
 _SOURCE = re.compile(r'source="resources/([^"]+)"')
 
@@ -47,3 +45,18 @@ def pack(name: str, fmu_dir: Path = FMU_DIR, out_dir: Path = SSP_DIR) -> Path:
 
 def pack_all() -> list[Path]:
     return [pack(n) for n in names()]
+
+
+def build_everything(quiet: bool = False) -> None:
+    """Every FMU, then every SSP archive (`hydroleg build`, `make build`)."""
+    from hydroleg.fmus import build
+    for p in build.build_all():
+        if not quiet:
+            print(f"built {p}")
+    for p in pack_all():
+        if not quiet:
+            print(f"packed {p}")
+
+
+if __name__ == "__main__":
+    build_everything()
