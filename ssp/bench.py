@@ -3,7 +3,10 @@
 Never a test: it prints what it measured and exits 0.  Also
 <system>_<master>_realtime_factor for hdu-step (1 ms) and leg-position
 (0.25 ms, ten FMUs) under every master of ssp.master.MASTERS, and
-leg_position_{fmpy_ssp,libcosim}_over_ours.  Figures (hdu-step,
+leg_position_{fmpy_ssp,libcosim}_over_ours; the same realtime factors with the
+native FMUs (<system>_native_<master>_realtime_factor, native_over_pythonfmu_min);
+native_instantiate_ms / pythonfmu_instantiate_ms (instantiate + initialise one
+ServoValve, median).  Figures (hdu-step,
 its default master Gauss-Seidel, 1 kHz communication step, 10 s simulated):
   hdu_wall_s_per_sim_s, hdu_realtime_factor (loop only) and
   hdu_realtime_factor_with_setup (instantiation and archive extraction too);
@@ -201,23 +204,53 @@ def leg_engine_ratios(sim_s: float = 1.0) -> dict:
 
 
 def realtime_factors() -> dict:
-    """<system>_<master>_realtime_factor: simulated / wall seconds of the run loop, best of REPEAT."""
-    res = {}
+    """<system>_<master>_realtime_factor (pythonfmu FMUs) and <system>_native_<master>_realtime_factor
+    (the native FMUs, same archive otherwise): simulated / wall seconds of the run loop, best of
+    REPEAT, the two builds measured alternately in this run; native_over_pythonfmu_min: the
+    smallest ratio of the two over every system and master (>= 1: native never slower)."""
+    res, ratios = {}, []
     from .master import MASTERS
     for system, step, sim_s in (("hdu-step", 1e-3, 5.0), ("leg-position", 2.5e-4, 1.0)):
         for master in MASTERS:
-            def once():
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore", RuntimeWarning)   # forced steps, counted in stats
-                    with open_ssp(packing.ssp_path(system)) as folder:
-                        return Simulation(read_ssd(folder)).run(sim_s, step, master=master).wall_time_s
-            key = f"{system.replace('-', '_')}_{master.replace('-', '_')}_realtime_factor"
-            try:
-                res[key] = sim_s / best_of(once)
-            except CosimError as e:   # reported, not hidden: the figure is missing for a reason
-                res[key] = None
-                res[key.replace("_realtime_factor", "_error")] = str(e).splitlines()[0][:200]
+            rt = {}
+            for build in packing.BUILDS:
+                def once():
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore", RuntimeWarning)   # forced steps, counted in stats
+                        with open_ssp(packing.ssp_path(system, build)) as folder:
+                            return Simulation(read_ssd(folder)).run(sim_s, step, master=master).wall_time_s
+                tag = "" if build == "pythonfmu" else "native_"
+                key = f"{system.replace('-', '_')}_{tag}{master.replace('-', '_')}_realtime_factor"
+                try:
+                    res[key] = rt[build] = sim_s / best_of(once)
+                except CosimError as e:   # reported, not hidden: the figure is missing for a reason
+                    res[key] = None
+                    res[key.replace("_realtime_factor", "_error")] = str(e).splitlines()[0][:200]
+            if len(rt) == 2:
+                ratios.append(rt["native"] / rt["pythonfmu"])
+    res["native_over_pythonfmu_min"] = min(ratios) if ratios else None
     return res
+
+
+def instantiate_ms(build: str, model: str = "ServoValve", n: int = 30) -> float:
+    """Median milliseconds of fmi2Instantiate + setupExperiment + enter/exitInitializationMode of one
+    FMU (library loaded once; each instance terminated and freed after)."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    path = packing.fmu_dir(build) / f"{model}.fmu"
+    md = read_model_description(path)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=model, instanceName="i")
+    times = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        times.append(time.perf_counter() - t0)
+        fmu.terminate()
+        fmu.freeInstance()
+    return float(np.median(times) * 1e3)
 
 
 def main(out: Path) -> int:
@@ -257,6 +290,7 @@ def main(out: Path) -> int:
     engines = other_engines()
     leg_engines = leg_engine_ratios()
     rtf = realtime_factors()
+    inst = {"native_instantiate_ms": instantiate_ms("native"), "pythonfmu_instantiate_ms": instantiate_ms("pythonfmu")}
     ours_s = cos["loop_s"] / SIM_S
     res = {
         "system": "hdu-step", "master": HDU_MASTER, "step_s": STEP, "simulated_s": SIM_S,
@@ -287,6 +321,8 @@ def main(out: Path) -> int:
         "variable_load_hdu_c_vs_python_speedup": py_s / c_first_s,   # <component>_c_vs_python_speedup
         **leg_engines,
         **rtf,
+        **inst,
+        "pythonfmu_over_native_instantiate": inst["pythonfmu_instantiate_ms"] / inst["native_instantiate_ms"],
         "machine": f"{platform.machine()} {platform.python_implementation()} {platform.python_version()}",
     }
     (out / "bench.json").write_text(json.dumps(res, indent=2) + "\n")

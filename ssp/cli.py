@@ -2,7 +2,8 @@
 
   hydroleg list
   hydroleg build
-  hydroleg run NAME|all [--out DIR] [--master M] [--step H] [--rtol R --atol A --min-step H0 --max-step H1]
+  hydroleg run NAME|all [--out DIR] [--master M] [--step H] [--fmus pythonfmu|native]
+                        [--rtol R --atol A --min-step H0 --max-step H1]
   hydroleg simulate SYSTEM.ssp --stop T --step H [--master M] [--out results.csv]
                                 [--param component.variable=value ...]
                                 [--rtol R --atol A --min-step H0 --max-step H1]
@@ -56,7 +57,7 @@ def cmd_build(args) -> int:
 
 def _ensure_built() -> None:
     from . import packing
-    if not all(packing.ssp_path(n).exists() for n in packing.names()):
+    if not all(packing.is_built(b) for b in packing.BUILDS):
         from .packing import build_everything
         build_everything()
 
@@ -101,6 +102,7 @@ def cmd_run(args) -> int:
         return 2
     common.MASTER_OPTIONS.clear()
     common.MASTER_OPTIONS.update(opts)
+    common.FMU_BUILD["build"] = args.fmus
     exps = _experiments()
     names = list(exps) if args.name == "all" else [args.name]
     for n in names:
@@ -130,18 +132,19 @@ def cmd_run(args) -> int:
     return 0
 
 
-def _system_archive(text: str) -> str:
-    """SYSTEM.ssp as given, or a system's name (`hydroleg simulate hdu-step ...`): its built archive."""
+def _system_archive(text: str, build: str) -> str:
+    """SYSTEM.ssp as given, or a system's name (`hydroleg simulate hdu-step ...`): its built
+    archive of the build --fmus names."""
     from . import packing
     if Path(text).exists() or text.endswith(".ssp") or text not in packing.names():
         return text
     _ensure_built()
-    return str(packing.ssp_path(text))
+    return str(packing.ssp_path(text, build))
 
 
 def cmd_simulate(args) -> int:
     from .master import CosimError, simulate_ssp
-    args.system = _system_archive(args.system)
+    args.system = _system_archive(args.system, args.fmus)
     params = {}
     for item in args.param or []:
         if "=" not in item:
@@ -222,6 +225,8 @@ def main(argv=None) -> int:
                    help="co-simulation master (default: the experiment's own, see README)")
     r.add_argument("--step", type=float, default=None,
                    help="communication step [s] (default: the experiment's own, see README)")
+    r.add_argument("--fmus", choices=("pythonfmu", "native"), default="pythonfmu",
+                   help="which build of the FMUs the systems use (default pythonfmu; native: plain C, build/native/ssp)")
     _add_tolerance_options(r)
     r.set_defaults(fn=cmd_run)
     s = sub.add_parser("simulate", help="run any SSP archive")
@@ -231,6 +236,8 @@ def main(argv=None) -> int:
     s.add_argument("--master", choices=MASTERS, default="jacobi")
     s.add_argument("--out", default=None, help="CSV file for the recorded connectors")
     s.add_argument("--param", action="append", help="component.variable=value (after the SSP's bindings)")
+    s.add_argument("--fmus", choices=("pythonfmu", "native"), default="pythonfmu",
+                   help="with a system name: which build's archive (default pythonfmu)")
     s.add_argument("--multiplier", action="append",
                    help="component=N for --master multirate (overrides the SSD's org.hydroleg.multirate annotation)")
     _add_tolerance_options(s)

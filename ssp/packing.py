@@ -10,17 +10,37 @@ import re
 import zipfile
 from pathlib import Path
 
-from hydroleg.fmus.paths import FMU_DIR, SSP_DIR, SYSTEMS as SOURCES
+from hydroleg.fmus.paths import FMU_DIR, NATIVE_DIR, SSP_DIR, SYSTEMS as SOURCES
 
 _SOURCE = re.compile(r'source="resources/([^"]+)"')
+
+# The two builds of every FMU: pythonfmu (build/fmus, build/ssp) and native, plain C, no
+# Python needed by the importer (build/native/fmi2, build/native/ssp): the same SSD and SSV.
+BUILDS = ("pythonfmu", "native")
+_FMU_DIRS = {"pythonfmu": FMU_DIR, "native": NATIVE_DIR / "fmi2"}
+_SSP_DIRS = {"pythonfmu": SSP_DIR, "native": NATIVE_DIR / "ssp"}
+
+
+def _check(build: str) -> str:
+    if build not in BUILDS:
+        raise ValueError(f"unknown FMU build {build!r}: expected one of {', '.join(BUILDS)}")
+    return build
 
 
 def names() -> list[str]:
     return sorted(p.name for p in SOURCES.iterdir() if (p / "SystemStructure.ssd").exists())
 
 
-def ssp_path(name: str) -> Path:
-    return SSP_DIR / f"{name}.ssp"
+def fmu_dir(build: str = "pythonfmu") -> Path:
+    return _FMU_DIRS[_check(build)]
+
+
+def ssp_path(name: str, build: str = "pythonfmu") -> Path:
+    return _SSP_DIRS[_check(build)] / f"{name}.ssp"
+
+
+def is_built(build: str = "pythonfmu") -> bool:
+    return all(ssp_path(n, build).exists() for n in names())
 
 
 def pack(name: str, fmu_dir: Path = FMU_DIR, out_dir: Path = SSP_DIR) -> Path:
@@ -43,19 +63,27 @@ def pack(name: str, fmu_dir: Path = FMU_DIR, out_dir: Path = SSP_DIR) -> Path:
     return target
 
 
-def pack_all() -> list[Path]:
-    return [pack(n) for n in names()]
+def pack_all(build: str = "pythonfmu") -> list[Path]:
+    return [pack(n, fmu_dir(build), _SSP_DIRS[build]) for n in names()]
 
 
 def build_everything(quiet: bool = False) -> None:
-    """Every FMU, then every SSP archive (`hydroleg build`, `make build`)."""
-    from hydroleg.fmus import build
+    """Both builds of every FMU, then every SSP archive of each (`hydroleg build`, `make build`).
+
+    The native FMUs carry a binary for every platform whose cross compiler is present
+    (hydroleg.fmus.native.available_platforms)."""
+    from hydroleg.fmus import build, native
+    say = (lambda *a: None) if quiet else print
     for p in build.build_all():
-        if not quiet:
-            print(f"built {p}")
-    for p in pack_all():
-        if not quiet:
-            print(f"packed {p}")
+        say(f"built {p}")
+    for p in pack_all("pythonfmu"):
+        say(f"packed {p}")
+    plats = native.available_platforms()
+    for p in native.build_all(plats):
+        say(f"built {p}")
+    for p in pack_all("native"):
+        say(f"packed {p}")
+    say(f"native platforms: {', '.join(plats)}")
 
 
 if __name__ == "__main__":

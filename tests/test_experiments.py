@@ -3,7 +3,7 @@ import json
 
 import pytest
 
-from hydroleg.ssp.experiments import DEFAULT_MASTER, DEFAULT_STEP, EXPERIMENTS
+from hydroleg.ssp.experiments import DEFAULT_MASTER, DEFAULT_STEP, EXPERIMENTS, common
 
 KEYS = {"experiment", "metrics", "paper", "master", "step_s", "wall_time_s", "simulated_time_s"}
 
@@ -21,6 +21,14 @@ def test_experiment_metrics_within_tolerance(tmp_path, name):
     assert (tmp_path / name / "results.csv").read_text().split(",", 1)[0] in ("time", "frequency_hz", "case", "epsilon")
     assert list((tmp_path / name).glob("*.png"))
     assert all(v == v for v in summary["metrics"].values())   # no NaN metric
+    # `hydroleg run NAME --fmus native`: the native FMUs give the same metrics, bit for bit
+    common.FMU_BUILD["build"] = "native"
+    try:
+        n = EXPERIMENTS[name](tmp_path / "native" / name, master=DEFAULT_MASTER[name], step=DEFAULT_STEP[name])
+    finally:
+        common.FMU_BUILD["build"] = "pythonfmu"
+    native = json.loads(n.write(tmp_path / "native" / name).read_text())
+    assert native["metrics"] == summary["metrics"]
 
 
 def test_step_metrics_on_a_known_curve():

@@ -25,6 +25,8 @@ from .. import packing
 # run of the experiments; `hydroleg run --rtol ...` sets them.  Each run gets the
 # ones its master uses (ssp.master.options_for).
 MASTER_OPTIONS: dict = {}
+# Which build of the FMUs the experiments' systems use (packing.BUILDS); `hydroleg run --fmus`.
+FMU_BUILD: dict = {"build": "pythonfmu"}
 
 
 @dataclass
@@ -40,7 +42,7 @@ class Run:
 
 
 def simulate(system: str, overrides: dict, stop: float, step: float, master: str):
-    path = packing.ssp_path(system)
+    path = packing.ssp_path(system, FMU_BUILD["build"])
     if not path.exists():
         raise FileNotFoundError(f"{path} is not built: run `make build` (or `hydroleg build`)")
     t0 = time.perf_counter()

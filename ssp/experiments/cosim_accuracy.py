@@ -46,6 +46,7 @@ from ..archive import open_ssp
 from ..master import Simulation
 from ..reader import read_ssd
 from ..recorder import Recorder
+from . import common
 from .common import Outcome, nrmse_pct, write_columns_csv
 from .leg_accuracy import tlm_overrides
 
@@ -181,7 +182,7 @@ def _simulate(system: str, overrides: dict, stop: float, h: float, master: str, 
     def guard(t, row):
         if time.perf_counter() > deadline:
             raise _OverBudget(f"wall-time budget spent at t = {t:g} s")
-    path = packing.ssp_path(system)
+    path = packing.ssp_path(system, common.FMU_BUILD["build"])
     if not path.exists():
         raise FileNotFoundError(f"{path} is not built: run `make build` (or `hydroleg build`)")
     with open_ssp(path) as folder:
