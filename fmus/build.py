@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import os
 import shutil
 import subprocess
@@ -25,8 +24,7 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
-from . import ccompile, table as tbl
-from .units import BASE, base_unit
+from . import ccompile, model_description as md, table as tbl
 
 ROOT = ccompile.ROOT
 COMPONENTS = ROOT / "components"
@@ -69,50 +67,22 @@ def _spec_json(table: tbl.Table, core_name: str) -> str:
 def _annotate_model_description(xml_bytes: bytes, table: tbl.Table) -> bytes:
     """Add units, ranges and descriptions from the table to pythonfmu's modelDescription."""
     root = ET.fromstring(xml_bytes)
-    by_name = table.by_name()
-    units = sorted({v.unit for v in table.variables if v.type == "Real"})
+    by_vr = {v.var.name: v for v in md.variables(table)}
     # FMI 2.0 element order: UnitDefinitions, TypeDefinitions, LogCategories, DefaultExperiment, ModelVariables
-    ud = ET.Element("UnitDefinitions")
-    for u in units:
-        unit_el = ET.SubElement(ud, "Unit", name=u)
-        exps = base_unit(u)
-        if exps is not None:   # None: a fractional exponent, which FMI cannot express
-            ET.SubElement(unit_el, "BaseUnit", {k: str(exps[k]) for k in BASE if k in exps})
     children = list(root)
     first = next(i for i, el in enumerate(children) if el.tag in ("LogCategories", "DefaultExperiment", "ModelVariables"))
-    root.insert(first, ud)
+    root.insert(first, md.unit_definitions(md.real_units(table)))
     for sv in root.iter("ScalarVariable"):
-        v = by_name[sv.get("name")]
-        sv.set("description", v.description)
+        v = by_vr[sv.get("name")]
+        sv.set("description", v.var.description)
         real = sv.find("Real")
         if real is not None:
-            real.set("unit", v.unit)
-            if v.section == "parameters":
-                if math.isfinite(v.lo):
-                    real.set("min", repr(v.lo))
-                if math.isfinite(v.hi):
-                    real.set("max", repr(v.hi))
-    # ModelStructure: outputs change only in doStep (no direct feedthrough: an
-    # input set at t reaches the outputs at t + h), so their dependencies are
-    # empty; InitialUnknowns lists every output and calculated parameter
-    # (dependencies omitted: they depend on all parameters) as FMI 2.0 asks.
-    ms = root.find("ModelStructure")
-    for old in list(ms):
-        ms.remove(old)
+            real.set("unit", v.var.unit)
+            for k, text in v.bounds().items():
+                real.set(k, text)
     svs = list(root.find("ModelVariables"))
-    index = {sv.get("name"): i + 1 for i, sv in enumerate(svs)}
-    outputs = [sv.get("name") for sv in svs if sv.get("causality") == "output"]
-    calculated = [sv.get("name") for sv in svs if sv.get("causality") == "calculatedParameter"]
-    if outputs:
-        out_el = ET.SubElement(ms, "Outputs")
-        for n in outputs:
-            ET.SubElement(out_el, "Unknown", index=str(index[n]), dependencies="")
-    if outputs or calculated:
-        init_el = ET.SubElement(ms, "InitialUnknowns")
-        for n in sorted(outputs + calculated, key=index.get):
-            ET.SubElement(init_el, "Unknown", index=str(index[n]))
-    ET.indent(root)
-    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
+    md.fmi2_model_structure(root.find("ModelStructure"), [(sv.get("name"), sv.get("causality")) for sv in svs])
+    return md.to_bytes(root)
 
 
 IMPORT_LINE = "from fmus.slave_base import CoreSlave as Fmi2Slave"
