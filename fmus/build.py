@@ -52,8 +52,9 @@ def _fmpy_include() -> str:
 
 def build_shim(out: Path) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
-    subprocess.run([ccompile.compiler(), "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror",
-                    f"-I{_fmpy_include()}", str(HERE / "shim" / "fmi2_shim.c"), "-o", str(out), "-ldl", "-Wl,-z,nodelete"],
+    subprocess.run([ccompile.compiler(), "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra", "-Werror",
+                    f"-I{_fmpy_include()}", f"-I{HERE / 'fmi'}", str(HERE / "shim" / "fmi2_shim.c"),
+                    str(HERE / "fmi" / "hl_fmi.c"), "-o", str(out), "-ldl", "-Wl,-z,nodelete"],
                    check=True)
     return out
 

@@ -48,7 +48,8 @@ int hl_fmi_unsupported(hl_fmi_instance *x, const char *fn, const char *why)
 
 const char *hl_fmi_mode_name(const hl_fmi_instance *x)
 {
-    static const char *const NAMES[] = {"instantiated", "initialization mode", "step mode", "terminated"};
+    static const char *const NAMES[] = {"the instantiated state (before EnterInitializationMode)",
+                                        "initialization mode", "step mode", "the terminated state"};
     return x->failed ? "the error state (after an error: fmi*Reset or fmi*FreeInstance)" : NAMES[x->mode];
 }
 

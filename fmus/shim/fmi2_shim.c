@@ -32,6 +32,11 @@
  * "<Model>: <core's error text>" with fmi2Error, exactly as the Python path.
  * HYDROLEG_NO_FASTPATH=1 in the environment of the process keeps every call
  * in Python (the slave then announces nothing).
+ *
+ * The fast path's FMI behaviour (get/set by value reference, doStep and its
+ * error text, FMU state copies and their "HLFS" serialization) is the shared
+ * C layer fmus/fmi/hl_fmi.c, the one the native FMUs are made of: the shim
+ * builds an hl_fmi_instance on the slave's buffers and core ("borrowed").
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -42,28 +47,17 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "hl_fmi.h"
 
-typedef int (*hl_step_fn)(void *core, double t, double h, const double *u, double *y);
-typedef const char *(*hl_last_error_fn)(const void *core);
 typedef int (*hl_count_fn)(void);
-typedef size_t (*hl_state_size_fn)(void);
-typedef void (*hl_get_state_fn)(const void *core, void *buf);
-typedef void (*hl_set_state_fn)(void *core, const void *buf);
 
 typedef struct {
     int on;
     void *lib;                         /* dlopen handle of the core library (RTLD_NOLOAD) */
-    void *core;                        /* hl_core *                                        */
-    hl_step_fn step;
-    hl_last_error_fn last_error;
-    hl_get_state_fn get_state;         /* FMU state in C (below): NULL if the core lacks it  */
-    hl_set_state_fn set_state;
-    size_t np, nu, ny, ns;             /* buffer lengths, core state bytes                  */
-    double *p, *u, *y;                 /* the core's buffers, owned by the Python slave     */
-    size_t nvr;
-    char *sec;                         /* per value reference: 'p', 'u', 'y' or 0 (not Real) */
-    unsigned *idx;                     /* index into that buffer                             */
-    char model[128];
+    hl_fmi_core_api api;               /* resolved with dlsym; create / destroy stay Python's */
+    hl_fmi_model model;                /* sizes and the vr map of the announcement          */
+    hl_fmi_var *vars;                  /* per value reference: 'p', 'u', 'y' or 0 (not Real) */
+    char name[128];
 } Fast;
 
 typedef struct {
@@ -74,6 +68,7 @@ typedef struct {
     int user_logging;                  /* importer asked for debug logs */
     char instance[256];
     Fast fast;
+    hl_fmi_instance inst;              /* the fast path's instance on the slave's buffers */
 } Shim;
 
 static void *lib_handle = NULL;
@@ -102,9 +97,64 @@ static void fast_detach(Shim *s)
 {
     Fast *f = &s->fast;
     if (f->lib) dlclose(f->lib);
-    free(f->sec);
-    free(f->idx);
+    free(f->vars);
     memset(f, 0, sizeof *f);
+    f->model.name = f->name;           /* "" */
+    s->inst.model = &f->model;
+    s->inst.api = &f->api;
+    s->inst.core = NULL;
+}
+
+/* the vr map "<s><i>,<s><i>,...,-,..." -> one hl_fmi_var per value reference (NULL if malformed) */
+static hl_fmi_var *parse_map(const char *q, size_t *nvr)
+{
+    size_t n = 1;
+    for (const char *c = q; *c && *c != ' '; ++c) n += (*c == ',');
+    hl_fmi_var *vars = calloc(n, sizeof *vars);
+    if (!vars) return NULL;
+    for (size_t vr = 0; vr < n; ++vr) {
+        char c = *q;
+        if (c == 'p' || c == 'u' || c == 'y') {
+            char *end;
+            vars[vr].buf = c;
+            vars[vr].type = 'R';
+            vars[vr].index = (unsigned)strtoul(q + 1, &end, 10);
+            q = end;
+        } else if (c == '-') {
+            ++q;
+        } else {   /* malformed: no fast path */
+            free(vars);
+            return NULL;
+        }
+        if (*q == ',') ++q;
+    }
+    *nvr = n;
+    return vars;
+}
+
+/* the core's functions; state functions only if the core has all of them */
+static int resolve_core(Fast *f, void *h)
+{
+    hl_fmi_core_api *a = &f->api;
+    a->step = (int (*)(struct hl_core *, double, double, const double *, double *))dlsym(h, "hl_step");
+    a->last_error = (const char *(*)(const struct hl_core *))dlsym(h, "hl_last_error");
+    if (!a->step || !a->last_error) return 0;
+    hl_count_fn num_p = (hl_count_fn)dlsym(h, "hl_num_params");
+    hl_count_fn num_u = (hl_count_fn)dlsym(h, "hl_num_inputs");
+    hl_count_fn num_y = (hl_count_fn)dlsym(h, "hl_num_outputs");
+    a->state_size = (size_t (*)(void))dlsym(h, "hl_state_size");
+    a->get_state = (void (*)(const struct hl_core *, void *))dlsym(h, "hl_get_state");
+    a->set_state = (void (*)(struct hl_core *, const void *))dlsym(h, "hl_set_state");
+    if (num_p && num_u && num_y && a->state_size && a->get_state && a->set_state) {
+        f->model.np = (size_t)num_p();
+        f->model.nu = (size_t)num_u();
+        f->model.ny = (size_t)num_y();
+    } else {
+        a->state_size = NULL;
+        a->get_state = NULL;
+        a->set_state = NULL;
+    }
+    return 1;
 }
 
 /* "attach lib=<path>\ncore=<hex> p=<hex> u=<hex> y=<hex> model=<name> map=<s><i>,<s><i>,..." */
@@ -123,57 +173,24 @@ static void fast_attach(Shim *s, const char *msg)
     path[n] = '\0';
     void *h = dlopen(path, RTLD_NOW | RTLD_NOLOAD);   /* the library the slave already loaded */
     if (!h) return;
-    hl_step_fn step = (hl_step_fn)dlsym(h, "hl_step");
-    hl_last_error_fn err = (hl_last_error_fn)dlsym(h, "hl_last_error");
-    if (!step || !err) { dlclose(h); return; }
-    hl_count_fn num_p = (hl_count_fn)dlsym(h, "hl_num_params");
-    hl_count_fn num_u = (hl_count_fn)dlsym(h, "hl_num_inputs");
-    hl_count_fn num_y = (hl_count_fn)dlsym(h, "hl_num_outputs");
-    hl_state_size_fn ssz = (hl_state_size_fn)dlsym(h, "hl_state_size");
-    f->get_state = (hl_get_state_fn)dlsym(h, "hl_get_state");
-    f->set_state = (hl_set_state_fn)dlsym(h, "hl_set_state");
-    if (num_p && num_u && num_y && ssz && f->get_state && f->set_state) {
-        f->np = (size_t)num_p();
-        f->nu = (size_t)num_u();
-        f->ny = (size_t)num_y();
-        f->ns = ssz();
-    } else {
-        f->get_state = NULL;
-        f->set_state = NULL;
+    size_t nvr = 0;
+    hl_fmi_var *vars = NULL;
+    if (!resolve_core(f, h) || !(vars = parse_map(map + 5, &nvr))) {
+        dlclose(h);
+        fast_detach(s);
+        return;
     }
-    size_t nvr = 1;
-    for (const char *q = map + 5; *q && *q != ' '; ++q) nvr += (*q == ',');
-    char *sec = calloc(nvr, 1);
-    unsigned *idx = calloc(nvr, sizeof *idx);
-    if (!sec || !idx) { free(sec); free(idx); dlclose(h); return; }
-    const char *q = map + 5;
-    for (size_t vr = 0; vr < nvr; ++vr) {
-        char c = *q;
-        if (c == 'p' || c == 'u' || c == 'y') {
-            char *end;
-            unsigned long i = strtoul(q + 1, &end, 10);
-            sec[vr] = c;
-            idx[vr] = (unsigned)i;
-            q = end;
-        } else if (c == '-') {
-            ++q;
-        } else {   /* malformed: no fast path */
-            free(sec); free(idx); dlclose(h); return;
-        }
-        if (*q == ',') ++q;
-    }
-    sscanf(model + 7, "%127s", f->model);
+    sscanf(model + 7, "%127s", f->name);
     f->lib = h;
-    f->step = step;
-    f->last_error = err;
-    f->core = (void *)(uintptr_t)strtoull(core + 5, NULL, 16);
-    f->p = (double *)(uintptr_t)strtoull(pp + 3, NULL, 16);
-    f->u = (double *)(uintptr_t)strtoull(up + 3, NULL, 16);
-    f->y = (double *)(uintptr_t)strtoull(yp + 3, NULL, 16);
-    f->nvr = nvr;
-    f->sec = sec;
-    f->idx = idx;
-    f->on = f->core && f->p && f->u && f->y;
+    f->vars = vars;
+    f->model.nvr = nvr;
+    f->model.vars = vars;
+    void *c = (void *)(uintptr_t)strtoull(core + 5, NULL, 16);
+    double *p = (double *)(uintptr_t)strtoull(pp + 3, NULL, 16);
+    double *u = (double *)(uintptr_t)strtoull(up + 3, NULL, 16);
+    double *y = (double *)(uintptr_t)strtoull(yp + 3, NULL, 16);
+    hl_fmi_borrow(&s->inst, &f->model, &f->api, (struct hl_core *)c, p, u, y);
+    f->on = c && p && u && y;
 }
 
 static void forward_log(Shim *s, fmi2String instance, fmi2Status status, fmi2String category, const char *buf)
@@ -188,6 +205,13 @@ static void forward_log(Shim *s, fmi2String instance, fmi2Status status, fmi2Str
     }
     esc[j] = '\0';
     s->user.logger(s->user.componentEnvironment, instance, status, category, esc);
+}
+
+/* the shared layer's messages (fast path): already formatted */
+static void inst_logger(void *env, int status, const char *category, const char *msg)
+{
+    Shim *s = env;
+    forward_log(s, s->instance, (fmi2Status)status, category, msg);
 }
 
 static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
@@ -235,6 +259,10 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     s->mine.componentEnvironment = s;
     s->user_logging = loggingOn;
     snprintf(s->instance, sizeof s->instance, "%s", name ? name : "");
+    s->inst.log = inst_logger;         /* the shim filters by level itself (forward_log) */
+    s->inst.log_env = s;
+    s->inst.logging_on = 1;
+    fast_detach(s);
     s->inner = f(name, type, guid, resources, &s->mine, visible, fmi2True);
     if (!s->inner) { free(s); return NULL; }
     return s;
@@ -305,14 +333,6 @@ fmi2Status fmi2Reset(fmi2Component c)
 }
 
 /* ------------------------------------------------------------ C fast path */
-/* every vr is in the map and, with want != 0, in that buffer ('u') */
-static int fast_covers(const Fast *fp, const fmi2ValueReference vr[], size_t n, char want)
-{
-    for (size_t i = 0; i < n; ++i)
-        if (vr[i] >= fp->nvr || !fp->sec[vr[i]] || (want && fp->sec[vr[i]] != want)) return 0;
-    return 1;
-}
-
 fmi2Status fmi2Terminate(fmi2Component c)
 {
     if (!c) return fmi2Error;
@@ -327,9 +347,8 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
 {
     if (!c) return fmi2Error;
     Shim *s = c;
-    Fast *fp = &s->fast;
-    if (fp->on && fast_covers(fp, vr, n, 'u')) {   /* inputs only: into the core's input buffer */
-        for (size_t i = 0; i < n; ++i) fp->u[fp->idx[vr[i]]] = v[i];
+    if (s->fast.on && hl_fmi_covers(&s->inst, vr, n, 'u')) {   /* inputs only: into the core's input buffer */
+        hl_fmi_set_reals(&s->inst, vr, n, v);
         return s->error ? fmi2Error : fmi2OK;
     }
     fmi2SetRealTYPE *f = INNER(fmi2SetReal);
@@ -341,13 +360,8 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
 {
     if (!c) return fmi2Error;
     Shim *s = c;
-    Fast *fp = &s->fast;
-    if (fp->on && fast_covers(fp, vr, n, 0)) {
-        for (size_t i = 0; i < n; ++i) {
-            const unsigned k = fp->idx[vr[i]];
-            const char sec = fp->sec[vr[i]];
-            v[i] = sec == 'y' ? fp->y[k] : (sec == 'u' ? fp->u[k] : fp->p[k]);
-        }
+    if (s->fast.on && hl_fmi_covers(&s->inst, vr, n, 0)) {
+        hl_fmi_get_reals(&s->inst, vr, n, v);
         return s->error ? fmi2Error : fmi2OK;
     }
     fmi2GetRealTYPE *f = INNER(fmi2GetReal);
@@ -359,14 +373,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean nsp)
 {
     if (!c) return fmi2Error;
     Shim *s = c;
-    Fast *fp = &s->fast;
-    if (fp->on) {
+    if (s->fast.on) {   /* a failing hl_step: "<Model>: <core's text>", fmi2Error (hl_fmi.c) */
         if (s->error) return fmi2Error;
-        if (fp->step(fp->core, t, h, fp->u, fp->y) == 0) return fmi2OK;
-        char msg[1024];
-        snprintf(msg, sizeof msg, "%s: %s", fp->model, fp->last_error(fp->core));
-        forward_log(s, s->instance, fmi2Error, "logStatusError", msg);
-        return fmi2Error;
+        return hl_fmi_do_step(&s->inst, t, h) == HL_FMI_OK ? fmi2OK : fmi2Error;
     }
     fmi2DoStepTYPE *f = INNER(fmi2DoStep);
     if (!f) return fmi2Error;
@@ -377,30 +386,25 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean nsp)
  * While the fast path is on (and no error was logged), the Python slave's
  * FMU state is exactly its parameter, input and output buffers plus the
  * core's state struct (fmus/slave_base.py _get_fmu_state, with
- * initialised = true, failed = false): the shim copies those itself.  Every
- * state the importer holds is a ShimState: either such a copy (fast = 1) or
- * a wrapper of pythonfmu's own state (fast = 0, taken before the fast path
- * was on, or with it off).  A copy restores only while the fast path is on
- * (not after fmi2Reset / fmi2Terminate: fmi2Error with a log line).
- * Serialized: a copy as "HLFS" + sizes + the bytes, pythonfmu's as its own. */
-#define SHIM_STATE_MAGIC 0x53464c48u   /* "HLFS" */
+ * initialised = true, failed = false): the shared layer copies those
+ * (hl_fmi_state_get / _set).  Every state the importer holds is a ShimState:
+ * either such a copy (fast = 1) or a wrapper of pythonfmu's own state
+ * (fast = 0, taken before the fast path was on, or with it off).  A copy
+ * restores only while the fast path is on (not after fmi2Reset /
+ * fmi2Terminate: fmi2Error with a log line).  Serialized: a copy in the
+ * shared layer's "HLFS" layout, pythonfmu's as its own. */
+#define SHIM_STATE_MAGIC 0x4d494853u   /* "SHIM" */
 
 typedef struct {
     uint32_t magic;
     int fast;
     void *inner;                       /* pythonfmu's fmi2FMUstate (fast = 0) */
-    size_t np, nu, ny, ns;             /* what the copy holds (fast = 1)      */
-    unsigned char data[];              /* p, u, y (doubles), core state       */
+    hl_fmi_state *copy;                /* the shared layer's copy (fast = 1)  */
 } ShimState;
-
-static size_t state_bytes(size_t np, size_t nu, size_t ny, size_t ns)
-{
-    return (np + nu + ny) * sizeof(double) + ns;
-}
 
 static int fast_state_ok(const Shim *s)
 {
-    return s->fast.on && s->fast.get_state && !s->error;
+    return s->fast.on && s->fast.api.get_state && !s->error;
 }
 
 static fmi2Status free_inner(Shim *s, ShimState *ss)
@@ -424,42 +428,46 @@ static void state_error(Shim *s, const char *msg)
     forward_log(s, s->instance, fmi2Error, "logStatusError", msg);
 }
 
+static ShimState *new_state(Shim *s, int fast)
+{
+    ShimState *ss = calloc(1, sizeof *ss);
+    if (!ss) { state_error(s, "fmi2GetFMUstate: out of memory"); return NULL; }
+    ss->magic = SHIM_STATE_MAGIC;
+    ss->fast = fast;
+    return ss;
+}
+
+static fmi2Status get_fast_state(Shim *s, ShimState *old, fmi2FMUstate *st)
+{
+    ShimState *ss = old;
+    if (ss && !ss->fast) {   /* pythonfmu's state in it so far: becomes a copy */
+        if (free_inner(s, ss) != fmi2OK) return fmi2Error;
+        ss->fast = 1;
+    }
+    if (!ss && !(ss = new_state(s, 1))) return fmi2Error;
+    s->inst.fn = "fmi2GetFMUstate";
+    hl_fmi_state *copy = hl_fmi_state_get(&s->inst, ss->copy);
+    if (!copy) {
+        if (ss != old) free(ss);
+        return fmi2Error;
+    }
+    ss->copy = copy;
+    *st = ss;
+    return fmi2OK;
+}
+
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *st)
 {
     if (!c || !st) return fmi2Error;
     Shim *s = c;
-    Fast *f = &s->fast;
     ShimState *old = own_state(*st);
     if (*st && !old) { state_error(s, "fmi2GetFMUstate: the state to overwrite is not one of this FMU's"); return fmi2Error; }
-    if (fast_state_ok(s)) {
-        const size_t bytes = state_bytes(f->np, f->nu, f->ny, f->ns);
-        ShimState *ss = old;
-        if (!(ss && ss->fast && ss->np == f->np && ss->nu == f->nu && ss->ny == f->ny && ss->ns == f->ns)) {
-            if (ss) { if (free_inner(s, ss) != fmi2OK) return fmi2Error; free(ss); *st = NULL; }
-            ss = malloc(sizeof *ss + bytes);
-            if (!ss) { state_error(s, "fmi2GetFMUstate: out of memory"); return fmi2Error; }
-            ss->magic = SHIM_STATE_MAGIC;
-            ss->fast = 1;
-            ss->inner = NULL;
-            ss->np = f->np; ss->nu = f->nu; ss->ny = f->ny; ss->ns = f->ns;
-        }
-        unsigned char *d = ss->data;
-        memcpy(d, f->p, f->np * sizeof(double)); d += f->np * sizeof(double);
-        memcpy(d, f->u, f->nu * sizeof(double)); d += f->nu * sizeof(double);
-        memcpy(d, f->y, f->ny * sizeof(double)); d += f->ny * sizeof(double);
-        f->get_state(f->core, d);
-        *st = ss;
-        return fmi2OK;
-    }
+    if (fast_state_ok(s)) return get_fast_state(s, old, st);
     fmi2GetFMUstateTYPE *g = INNER(fmi2GetFMUstate);
     if (!g) return fmi2Error;
     ShimState *ss = old;
-    if (ss && ss->fast) { free(ss); *st = NULL; ss = NULL; }
-    if (!ss) {
-        ss = calloc(1, sizeof *ss);
-        if (!ss) { state_error(s, "fmi2GetFMUstate: out of memory"); return fmi2Error; }
-        ss->magic = SHIM_STATE_MAGIC;
-    }
+    if (ss && ss->fast) { hl_fmi_state_free(ss->copy); ss->copy = NULL; ss->fast = 0; }
+    if (!ss && !(ss = new_state(s, 0))) return fmi2Error;
     fmi2Status r = result(s, g(s->inner, &ss->inner));
     if (r > fmi2Warning && !ss->inner) {
         if (ss == old) *st = NULL;
@@ -474,22 +482,17 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate st)
 {
     if (!c) return fmi2Error;
     Shim *s = c;
-    Fast *f = &s->fast;
     ShimState *ss = own_state(st);
     if (!ss) { state_error(s, "fmi2SetFMUstate: not a state of this FMU"); return fmi2Error; }
     if (ss->fast) {
-        if (!fast_state_ok(s) || ss->np != f->np || ss->nu != f->nu || ss->ny != f->ny || ss->ns != f->ns) {
+        if (!fast_state_ok(s)) {
             if (!s->error)
                 state_error(s, "fmi2SetFMUstate: this state was taken while the FMU was initialised; "
                                "it cannot be restored after fmi2Reset or fmi2Terminate");
             return fmi2Error;
         }
-        const unsigned char *d = ss->data;
-        memcpy(f->p, d, f->np * sizeof(double)); d += f->np * sizeof(double);
-        memcpy(f->u, d, f->nu * sizeof(double)); d += f->nu * sizeof(double);
-        memcpy(f->y, d, f->ny * sizeof(double)); d += f->ny * sizeof(double);
-        f->set_state(f->core, d);
-        return fmi2OK;
+        s->inst.fn = "fmi2SetFMUstate";
+        return hl_fmi_state_set(&s->inst, ss->copy) == HL_FMI_OK ? fmi2OK : fmi2Error;
     }
     fmi2SetFMUstateTYPE *g = INNER(fmi2SetFMUstate);
     if (!g) return fmi2Error;
@@ -504,14 +507,12 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *st)
     ShimState *ss = own_state(*st);
     if (!ss) { state_error(s, "fmi2FreeFMUstate: not a state of this FMU"); return fmi2Error; }
     fmi2Status r = free_inner(s, ss);
+    hl_fmi_state_free(ss->copy);
     ss->magic = 0;
     free(ss);
     *st = NULL;
     return r;
 }
-
-/* serialized copy: "HLFS", then np, nu, ny, ns as uint64, then the bytes */
-#define SER_HEADER (4 + 4 * 8)
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate st, size_t *n)
 {
@@ -519,7 +520,7 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate st, size_t *
     Shim *s = c;
     ShimState *ss = own_state(st);
     if (!ss) { state_error(s, "fmi2SerializedFMUstateSize: not a state of this FMU"); return fmi2Error; }
-    if (ss->fast) { *n = SER_HEADER + state_bytes(ss->np, ss->nu, ss->ny, ss->ns); return fmi2OK; }
+    if (ss->fast) { *n = hl_fmi_state_serialized_size(ss->copy); return fmi2OK; }
     fmi2SerializedFMUstateSizeTYPE *g = INNER(fmi2SerializedFMUstateSize);
     if (!g) return fmi2Error;
     return result(s, g(s->inner, ss->inner, n));
@@ -532,14 +533,8 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate st, fmi2Byte b[],
     ShimState *ss = own_state(st);
     if (!ss) { state_error(s, "fmi2SerializeFMUstate: not a state of this FMU"); return fmi2Error; }
     if (ss->fast) {
-        const size_t bytes = state_bytes(ss->np, ss->nu, ss->ny, ss->ns);
-        if (n < SER_HEADER + bytes) { state_error(s, "fmi2SerializeFMUstate: buffer too small"); return fmi2Error; }
-        const uint32_t m = SHIM_STATE_MAGIC;
-        const uint64_t sz[4] = {ss->np, ss->nu, ss->ny, ss->ns};
-        memcpy(b, &m, 4);
-        memcpy(b + 4, sz, sizeof sz);
-        memcpy(b + SER_HEADER, ss->data, bytes);
-        return fmi2OK;
+        s->inst.fn = "fmi2SerializeFMUstate";
+        return hl_fmi_state_serialize(&s->inst, ss->copy, (unsigned char *)b, n) == HL_FMI_OK ? fmi2OK : fmi2Error;
     }
     fmi2SerializeFMUstateTYPE *g = INNER(fmi2SerializeFMUstate);
     if (!g) return fmi2Error;
@@ -552,31 +547,20 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n
     Shim *s = c;
     uint32_t m = 0;   /* a new state: whatever *st held stays the importer's to free */
     if (n >= 4) memcpy(&m, b, 4);
-    if (m == SHIM_STATE_MAGIC) {
-        uint64_t sz[4];
-        if (n < SER_HEADER) { state_error(s, "fmi2DeSerializeFMUstate: truncated state"); return fmi2Error; }
-        memcpy(sz, b + 4, sizeof sz);
-        const size_t bytes = state_bytes(sz[0], sz[1], sz[2], sz[3]);
-        if (sz[0] > (1u << 20) || sz[1] > (1u << 20) || sz[2] > (1u << 20) || sz[3] > (1u << 28)
-            || n != SER_HEADER + bytes) {
-            state_error(s, "fmi2DeSerializeFMUstate: malformed state (sizes do not match its length)");
-            return fmi2Error;
-        }
-        ShimState *ss = malloc(sizeof *ss + bytes);
-        if (!ss) { state_error(s, "fmi2DeSerializeFMUstate: out of memory"); return fmi2Error; }
-        ss->magic = SHIM_STATE_MAGIC;
-        ss->fast = 1;
-        ss->inner = NULL;
-        ss->np = sz[0]; ss->nu = sz[1]; ss->ny = sz[2]; ss->ns = sz[3];
-        memcpy(ss->data, b + SER_HEADER, bytes);
+    if (m == HL_FMI_STATE_MAGIC) {   /* a copy; its sizes are checked against the model when restored */
+        s->inst.fn = "fmi2DeSerializeFMUstate";
+        hl_fmi_state *copy = hl_fmi_state_deserialize(&s->inst, (const unsigned char *)b, n, 0);
+        if (!copy) return fmi2Error;
+        ShimState *ss = new_state(s, 1);
+        if (!ss) { hl_fmi_state_free(copy); return fmi2Error; }
+        ss->copy = copy;
         *st = ss;
         return fmi2OK;
     }
     fmi2DeSerializeFMUstateTYPE *g = INNER(fmi2DeSerializeFMUstate);
     if (!g) return fmi2Error;
-    ShimState *ss = calloc(1, sizeof *ss);
-    if (!ss) { state_error(s, "fmi2DeSerializeFMUstate: out of memory"); return fmi2Error; }
-    ss->magic = SHIM_STATE_MAGIC;
+    ShimState *ss = new_state(s, 0);
+    if (!ss) return fmi2Error;
     fmi2Status r = result(s, g(s->inner, b, n, &ss->inner));
     if (r > fmi2Warning) { free(ss); return r; }
     *st = ss;
