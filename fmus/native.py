@@ -359,6 +359,23 @@ def build_fmu(component_dir: Path, version: int, platforms: list[str], out_dir: 
     return target
 
 
+def is_current(component_dir: Path, version: int, platforms: list[str], out_dir: Path | None = None) -> bool:
+    """The FMU exists, carries the token of today's sources and exactly these platforms' binaries."""
+    table_path = _table_path(component_dir)
+    model = table_path.stem
+    fmu = (out_dir or NATIVE_DIR / f"fmi{version}") / f"{model}.fmu"
+    if not fmu.exists():
+        return False
+    with zipfile.ZipFile(fmu) as z:
+        names = set(z.namelist())
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    tok = root.get("guid" if version == 2 else "instantiationToken")
+    plats = [platform(p) for p in platforms]
+    wanted = {f"binaries/{p.folder(version)}/{model}{p.ext}" for p in plats}
+    return tok == token(component_dir, table_path, version) and \
+        {n for n in names if n.startswith("binaries/")} == wanted
+
+
 def build_all(platforms: list[str] | None = None, versions=(2, 3), out_root: Path | None = None) -> list[Path]:
     """Every component for FMI 2.0 and 3.0; platforms default to those with a compiler here."""
     platforms = available_platforms() if platforms is None else [platform(p).name for p in platforms]
