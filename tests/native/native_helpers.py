@@ -259,3 +259,59 @@ def rel_diff(a: np.ndarray, b: np.ndarray) -> float:
     scale = np.maximum(np.max(np.abs(a), axis=0), np.max(np.abs(b), axis=0))
     scale[scale == 0] = 1.0
     return float(np.max(np.abs(a - b) / scale)) if a.size else 0.0
+
+
+_HOSTS: dict[str, Path] = {}
+_HOST_DIR = Path(tempfile.mkdtemp(prefix="hl_native_hosts_"))
+
+
+def host(platform: str) -> Path:
+    """The host for that platform, built once per test session."""
+    if platform not in _HOSTS:
+        _HOSTS[platform] = build_host(platform, _HOST_DIR)
+    return _HOSTS[platform]
+
+
+_RUNS: dict[str, tuple[subprocess.CompletedProcess, dict[str, np.ndarray]]] = {}
+
+
+def host_run_all(platform: str) -> tuple[subprocess.CompletedProcess, dict[str, np.ndarray]]:
+    """Every model's scenario in the native FMI 2 FMU on that platform (one host process, once per session)."""
+    if platform not in _RUNS:
+        folder = _HOST_DIR / f"run-{platform}"
+        jobs, outs = host_jobs(platform, folder, MODELS)
+        r = run_host(platform, host(platform), "run", host_path(platform, jobs))
+        _RUNS[platform] = (r, {m: read_outputs(o) for m, o in outs.items() if o.exists()})
+    return _RUNS[platform]
+
+
+_PYTHONFMU: dict[str, np.ndarray] = {}
+
+
+def pythonfmu_outputs(model: str) -> np.ndarray:
+    """The scenario in the pythonfmu FMU (build/fmus) through fmpy, once per session."""
+    if model not in _PYTHONFMU:
+        _PYTHONFMU[model] = run_fmi2_in_fmpy(build.FMU_DIR / f"{model}.fmu", scenario(model))
+    return _PYTHONFMU[model]
+
+
+def bad_run(platform: str, model: str, param: str, value: float, inp: str):
+    """The host's error paths on one model: ({step: status}, [LOG lines])."""
+    t = table(model)
+    vr = {v.name: i for i, v in enumerate(t.variables)}
+    fmu = native_fmu(model, 2)
+    d = unpack(fmu, _HOST_DIR / "bad" / model)
+    plat = native.platform(platform)
+    lib = host_path(platform, d / "binaries" / plat.fmi2 / f"{model}{plat.ext}")
+    r = run_host(platform, host(platform), "bad", lib, token_of(fmu), str(vr[param]), repr(value),
+                 str(vr[inp]))
+    if r.returncode:
+        raise RuntimeError(r.stdout + r.stderr)
+    status, logs = {}, []
+    for line in r.stdout.splitlines():
+        if line.startswith("STATUS "):
+            _, what, code = line.split()
+            status.setdefault(what, int(code))
+        elif line.startswith("LOG "):
+            logs.append(line)
+    return status, logs
