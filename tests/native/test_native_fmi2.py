@@ -4,6 +4,7 @@ The host (tests/native/host.c) loads each binary with dlopen, without Python;
 the pythonfmu FMU runs the same scenario (parameters, inputs, steps) in fmpy.
 """
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -145,3 +146,37 @@ def test_documentation_has_the_readme_and_every_variable(version):
     for v in nh.table(model).variables:
         assert f"<td>{v.name}</td>" in page
     assert "sources/Makefile" in names and ("sources/buildDescription.xml" in names) == (version == 3)
+
+
+def _init_mode_outputs(path, s):
+    """Outputs read in initialization mode (the provisional core), then a parameter set after init."""
+    from fmpy import extract
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave
+    md = read_model_description(str(path))
+    d = extract(str(path))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier)
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    for kind, vr, value in s.params:
+        (fmu.setBoolean if kind == "B" else fmu.setReal)([vr], [value != 0.0] if kind == "B" else [value])
+    if s.in_vrs:
+        fmu.setReal(s.in_vrs, list(s.inputs[0]))
+    before = fmu.getReal(s.out_vrs)
+    fmu.exitInitializationMode()
+    after = fmu.getReal(s.out_vrs)
+    kind, vr, value = next(p for p in s.params if p[0] == "R")
+    with pytest.raises(FMICallException):
+        fmu.setReal([vr], [value])              # parameters are fixed after initialisation
+    fmu.freeInstance()
+    shutil.rmtree(d, ignore_errors=True)
+    return before, after
+
+
+@pytest.mark.parametrize("model", nh.MODELS)
+def test_outputs_in_initialization_mode_as_the_pythonfmu_fmu(model):
+    s = nh.scenario(model)
+    native = _init_mode_outputs(nh.native_fmu(model, 2), s)
+    assert native == _init_mode_outputs(build.FMU_DIR / f"{model}.fmu", s)
+    assert native[0] == native[1]
