@@ -389,8 +389,9 @@ def build_all(platforms: list[str] | None = None, versions=(2, 3), out_root: Pat
 def main(argv: list[str] | None = None) -> None:
     import argparse
     ap = argparse.ArgumentParser(prog="python -m fmus.native", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--platform", action="append", choices=sorted(PLATFORMS),
-                    help="build for this platform only (repeatable); default: every platform with a compiler here")
+    ap.add_argument("--platform", action="append", type=lambda s: platform(s).name,
+                    help=f"build for this platform only (repeatable; {', '.join(PLATFORMS)} or the FMI 2 "
+                         "folder names linux64, win64); default: every platform with a compiler here")
     args = ap.parse_args(argv)
     plats = args.platform or available_platforms()
     missing = [p for p in PLATFORMS if p not in plats]

@@ -146,6 +146,29 @@ def read_outputs(path: Path) -> np.ndarray:
 
 
 # ------------------------------------------------------------------ fmpy runs
+def fmi2_instantiate(fmu, log: list | None = None) -> None:
+    """fmu.instantiate with our own logger callback (kept alive on the fmu object).
+
+    fmpy's default FMI 2 logger goes through one process-wide C proxy that keeps
+    the last Python logger registered; after an in-process ssp.master run has
+    dropped its logger, a default-logger FMU that logs crashes the process (seen
+    with the pythonfmu FMUs as well)."""
+    from fmpy import calloc, free
+    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                           fmi2CallbackLoggerTYPE)
+    sink = [] if log is None else log
+
+    def logger(env, name, status, category, message):
+        sink.append((status, message.decode(errors="replace")))
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(logger)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    fmu._hl_callbacks, fmu._hl_log = cb, sink
+    fmu.instantiate(callbacks=cb)
+
+
 def _apply_params(fmu, s: Scenario, setter_real, setter_bool) -> None:
     for kind, vr, value in s.params:
         if kind == "B":
@@ -162,7 +185,7 @@ def run_fmi2_in_fmpy(path: Path, s: Scenario) -> np.ndarray:
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
                     instanceName=s.model)
     try:
-        fmu.instantiate()
+        fmi2_instantiate(fmu)
         fmu.setupExperiment(startTime=float(s.times[0]))
         fmu.enterInitializationMode()
         _apply_params(fmu, s, fmu.setReal, fmu.setBoolean)

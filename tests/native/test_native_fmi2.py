@@ -156,7 +156,7 @@ def _init_mode_outputs(path, s):
     md = read_model_description(str(path))
     d = extract(str(path))
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier)
-    fmu.instantiate()
+    nh.fmi2_instantiate(fmu)
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
     for kind, vr, value in s.params:

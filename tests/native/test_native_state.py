@@ -21,7 +21,7 @@ def _instance(path, tmp_path, name):
     md = read_model_description(str(path))
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path), tmp_path / name),
                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-    fmu.instantiate()
+    nh.fmi2_instantiate(fmu)
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
     fmu.exitInitializationMode()
