@@ -85,6 +85,25 @@ def available_platforms() -> list[str]:
     return [p.name for p in PLATFORMS.values() if p.cc()]
 
 
+# What runs a binary of a cross platform here (the tests in tests/native do, and compare it
+# with linux64): a platform is shipped by `hydroleg build` only where it can also be run.
+RUNNERS = {"x86_64-windows": (("wine64", "wine"), None),
+           "aarch64-linux": (("qemu-aarch64",), "/usr/aarch64-linux-gnu/lib")}
+
+
+def shippable_platforms() -> list[str]:
+    """Platforms with a compiler here and, for a cross platform, its emulator (wine, qemu-user)."""
+    out = []
+    for name in available_platforms():
+        progs, sysroot = RUNNERS.get(name, ((), None))
+        if progs and not any(shutil.which(p) for p in progs):
+            continue
+        if sysroot and not Path(sysroot).is_dir():
+            continue
+        out.append(name)
+    return out
+
+
 def _fmpy_headers(version: int) -> list[Path]:
     import fmpy
     inc = Path(fmpy.__file__).resolve().parent / "c-code"
@@ -381,9 +400,15 @@ def build_all(platforms: list[str] | None = None, versions=(2, 3), out_root: Pat
     """Every component for FMI 2.0 and 3.0; platforms default to those with a compiler here."""
     platforms = available_platforms() if platforms is None else [platform(p).name for p in platforms]
     out_root = out_root or NATIVE_DIR
+
+    def one(d: Path, v: int) -> Path:   # an FMU carrying today's token and platforms is not rebuilt
+        out = out_root / f"fmi{v}"
+        if is_current(d, v, platforms, out):
+            return out / f"{_table_path(d).stem}.fmu"
+        return build_fmu(d, v, platforms, out)
     jobs = [(d, v) for d in component_dirs() for v in versions]
     with ThreadPoolExecutor(max_workers=os.cpu_count() or 2) as pool:
-        futures = [pool.submit(build_fmu, d, v, platforms, out_root / f"fmi{v}") for d, v in jobs]
+        futures = [pool.submit(one, d, v) for d, v in jobs]
         return [f.result() for f in futures]
 
 

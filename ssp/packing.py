@@ -71,14 +71,14 @@ def build_everything(quiet: bool = False) -> None:
     """Both builds of every FMU, then every SSP archive of each (`hydroleg build`, `make build`).
 
     The native FMUs carry a binary for every platform whose cross compiler is present
-    (hydroleg.fmus.native.available_platforms)."""
+    (hydroleg.fmus.native.shippable_platforms: with its emulator, so that the tests run it)."""
     from hydroleg.fmus import build, native
     say = (lambda *a: None) if quiet else print
     for p in build.build_all():
         say(f"built {p}")
     for p in pack_all("pythonfmu"):
         say(f"packed {p}")
-    plats = native.available_platforms()
+    plats = native.shippable_platforms()
     for p in native.build_all(plats):
         say(f"built {p}")
     for p in pack_all("native"):
