@@ -35,6 +35,7 @@ from hydroleg.fmus.reference.hdu import PythonHDU
 from hydroleg.fmus.slave_base import CCore
 
 from . import kernel, packing
+from .masters.fmi import functions
 from .archive import open_ssp
 from .master import CosimError, Simulation
 from .reader import read_ssd
@@ -134,7 +135,7 @@ def time_fmi_calls(r, n_steps: int = 5000, from_c: bool = True) -> dict:
         ovr = (fmi2ValueReference * len(outs))(*[vr[o] for o in outs])
         ival = (fmi2Real * max(len(ins), 1))()
         oval = (fmi2Real * len(outs))()
-        f = fmu._functions
+        f = functions(fmu)
         setr, dostep, getr, c = f["fmi2SetReal"], f["fmi2DoStep"], f["fmi2GetReal"], fmu.component
         series = {"ForceController": ["controller.F_ref", "controller.F_meas"], "VariableLoadHDU": ["hdu.u"]}
         data = np.column_stack([r[s] for s in series.get(model, [])]) if ins else None

@@ -16,7 +16,7 @@ import os
 import sys
 from pathlib import Path
 
-MASTERS = ("jacobi", "gauss-seidel", "multirate", "iterative", "adaptive")
+from .masters import MASTERS   # the one registry (light: no numpy / fmpy)
 
 
 def _experiments():

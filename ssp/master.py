@@ -26,10 +26,13 @@ from . import kernel as _kernel
 from .archive import check_archive, open_ssp
 from .reader import Component, SSPError, System, component_path, read_ssd
 from .recorder import Recorder, Result
+from .masters import MASTERS, canonical
+from .masters import fmi as _fmi
+from .masters.errors import AlgebraicLoopError, CosimError
+from .masters.fmi import STATUS_NAMES, status_name
 
-STATUS_NAMES = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
-_FMI2_WARNING = 1
-_FMI2_ERROR = 3
+_FMI2_WARNING = _fmi.WARNING
+_FMI2_ERROR = _fmi.ERROR
 _LOG_KEEP = 20
 _REAL = "Real"
 _INT_TYPES = ("Integer", "Enumeration")
@@ -42,8 +45,6 @@ try:  # native proxy that formats the variadic logger arguments
 except Exception:  # pragma: no cover
     _addLoggerProxy = None
 
-
-MASTERS = ("jacobi", "gauss-seidel", "multirate", "iterative", "adaptive")
 
 # defaults of rtol / atol per master (run(..., rtol=None, atol=None))
 _TOLERANCES = {"iterative": (1e-8, 1e-10), "adaptive": (1e-3, 1e-6)}
@@ -73,34 +74,6 @@ def options_for(master: str, options: dict) -> dict:
     ``master`` uses, so one set of command-line options can serve runs of several masters."""
     return {k: v for k, v in options.items()
             if v is not None and master in _OPTION_MASTERS.get(k, ())}
-
-
-class AlgebraicLoopError(SSPError):
-    """A cycle of direct feedthrough that a sequential (Gauss-Seidel) master cannot order;
-    ``loops`` lists each loop's component names."""
-
-    def __init__(self, message: str, loops: list[list[str]]):
-        super().__init__(message)
-        self.loops = loops
-
-
-class CosimError(RuntimeError):
-    """Co-simulation failure; ``result`` holds the rows recorded before the failure."""
-
-    def __init__(self, message: str, result: Result | None = None, component: str | None = None,
-                 function: str | None = None, status: int | None = None, time: float | None = None,
-                 log: list[str] | None = None):
-        super().__init__(message)
-        self.result = result
-        self.component = component
-        self.function = function
-        self.status = status
-        self.time = time
-        self.log = list(log or [])
-
-
-def status_name(status: int) -> str:
-    return STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else f"status {status}"
 
 
 class _Unit:
@@ -389,7 +362,7 @@ class Simulation:
         if not cats:
             return
         arr = (fmi2String * len(cats))(*[c.encode("utf-8") for c in cats])
-        st = u.fmu._functions["fmi2SetDebugLogging"](u.handle, 1, len(cats), arr)
+        st = _fmi.functions(u.fmu)["fmi2SetDebugLogging"](u.handle, 1, len(cats), arr)
         self._check(u, "fmi2SetDebugLogging", st, t, result_fn)
 
     def _fail(self, u: _Unit, function: str, status: int, t: float, result_fn) -> CosimError:
@@ -409,7 +382,7 @@ class Simulation:
     def _set_parameter(self, u: _Unit, vname: str, value, t: float, result_fn):
         v = u.vars[vname]
         vr = (fmi2ValueReference * 1)(v.valueReference)
-        f = u.fmu._functions
+        f = _fmi.functions(u.fmu)
         if v.type == "Real":
             fn, st = "fmi2SetReal", f["fmi2SetReal"](u.handle, vr, 1, (fmi2Real * 1)(float(value)))
         elif v.type in _INT_TYPES:
@@ -534,11 +507,7 @@ class Simulation:
         ``limiting``: the coupling signals that most often had the largest error
         in rejected or forced steps, with their counts.
         """
-        master = master.lower().replace("_", "-")
-        if master in ("gs", "gaussseidel"):
-            master = "gauss-seidel"
-        if master not in MASTERS:
-            raise ValueError(f"unknown master algorithm {master!r} (use one of {', '.join(MASTERS)})")
+        master = canonical(master)
         mult = {c.name: c.step_multiplier for c in self.system.components}
         for name, m in (multipliers or {}).items():
             if name not in mult:
@@ -708,7 +677,7 @@ class Simulation:
                 on_row(t, row)
 
         def get_slow(u, spec, t, fn_real="fmi2GetReal"):
-            f = u.fmu._functions
+            f = _fmi.functions(u.fmu)
             for cname, v, s in spec:
                 vr = (fmi2ValueReference * 1)(v.valueReference)
                 if v.type == _REAL:
@@ -726,7 +695,7 @@ class Simulation:
                 signals[s] = val
 
         def set_slow(u, t):
-            f = u.fmu._functions
+            f = _fmi.functions(u.fmu)
             for cname, v, s, src in u.other_in_spec:
                 val = signals[src]
                 signals[s] = val
@@ -751,7 +720,7 @@ class Simulation:
 
         def get_outputs(u, t):
             if u.n_real_out:
-                st = u.fmu._functions["fmi2GetReal"](u.handle, u.out_vr, u.n_real_out, u.out_ptr)
+                st = _fmi.functions(u.fmu)["fmi2GetReal"](u.handle, u.out_vr, u.n_real_out, u.out_ptr)
                 if st > _FMI2_WARNING:
                     raise self._fail(u, "fmi2GetReal", st, t, result_fn)
                 check_outputs(u, t)
@@ -761,7 +730,7 @@ class Simulation:
         def set_inputs(u, t):
             if u.n_real_in:
                 np.take(signals, u.in_idx, out=u.in_buf, mode="clip")
-                st = u.fmu._functions["fmi2SetReal"](u.handle, u.in_vr, u.n_real_in, u.in_ptr)
+                st = _fmi.functions(u.fmu)["fmi2SetReal"](u.handle, u.in_vr, u.n_real_in, u.in_ptr)
                 if st > _FMI2_WARNING:
                     raise self._fail(u, "fmi2SetReal", st, t, result_fn)
             if u.other_in_spec:
@@ -797,7 +766,7 @@ class Simulation:
                 self._enable_status_logging(u, t, result_fn)
             # --------------------------------------------------- initialization
             for u in self.units:
-                f = u.fmu._functions
+                f = _fmi.functions(u.fmu)
                 self._check(u, "fmi2SetupExperiment",
                             f["fmi2SetupExperiment"](u.handle, 0, 0.0, float(start_time), 0, 0.0), t, result_fn)
                 self._check(u, "fmi2EnterInitializationMode",
@@ -831,14 +800,14 @@ class Simulation:
                     break
             for u in self.units:
                 self._check(u, "fmi2ExitInitializationMode",
-                            u.fmu._functions["fmi2ExitInitializationMode"](u.handle), t, result_fn)
+                            _fmi.functions(u.fmu)["fmi2ExitInitializationMode"](u.handle), t, result_fn)
                 u.initialized = True
             exchange()
             record(0, t)
 
             # ---------------------------------------------------------- hot loop
-            plan = [(u, u.handle, u.fmu._functions["fmi2SetReal"], u.fmu._functions["fmi2DoStep"],
-                     u.fmu._functions["fmi2GetReal"], u.n_real_in, u.in_idx, u.in_buf, u.in_vr, u.in_ptr,
+            plan = [(u, u.handle, _fmi.functions(u.fmu)["fmi2SetReal"], _fmi.functions(u.fmu)["fmi2DoStep"],
+                     _fmi.functions(u.fmu)["fmi2GetReal"], u.n_real_in, u.in_idx, u.in_buf, u.in_vr, u.in_ptr,
                      u.n_real_out, u.out_vr, u.out_ptr, u.out_view, u.out_zero,
                      bool(u.other_in_spec), bool(u.other_out_spec)) for u in units]
             take = np.take
@@ -851,20 +820,20 @@ class Simulation:
 
             def save_states(t):
                 for p, st_ in zip(plan, fmu_states):
-                    rc = p[0].fmu._functions["fmi2GetFMUstate"](p[1], ctypes.byref(st_))
+                    rc = _fmi.functions(p[0].fmu)["fmi2GetFMUstate"](p[1], ctypes.byref(st_))
                     if rc > 1:
                         raise self._fail(p[0], "fmi2GetFMUstate", rc, t, result_fn)
 
             def restore_states(t):
                 for p, st_ in zip(plan, fmu_states):
-                    rc = p[0].fmu._functions["fmi2SetFMUstate"](p[1], st_)
+                    rc = _fmi.functions(p[0].fmu)["fmi2SetFMUstate"](p[1], st_)
                     if rc > 1:
                         raise self._fail(p[0], "fmi2SetFMUstate", rc, t, result_fn)
 
             def free_states():
                 for p, st_ in zip(plan, fmu_states):
                     if st_:
-                        p[0].fmu._functions["fmi2FreeFMUstate"](p[1], ctypes.byref(st_))
+                        _fmi.functions(p[0].fmu)["fmi2FreeFMUstate"](p[1], ctypes.byref(st_))
             plan_mult = [mult[u.name] if multirate else 1 for u in units]
             if multirate:
                 for u, m in zip(units, plan_mult):
@@ -927,9 +896,9 @@ class Simulation:
                 def jacobi(t0, hh):
                     if akern is not None:
                         _, fail = akern.run(t0, hh, 0, 1, 0)
-                        if fail.unit >= 0 and fail.function != 4:   # 4: non-finite, the caller judges
+                        if fail.unit >= 0 and fail.function != _kernel.FAIL_NON_FINITE:   # the caller judges
                             raise self._fail(units[fail.unit], _kernel.FUNCTIONS[fail.function], fail.status,
-                                             t0 + hh if fail.function == 3 else t0, result_fn)
+                                             t0 + hh if fail.function == _kernel.FAIL_GET_REAL else t0, result_fn)
                         return
                     for p in plan:
                         set_inputs(p, t0)
@@ -1094,10 +1063,10 @@ class Simulation:
                     signals[:] = sig2[:n_sig]
                     if fail.unit >= 0:
                         u = units[fail.unit]
-                        if fail.function == 4:
+                        if fail.function == _kernel.FAIL_NON_FINITE:
                             raise nonfinite(u, u.real_out[fail.slot], float(signals[u.out_start + fail.slot]), t + h)
                         raise self._fail(u, _kernel.FUNCTIONS[fail.function], fail.status,
-                                         t + h if fail.function == 3 else t, result_fn)
+                                         t + h if fail.function == _kernel.FAIL_GET_REAL else t, result_fn)
                     return out_region[x_slots].copy(), out_region[o_slots].copy()
 
                 def evaluate(t, x, o):
@@ -1213,10 +1182,10 @@ class Simulation:
                     if fail.unit >= 0:
                         u = units[fail.unit]
                         t = start_time + fail.k * h
-                        if fail.function == 4:
+                        if fail.function == _kernel.FAIL_NON_FINITE:
                             raise nonfinite(u, u.real_out[fail.slot], float(signals[u.out_start + fail.slot]), t + h)
                         raise self._fail(u, _kernel.FUNCTIONS[fail.function], fail.status,
-                                         t + h if fail.function == 3 else t, result_fn)
+                                         t + h if fail.function == _kernel.FAIL_GET_REAL else t, result_fn)
                     if on_row is not None and k1 % every == 0:
                         row = rec[k1 // every]
                         on_row(float(row[0]), row)
@@ -1274,11 +1243,11 @@ class Simulation:
                 if u.instantiated:
                     if u.initialized and not u.failed_hard:
                         try:
-                            fmu._functions["fmi2Terminate"](u.handle)
+                            _fmi.functions(fmu)["fmi2Terminate"](u.handle)
                         except Exception:
                             pass
                     try:
-                        fmu._functions["fmi2FreeInstance"](u.handle)
+                        _fmi.functions(fmu)["fmi2FreeInstance"](u.handle)
                     except Exception:
                         pass
                 try:

@@ -1,4 +1,4 @@
-"""The fixed-step hot loop of ssp.master in C (hl_master.c), loaded through ctypes.
+"""The fixed-step hot loop of the masters (ssp/masters) in C (hl_master.c), loaded through ctypes.
 
 Compiled on first use with the system C compiler into build/kernel/ (or a
 temporary folder when that is not writable), under a name carrying the hash
@@ -17,10 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
+from ..masters.fmi import functions
+
 HERE = Path(__file__).resolve().parent
 SOURCE = HERE / "hl_master.c"
 MODES = {"jacobi": 0, "gauss-seidel": 1, "multirate": 2}
-FUNCTIONS = {1: "fmi2SetReal", 2: "fmi2DoStep", 3: "fmi2GetReal"}
+# hl_fail.function: where the C loop stopped (hl_master.c, enum hl_fail_function)
+FAIL_SET_REAL, FAIL_DO_STEP, FAIL_GET_REAL, FAIL_NON_FINITE = 1, 2, 3, 4
+FUNCTIONS = {FAIL_SET_REAL: "fmi2SetReal", FAIL_DO_STEP: "fmi2DoStep", FAIL_GET_REAL: "fmi2GetReal"}
 
 _c_long_p = ctypes.POINTER(ctypes.c_long)
 _c_double_p = ctypes.POINTER(ctypes.c_double)
@@ -98,7 +102,7 @@ class Kernel:
         self._keep = []
         base = signals.ctypes.data
         for cu, u, m in zip(self.arr, units, mults):
-            f = u.fmu._functions
+            f = functions(u.fmu)
             idx = np.ascontiguousarray(u.in_idx, dtype=np.int64)
             self._keep.append(idx)
             cu.c = u.handle
@@ -158,7 +162,7 @@ def time_unit(fmu, in_vr, in_buf, out_vr, out_buf, series: np.ndarray, n_steps: 
     lib = library()
     if lib is None:
         raise RuntimeError("no C kernel (no compiler, or HYDROLEG_PY_MASTER=1)")
-    f = fmu._functions
+    f = functions(fmu)
     u = Unit()
     u.c = fmu.component
     u.set_real = ctypes.cast(f["fmi2SetReal"], ctypes.c_void_p).value

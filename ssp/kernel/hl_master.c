@@ -8,7 +8,7 @@
  * signals every `every` steps.  Gauss-Seidel with delay lines: the outputs are
  * copied to signals[hold_off ..] at the start of each step and the delay-line
  * inputs read that copy (their value at t, as in Jacobi).  No FMI headers needed: the function pointers
- * are fmpy's, passed in by ssp/kernel.py.  Stops at the first FMI status
+ * are fmpy's, passed in by ssp/kernel/__init__.py.  Stops at the first FMI status
  * above fmi2Warning or the first non-finite output and says where
  * (hl_fail); the Python side turns that into the same CosimError.
  * Pure C, no globals, no Python: one call runs steps [k0, k1).
@@ -38,11 +38,14 @@ typedef struct {
 
 typedef struct {
     long unit;             /* index into the unit array, -1: none           */
-    int function;          /* 1 fmi2SetReal, 2 fmi2DoStep, 3 fmi2GetReal, 4 non-finite output */
+    int function;          /* enum hl_fail_function                          */
     int status;
     long k;                /* step index                                     */
     long slot;             /* for 4: index of the output within the unit     */
 } hl_fail;
+
+/* where a run stopped (ssp/kernel/__init__.py: FAIL_SET_REAL ...) */
+enum hl_fail_function { FAIL_SET_REAL = 1, FAIL_DO_STEP = 2, FAIL_GET_REAL = 3, FAIL_NON_FINITE = 4 };
 
 enum { MODE_JACOBI = 0, MODE_GAUSS_SEIDEL = 1, MODE_MULTIRATE = 2 };
 
@@ -70,8 +73,8 @@ static int out_or_fail(hl_unit *u, long ui, long k, hl_fail *fail)
 {
     long bad = -1;
     int st = get_outputs(u, &bad);
-    if (st == -1) { fail->slot = bad; FAIL(ui, 4, 0); }
-    if (st > 1) FAIL(ui, 3, st);
+    if (st == -1) { fail->slot = bad; FAIL(ui, FAIL_NON_FINITE, 0); }
+    if (st > 1) FAIL(ui, FAIL_GET_REAL, st);
     return 0;
 }
 
@@ -91,9 +94,9 @@ int hl_master_run(hl_unit *units, long n_units, double *signals, int mode,
             for (long i = 0; i < n_units; ++i) {
                 hl_unit *u = &units[i];
                 int st = set_inputs(u, signals);
-                if (st > 1) FAIL(i, 1, st);
+                if (st > 1) FAIL(i, FAIL_SET_REAL, st);
                 st = u->do_step(u->c, t, h, 1);
-                if (st > 1) FAIL(i, 2, st);
+                if (st > 1) FAIL(i, FAIL_DO_STEP, st);
                 if (out_or_fail(u, i, k, fail)) return 1;
             }
         } else {
@@ -102,13 +105,13 @@ int hl_master_run(hl_unit *units, long n_units, double *signals, int mode,
                 hl_unit *u = &units[i];
                 if (mr && k % u->mult) continue;
                 int st = set_inputs(u, signals);
-                if (st > 1) FAIL(i, 1, st);
+                if (st > 1) FAIL(i, FAIL_SET_REAL, st);
             }
             for (long i = 0; i < n_units; ++i) {
                 hl_unit *u = &units[i];
                 if (mr && k % u->mult) continue;
                 int st = u->do_step(u->c, t, mr ? u->mult * h : h, 1);
-                if (st > 1) FAIL(i, 2, st);
+                if (st > 1) FAIL(i, FAIL_DO_STEP, st);
             }
             for (long i = 0; i < n_units; ++i) {
                 hl_unit *u = &units[i];

@@ -1,0 +1,45 @@
+"""The co-simulation masters, one module each, behind one interface (base.Algorithm).
+
+This module is the registry: the masters' names (MASTERS, what ``Simulation.run(master=...)``
+and ``hydroleg ... --master`` accept) and their classes, imported on first use so that the
+command line can list the names without loading numpy and fmpy.  See docs/masters.md.
+"""
+from __future__ import annotations
+
+import importlib
+
+# name -> (module, class); the order is the documented one
+_REGISTRY = {
+    "jacobi": ("jacobi", "Jacobi"),
+    "gauss-seidel": ("gauss_seidel", "GaussSeidel"),
+    "multirate": ("jacobi", "Multirate"),
+    "iterative": ("iterative", "Iterative"),
+    "adaptive": ("adaptive", "Adaptive"),
+}
+MASTERS = tuple(_REGISTRY)
+_ALIASES = {"gs": "gauss-seidel", "gaussseidel": "gauss-seidel"}
+
+
+def canonical(master: str) -> str:
+    """The registry name of ``master`` (case, "_" for "-" and the aliases gs / gaussseidel
+    accepted); ValueError for an unknown one."""
+    name = master.lower().replace("_", "-")
+    name = _ALIASES.get(name, name)
+    if name not in _REGISTRY:
+        raise ValueError(f"unknown master algorithm {name!r} (use one of {', '.join(MASTERS)})")
+    return name
+
+
+def algorithm_class(master: str):
+    """The Algorithm subclass registered as ``master`` (a name of MASTERS)."""
+    module, cls = _REGISTRY[canonical(master)]
+    return getattr(importlib.import_module(f"{__name__}.{module}"), cls)
+
+
+def options_for(master: str, options: dict) -> dict:
+    """The subset of ``options`` (rtol, atol, min_step, max_step; None = default) that
+    ``master`` uses, so one set of command-line options can serve runs of several masters."""
+    if master not in _REGISTRY:
+        return {}
+    used = algorithm_class(master).OPTIONS
+    return {k: v for k, v in options.items() if v is not None and k in used}
