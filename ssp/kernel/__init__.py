@@ -91,31 +91,33 @@ def library():
 
 
 class Kernel:
-    """One run's units, laid out for hl_master_run."""
+    """One run's units, laid out for hl_master_run: each unit's FMI functions (``fn``), its
+    instance (``handle``) and its place in ``signals`` (``ports``, ssp/masters/layout.py);
+    ``in_idx``: the slots feeding each unit's Real inputs, if not its ports' own."""
 
     def __init__(self, lib, units, mults, signals: np.ndarray, mode: str, rec: np.ndarray, perm: np.ndarray,
-                 every: int, hold: tuple[int, int] = (0, 0)):
+                 every: int, hold: tuple[int, int] = (0, 0), in_idx=None):
         self.lib = lib
         self.hold_off, self.n_hold = hold   # Gauss-Seidel: outputs copied to signals[hold_off:] each step
         self.units = units
         self.arr = (Unit * len(units))()
         self._keep = []
         base = signals.ctypes.data
-        for cu, u, m in zip(self.arr, units, mults):
-            f = functions(u.fmu)
-            idx = np.ascontiguousarray(u.in_idx, dtype=np.int64)
+        for cu, u, m, ix in zip(self.arr, units, mults, in_idx or [u.ports.in_idx for u in units]):
+            f, p = u.fn, u.ports
+            idx = np.ascontiguousarray(ix, dtype=np.int64)
             self._keep.append(idx)
             cu.c = u.handle
             cu.set_real = ctypes.cast(f["fmi2SetReal"], ctypes.c_void_p).value
             cu.do_step = ctypes.cast(f["fmi2DoStep"], ctypes.c_void_p).value
             cu.get_real = ctypes.cast(f["fmi2GetReal"], ctypes.c_void_p).value
-            cu.n_in = u.n_real_in
-            cu.in_vr = ctypes.addressof(u.in_vr)
+            cu.n_in = p.n_real_in
+            cu.in_vr = ctypes.addressof(p.in_vr)
             cu.in_idx = idx.ctypes.data
-            cu.in_buf = base + 8 * u.in_start
-            cu.n_out = u.n_real_out
-            cu.out_vr = ctypes.addressof(u.out_vr)
-            cu.out_buf = base + 8 * u.out_start
+            cu.in_buf = base + 8 * p.in_start
+            cu.n_out = p.n_real_out
+            cu.out_vr = ctypes.addressof(p.out_vr)
+            cu.out_buf = base + 8 * p.out_start
             cu.mult = m
         if not (rec.flags.c_contiguous and rec.dtype == np.float64 and signals.flags.c_contiguous):
             raise ValueError("kernel needs C-contiguous float64 buffers")
@@ -138,7 +140,10 @@ class Kernel:
         return self.rows.value, self.fail
 
 
-def prepare(units, mults, signals, mode, rec, perm, every, slow: bool, hold: tuple[int, int] = (0, 0)):
+def prepare(units, mults, signals, mode, rec, perm, every, slow: bool, hold: tuple[int, int] = (0, 0),
+            in_idx=None):
+    """A kernel for the recorded fixed-step loop; None (the master keeps its Python loop) without
+    a compiler, with HYDROLEG_PY_MASTER=1, or when ``slow`` (Integer / Boolean connections)."""
     if slow or mode not in MODES:
         return None
     lib = library()
@@ -146,14 +151,14 @@ def prepare(units, mults, signals, mode, rec, perm, every, slow: bool, hold: tup
         return None
     if hold[1] and (mode != "gauss-seidel" or hold[0] + hold[1] > len(signals)):
         raise ValueError(f"kernel: a held copy {hold} is for Gauss-Seidel within the signal array")
-    return Kernel(lib, units, mults, signals, mode, rec, perm, every, hold)
+    return Kernel(lib, units, mults, signals, mode, rec, perm, every, hold, in_idx)
 
 
-def prepare_step(units, signals, mode: str):
+def prepare_step(units, signals, mode: str, in_idx=None):
     """A kernel for single unrecorded steps (kern.run(t, h, 0, 1, 0)): the adaptive master's
     Jacobi attempts and the iterative master's passes; None where prepare would give none."""
     return prepare(units, [1] * len(units), signals, mode, np.zeros((1, 1)), np.zeros(0, dtype=np.intp),
-                   1 << 62, slow=False)
+                   1 << 62, slow=False, in_idx=in_idx)
 
 
 def time_unit(fmu, in_vr, in_buf, out_vr, out_buf, series: np.ndarray, n_steps: int, h: float) -> float:

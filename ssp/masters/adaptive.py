@@ -1,0 +1,201 @@
+"""Adaptive: error-controlled Jacobi macro steps with rejection and rollback
+(fmi2GetFMUstate / fmi2SetFMUstate) between the communication points.
+
+Step doubling: from the states saved at t, one Jacobi step of H (outputs y_H), roll back,
+two Jacobi steps of H/2 (outputs y_H/2, kept if accepted).  Error over the connected Real
+outputs (the coupling signals):
+    err = max_i |y_H,i - y_H/2,i| / (atol + rtol max(|y_H/2,i|, peak_i)),
+peak_i the largest |y_i| at accepted points so far.  err <= 1 accepts; else the FMUs are
+rolled back to t and H shrinks (step_control.py).  No macro step crosses a communication
+point.  See docs/masters.md for the forced and stalled steps and the transmission lines.
+"""
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+
+from .. import kernel as _kernel
+from .base import Algorithm, Execution
+from .errors import CosimError
+from .io import SavedStates
+from .layout import REAL
+from .step_control import StepController
+
+# communication points a fixed-delay transmission line keeps (HL_LINE_HIST, components/common/hl_line.h)
+LINE_HISTORY = 128
+LINE_MIN_STEP_DIV = 32   # the smallest step on line systems: T_line / 32
+
+
+def line_delays(sim, max_step: float) -> dict[str, float]:
+    """The delays T_line of the transmission-line components (those at an end of an
+    org.hydroleg.delay-line connection with a T_line parameter and tlm set).  A line whose
+    T_line is 0 (its delay is the communication step, for fixed-step masters) gets
+    T_line = max_step for the run: under a varying step its delay stays fixed (the component
+    keeps the waves it received, components/common/hl_line.h).  Returns {component: T_line}."""
+    ends = {e for c in sim.system.connections if c.delay_line for e in (c.start_element, c.end_element)}
+    out = {}
+    for name in sorted(ends):
+        u = sim._by_name[name]
+        if "T_line" not in u.vars or not sim.parameter_values[name].get("tlm", False):
+            continue
+        T = float(sim.parameter_values[name].get("T_line", u.vars["T_line"].start or 0.0))
+        out[name] = T if T > 0.0 else float(max_step)
+    return out
+
+
+class Adaptive(Algorithm):
+    name = "adaptive"
+    OPTIONS = ("rtol", "atol", "min_step", "max_step")
+    TOLERANCES = (1e-3, 1e-6)
+    NEEDS_STATES = True
+
+    def check(self) -> None:
+        o, step_size = self.options, self.grid.h
+        max_step = float(step_size if o.max_step is None else o.max_step)
+        self.line_delay = line_delays(self.sim, max_step)
+        T_min = min(self.line_delay.values()) if self.line_delay else None
+        min_step = o.min_step
+        if min_step is None:   # with transmission lines: T_line / 16 (their history, below)
+            min_step = max(1e-3 * step_size, T_min / 16) if self.line_delay else 1e-3 * step_size
+        min_step = float(min_step)
+        if not (0 < min_step <= max_step and math.isfinite(max_step)):
+            raise ValueError(f"adaptive master: need 0 < min_step <= max_step, got {min_step!r}, {max_step!r}")
+        if max_step > step_size * (1 + 1e-12):
+            raise ValueError(f"adaptive master: max_step {max_step!r} exceeds step_size {step_size!r}, "
+                             "the output interval and communication grid: use a larger step_size")
+        if self.line_delay and max_step > T_min * (1 + 1e-9):
+            raise ValueError(f"adaptive master: max_step {max_step!r} exceeds the delay T_line = {T_min!r} "
+                             "of a transmission line: steps up to the line delay only")
+        # a step H is judged by two FMU steps of H/2 (step doubling), and a line keeps the
+        # waves of LINE_HISTORY - 1 FMU steps within its delay: H >= T_line / 32 leaves room
+        if self.line_delay and min_step < T_min / LINE_MIN_STEP_DIV * (1 - 1e-9):
+            raise ValueError(f"adaptive master: min_step {min_step!r} is below T_line / {LINE_MIN_STEP_DIV} = "
+                             f"{T_min / LINE_MIN_STEP_DIV!r}: a transmission line keeps the waves of "
+                             f"{LINE_HISTORY - 1} FMU steps (half steps of the adaptive master) within its delay")
+        self.min_step, self.max_step = min_step, max_step
+        super().check()
+
+    def parameter_overrides(self) -> dict[str, dict[str, object]]:
+        return {name: {"T_line": T} for name, T in self.line_delay.items()}
+
+    def setup(self, ex: Execution) -> None:
+        super().setup(ex)
+        sim, layout = ex.sim, ex.layout
+        self.err_slots = sorted({layout.slot[(c.start_element, c.start_connector)] for c in sim.system.connections
+                                 if sim._by_name[c.start_element].comp.connector(c.start_connector).kind == "output"
+                                 and sim._by_name[c.start_element].conn_types[c.start_connector] == REAL})
+        self.err_idx = np.asarray(self.err_slots, dtype=np.intp)
+        self.real_out = np.asarray([s for u in ex.units for s in range(u.ports.out_start,
+                                                                         u.ports.out_start + u.ports.n_real_out)],
+                                   dtype=np.intp)
+        self.out_region = layout.out_region
+        self.limiting: dict[str, int] = {}
+        o = self.options
+        self.st = {"accepted": 0, "rejected": 0, "forced": 0, "stalled": 0, "do_steps": 0,
+                   "h_min": math.inf, "h_max": 0.0, "rtol": o.rtol, "atol": o.atol,
+                   "min_step": self.min_step, "max_step": self.max_step,
+                   "line_delay": min(self.line_delay.values()) if self.line_delay else None}
+
+    def initialize(self, t0: float) -> None:
+        ex = self.ex
+        self.peak = np.abs(self.out_region[self.err_idx])
+        self.y_t = self.out_region.copy()
+        self.states = SavedStates(ex.units, ex.failures)
+        self.control = StepController(self.min_step, self.max_step)
+        # the Jacobi step in C (ssp/kernel: the same calls, order and arithmetic) when it can
+        self.kernel = (None if any(u.ports.slow for u in ex.units)
+                       else _kernel.prepare_step(ex.units, ex.layout.signals, "jacobi"))
+
+    def do_step(self, t: float, h: float) -> float:
+        """Macro steps from communication point t until the next one."""
+        t_next = self.grid.point(self.grid.index(t) + 1)
+        landed = False
+        while not landed:
+            t, landed = self._macro_step(t, t_next)
+        return h
+
+    def _macro_step(self, t: float, t_next: float) -> tuple[float, bool]:
+        """One accepted macro step from t towards t_next: (where it ended, whether at t_next)."""
+        ctl, st = self.control, self.st
+        hh, land = ctl.first(t_next - t)
+        self.y_t[:] = self.out_region
+        self.states.save(t)
+        while True:
+            err, e, finite, y_half = self._estimate(t, hh)
+            at_min = ctl.at_min(hh)
+            stalled = ctl.not_falling(err, hh, finite)
+            if err > 1.0 and len(self.err_idx):   # which signal limits the step
+                worst = self.ex.layout.slot_names[self.err_slots[int(np.nanargmax(e)) if finite else
+                                                                 int(np.argmax(~np.isfinite(e)))]]
+                self.limiting[worst] = self.limiting.get(worst, 0) + 1
+            if finite and (err <= 1.0 or at_min or stalled):
+                if err > 1.0:
+                    st["forced" if at_min else "stalled"] += 1
+                break
+            if not finite and at_min:
+                for u in self.ex.units:
+                    self.ex.io.check_finite(u, t + hh)
+                raise CosimError(f"adaptive master: non-finite coupling error at t={t!r} "
+                                 f"with the minimum step {ctl.hmin!r}", result=self.ex.failures.result(), time=t)
+            st["rejected"] += 1
+            self.states.restore(t)
+            self.out_region[:] = self.y_t
+            hh, land = ctl.reject(err, hh, finite), False
+        self.states.free()
+        st["accepted"] += 1
+        st["h_min"] = min(st["h_min"], hh)
+        st["h_max"] = max(st["h_max"], hh)
+        np.maximum(self.peak, np.abs(y_half), out=self.peak)
+        ctl.accept(err, hh, land)
+        return (t_next, True) if land else (t + hh, False)
+
+    def _estimate(self, t: float, hh: float):
+        """Step doubling from the states at t: (err, the errors per signal, all outputs finite,
+        the outputs after the two half steps, which the signals then hold)."""
+        self._jacobi(t, hh)
+        y_big = self.out_region[self.err_idx]
+        self.states.restore(t)
+        self.out_region[:] = self.y_t
+        half = 0.5 * hh
+        self._jacobi(t, half)
+        self._jacobi(t + half, hh - half)
+        self.st["do_steps"] += 3 * len(self.ex.units)
+        y_half = self.out_region[self.err_idx]
+        finite = bool(np.isfinite(self.out_region[self.real_out]).all())
+        e, err = None, 0.0
+        if len(self.err_idx):
+            o = self.options
+            e = np.abs(y_big - y_half) / (o.atol + o.rtol * np.maximum(np.abs(y_half), self.peak))
+            err = float(e.max())
+        return err, e, finite and math.isfinite(err), y_half
+
+    def _jacobi(self, t: float, hh: float) -> None:
+        """One Jacobi step; the finiteness of the outputs is judged by the caller."""
+        ex = self.ex
+        if self.kernel is not None:
+            _, fail = self.kernel.run(t, hh, 0, 1, 0)
+            if fail.unit >= 0:
+                err = ex.failures.kernel(fail, ex.units, t, hh, nonfinite=False)
+                if err is not None:
+                    raise err
+            return
+        for u in ex.units:
+            ex.io.set_inputs(u, t)
+        for u in ex.units:
+            ex.io.do_step(u, t, hh)
+        for u in ex.units:
+            ex.io.get_outputs(u, t + hh, check_finite=False)
+
+    def finish(self) -> dict:
+        st = self.st
+        st["limiting"] = dict(sorted(self.limiting.items(), key=lambda kv: -kv[1])[:5])
+        if st["forced"]:
+            warnings.warn(f"adaptive master: {st['forced']} step(s) accepted at min_step "
+                          f"{self.min_step!r} with the error above tolerance", RuntimeWarning, stacklevel=3)
+        if st["stalled"]:
+            warnings.warn(f"adaptive master: {st['stalled']} step(s) accepted with the error above "
+                          "tolerance because shrinking the step did not reduce it (a jump passed "
+                          "through within a step)", RuntimeWarning, stacklevel=3)
+        return st

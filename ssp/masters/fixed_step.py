@@ -1,0 +1,40 @@
+"""What the fixed-step masters (Jacobi, multirate, Gauss-Seidel) share: their steps run in
+the C hot loop (ssp/kernel/hl_master.c: the same FMI calls, in the same order, with the same
+arithmetic as their ``do_step`` in Python), which also records the rows; the Python
+``do_step`` runs when there is no C compiler, with HYDROLEG_PY_MASTER=1, or when a component
+has Integer / Boolean connections."""
+from __future__ import annotations
+
+from .. import kernel as _kernel
+from .base import Algorithm
+
+_CHUNK = 2048   # steps per call into C when no one waits for the rows
+
+
+class FixedStep(Algorithm):
+    def decimation(self) -> list[int]:
+        """Per unit (in the master's order): it steps at every m-th point, over m steps."""
+        return [1] * len(self.ex.units)
+
+    def initialize(self, t0: float) -> None:
+        ex = self.ex
+        layout, observer = ex.layout, ex.observer
+        self.mult = self.decimation()
+        self.kernel = _kernel.prepare(ex.units, self.mult, layout.signals, self.name, observer.rows,
+                                      layout.perm, observer.every, slow=any(u.ports.slow for u in ex.units),
+                                      hold=(layout.hold_off, layout.n_hold))
+
+    def advance(self, k0: int, k1: int) -> None:
+        if self.kernel is None:
+            return super().advance(k0, k1)
+        grid, observer, failures = self.grid, self.ex.observer, self.ex.failures
+        chunk = observer.every if observer.on_row is not None else _CHUNK
+        k = k0
+        while k < k1:
+            k_end = min(k1, k + chunk)
+            n_rows, fail = self.kernel.run(grid.t0, grid.h, k, k_end, observer.n_rows)
+            observer.n_rows = n_rows
+            if fail.unit >= 0:
+                raise failures.kernel(fail, self.ex.units, grid.point(fail.k), grid.h)
+            observer.rows_written(n_rows, k_end)
+            k = k_end

@@ -1,0 +1,39 @@
+"""Gauss-Seidel: the FMUs step one after the other, each with the outputs its predecessors
+computed in this step.
+
+The order is Simulation.topological_order (components annotated org.hydroleg.sampled first),
+or the ``order`` given; an algebraic loop (direct feedthrough all around a cycle) has no such
+order and is refused (AlgebraicLoopError).  A delay line (org.hydroleg.delay-line) carries
+the value of the start of the step, as in Jacobi: its inputs read the layout's held copy of
+the outputs at t.  See docs/masters.md.
+"""
+from __future__ import annotations
+
+from .errors import AlgebraicLoopError
+from .fixed_step import FixedStep
+
+
+class GaussSeidel(FixedStep):
+    name = "gauss-seidel"
+    TOPOLOGICAL_ORDER = True
+    HOLDS_DELAY_LINES = True
+
+    def check(self) -> None:
+        super().check()
+        loops = self.sim.algebraic_loops()
+        if loops:
+            desc = "; ".join(" -> ".join(f"'{c}'" for c in lp + lp[:1]) for lp in loops)
+            raise AlgebraicLoopError(
+                f"gauss-seidel: algebraic loop (direct feedthrough declared in every FMU of the "
+                f"cycle) through components {desc}: a sequential master cannot order it; use "
+                f"--master iterative (fixed point) or jacobi", loops)
+
+    def do_step(self, t: float, h: float) -> float:
+        io, layout = self.ex.io, self.ex.layout
+        if layout.n_hold:   # the delay lines: the outputs at t
+            layout.signals[layout.hold_off:] = layout.out_region
+        for u in self.ex.units:
+            io.set_inputs(u, t)
+            io.do_step(u, t, h)
+            io.get_outputs(u, t + h)
+        return h

@@ -1,0 +1,236 @@
+"""A co-simulation run: the system's FMUs, checked against their model descriptions, and
+``Simulation.run``, which drives one master (base.Algorithm) through the shared life cycle;
+``simulate_ssp`` runs an .ssp archive.  What each master does: docs/masters.md."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+from fmpy import read_model_description
+
+from ..archive import open_ssp
+from ..reader import SSPError, System, component_path, read_ssd
+from ..recorder import Recorder, Result
+from . import algorithm_class, canonical, graph, lifecycle
+from .adaptive import line_delays
+from .base import Algorithm, Execution, Grid, Options
+from .failures import Failures
+from .io import UnitIO
+from .layout import SignalLayout
+from .lifecycle import Unit
+from .observer import RecordingObserver
+
+_INT_TYPES = ("Integer", "Enumeration")
+
+
+def _split_override(key: str, names: list[str]) -> tuple[str, str]:
+    best = None
+    for n in names:
+        if key.startswith(n + ".") and (best is None or len(n) > len(best)):
+            best = n
+    if best is None:
+        raise SSPError(f"parameter override {key!r}: expected '<component>.<variable>' with a known component")
+    return best, key[len(best) + 1:]
+
+
+class Simulation:
+    """Co-simulation of a flat SSP :class:`System` by one of the masters (MASTERS)."""
+
+    def __init__(self, system: System, parameters: dict[str, float] | None = None,
+                 logger: Callable[[str, int, str, str], None] | None = None):
+        self.system = system
+        self.logger = logger
+        names = [c.name for c in system.components]
+        if len(set(names)) != len(names):
+            raise SSPError("duplicate component names")
+        if not names:
+            raise SSPError(f"system {system.name!r} has no components")
+        self.units: list[Unit] = []
+        md_cache: dict[Path, object] = {}
+        for comp in system.components:
+            path = component_path(system, comp)
+            if path not in md_cache:
+                try:
+                    md_cache[path] = read_model_description(str(path), validate=False)
+                except Exception as e:
+                    raise SSPError(f"component {comp.name!r}: cannot read modelDescription of "
+                                   f"{comp.source}: {e}") from e
+            md = md_cache[path]
+            if md.fmiVersion != "2.0":
+                raise SSPError(f"component {comp.name!r}: FMI version {md.fmiVersion} is not supported")
+            if md.coSimulation is None:
+                raise SSPError(f"component {comp.name!r}: FMU does not support co-simulation")
+            self.units.append(Unit(comp, md, path))
+        self._by_name = {u.name: u for u in self.units}
+        self._resolve_connector_types()
+
+        # parameter values: SSD bindings, then overrides
+        self.parameter_values: dict[str, dict[str, object]] = {
+            u.name: dict(u.comp.parameter_values) for u in self.units}
+        for key, value in (parameters or {}).items():
+            cname, vname = _split_override(key, names)
+            self.parameter_values[cname][vname] = value
+        for u in self.units:
+            for vname, value in self.parameter_values[u.name].items():
+                self._check_parameter(u, vname, value)
+
+        self.order: list[str] = self.topological_order()
+
+    def _resolve_connector_types(self) -> None:
+        """Each connector's type from the model description (conn_types); the connections' match."""
+        for u in self.units:
+            for c in u.comp.connectors:
+                v = u.vars.get(c.name)
+                if v is None:
+                    raise SSPError(f"component {u.name!r}: connector {c.name!r} is not a variable of "
+                                   f"the FMU {u.comp.source}")
+                vtype = "Integer" if v.type == "Enumeration" else v.type
+                ctype = "Integer" if c.type == "Enumeration" else c.type
+                if ctype is not None and ctype != vtype:
+                    raise SSPError(f"component {u.name!r}: connector {c.name!r} declared {c.type} "
+                                   f"but the FMU variable is {v.type}")
+                u.conn_types[c.name] = vtype
+        for conn in self.system.connections:
+            a = self._by_name[conn.start_element].conn_types[conn.start_connector]
+            b = self._by_name[conn.end_element].conn_types[conn.end_connector]
+            if a != b:
+                raise SSPError(f"connection {conn}: type mismatch ({a} -> {b})")
+            if a == "String":
+                raise SSPError(f"connection {conn}: String connections are not supported")
+
+    def _check_parameter(self, u: Unit, vname: str, value):
+        v = u.vars.get(vname)
+        if v is None:
+            raise SSPError(f"component {u.name!r}: unknown variable {vname!r} in parameter binding")
+        if v.variability == "constant":
+            raise SSPError(f"component {u.name!r}: variable {vname!r} is a constant and cannot be set")
+        if v.type == "Real":
+            if isinstance(value, str):
+                raise SSPError(f"component {u.name!r}: variable {vname!r} is Real, got {value!r}")
+        elif v.type in _INT_TYPES:
+            if isinstance(value, str) or (isinstance(value, float) and not value.is_integer()):
+                raise SSPError(f"component {u.name!r}: variable {vname!r} is {v.type}, got {value!r}")
+        elif v.type == "Boolean":
+            if not isinstance(value, (bool, int)) or value not in (0, 1, True, False):
+                raise SSPError(f"component {u.name!r}: variable {vname!r} is Boolean, got {value!r}")
+        elif v.type == "String":
+            if not isinstance(value, str):
+                raise SSPError(f"component {u.name!r}: variable {vname!r} is String, got {value!r}")
+
+    def feedthrough(self, u: Unit) -> dict[str, set[str] | None]:
+        """Output name -> the input names it depends on directly (graph.feedthrough)."""
+        return graph.feedthrough(u)
+
+    def algebraic_loops(self) -> list[list[str]]:
+        """The algebraic loops of the connection graph, each its component names in SSD order
+        (graph.algebraic_loops)."""
+        return graph.algebraic_loops(self.system, self.units)
+
+    def topological_order(self) -> list[str]:
+        """The order of a Gauss-Seidel pass (graph.topological_order): sampled components
+        first, cycles broken by SSD order where no direct feedthrough waits."""
+        return graph.topological_order(self.system, self.units)
+
+    def _line_delays(self, max_step: float) -> dict[str, float]:
+        """The adaptive master's fixed delays of the transmission lines (adaptive.line_delays)."""
+        return line_delays(self, max_step)
+
+    # ---------------------------------------------------------------------- run
+    def run(self, stop_time: float, step_size: float, master: str = "jacobi", start_time: float = 0.0,
+            recorder: Recorder | None = None, order: list[str] | None = None,
+            multipliers: dict[str, int] | None = None, rtol: float | None = None,
+            atol: float | None = None, max_iterations: int = 30, min_step: float | None = None,
+            max_step: float | None = None) -> Result:
+        """Co-simulation from ``start_time`` to ``stop_time``, recorded every ``step_size`` (the
+        communication step; the adaptive master's output interval and grid), by ``master``, one
+        of MASTERS.  ``order``: the order of the FMUs (Gauss-Seidel, iterative: default
+        topological_order); ``multipliers``: multirate's per-component factors (default their
+        org.hydroleg.multirate annotation); rtol, atol (iterative, adaptive), max_iterations
+        (iterative), min_step, max_step (adaptive).  What each master does, its options, its
+        defaults and its statistics (Result.stats): docs/masters.md."""
+        alg = self._algorithm(master, start_time, stop_time, step_size, multipliers,
+                              Options(rtol, atol, max_iterations, min_step, max_step))
+        grid = alg.grid
+        units = self._run_units(alg, order)
+        layout = SignalLayout.build(self, held_delay_lines=alg.HOLDS_DELAY_LINES)
+        observer = RecordingObserver(recorder or Recorder(), layout, grid.n_steps)
+        failures = Failures(observer.result, layout.signals)
+        alg.setup(Execution(self, units, layout, UnitIO(layout, failures), failures, observer, grid))
+        np_err = np.seterr(invalid="ignore")   # inf * 0 in the finiteness probe is meant to give nan
+        try:
+            lifecycle.instantiate(self.units, self.logger, failures, grid.t0)
+            lifecycle.initialize(alg.ex, self.parameter_values, alg.parameter_overrides())
+            observer.simulation_initialized(grid.t0)
+            alg.initialize(grid.t0)
+            alg.advance(0, grid.n_steps)
+            stats = alg.finish()
+            res = observer.result()
+            res.stats = dict(stats, master=alg.name)
+            return res
+        finally:
+            np.seterr(**np_err)
+            lifecycle.free_all(self.units)
+
+    def _algorithm(self, master: str, start_time, stop_time, step_size, multipliers,
+                   options: Options) -> Algorithm:
+        """The master, its options checked and completed with their defaults."""
+        name = canonical(master)
+        mult = {c.name: c.step_multiplier for c in self.system.components}
+        for cname, m in (multipliers or {}).items():
+            if cname not in mult:
+                raise ValueError(f"multiplier for unknown component {cname!r}")
+            if not (isinstance(m, int) and m >= 1):
+                raise ValueError(f"multiplier of {cname!r} must be an integer >= 1, got {m!r}")
+            mult[cname] = m
+        options.multipliers = mult
+        grid = Grid.of(start_time, stop_time, step_size)
+        cls = algorithm_class(name)
+        rtol_d, atol_d = cls.TOLERANCES
+        rtol = options.rtol = rtol_d if options.rtol is None else float(options.rtol)
+        atol = options.atol = atol_d if options.atol is None else float(options.atol)
+        if not (rtol >= 0 and atol >= 0 and rtol + atol > 0 and math.isfinite(rtol + atol)):
+            raise ValueError(f"rtol, atol must be finite, >= 0 and not both 0, got {rtol!r}, {atol!r}")
+        return cls(self, options, grid)
+
+    def _run_units(self, alg: Algorithm, order: list[str] | None) -> list[Unit]:
+        """The units in the order the master steps them (also ``self.order``)."""
+        names = [u.name for u in self.units]
+        if order is not None:
+            run_order = list(order)
+        else:
+            run_order = self.topological_order() if alg.TOPOLOGICAL_ORDER else list(names)
+        if sorted(run_order) != sorted(names) or len(set(run_order)) != len(names):
+            raise ValueError(f"order must be a permutation of the component names {names}, got {run_order}")
+        self.order = run_order
+        return [self._by_name[n] for n in run_order]
+
+
+def simulate_ssp(path, stop_time: float | None = None, step_size: float | None = None,
+                 master: str = "jacobi", parameters: dict[str, float] | None = None,
+                 out_csv=None, start_time: float | None = None, logger=None,
+                 multipliers: dict[str, int] | None = None, rtol: float | None = None,
+                 atol: float | None = None, min_step: float | None = None,
+                 max_step: float | None = None) -> Result:
+    """Extract ``path`` (.ssp), read the SSD, run the co-simulation, optionally write CSV.
+    rtol, atol (iterative, adaptive), min_step, max_step (adaptive): see Simulation.run."""
+    with open_ssp(path) as folder:
+        system = read_ssd(folder)
+        de = system.default_experiment
+        if start_time is None:
+            start_time = de.get("startTime", 0.0)
+        if stop_time is None:
+            if "stopTime" not in de:
+                raise ValueError("stop_time not given and no ssd:DefaultExperiment stopTime")
+            stop_time = de["stopTime"]
+        if step_size is None:
+            if "stepSize" not in de:
+                raise ValueError("step_size not given and no stepSize in ssd:DefaultExperiment")
+            step_size = de["stepSize"]
+        sim = Simulation(system, parameters=parameters, logger=logger)
+        result = sim.run(stop_time, step_size, master=master, start_time=start_time, multipliers=multipliers,
+                         rtol=rtol, atol=atol, min_step=min_step, max_step=max_step)
+    if out_csv is not None:
+        result.to_csv(out_csv)
+    return result

@@ -1,0 +1,60 @@
+"""The adaptive master's step controller: H_new = H clamp(SAFETY err^(-1/2), FMIN, FMAX)
+within [min_step, max_step], and its judgement of an error that does not fall with H.
+
+With the inputs held (zero-order hold) the coupling error of one step in the states is
+O(H^2) (the input error O(H) integrated over H), the global one O(H); step doubling
+estimates the O(H^2) term, hence the exponent -1/(1+1).  Outputs with direct feedthrough
+carry an O(H) error, for which the exponent under-corrects: one more rejection, never an
+oscillation.
+"""
+from __future__ import annotations
+
+import math
+
+SAFETY, FMIN, FMAX = 0.9, 0.2, 2.0
+
+
+class StepController:
+    def __init__(self, min_step: float, max_step: float):
+        self.hmin, self.hmax = min_step, max_step
+        self.H = max_step          # the proposal, carried across communication points
+
+    def first(self, rem: float) -> tuple[float, bool]:
+        """The first step to try with ``rem`` left to the next communication point, and
+        whether it lands there; a step that would leave a sliver is split into two equal ones."""
+        if self.H >= rem - 1e-9 * self.hmin:
+            hh, land = rem, True
+        elif self.H > 0.5 * rem:
+            hh, land = 0.5 * rem, False
+        else:
+            hh, land = self.H, False
+        self.prev_err, self.prev_hh, self.stalls, self.h_first = math.inf, hh, 0, hh
+        return hh, land
+
+    def at_min(self, hh: float) -> bool:
+        return hh <= self.hmin * (1 + 1e-9)
+
+    def not_falling(self, err: float, hh: float, finite: bool) -> bool:
+        """The error did not fall with H twice in a row (less than with the square root of the
+        step ratio, an empirical order below 1/2): no step-size error (typically a sampled
+        controller's output jumps at a grid point and a component passes it on within the
+        step, which the big step sees a step later than the half steps whatever H)."""
+        self.stalls = self.stalls + 1 if finite and err >= self.prev_err * math.sqrt(hh / self.prev_hh) else 0
+        return self.stalls >= 2
+
+    def reject(self, err: float, hh: float, finite: bool) -> float:
+        """The step to try after ``hh`` was rejected with ``err``."""
+        self.prev_err, self.prev_hh = err, hh
+        f = FMIN if not finite else min(1.0, max(FMIN, SAFETY * err ** -0.5))
+        self.H = max(self.hmin, hh * f)
+        return self.H
+
+    def accept(self, err: float, hh: float, land: bool) -> None:
+        """The proposal after ``hh`` was accepted with ``err``."""
+        f = FMAX if err == 0.0 else min(FMAX, max(FMIN, SAFETY * err ** -0.5))
+        H_new = min(self.hmax, max(self.hmin, hh * f))
+        if land and hh < self.H and err <= 1.0:
+            H_new = max(H_new, self.H)   # cut short by the grid, not by the error
+        elif err > 1.0:   # the estimate said nothing about H: back to the first try, or up
+            H_new = min(self.hmax, max(self.h_first, FMAX * hh))
+        self.H = H_new
