@@ -15,7 +15,7 @@ class Result:
     ``time`` has shape (n,), ``data`` has shape (n, len(columns)); column ``i`` of
     ``data`` holds the signal named ``columns[i]``.  ``stats``: what the master
     did (at least ``master``, ``accepted`` and ``rejected`` macro steps; the
-    adaptive master adds its step sizes and counts, see Simulation.run).
+    adaptive master adds its step sizes and counts, see docs/masters.md).
     """
 
     time: np.ndarray
