@@ -77,3 +77,41 @@ def test_libcosim_runs_the_native_archives(tmp_path, name):
     ours = simulate_ssp(str(packing.ssp_path(name)), STOP[name], STEP.get(name, 1e-3))
     err = nrmse_by_column(theirs, ours, output_columns(_native(name)))
     assert len(err) >= 10 and max(err.values()) <= 1.0, err
+
+
+def _ecos_binary():
+    try:
+        import ecospy
+    except ImportError:
+        return None
+    from pathlib import Path
+    exe = Path(ecospy.__file__).parent / "binaries" / "ecos"
+    if exe.exists() and not os.access(exe, os.X_OK):
+        exe.chmod(exe.stat().st_mode | 0o111)   # the wheel ships it without the execute bit
+    return exe if exe.exists() else None
+
+
+@pytest.mark.parametrize("name", ["hdu-step", "hdu-compensation", "leg-position"])
+def test_ecos_a_cpp_engine_runs_the_native_archives(tmp_path, name):
+    """ecos (ecospy's `ecos simulate`, a C++ program without Python) on a native archive, with
+    its parameter set "default": every output connector within 0.01 % of its range of our master,
+    plus the rounding of ecos' CSV (6 decimals: 5e-7 in the signal's unit). The pythonfmu FMUs fail
+    there (undefined symbol _Py_NoneStruct)."""
+    exe = _ecos_binary()
+    if exe is None:
+        pytest.skip("ecospy not installed")
+    h = STEP.get(name, 1e-3)
+    p = subprocess.run([str(exe), "simulate", "--path", str(_native(name)), "--stopTime", str(STOP[name]),
+                        "--stepSize", str(h), "--parameterSet", "default", "--noParallel", "-l", "warn"],
+                       cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
+    import csv
+    rows = list(csv.reader(open(tmp_path / f"{name}.csv")))
+    head = [c.strip().replace("::", ".").removesuffix("[REAL]") for c in rows[0]]
+    data = np.array([[float(x) for x in r] for r in rows[1:]])
+    ours = simulate_ssp(str(packing.ssp_path(name)), STOP[name], h)
+    for c in output_columns(_native(name)):
+        theirs = data[:, head.index(c)]
+        o = np.interp(data[:, head.index("time")], ours.time, ours[c])
+        rms = float(np.sqrt(np.mean((theirs - o) ** 2)))
+        assert rms <= 5e-7 + 1e-4 * np.ptp(o), (c, rms, np.ptp(o))
