@@ -11,15 +11,7 @@ from . import paths, table as tbl
 ROOT = paths.ROOT
 COMMON = paths.COMMON
 COMMON_SOURCES = ("hl_common.c", "hl_integrator.c", "hl_valve.c", "hl_pid.c", "hl_imc.c", "hl_line.c")
-CFLAGS = ["-O2", "-std=c99", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror",
-          "-fno-fast-math", "-D_POSIX_C_SOURCE=200809L"]
-
-
-def compiler() -> str:
-    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-    if not cc:
-        raise RuntimeError("no C compiler found: install gcc (Debian: apt-get install gcc)")
-    return cc
+from .toolchain import CFLAGS, compiler  # noqa: F401  (re-exported: the builders use ccompile.*)
 
 
 def compile_core(component_dir: Path, out_dir: Path) -> tuple[Path, tbl.Table]:

@@ -1,15 +1,13 @@
 """The shared base slave of every hydroleg FMU: all FMI/ctypes plumbing, once.
 
-Inlined by fmus/build.py into each FMU's slave module (content-hashed name),
+Part of each FMU's slave module, which fmus/build.py generates (slave_module,
+content-hashed name): this text, then the component's class::
+
+    class VariableLoadHDU(CoreSlave):
+        description = "<the table's description>"
+
 so FMUs built from different versions of hydroleg never share a stale copy in
 one interpreter.  Depends on the standard library and pythonfmu only.
-
-A component slave is glue only::
-
-    from hydroleg.fmus.slave_base import CoreSlave as Fmi2Slave
-
-    class VariableLoadHDU(Fmi2Slave):
-        description = "..."
 
 The variables, their value references and their ranges come from the
 component's table (``<Model>.json`` next to this file, generated from the

@@ -150,3 +150,17 @@ def c_header(table: Table) -> str:
     block("Y_", table.outputs, "NY", "OUTPUT_INFO")
     lines.append(f"#endif /* {guard} */")
     return "\n".join(lines) + "\n"
+
+
+def path_of(model: str) -> Path:
+    """The table <model>.toml of the component folder that holds it (components/<name>/)."""
+    from .paths import COMPONENTS
+    hits = sorted(COMPONENTS.glob(f"*/{model}.toml"))
+    if len(hits) != 1:
+        raise KeyError(f"no component with a table {model}.toml" if not hits else f"{model}.toml twice: {hits}")
+    return hits[0]
+
+
+def defaults(model: str) -> dict[str, float]:
+    """parameter name -> default (start) of a component's table, by model name: the one helper."""
+    return {v.name: v.start for v in load(path_of(model)).parameters}

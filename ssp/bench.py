@@ -34,7 +34,7 @@ import numpy as np
 
 from hydroleg.fmus import build, table
 from hydroleg.fmus.ccompile import load_core
-from hydroleg.fmus.reference.hdu import PythonHDU
+from hydroleg.ssp.references.hdu import PythonHDU
 from hydroleg.fmus.slave_base import CCore
 
 from . import kernel, packing
@@ -182,7 +182,7 @@ def other_engines(system: str = "hdu-step", step: float = STEP, sim_s: float = 5
             with tempfile.TemporaryDirectory() as td:
                 p = subprocess.run([sys.executable, "-m", "hydroleg.ssp.interop", "libcosim", str(path), "--stop", str(sim_s),
                                     "--step", str(step), "--out", str(Path(td) / "lc.csv")], capture_output=True,
-                                   text=True, check=True, env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
+                                   text=True, check=True)
                 return float(p.stdout.strip().rsplit("wall_time_s=", 1)[1])
         res["libcosim_wall_s_per_sim_s"] = best_of(lc) / sim_s
     except (subprocess.CalledProcessError, ImportError, IndexError, ValueError) as e:
@@ -254,6 +254,23 @@ def instantiate_ms(build: str, model: str = "ServoValve", n: int = 30) -> float:
     return float(np.median(times) * 1e3)
 
 
+def python_vs_c_hdu(hdu_params: dict, t_hdu, u_hdu) -> tuple[float, float]:
+    """Seconds per step of the pure Python port of the HDU core and of the C core: same
+    equations, integrator, tolerances and (the co-simulation's recorded) inputs."""
+    n_py = 300
+    p = {v.name: float(hdu_params.get(v.name, v.start)) for v in t_hdu.parameters}
+
+    def python_once():
+        py = PythonHDU(p)
+        t0 = time.perf_counter()
+        for k in range(n_py):
+            py.step(k * STEP, STEP, float(u_hdu[k, 0]))
+        return (time.perf_counter() - t0) / n_py
+    py_s = best_of(python_once)
+    c_first_s = time_core_steps(lambda: _core("VariableLoadHDU", hdu_params)[0], u_hdu[:n_py], STEP)
+    return py_s, c_first_s
+
+
 def main(out: Path) -> int:
     out.mkdir(parents=True, exist_ok=True)
     cos, r = measure_cosim()
@@ -270,18 +287,7 @@ def main(out: Path) -> int:
     c_ctl_s = time_core_steps(lambda: _core("ForceController", ctl_params)[0], u_ctl, STEP)
     c_src_s = time_core_steps(lambda: _core("SignalSource", src_params)[0], np.zeros((n, 0)), STEP)
     c_total = c_hdu_s + c_ctl_s + c_src_s
-    # pure Python port of the HDU core: same equations, integrator, tolerances and inputs
-    n_py = 300
-    p = {v.name: float(hdu_params.get(v.name, v.start)) for v in t_hdu.parameters}
-
-    def python_once():
-        py = PythonHDU(p)
-        t0 = time.perf_counter()
-        for k in range(n_py):
-            py.step(k * STEP, STEP, float(u_hdu[k, 0]))
-        return (time.perf_counter() - t0) / n_py
-    py_s = best_of(python_once)
-    c_first_s = time_core_steps(lambda: _core("VariableLoadHDU", hdu_params)[0], u_hdu[:n_py], STEP)
+    py_s, c_first_s = python_vs_c_hdu(hdu_params, t_hdu, u_hdu)
     from_c = kernel.library() is not None
     fmi = time_fmi_calls(r, from_c=from_c)
     fmi_total = sum(fmi.values())

@@ -21,18 +21,8 @@ from .masters import MASTERS   # the one registry (light: no numpy / fmpy)
 
 
 def _experiments():
-    from .experiments import EXPERIMENTS
-    return EXPERIMENTS
-
-
-def _default_master(name: str) -> str:
-    from .experiments import DEFAULT_MASTER
-    return DEFAULT_MASTER.get(name, "jacobi")
-
-
-def _default_step(name: str) -> float:
-    from .experiments import DEFAULT_STEP
-    return DEFAULT_STEP.get(name, 1e-3)
+    from .experiments import REGISTRY
+    return REGISTRY
 
 
 def _parse_value(text: str):
@@ -43,9 +33,8 @@ def _parse_value(text: str):
 
 
 def cmd_list(args) -> int:
-    for name, fn in _experiments().items():
-        doc = (fn.__doc__ or "").strip().splitlines()
-        print(f"{name:20s} {doc[0] if doc else ''}")
+    for name, e in _experiments().items():
+        print(f"{name:20s} {e.summary}")
     return 0
 
 
@@ -114,7 +103,8 @@ def cmd_run(args) -> int:
     outcomes, failed = [], []
     for n in names:
         try:
-            o = exps[n](out / n, master=args.master or _default_master(n), step=args.step or _default_step(n))
+            exp = exps[n]
+            o = exp.run(out / n, master=args.master or exp.master, step=args.step or exp.step)
         except CosimError as e:
             print(f"hydroleg: {n}: {e}", file=sys.stderr)
             return 1

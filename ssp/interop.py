@@ -130,8 +130,7 @@ def compare(path, stop_time: float, step_size: float) -> dict[str, dict[str, flo
     with tempfile.TemporaryDirectory() as td:
         csv = Path(td) / "lc.csv"
         subprocess.run([sys.executable, "-m", "hydroleg.ssp.interop", "libcosim", str(path), "--stop", str(stop_time),
-                        "--step", str(step_size), "--out", str(csv)], check=True, capture_output=True,
-                       env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
+                        "--step", str(step_size), "--out", str(csv)], check=True, capture_output=True)
         res["libcosim"] = nrmse_by_column(read_csv(csv), ours, cols)
     return res
 

@@ -155,7 +155,7 @@ def read_ssv(path) -> dict[str, Value]:
     return _parse_parameter_set(_parse(path).getroot(), path.name, "")
 
 
-def _parse_bindings(comp_el, comp_name: str, root: Path) -> dict[str, Value]:
+def _parse_bindings(comp_el, comp_name: str, root: Path, source_tree: bool = False) -> dict[str, Value]:
     values: dict[str, Value] = {}
     for b in comp_el.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", NS):
         prefix = b.get("prefix", "") or ""
@@ -163,6 +163,8 @@ def _parse_bindings(comp_el, comp_name: str, root: Path) -> dict[str, Value]:
         where = f"component {comp_name!r} parameter binding"
         if src:
             src = src.split("#", 1)[0]
+            if source_tree and src.startswith("resources/"):
+                src = src[len("resources/"):]      # packing.pack puts the folder's files under resources/
             p = _resolve_in_root(root, src, where)
             pset = _parse(p).getroot()
             where = f"{where} ({src})"
@@ -236,8 +238,12 @@ def _delay_line(el) -> bool:
                for ann in el.iterfind("ssd:Annotations/ssc:Annotation", NS))
 
 
-def read_ssd(folder) -> System:
-    """Parse ``folder/SystemStructure.ssd`` of an extracted SSP into a :class:`System`."""
+def read_ssd(folder, source_tree: bool = False) -> System:
+    """Parse ``folder/SystemStructure.ssd`` of an extracted SSP into a :class:`System`.
+
+    source_tree: the folder is a system's source folder (``ssp/systems/<name>/``, what
+    packing.pack zips): a binding's ``resources/<x>.ssv`` is the folder's ``<x>.ssv`` and
+    the FMUs (built elsewhere) are not looked for."""
     root = Path(folder)
     ssd_path = root / "SystemStructure.ssd"
     if not ssd_path.is_file():
@@ -250,9 +256,14 @@ def read_ssd(folder) -> System:
     if sys_el is None:
         raise SSPError("SystemStructure.ssd: no ssd:System element")
     sys_name = sys_el.get("name") or doc.get("name") or "system"
+    components = _read_components(sys_el, root, source_tree)
+    connections = _read_connections(sys_el, {c.name: c for c in components})
+    return System(sys_name, components, connections, _default_experiment(doc), root)
 
+
+def _read_components(sys_el, root: Path, source_tree: bool) -> list[Component]:
     components: list[Component] = []
-    by_name: dict[str, Component] = {}
+    names: set[str] = set()
     elements = sys_el.find("ssd:Elements", NS)
     for el in (elements if elements is not None else []):
         if not isinstance(el.tag, str):
@@ -266,51 +277,63 @@ def read_ssd(folder) -> System:
         name = el.get("name")
         if not name:
             raise SSPError("ssd:Component without name attribute")
-        if name in by_name:
+        if name in names:
             raise SSPError(f"duplicate component name {name!r}")
+        names.add(name)
         ctype = el.get("type", "application/x-fmu-sharedlibrary")
         if ctype != "application/x-fmu-sharedlibrary":
             raise SSPError(f"component {name!r}: unsupported component type {ctype!r}")
         source = el.get("source") or ""
-        _resolve_in_root(root, source, f"component {name!r}")
-        connectors: list[Connector] = []
-        seen = set()
-        for c in el.iterfind("ssd:Connectors/ssd:Connector", NS):
-            cname = c.get("name")
-            if not cname:
-                raise SSPError(f"component {name!r}: connector without name")
-            if cname in seen:
-                raise SSPError(f"component {name!r}: duplicate connector name {cname!r}")
-            seen.add(cname)
-            kind = c.get("kind")
-            if kind not in CONNECTOR_KINDS:
-                raise SSPError(f"component {name!r}: connector {cname!r} has invalid kind {kind!r}")
-            connectors.append(Connector(cname, kind, _connector_type(c)))
-        comp = Component(name, source, connectors, _parse_bindings(el, name, root),
-                         _step_multiplier(el, name), _sampled(el))
-        components.append(comp)
-        by_name[name] = comp
+        if not source_tree:
+            _resolve_in_root(root, source, f"component {name!r}")
+        components.append(Component(name, source, _read_connectors(el, name),
+                                    _parse_bindings(el, name, root, source_tree),
+                                    _step_multiplier(el, name), _sampled(el)))
+    return components
 
+
+def _read_connectors(el, name: str) -> list[Connector]:
+    connectors: list[Connector] = []
+    seen = set()
+    for c in el.iterfind("ssd:Connectors/ssd:Connector", NS):
+        cname = c.get("name")
+        if not cname:
+            raise SSPError(f"component {name!r}: connector without name")
+        if cname in seen:
+            raise SSPError(f"component {name!r}: duplicate connector name {cname!r}")
+        seen.add(cname)
+        kind = c.get("kind")
+        if kind not in CONNECTOR_KINDS:
+            raise SSPError(f"component {name!r}: connector {cname!r} has invalid kind {kind!r}")
+        connectors.append(Connector(cname, kind, _connector_type(c)))
+    return connectors
+
+
+def _connection_ends(conn: Connection, by_name: dict[str, Component]) -> list[Connector]:
+    ends = []
+    for role, elem, cname in (("start", conn.start_element, conn.start_connector),
+                              ("end", conn.end_element, conn.end_connector)):
+        if not elem:
+            raise SSPError(f"connection {conn}: {role} refers to a system-level connector "
+                           "(only flat systems are supported)")
+        comp = by_name.get(elem)
+        if comp is None:
+            raise SSPError(f"connection {conn}: unknown {role} element {elem!r}")
+        k = comp.connector(cname)
+        if k is None:
+            raise SSPError(f"connection {conn}: unknown {role} connector {cname!r} "
+                           f"of component {elem!r}")
+        ends.append(k)
+    return ends
+
+
+def _read_connections(sys_el, by_name: dict[str, Component]) -> list[Connection]:
     connections: list[Connection] = []
     connected_inputs: dict[tuple[str, str], Connection] = {}
     for c in sys_el.iterfind("ssd:Connections/ssd:Connection", NS):
         conn = Connection(c.get("startElement") or "", c.get("startConnector") or "",
                           c.get("endElement") or "", c.get("endConnector") or "", _delay_line(c))
-        ends = []
-        for role, elem, cname in (("start", conn.start_element, conn.start_connector),
-                                  ("end", conn.end_element, conn.end_connector)):
-            if not elem:
-                raise SSPError(f"connection {conn}: {role} refers to a system-level connector "
-                               "(only flat systems are supported)")
-            comp = by_name.get(elem)
-            if comp is None:
-                raise SSPError(f"connection {conn}: unknown {role} element {elem!r}")
-            k = comp.connector(cname)
-            if k is None:
-                raise SSPError(f"connection {conn}: unknown {role} connector {cname!r} "
-                               f"of component {elem!r}")
-            ends.append(k)
-        start, end = ends
+        start, end = _connection_ends(conn, by_name)
         if start.type and end.type and start.type != end.type:
             raise SSPError(f"connection {conn}: type mismatch ({start.type} -> {end.type})")
         if start.kind not in SOURCE_KINDS:
@@ -324,7 +347,10 @@ def read_ssd(folder) -> System:
                            f"({connected_inputs[key]} and {conn})")
         connected_inputs[key] = conn
         connections.append(conn)
+    return connections
 
+
+def _default_experiment(doc) -> dict[str, float]:
     default_experiment: dict[str, float] = {}
     de = doc.find("ssd:DefaultExperiment", NS)
     if de is not None:
@@ -335,5 +361,4 @@ def read_ssd(folder) -> System:
                     default_experiment[attr] = float(v)
                 except ValueError:
                     raise SSPError(f"ssd:DefaultExperiment: invalid {attr} {v!r}") from None
-
-    return System(sys_name, components, connections, default_experiment, root)
+    return default_experiment

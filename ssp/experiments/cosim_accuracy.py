@@ -7,10 +7,10 @@ monolithic reference (one stiff ODE of the same equations, the sampled
 controllers evaluated at their sample instants without communication delay):
 
   hdu   hdu-step (1000 N force step at 10 ms, 0.3 s); output hdu.F_out;
-        reference fmus/reference/hdu_system.py
+        reference ssp/references/hdu_system.py
   leg   leg-position (leg-step references, 1.0 s); outputs leg.q_hip and
         leg.q_knee (the worse of the two); reference
-        fmus/reference/leg_system.py; the TLM impedances of valves and
+        ssp/references/leg_system.py; the TLM impedances of valves and
         cylinders set per step, Zc = beta_eff h / V_hose (leg_accuracy.py)
 
 Error: NRMSE [%] = RMS(cosim - ref) / peak-to-peak(ref) x 100 at the
@@ -35,7 +35,7 @@ from __future__ import annotations
 import csv
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
@@ -84,7 +84,7 @@ STUDIES = {
 # The other systems with a monolithic reference, checked at their default master and step only
 # (every master is run there once, at that step): the same plants under the LoadCompensator, a
 # variable load, the LQR and the FL controller, and the support rig's five systems (body slider and
-# ground contact in fmus/reference/leg_system.py; their own references, 0.5 s: the fall onto the
+# ground contact in ssp/references/leg_system.py; their own references, 0.5 s: the fall onto the
 # ground or the force loop's settling to 300 N; leg-support-phases: its 2.5 s of swing,
 # touch-down, support and lift-off).
 CHECKS = {
@@ -117,9 +117,9 @@ def reference(name: str, **kw) -> dict:
     """The monolithic reference of a study (or check) at its 1 ms samples."""
     st = study(name)
     if st.system.startswith("hdu"):
-        from hydroleg.fmus.reference.hdu_system import simulate_monolithic
+        from hydroleg.ssp.references.hdu_system import simulate_monolithic
     else:
-        from hydroleg.fmus.reference.leg_system import simulate_monolithic
+        from hydroleg.ssp.references.leg_system import simulate_monolithic
     return simulate_monolithic(st.stop, system=st.system, **kw)
 
 
@@ -229,107 +229,126 @@ def _none_if_nan(v):
     return None if v is None or (isinstance(v, float) and not math.isfinite(v)) else v
 
 
+@dataclass
+class _Sweep:
+    """What the study gathers: per-system references and defaults, every run, the metrics."""
+    master: str | None
+    step: float | None
+    masters: tuple
+    metrics: dict = field(default_factory=dict)
+    records: dict = field(default_factory=dict)
+    checks: dict = field(default_factory=dict)
+    refs: dict = field(default_factory=dict)
+    defaults: dict = field(default_factory=dict)
+    ref_wall: dict = field(default_factory=dict)
+    sim_s: float = 0.0
+
+    def default_of(self, name: str) -> tuple[str, float]:
+        m_def, h_def = system_defaults(name)
+        self.defaults[name] = (self.master or m_def, self.step or h_def)
+        return self.defaults[name]
+
+    def reference(self, name: str, **kw):
+        t0 = time.perf_counter()
+        ref = reference(name, **kw)
+        self.ref_wall[name] = self.ref_wall.get(name, 0.0) + time.perf_counter() - t0
+        return ref
+
+
+def _sweep_study(sw: _Sweep, name: str, st) -> None:
+    """Every master over the study's steps against the reference, and the per-master figures."""
+    m_def, h_def = sw.default_of(name)
+    sw.refs[name] = ref = sw.reference(name)
+    sw.sim_s += st.stop
+    steps = tuple(sorted(set(st.steps) | {h_def}))
+    for m in dict.fromkeys(sw.masters + (m_def,)):
+        deadline = time.perf_counter() + RUN_BUDGET_S
+        for h in sorted(steps, reverse=True):          # cheapest first
+            r = run_one(name, m, h, ref, deadline)
+            sw.records[(name, m, h)] = r
+            sw.sim_s += st.stop if r.series else 0.0
+    for m in dict.fromkeys(sw.masters + (m_def,)):
+        recs = [sw.records[(name, m, h)] for h in steps]
+        sw.metrics[f"{name}_{mkey(m)}_nrmse_pct"] = _none_if_nan(sw.records[(name, m, h_def)].nrmse)
+        sw.metrics[f"{name}_{mkey(m)}_max_stable_step_s"] = max_stable_step(recs)
+        for r in recs:
+            sw.metrics[f"{name}_{mkey(m)}_nrmse_pct_at_{step_key(r.step)}"] = _none_if_nan(r.nrmse)
+    sw.metrics[f"{name}_default_nrmse_pct"] = _none_if_nan(sw.records[(name, m_def, h_def)].nrmse)
+    _delay_diagnostic(sw, name, st)
+
+
+def _delay_diagnostic(sw: _Sweep, name: str, st) -> None:
+    """The co-simulation's remaining difference at the default, explained by a delay in the reference."""
+    if name == "hdu":
+        dref = sw.reference(name, command_delay=1)
+        d_m, d_h, what = "jacobi", 1e-3, "hdu_jacobi_1ms_nrmse_pct_vs_reference_with_command_delay"
+    else:
+        dref = sw.reference(name, filter_to_pid_delay=1)
+        d_m, d_h, what = "jacobi", system_defaults(name)[1], \
+            "leg_jacobi_default_step_nrmse_pct_vs_reference_with_filter_to_pid_delay"
+    sw.sim_s += st.stop
+    dr = sw.records.get((name, d_m, d_h)) or run_one(name, d_m, d_h, dref)
+    sw.metrics[what] = max(nrmse_pct(dr.series[c], dref[c]) for c in st.outputs) if dr.series else None
+
+
+def _check_system(sw: _Sweep, name: str, st) -> None:
+    """Every master at the system's default step against its reference, the default checked."""
+    m_def, h_def = sw.default_of(name)
+    ref = sw.reference(name)
+    sw.sim_s += st.stop
+    for m in dict.fromkeys(sw.masters + (m_def,)):
+        r = sw.checks[(name, m, h_def)] = run_one(name, m, h_def, ref, time.perf_counter() + RUN_BUDGET_S)
+        sw.sim_s += st.stop if r.series else 0.0
+        sw.metrics[f"{name}_{mkey(m)}_nrmse_pct"] = _none_if_nan(r.nrmse)
+    sw.metrics[f"{name}_default_nrmse_pct"] = _none_if_nan(sw.checks[(name, m_def, h_def)].nrmse)
+
+
+def _study_notes(sw: _Sweep) -> dict:
+    met = {n: (sw.metrics[f"{n}_default_nrmse_pct"] is not None
+               and sw.metrics[f"{n}_default_nrmse_pct"] <= TARGET_NRMSE_PCT) for n in (*STUDIES, *CHECKS)}
+    not_stable = {f"{n} {m} {h:g}": r.status + (f": {r.message}" if r.message else "")
+                  for (n, m, h), r in {**sw.records, **sw.checks}.items() if not r.stable}
+    return {
+        "defaults": {n: {"master": d[0], "step_s": d[1], "from_experiment": study(n).defaults_of}
+                     for n, d in sw.defaults.items()},
+        "checked_at_the_default_step_only": {n: st.system for n, st in CHECKS.items()},
+        "support_rig": "leg-support*: reference ssp/references/leg_system.py with the rig "
+                       "(hybrid contact integration); force systems also compare cyl_hip.F_hydraulic",
+        "target_1pct_met_at_default": met,
+        "masters": list(sw.masters),
+        "steps_s": {n: sorted({r.step for (nn, _, _), r in sw.records.items() if nn == n}) for n in STUDIES},
+        "metric": "NRMSE = RMS(cosim - ref) / ptp(ref) x 100 at the reference's 1 ms samples; "
+                  "leg: the worse of q_hip and q_knee",
+        "stable": f"finished, compared outputs finite, NRMSE <= {STABLE_NRMSE_PCT:g} %; "
+                  "max_stable_step_s: largest swept step with every swept step up to it stable",
+        "interpolated": "runs whose grid lacks the 1 ms samples (steps > 1 ms) are interpolated "
+                        "linearly between their communication points",
+        "multirate": "the SSD's org.hydroleg.multirate multipliers (leg: filter and controllers "
+                     "N = 4; hdu: none, so multirate = Jacobi)",
+        "leg_tlm": "Zc_A = Zc_B = beta_eff h / V_hose at each step h (leg_accuracy.py)",
+        "not_stable_runs": not_stable,
+        "reference_wall_time_s": sw.ref_wall,
+        "docs": "docs/cosim-accuracy.md"}
+
+
 def cosim_accuracy(out: Path, master: str | None = PER_SYSTEM, step: float | None = None) -> Outcome:
     """Error vs communication step of every master against the monolithic references (HDU and leg)."""
     wall0 = time.perf_counter()
-    master = None if master in (None, PER_SYSTEM) else master
-    all_masters = masters()
-    metrics, notes_runs, records = {}, {}, {}
-    refs, defaults, sim_s = {}, {}, 0.0
-    ref_wall = {}
+    sw = _Sweep(None if master in (None, PER_SYSTEM) else master, step, masters())
     for name, st in STUDIES.items():
-        m_def, h_def = system_defaults(name)
-        m_def, h_def = master or m_def, step or h_def
-        defaults[name] = (m_def, h_def)
-        t0 = time.perf_counter()
-        refs[name] = ref = reference(name)
-        ref_wall[name] = time.perf_counter() - t0
-        sim_s += st.stop
-        steps = tuple(sorted(set(st.steps) | {h_def}))
-        for m in dict.fromkeys(all_masters + (m_def,)):
-            deadline = time.perf_counter() + RUN_BUDGET_S
-            for h in sorted(steps, reverse=True):          # cheapest first
-                r = run_one(name, m, h, ref, deadline)
-                records[(name, m, h)] = r
-                sim_s += st.stop if r.series else 0.0
-        # per-master figures
-        for m in dict.fromkeys(all_masters + (m_def,)):
-            recs = [records[(name, m, h)] for h in steps]
-            metrics[f"{name}_{mkey(m)}_nrmse_pct"] = _none_if_nan(records[(name, m, h_def)].nrmse)
-            metrics[f"{name}_{mkey(m)}_max_stable_step_s"] = max_stable_step(recs)
-            for r in recs:
-                metrics[f"{name}_{mkey(m)}_nrmse_pct_at_{step_key(r.step)}"] = _none_if_nan(r.nrmse)
-        metrics[f"{name}_default_nrmse_pct"] = _none_if_nan(records[(name, m_def, h_def)].nrmse)
-        # the co-simulation's remaining difference at the default, explained by a delay in the reference
-        t0 = time.perf_counter()
-        if name == "hdu":
-            dref = reference(name, command_delay=1)
-            d_m, d_h, what = "jacobi", 1e-3, "hdu_jacobi_1ms_nrmse_pct_vs_reference_with_command_delay"
-        else:
-            dref = reference(name, filter_to_pid_delay=1)
-            d_m, d_h, what = "jacobi", system_defaults(name)[1], \
-                "leg_jacobi_default_step_nrmse_pct_vs_reference_with_filter_to_pid_delay"
-        ref_wall[name] += time.perf_counter() - t0
-        sim_s += st.stop
-        dr = records.get((name, d_m, d_h)) or run_one(name, d_m, d_h, dref)
-        if dr.series:
-            metrics[what] = max(nrmse_pct(dr.series[c], dref[c]) for c in st.outputs)
-        else:
-            metrics[what] = None
-
-    # the other systems: every master at the system's default step, the default checked
-    checks = {}
-    for name, st in CHECKS.items():
-        m_def, h_def = system_defaults(name)
-        m_def, h_def = master or m_def, step or h_def
-        defaults[name] = (m_def, h_def)
-        t0 = time.perf_counter()
-        ref = reference(name)
-        ref_wall[name] = time.perf_counter() - t0
-        sim_s += st.stop
-        for m in dict.fromkeys(all_masters + (m_def,)):
-            r = checks[(name, m, h_def)] = run_one(name, m, h_def, ref, time.perf_counter() + RUN_BUDGET_S)
-            sim_s += st.stop if r.series else 0.0
-            metrics[f"{name}_{mkey(m)}_nrmse_pct"] = _none_if_nan(r.nrmse)
-        metrics[f"{name}_default_nrmse_pct"] = _none_if_nan(checks[(name, m_def, h_def)].nrmse)
-
+        _sweep_study(sw, name, st)
+    for name, st in CHECKS.items():     # the other systems: every master at the default step
+        _check_system(sw, name, st)
     out.mkdir(parents=True, exist_ok=True)
-    _write_results(out, {**records, **checks})
-    _write_timeseries(out, refs, records, defaults)
-    _plot_error_vs_step(out / "cosim_accuracy.png", records, defaults)
-    _plot_timeseries(out, refs, records, defaults)
-    (out / "table.md").write_text(markdown_tables(records, defaults) + "\n" + checks_table(checks, defaults))
-
-    met = {n: (metrics[f"{n}_default_nrmse_pct"] is not None and metrics[f"{n}_default_nrmse_pct"] <= TARGET_NRMSE_PCT)
-           for n in (*STUDIES, *CHECKS)}
+    _write_results(out, {**sw.records, **sw.checks})
+    _write_timeseries(out, sw.refs, sw.records, sw.defaults)
+    _plot_error_vs_step(out / "cosim_accuracy.png", sw.records, sw.defaults)
+    _plot_timeseries(out, sw.refs, sw.records, sw.defaults)
+    (out / "table.md").write_text(markdown_tables(sw.records, sw.defaults) + "\n" + checks_table(sw.checks, sw.defaults))
     tolerance = {f"{n}_default_nrmse_pct": (0.0, TARGET_NRMSE_PCT) for n in (*STUDIES, *CHECKS)}
-    paper = {k: None for k in metrics}
-    for (n, m, h), r in {**records, **checks}.items():
-        if not r.stable:
-            notes_runs[f"{n} {m} {h:g}"] = r.status + (f": {r.message}" if r.message else "")
-    return Outcome("cosim-accuracy", metrics, paper, tolerance, master or PER_SYSTEM,
-                   {n: d[1] for n, d in defaults.items()}, time.perf_counter() - wall0, sim_s, notes={
-                       "defaults": {n: {"master": d[0], "step_s": d[1], "from_experiment": study(n).defaults_of}
-                                    for n, d in defaults.items()},
-                       "checked_at_the_default_step_only": {n: st.system for n, st in CHECKS.items()},
-                       "support_rig": "leg-support*: reference fmus/reference/leg_system.py with the rig "
-                                      "(hybrid contact integration); force systems also compare cyl_hip.F_hydraulic",
-                       "target_1pct_met_at_default": met,
-                       "masters": list(all_masters),
-                       "steps_s": {n: sorted({r.step for (nn, _, _), r in records.items() if nn == n})
-                                   for n in STUDIES},
-                       "metric": "NRMSE = RMS(cosim - ref) / ptp(ref) x 100 at the reference's 1 ms samples; "
-                                 "leg: the worse of q_hip and q_knee",
-                       "stable": f"finished, compared outputs finite, NRMSE <= {STABLE_NRMSE_PCT:g} %; "
-                                 "max_stable_step_s: largest swept step with every swept step up to it stable",
-                       "interpolated": "runs whose grid lacks the 1 ms samples (steps > 1 ms) are interpolated "
-                                       "linearly between their communication points",
-                       "multirate": "the SSD's org.hydroleg.multirate multipliers (leg: filter and controllers "
-                                    "N = 4; hdu: none, so multirate = Jacobi)",
-                       "leg_tlm": "Zc_A = Zc_B = beta_eff h / V_hose at each step h (leg_accuracy.py)",
-                       "not_stable_runs": notes_runs,
-                       "reference_wall_time_s": ref_wall,
-                       "docs": "docs/cosim-accuracy.md"})
+    return Outcome("cosim-accuracy", sw.metrics, {k: None for k in sw.metrics}, tolerance, sw.master or PER_SYSTEM,
+                   {n: d[1] for n, d in sw.defaults.items()}, time.perf_counter() - wall0, sw.sim_s,
+                   notes=_study_notes(sw))
 
 
 # ------------------------------------------------------------------ outputs

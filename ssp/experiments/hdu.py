@@ -112,90 +112,84 @@ def static_displacement(F: float, K0: float = 1e6, M: float = 1e15) -> float:
     return brentq(lambda x: K0 * x + M * x ** 4 - F, 0.0, F / K0)
 
 
-def hdu_variable_load(out: Path, master: str = "gauss-seidel", step: float = 1e-3) -> Outcome:
-    """Variable vs constant load characteristics under ramp + step and sine load forces.
+_CHAR = {"variable": {"hdu.variable_load": True}, "constant": {"hdu.variable_load": False}}
+_RIGS = {"": ({"hdu.emulated_load": False}, "hdu.x_piston"),
+         "_emulated": ({"hdu.emulated_load": True}, "hdu.x_sim")}
+_STOP_RAMP_STEP, _STOP_SINE = 4.0, 3.0
+_PAPER_VARIABLE_LOAD = {
+    "steady_displacement_variable_mm": 0.72, "steady_displacement_constant_mm": 0.95,
+    "settling_time_variable_ms": 531.0, "settling_time_constant_ms": 1077.0,
+    "sine1hz_mean_variable_mm": 0.64, "sine3hz_mean_variable_mm": 0.67, "sine5hz_mean_variable_mm": 0.704,
+    "sine1hz_mean_constant_mm": 0.925, "sine3hz_mean_constant_mm": 0.934, "sine5hz_mean_constant_mm": 0.942,
+    "sine1hz_peak_difference_mm": 0.083, "sine3hz_peak_difference_mm": 0.117, "sine5hz_peak_difference_mm": 0.152,
+    "sine1hz_valley_difference_mm": 0.47, "sine3hz_valley_difference_mm": 0.37, "sine5hz_valley_difference_mm": 0.16}
 
-    Each case runs twice: with the ideal load impedance of eq. 3-6
-    (metrics without suffix; displacement = the tested piston's x_piston)
-    and on the emulated rig of Fig. 10/11 (``hdu.emulated_load = true``:
-    the load simulation HDU with Table 2's L0, Ps, Kp, K1 position-controlled
-    on x_F of eq. 6; metrics ``*_emulated_*``; displacement = the load
-    simulation HDU's x_sim, what the paper measured).
-    """
+
+def _ramp_step_case(c, ov, rig, rig_ov, x_col, step, master, metrics, cols):
+    """Ramp + step load force (the SSP's own parameter set), then release: steady displacement,
+    settling time (and on the rig the force ripple). Returns (time, wall seconds)."""
+    run = simulate("hdu-variable-load", {**ov, **rig_ov}, _STOP_RAMP_STEP, step, master)
+    r = run.result
+    t_rs, x = r.time, r[x_col]
+    xname = x_col.split(".", 1)[1]
+    cols[f"ramp_step_{c}{rig}.{xname}"], cols[f"ramp_step_{c}{rig}.F_out"] = x, r["hdu.F_out"]
+    cols.setdefault("ramp_step.F_ref", r["reference.y"])
+    hold = (t_rs >= 2.8) & (t_rs < 3.0)
+    x_ss = float(np.mean(x[hold]))
+    metrics[f"steady_displacement_{c}{rig}_mm"] = x_ss * 1e3
+    after = t_rs >= 1.5
+    inside = np.abs(x[after] - x_ss) <= 0.02 * x_ss
+    outside = np.nonzero(~inside & (t_rs[after] < 3.0))[0]
+    settle = t_rs[after][outside[-1] + 1] - 1.5 if len(outside) else 0.0
+    metrics[f"settling_time_{c}{rig}_ms"] = float(settle) * 1e3
+    if rig:
+        metrics[f"force_ripple_{c}{rig}_N"] = float(np.ptp(r["hdu.F_out"][hold]))
+    return t_rs, run.wall_time_s
+
+
+def _sine_cases(f, rig, rig_ov, x_col, step, master, metrics, sines):
+    """1000 +/- 500 N sine at f Hz: mean, peak and valley displacement over the last 2 s (integer
+    periods), and the constant - variable differences. Returns (time, wall seconds)."""
     wall = 0.0
-    metrics: dict[str, float] = {}
-    cols: dict[str, np.ndarray] = {}
-    sines: dict[str, np.ndarray] = {}
-    char = {"variable": {"hdu.variable_load": True}, "constant": {"hdu.variable_load": False}}
-    rigs = {"": ({"hdu.emulated_load": False}, "hdu.x_piston"),
-            "_emulated": ({"hdu.emulated_load": True}, "hdu.x_sim")}
-    stop_rs, stop_s = 4.0, 3.0
-    for rig, (rig_ov, x_col) in rigs.items():
-        # 1. ramp + step load force (the SSP's own parameter set), then release
-        for c, ov in char.items():
-            run = simulate("hdu-variable-load", {**ov, **rig_ov}, stop_rs, step, master)
-            wall += run.wall_time_s
-            r = run.result
-            t_rs = r.time
-            x = r[x_col]
-            xname = x_col.split(".", 1)[1]
-            cols[f"ramp_step_{c}{rig}.{xname}"], cols[f"ramp_step_{c}{rig}.F_out"] = x, r["hdu.F_out"]
-            cols.setdefault("ramp_step.F_ref", r["reference.y"])
-            hold = (t_rs >= 2.8) & (t_rs < 3.0)
-            x_ss = float(np.mean(x[hold]))
-            metrics[f"steady_displacement_{c}{rig}_mm"] = x_ss * 1e3
-            after = t_rs >= 1.5
-            inside = np.abs(x[after] - x_ss) <= 0.02 * x_ss
-            outside = np.nonzero(~inside & (t_rs[after] < 3.0))[0]
-            settle = t_rs[after][outside[-1] + 1] - 1.5 if len(outside) else 0.0
-            metrics[f"settling_time_{c}{rig}_ms"] = float(settle) * 1e3
-            if rig:
-                metrics[f"force_ripple_{c}{rig}_N"] = float(np.ptp(r["hdu.F_out"][hold]))
-        # 2. 1000 +/- 500 N sines, mean displacement over the last 2 s (integer periods)
-        for f in (1, 3, 5):
-            for c, ov in char.items():
-                ovs = {**ov, **rig_ov}
-                ovs.update({"reference.ramp_height": 0.0, "reference.step_height": 1000.0,
-                            "reference.step_time": 0.0, "reference.end_time": 0.0,
-                            "reference.sine_amplitude": 500.0, "reference.sine_freq": float(f),
-                            "reference.sine_start": 0.0})
-                run = simulate("hdu-variable-load", ovs, stop_s, step, master)
-                wall += run.wall_time_s
-                r = run.result
-                t_s = r.time
-                x = r[x_col]
-                sines[f"sine{f}hz_{c}{rig}.{x_col.split('.', 1)[1]}"] = x
-                win = t_s >= stop_s - 2.0
-                metrics[f"sine{f}hz_mean_{c}{rig}_mm"] = float(np.mean(x[win])) * 1e3
-                metrics[f"sine{f}hz_peak_{c}{rig}_mm"] = float(np.max(x[win])) * 1e3
-                metrics[f"sine{f}hz_valley_{c}{rig}_mm"] = float(np.min(x[win])) * 1e3
-            for pv in ("peak", "valley"):
-                metrics[f"sine{f}hz_{pv}_difference{rig}_mm"] = (metrics[f"sine{f}hz_{pv}_constant{rig}_mm"]
-                                                                 - metrics[f"sine{f}hz_{pv}_variable{rig}_mm"])
-    metrics["steady_displacement_variable_static_root_mm"] = static_displacement(1000.0) * 1e3
-    paper = {"steady_displacement_variable_mm": 0.72, "steady_displacement_constant_mm": 0.95,
-             "settling_time_variable_ms": 531.0, "settling_time_constant_ms": 1077.0,
-             "sine1hz_mean_variable_mm": 0.64, "sine3hz_mean_variable_mm": 0.67, "sine5hz_mean_variable_mm": 0.704,
-             "sine1hz_mean_constant_mm": 0.925, "sine3hz_mean_constant_mm": 0.934, "sine5hz_mean_constant_mm": 0.942,
-             "sine1hz_peak_difference_mm": 0.083, "sine3hz_peak_difference_mm": 0.117, "sine5hz_peak_difference_mm": 0.152,
-             "sine1hz_valley_difference_mm": 0.47, "sine3hz_valley_difference_mm": 0.37, "sine5hz_valley_difference_mm": 0.16}
-    for k, v in list(paper.items()):   # the paper measured on the rig: the same values for the emulated runs
+    for c, ov in _CHAR.items():
+        ovs = {**ov, **rig_ov, "reference.ramp_height": 0.0, "reference.step_height": 1000.0,
+               "reference.step_time": 0.0, "reference.end_time": 0.0, "reference.sine_amplitude": 500.0,
+               "reference.sine_freq": float(f), "reference.sine_start": 0.0}
+        run = simulate("hdu-variable-load", ovs, _STOP_SINE, step, master)
+        wall += run.wall_time_s
+        t_s, x = run.result.time, run.result[x_col]
+        sines[f"sine{f}hz_{c}{rig}.{x_col.split('.', 1)[1]}"] = x
+        win = t_s >= _STOP_SINE - 2.0
+        metrics[f"sine{f}hz_mean_{c}{rig}_mm"] = float(np.mean(x[win])) * 1e3
+        metrics[f"sine{f}hz_peak_{c}{rig}_mm"] = float(np.max(x[win])) * 1e3
+        metrics[f"sine{f}hz_valley_{c}{rig}_mm"] = float(np.min(x[win])) * 1e3
+    for pv in ("peak", "valley"):
+        metrics[f"sine{f}hz_{pv}_difference{rig}_mm"] = (metrics[f"sine{f}hz_{pv}_constant{rig}_mm"]
+                                                         - metrics[f"sine{f}hz_{pv}_variable{rig}_mm"])
+    return t_s, wall
+
+
+def _variable_load_checks(metrics: dict) -> tuple[dict, dict]:
+    """Paper values and tolerance bands; the emulated rig is judged by how well it reproduces the
+    ideal impedance it emulates (the paper measured on the rig: the same paper values)."""
+    paper = dict(_PAPER_VARIABLE_LOAD)
+    for k, v in list(paper.items()):
         paper[k.replace("_mm", "_emulated_mm").replace("_ms", "_emulated_ms")] = v
     tol = {k: ((0.9 * v, 1.1 * v) if ("displacement" in k or "mean" in k) and "difference" not in k
                and "emulated" not in k else None)
            for k, v in paper.items()}
-    # the emulated rig is judged by how well it reproduces the ideal impedance it emulates
     for k in [k for k in metrics if k.endswith("_emulated_mm") and ("steady" in k or "mean" in k)]:
         ideal = metrics[k.replace("_emulated_mm", "_mm")]
         e = k.replace("_emulated_mm", "_emulation_error_pct")
         metrics[e] = (metrics[k] - ideal) / ideal * 100.0
         paper[e], tol[e] = None, (-2.0, 2.0)
-    for c in char:   # the emulated rig must hold the force (no limit cycle)
+    for c in _CHAR:   # the emulated rig must hold the force (no limit cycle)
         tol[f"force_ripple_{c}_emulated_N"] = (0.0, 20.0)
         paper[f"force_ripple_{c}_emulated_N"] = None
-    out.mkdir(parents=True, exist_ok=True)
-    write_columns_csv(out / "results.csv", t_rs, cols)
-    write_columns_csv(out / "results_sine.csv", t_s, sines)
+    return paper, tol
+
+
+def _variable_load_plots(out: Path, t_rs, cols, t_s, sines) -> None:
     plot(out / "ramp_step.png", t_rs, [
         ("load force [N]", {"F_ref": cols["ramp_step.F_ref"], "F (variable)": cols["ramp_step_variable.F_out"],
                             "F (constant)": cols["ramp_step_constant.F_out"],
@@ -212,7 +206,37 @@ def hdu_variable_load(out: Path, master: str = "gauss-seidel", step: float = 1e-
                              "constant, emulated rig": sines[f"sine{f}hz_constant_emulated.x_sim"] * 1e3}, "")
          for f in (1, 3, 5)],
         "hdu-variable-load: 1000 +/- 500 N sines")
-    return Outcome("hdu-variable-load", metrics, paper, tol, master, step, wall, 2 * (2 * stop_rs + 6 * stop_s),
+
+
+def hdu_variable_load(out: Path, master: str = "gauss-seidel", step: float = 1e-3) -> Outcome:
+    """Variable vs constant load characteristics under ramp + step and sine load forces.
+
+    Each case runs twice: with the ideal load impedance of eq. 3-6
+    (metrics without suffix; displacement = the tested piston's x_piston)
+    and on the emulated rig of Fig. 10/11 (``hdu.emulated_load = true``:
+    the load simulation HDU with Table 2's L0, Ps, Kp, K1 position-controlled
+    on x_F of eq. 6; metrics ``*_emulated_*``; displacement = the load
+    simulation HDU's x_sim, what the paper measured).
+    """
+    wall = 0.0
+    metrics: dict[str, float] = {}
+    cols: dict[str, np.ndarray] = {}
+    sines: dict[str, np.ndarray] = {}
+    for rig, (rig_ov, x_col) in _RIGS.items():
+        for c, ov in _CHAR.items():
+            t_rs, w = _ramp_step_case(c, ov, rig, rig_ov, x_col, step, master, metrics, cols)
+            wall += w
+        for f in (1, 3, 5):
+            t_s, w = _sine_cases(f, rig, rig_ov, x_col, step, master, metrics, sines)
+            wall += w
+    metrics["steady_displacement_variable_static_root_mm"] = static_displacement(1000.0) * 1e3
+    paper, tol = _variable_load_checks(metrics)
+    out.mkdir(parents=True, exist_ok=True)
+    write_columns_csv(out / "results.csv", t_rs, cols)
+    write_columns_csv(out / "results_sine.csv", t_s, sines)
+    _variable_load_plots(out, t_rs, cols, t_s, sines)
+    return Outcome("hdu-variable-load", metrics, paper, tol, master, step, wall,
+                   2 * (2 * _STOP_RAMP_STEP + 6 * _STOP_SINE),
                    notes={"ramp_step": "ramp 0 -> 500 N over 0.1..1.0 s, +500 N step at 1.5 s, released at 3.0 s (assumed: Fig. 12a lost)",
                           "steady_window_s": [2.8, 3.0], "sine_window_s": [1.0, 3.0],
                           "emulated": "*_emulated_*: the rig of Fig. 10/11 (VariableLoadHDU emulated_load = true, "

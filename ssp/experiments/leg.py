@@ -254,8 +254,7 @@ def _triple_pole_gains(w_hip: float, w_knee: float) -> dict:
 
 def _fl_model_defaults() -> dict:
     from hydroleg.fmus import table
-    comp = Path(__file__).resolve().parents[2] / "components" / "feedback_linearisation" / "FeedbackLinearisation.toml"
-    return {v.name: v.start for v in table.load(comp).parameters}
+    return table.defaults("FeedbackLinearisation")
 
 
 def leg_fl_robustness(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcome:

@@ -3,7 +3,7 @@
 The leg-step scenario (the SSP's own references: +20 deg hip, -20 deg knee at
 0.1 s), 1.0 s, run in the co-simulation with the Jacobi, Gauss-Seidel and iterative
 masters at the communication steps STEPS, and once in the monolithic
-reference fmus/reference/leg_system.py (one stiff ODE of the plant with
+reference ssp/references/leg_system.py (one stiff ODE of the plant with
 lumped hoses, sampled parts at Ts = 1 ms without communication delay).  For
 each step h the TLM impedances of valve_* and cyl_* are set to
 Zc = beta_eff h / V_hose = 8e8 h / 2e-6, so that the line of delay h carries
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hydroleg.fmus.reference.leg_system import JOINTS, simulate_monolithic
+from hydroleg.ssp.references.leg_system import JOINTS, simulate_monolithic
 
 from .common import Outcome, nrmse_pct, plot, simulate, write_columns_csv
 
@@ -102,7 +102,7 @@ def leg_cosim_accuracy(out: Path, master: str = "jacobi", step: float = 2.5e-4) 
     plot(out / "leg_cosim_accuracy.png", t, series,
          "leg-cosim-accuracy: co-simulation vs monolithic reference (leg-step)")
     return Outcome("leg-cosim-accuracy", metrics, paper, tol, master, step, wall, sim_s, notes={
-        "reference": "fmus/reference/leg_system.py: one Radau ODE of the plant (valves, cylinders, leg) with "
+        "reference": "ssp/references/leg_system.py: one Radau ODE of the plant (valves, cylinders, leg) with "
                      "lumped hoses V_hose = 2e-6 m^3 instead of the TLM lines; SignalSource, ButterworthFilter "
                      "and PID C cores sampled at Ts = 1 ms, no delay between them, commands held (ZOH)",
         "tlm": "Zc_A = Zc_B = beta_eff h / V_hose for each communication step h (line volume = hose volume)",

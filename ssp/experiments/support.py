@@ -36,7 +36,7 @@ MODEL_ERRORS = {"nominal": 1.0, "model_gain_x0p67": 1.0 / 1.5, "model_gain_x1p5"
 
 def _leg_defaults() -> dict:
     from hydroleg.fmus import table
-    return {v.name: v.start for v in table.load(ROOT / "components" / "leg_mechanics" / "LegMechanics.toml").parameters}
+    return table.defaults("LegMechanics")
 
 
 def _ssv(path: Path) -> dict:
@@ -89,7 +89,7 @@ def imc_identify(out: Path, master: str = "gauss-seidel", step: float = STEP) ->
     ARX of identify.py, and its tau -> inf limit (an integrator, y_{k+1} - y_k = b u_{k-d}),
     d = 0..4 samples of delay, the best kept.  The stored IMC models
     (ssp/systems/leg-support-*imc/force_ctrl.ssv) must be this identification."""
-    from hydroleg.components.imc.identify import as_first_order, fit_first_order, fit_integrator, parameter_set
+    from hydroleg.ssp.tools.identify_imc import as_first_order, fit_first_order, fit_integrator, parameter_set
     stop = 1.5
     ov = {"force_ctrl.K_m": 5e5, "force_ctrl.tau_m": 0.5, "force_ctrl.lambda": 0.02,
           "ref_force.offset": F0, "ref_force.step_height": 200.0, "ref_force.step_time": 0.3,

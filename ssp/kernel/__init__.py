@@ -48,7 +48,7 @@ _tried = False
 
 def _compile() -> Path:
     from hydroleg.fmus import paths
-    from hydroleg.fmus.ccompile import CFLAGS, compiler
+    from hydroleg.fmus.toolchain import CFLAGS, compiler
     digest = hashlib.sha256(SOURCE.read_bytes()).hexdigest()[:12]
     for d in (paths.KERNEL_DIR,
               Path(tempfile.gettempdir()) / "hydroleg_kernel"):

@@ -85,6 +85,37 @@ def algebraic_loops(system: System, units: list[Unit]) -> list[list[str]]:
     return [sorted({c for c, _ in comp}, key=pos.__getitem__) for comp in sccs]
 
 
+def kahn_order(names: list[str], edges, break_cycle=None) -> list[str]:
+    """Kahn's algorithm over the edges (a, b) among `names`, ties by the order of `names` (the
+    SSD's). A cycle raises ValueError, or break_cycle(remaining) names the candidates to pick
+    from (the first in `names` order is taken; none: any remaining). The one topological sort:
+    the master's Gauss-Seidel order and the monolithic references use it."""
+    pos = {n: i for i, n in enumerate(names)}
+    succ: dict[str, set[str]] = {n: set() for n in names}
+    for a, b in edges:
+        if a in succ and b in succ and a != b:
+            succ[a].add(b)
+    indeg = {n: 0 for n in names}
+    for a in names:
+        for b in succ[a]:
+            indeg[b] += 1
+    remaining = set(names)
+    order: list[str] = []
+    while remaining:
+        ready = [n for n in remaining if indeg[n] == 0]
+        if not ready:
+            if break_cycle is None:
+                raise ValueError(f"cannot order the cycle among {sorted(remaining)}")
+            ready = break_cycle(remaining)
+        pick = min(ready or remaining, key=pos.__getitem__)
+        remaining.discard(pick)
+        order.append(pick)
+        for b in succ[pick]:
+            if b in remaining:
+                indeg[b] -= 1
+    return order
+
+
 def topological_order(system: System, units: list[Unit]) -> list[str]:
     """Kahn's algorithm over the component graph; cycles are broken by SSD order;
     components annotated as sampled first (see below).
@@ -95,8 +126,7 @@ def topological_order(system: System, units: list[Unit]) -> list[str]:
     Simulation.run(master="gauss-seidel") refuses it by name."""
     by_name = {u.name: u for u in units}
     names = [u.name for u in units]
-    pos = {n: i for i, n in enumerate(names)}
-    succ: dict[str, set[str]] = {n: set() for n in names}
+    edges: list[tuple[str, str]] = []
     ft_pred: dict[str, set[str]] = {n: set() for n in names}  # a -> b enters b's feedthrough
     fed = {u.name: {i for deps in feedthrough(u).values() for i in deps or ()}
            for u in units}
@@ -105,25 +135,11 @@ def topological_order(system: System, units: list[Unit]) -> list[str]:
         if src.kind != "output":
             continue  # parameters are constant after initialization
         if conn.start_element != conn.end_element:
-            succ[conn.start_element].add(conn.end_element)
+            edges.append((conn.start_element, conn.end_element))
             if conn.end_connector in fed[conn.end_element]:
                 ft_pred[conn.end_element].add(conn.start_element)
-    indeg = {n: 0 for n in names}
-    for a in names:
-        for b in succ[a]:
-            indeg[b] += 1
-    remaining = set(names)
-    order: list[str] = []
-    while remaining:
-        ready = [n for n in remaining if indeg[n] == 0]
-        if not ready:  # a cycle: break it where no direct feedthrough is waiting
-            ready = [n for n in remaining if not (ft_pred[n] & remaining)]
-        pick = min(ready or remaining, key=pos.__getitem__)
-        remaining.discard(pick)
-        order.append(pick)
-        for b in succ[pick]:
-            if b in remaining:
-                indeg[b] -= 1
+    # a cycle: break it where no direct feedthrough is waiting
+    order = kahn_order(names, edges, lambda remaining: [n for n in remaining if not (ft_pred[n] & remaining)])
     # Sampled-data components (SSD annotation org.hydroleg.sampled) step first, in this
     # order among themselves: a digital controller samples its inputs at the START of the
     # step, so it must see its producers' values at t, not the t + h values they publish

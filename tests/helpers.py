@@ -1,0 +1,105 @@
+"""Helpers the tests import (`from helpers import ...`): paths, a raw FMI 2.0 driver over
+fmpy, table defaults, the interop systems' stop times and steps. Fixtures live in conftest.py."""
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real, fmi2ValueReference)
+
+from hydroleg.fmus import build
+
+ROOT = Path(__file__).resolve().parent.parent
+
+# The systems as the interop tests run them: stop time and communication step
+LEG_SYSTEMS = ("leg-position", "leg-position-fl", "leg-position-lqr")
+# the leg on paper 000's rig, dropped onto the ground: libcosim only (fmpy.ssp's zero start
+# throws the joints as for the other leg systems, and the contact makes that transient chaotic)
+SUPPORT_SYSTEMS = ("leg-support", "leg-support-pid", "leg-support-imc", "leg-support-improved-imc",
+                   "leg-support-phases")
+STOP = {"hdu-step": 0.3, "hdu-compensation": 0.3, "hdu-variable-load": 2.0,
+        **{n: 0.3 for n in LEG_SYSTEMS + SUPPORT_SYSTEMS}}
+STEP: dict[str, float] = {n: 2.5e-4 for n in LEG_SYSTEMS + SUPPORT_SYSTEMS}
+# fmpy.ssp: the HDU systems (it starts every connector at 0 instead of the connected outputs)
+FMPY_SYSTEMS = sorted(set(STOP) - set(LEG_SYSTEMS) - set(SUPPORT_SYSTEMS))
+
+
+class RawFMU:
+    """One FMU instance driven through the raw FMI 2.0 C functions (fmpy's ctypes)."""
+
+    def __init__(self, model: str, params: dict | None = None, instance: str = "x", init: bool = True):
+        path = build.FMU_DIR / f"{model}.fmu"
+        self.md = read_model_description(path)
+        self.dir = extract(path)
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance)
+        self.f = self.fmu._functions
+        self.log: list[tuple[int, str]] = []
+
+        def logger(env, name, status, category, message):
+            self.log.append((status, message.decode(errors="replace")))
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._cb = cb
+        self.fmu.instantiate(callbacks=cb)
+        self.c = self.fmu.component
+        assert self.f["fmi2SetupExperiment"](self.c, 0, 0.0, 0.0, 0, 0.0) == 0
+        assert self.f["fmi2EnterInitializationMode"](self.c) == 0
+        self.status = 0
+        for k, v in (params or {}).items():
+            self.status = max(self.status, self.set(k, v))
+        if init:
+            self.status = max(self.status, self.f["fmi2ExitInitializationMode"](self.c))
+        self.t = 0.0
+
+    def set(self, name: str, value) -> int:
+        v = self.vars[name]
+        vr = (fmi2ValueReference * 1)(v.valueReference)
+        if v.type == "Boolean":
+            return self.f["fmi2SetBoolean"](self.c, vr, 1, (fmi2Boolean * 1)(1 if value else 0))
+        return self.f["fmi2SetReal"](self.c, vr, 1, (fmi2Real * 1)(float(value)))
+
+    def get(self, *names):
+        vr = (fmi2ValueReference * len(names))(*[self.vars[n].valueReference for n in names])
+        out = (fmi2Real * len(names))()
+        st = self.f["fmi2GetReal"](self.c, vr, len(names), out)
+        assert st == 0, st
+        return list(out) if len(names) > 1 else out[0]
+
+    def step(self, h: float) -> int:
+        st = self.f["fmi2DoStep"](self.c, self.t, h, 1)
+        if st == 0:
+            self.t += h
+        return st
+
+    def run(self, inputs: dict, duration: float, h: float, record=()):
+        """Hold inputs, step for duration, return time and recorded outputs."""
+        for k, v in inputs.items():
+            assert self.set(k, v) == 0
+        n = int(round(duration / h))
+        rows = []
+        for _ in range(n):
+            assert self.step(h) == 0, self.log
+            if record:
+                rows.append([self.t] + ([self.get(*record)] if len(record) == 1 else self.get(*record)))
+        return np.array(rows)
+
+    def close(self):
+        try:
+            self.fmu.terminate()
+        except Exception:
+            pass
+        self.fmu.freeInstance()
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+
+def table_defaults(model: str) -> dict:
+    from hydroleg.fmus import table  # noqa: PLC0415
+    return table.defaults(model)
