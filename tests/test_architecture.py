@@ -77,31 +77,8 @@ def test_no_module_imports_a_layer_above_its_own(name):
 
 
 def test_no_import_cycle():
-    index, low, stack, on, cycles = {}, {}, [], set(), []
-
-    def visit(v):     # Tarjan's strongly connected components
-        index[v] = low[v] = len(index)
-        stack.append(v)
-        on.add(v)
-        for w in GRAPH[v]:
-            if w not in index:
-                visit(w)
-                low[v] = min(low[v], low[w])
-            elif w in on:
-                low[v] = min(low[v], index[w])
-        if low[v] == index[v]:
-            comp = []
-            while True:
-                w = stack.pop()
-                on.discard(w)
-                comp.append(w)
-                if w == v:
-                    break
-            if len(comp) > 1:
-                cycles.append(sorted(comp))
-    for v in GRAPH:
-        if v not in index:
-            visit(v)
+    from hydroleg.ssp.masters.graph import strongly_connected
+    cycles = [sorted(c) for c in strongly_connected(GRAPH) if len(c) > 1]
     # a package's __init__ that re-exports its submodules is not a cycle of the code
     cycles = [c for c in cycles if not all(m == c[0] or m.startswith(c[0] + ".") for m in c)]
     assert not cycles, f"import cycles: {cycles}"

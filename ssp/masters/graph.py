@@ -22,29 +22,14 @@ def feedthrough(u: Unit) -> dict[str, set[str] | None]:
     return out
 
 
-def algebraic_loops(system: System, units: list[Unit]) -> list[list[str]]:
-    """Algebraic loops of the connection graph: cycles in which every FMU's output
-    depends directly (declared ModelStructure dependencies) on the input the cycle
-    enters it by.  Each loop is the list of its component names in SSD order.
-    Outputs without a ``dependencies`` attribute count as not feeding through
-    (undeclared: the cycle is broken as any other, see topological_order)."""
-    by_name = {u.name: u for u in units}
-    succ: dict[tuple[str, str], list[tuple[str, str]]] = collections.defaultdict(list)
-    for conn in system.connections:
-        src = by_name[conn.start_element].comp.connector(conn.start_connector)
-        if src.kind == "output":
-            succ[(conn.start_element, conn.start_connector)].append(
-                (conn.end_element, conn.end_connector))
-    for u in units:
-        for oname, deps in feedthrough(u).items():
-            for iname in deps or ():
-                succ[(u.name, iname)].append((u.name, oname))
-    # strongly connected components (iterative Tarjan) of the port graph
+def strongly_connected(succ: dict) -> list[list]:
+    """Strongly connected components (iterative Tarjan) of the graph node -> successors, in the
+    order Tarjan closes them; every node (with or without successors) is in one."""
     index: dict = {}
     low: dict = {}
     on_stack: set = set()
     stack: list = []
-    sccs: list[list[tuple[str, str]]] = []
+    sccs: list[list] = []
     counter = 0
     nodes = list(succ) + [w for vs in list(succ.values()) for w in vs]
     for root in nodes:
@@ -79,8 +64,28 @@ def algebraic_loops(system: System, units: list[Unit]) -> list[list[str]]:
                         comp.append(w)
                         if w == v:
                             break
-                    if len(comp) > 1 or v in succ.get(v, ()):
-                        sccs.append(comp)
+                    sccs.append(comp)
+    return sccs
+
+
+def algebraic_loops(system: System, units: list[Unit]) -> list[list[str]]:
+    """Algebraic loops of the connection graph: cycles in which every FMU's output
+    depends directly (declared ModelStructure dependencies) on the input the cycle
+    enters it by.  Each loop is the list of its component names in SSD order.
+    Outputs without a ``dependencies`` attribute count as not feeding through
+    (undeclared: the cycle is broken as any other, see topological_order)."""
+    by_name = {u.name: u for u in units}
+    succ: dict[tuple[str, str], list[tuple[str, str]]] = collections.defaultdict(list)
+    for conn in system.connections:
+        src = by_name[conn.start_element].comp.connector(conn.start_connector)
+        if src.kind == "output":
+            succ[(conn.start_element, conn.start_connector)].append(
+                (conn.end_element, conn.end_connector))
+    for u in units:
+        for oname, deps in feedthrough(u).items():
+            for iname in deps or ():
+                succ[(u.name, iname)].append((u.name, oname))
+    sccs = [comp for comp in strongly_connected(succ) if len(comp) > 1 or comp[0] in succ.get(comp[0], ())]
     pos = {u.name: i for i, u in enumerate(units)}
     return [sorted({c for c, _ in comp}, key=pos.__getitem__) for comp in sccs]
 

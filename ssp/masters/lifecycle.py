@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import collections
 import hashlib
+import itertools
 import tempfile
 from ctypes import byref
 from pathlib import Path
@@ -35,6 +36,27 @@ try:  # native proxy that formats the variadic logger arguments
     from fmpy.logging import addLoggerProxy as _addLoggerProxy
 except Exception:  # pragma: no cover
     _addLoggerProxy = None
+
+
+# fmpy's logger proxy (fmpy.logging.addLoggerProxy) keeps ONE Python logger for the whole
+# process, the last one added, and every FMU fmpy loads logs through it (fmpy's own default
+# callbacks too). A per-run callback left there dangles once the run is freed: the next
+# fmpy.simulate_fmu in the process crashed in its first log message. So the proxy gets one
+# router for the life of the process; each of our instances carries its own key as
+# componentEnvironment, and messages of any other instance go to fmpy's own printLogMessage.
+_ROUTES: dict[int, object] = {}
+_KEYS = itertools.count(1)
+
+
+def _route(env, instance_name, status, category, message):
+    fn = _ROUTES.get(env or 0)
+    if fn is None:
+        fmpy.fmi2.printLogMessage(env, instance_name, status, category, message)
+    else:
+        fn(env, instance_name, status, category, message)
+
+
+_ROUTER = fmi2CallbackLoggerTYPE(_route)
 
 LOG_KEEP = 20          # FMU log messages kept per instance (quoted by CosimError)
 _INT_TYPES = ("Integer", "Enumeration")
@@ -104,12 +126,17 @@ def _callbacks(u: Unit, by_name: dict[str, Unit], user_logger) -> fmi2CallbackFu
             pass
 
     cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(log)
+    u.log_key = next(_KEYS)
+    _ROUTES[u.log_key] = log
+    cb.componentEnvironment = u.log_key
     cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
     cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
     if _addLoggerProxy is not None:
-        _addLoggerProxy(byref(cb))
-    u.log_fn = log  # keep alive
+        cb.logger = _ROUTER
+        _addLoggerProxy(byref(cb))   # the proxy's one logger: _ROUTER, alive as long as the process
+    else:
+        cb.logger = fmi2CallbackLoggerTYPE(log)
+    u.log_fn = (log, cb.logger)  # keep alive
     return cb
 
 
@@ -208,6 +235,7 @@ def free_all(units: list[Unit]) -> None:
             except Exception:
                 pass
         finally:
+            _ROUTES.pop(getattr(u, "log_key", None), None)
             u.fmu = None
             u.fn = None
             u.handle = None

@@ -161,3 +161,24 @@ def test_libcosim_runs_our_archives_unchanged(tmp_path, name):
     assert len(err) >= 10 and max(err.values()) <= 1.0, err
     ref = next(c for c in ("ref_hip.y", "ref_force.y", "reference.y") if c in theirs.columns)
     assert theirs[ref].max() > 0                # libcosim applied the .ssv bindings itself
+
+
+def test_fmpy_logs_after_our_master_ran_in_the_same_process(tmp_path):
+    """fmpy's logger proxy holds one Python logger per process: ours must not dangle there after a
+    run (it did: the next fmpy.simulate_fmu crashed the process in its first log message)."""
+    script = tmp_path / "after.py"
+    script.write_text(
+        "import fmpy\n"
+        "from hydroleg.ssp import packing\n"
+        "from hydroleg.ssp.master import simulate_ssp\n"
+        "simulate_ssp(str(packing.ssp_path('hdu-step')), 0.01, 1e-3)\n"
+        "for build in packing.BUILDS:\n"
+        "    try:\n"
+        "        fmpy.simulate_fmu(str(packing.fmu_dir(build) / 'ServoValve.fmu'), stop_time=0.01,\n"
+        "                          start_values={'Kd': -1.0})\n"
+        "    except Exception as e:\n"
+        "        print('refused:', build, str(e)[:60])\n"
+        "print('alive')\n")
+    p = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0 and "alive" in p.stdout, (p.returncode, p.stdout[-1000:], p.stderr[-1000:])
+    assert p.stdout.count("refused:") == 2 and "outside its valid range" in p.stdout + p.stderr
