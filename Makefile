@@ -27,6 +27,7 @@ build: env
 
 run: build
 	$(VENV)/bin/hydroleg run all --out $(OUT)
+	$(PY) -m hydroleg.ssp.experiments.results_md $(OUT) docs/results.md
 
 test: build
 	$(PY) -m pytest -q tests
