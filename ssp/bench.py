@@ -250,7 +250,8 @@ def instantiate_ms(build: str, model: str = "ServoValve", n: int = 30) -> float:
         fmu.exitInitializationMode()
         times.append(time.perf_counter() - t0)
         fmu.terminate()
-        fmu.freeInstance()
+        fmu.fmi2FreeInstance(fmu.component)   # not fmu.freeInstance(): that also unloads the library
+    fmu.freeLibrary()
     return float(np.median(times) * 1e3)
 
 
