@@ -83,6 +83,7 @@ class Unit:
         self.instantiated = False
         self.initialized = False
         self.failed_hard = False  # returned Error/Fatal: no fmi2Terminate
+        self.kept = False         # reset (fmi2Reset) after a run, for the next run to reuse
 
 
 # ------------------------------------------------------------------------ instantiate
@@ -91,7 +92,11 @@ def instantiate(units: list[Unit], logger, failures: Failures, t: float) -> None
     by_name = {u.name: u for u in units}
     for u in units:
         u.logs.clear()
-        u.instantiated = u.initialized = u.failed_hard = False
+        if u.instantiated and u.fmu is not None and u.kept:   # reset by reset_all: reuse it
+            u.initialized = u.failed_hard = u.kept = False
+            _enable_status_logging(u, t, failures)
+            continue
+        u.instantiated = u.initialized = u.failed_hard = u.kept = False
         try:
             u.fmu = FMU2Slave(guid=u.md.guid, unzipDirectory=str(extracted(u.fmu_path)),
                               modelIdentifier=u.md.coSimulation.modelIdentifier, instanceName=u.name)
@@ -211,6 +216,25 @@ def set_parameter(u: Unit, vname: str, value, t: float, failures: Failures) -> N
         raise failures.parameter(u, fn, st, t, vname, value)
 
 
+# ------------------------------------------------------------------------------ reset
+def reset_all(units: list[Unit]) -> bool:
+    """fmi2Reset every instance after a run that succeeded, to be reused by the next run
+    (``instantiate`` skips them): the library stays loaded and the FMU goes back to its state
+    after fmi2Instantiate.  False (nothing kept) when an instance is missing or refuses."""
+    if not all(u.instantiated and u.fmu is not None and not u.failed_hard for u in units):
+        return False
+    for u in units:
+        try:
+            st = u.fn["fmi2Reset"](u.handle)
+        except Exception:
+            st = fmi.ERROR
+        if st > fmi.WARNING:
+            u.failed_hard = True
+            return False
+        u.initialized, u.kept = False, True
+    return True
+
+
 # ------------------------------------------------------------------------------ free
 def free_all(units: list[Unit]) -> None:
     """Terminate (unless it failed hard) and free every instance, and unload its library."""
@@ -239,7 +263,7 @@ def free_all(units: list[Unit]) -> None:
             u.fmu = None
             u.fn = None
             u.handle = None
-            u.instantiated = u.initialized = False
+            u.instantiated = u.initialized = u.kept = False
 
 
 # Extracted FMUs, one folder per content (sha256) for the life of the process.  Every FMU

@@ -66,17 +66,26 @@ class Simulation:
         self._by_name = {u.name: u for u in self.units}
         self._resolve_connector_types()
 
-        # parameter values: SSD bindings, then overrides
-        self.parameter_values: dict[str, dict[str, object]] = {
-            u.name: dict(u.comp.parameter_values) for u in self.units}
+        self.parameter_values: dict[str, dict[str, object]] = {}
+        self.set_parameters(parameters)
+        self.order: list[str] = self.topological_order()
+
+    def set_parameters(self, parameters: dict[str, float] | None) -> None:
+        """The parameter values of the next runs: the SSD's bindings, then ``parameters``
+        ('<component>.<variable>' -> value), each checked against the model description."""
+        names = [u.name for u in self.units]
+        values: dict[str, dict[str, object]] = {u.name: dict(u.comp.parameter_values) for u in self.units}
         for key, value in (parameters or {}).items():
             cname, vname = _split_override(key, names)
-            self.parameter_values[cname][vname] = value
+            values[cname][vname] = value
         for u in self.units:
-            for vname, value in self.parameter_values[u.name].items():
+            for vname, value in values[u.name].items():
                 self._check_parameter(u, vname, value)
+        self.parameter_values = values
 
-        self.order: list[str] = self.topological_order()
+    def close(self) -> None:
+        """Free the instances a run with ``keep=True`` left loaded (a no-op otherwise)."""
+        lifecycle.free_all(self.units)
 
     def _resolve_connector_types(self) -> None:
         """Each connector's type from the model description (conn_types); the connections' match."""
@@ -142,14 +151,17 @@ class Simulation:
             recorder: Recorder | None = None, order: list[str] | None = None,
             multipliers: dict[str, int] | None = None, rtol: float | None = None,
             atol: float | None = None, max_iterations: int = 30, min_step: float | None = None,
-            max_step: float | None = None) -> Result:
+            max_step: float | None = None, keep: bool = False) -> Result:
         """Co-simulation from ``start_time`` to ``stop_time``, recorded every ``step_size`` (the
         communication step; the adaptive master's output interval and grid), by ``master``, one
         of MASTERS.  ``order``: the order of the FMUs (Gauss-Seidel, iterative: default
         topological_order); ``multipliers``: multirate's per-component factors (default their
         org.hydroleg.multirate annotation); rtol, atol (iterative, adaptive), max_iterations
         (iterative), min_step, max_step (adaptive).  What each master does, its options, its
-        defaults and its statistics (Result.stats): docs/masters.md."""
+        defaults and its statistics (Result.stats): docs/masters.md.  ``keep``: after a run that
+        succeeded, reset the instances (fmi2Reset) and keep them, libraries loaded, for the next
+        run of this Simulation (same results, bit for bit; a failed run frees them; ``close``
+        frees them)."""
         alg = self._algorithm(master, start_time, stop_time, step_size, multipliers,
                               Options(rtol, atol, max_iterations, min_step, max_step))
         grid = alg.grid
@@ -159,6 +171,7 @@ class Simulation:
         failures = Failures(observer.result, layout.signals)
         alg.setup(Execution(self, units, layout, UnitIO(layout, failures), failures, observer, grid))
         np_err = np.seterr(invalid="ignore")   # inf * 0 in the finiteness probe is meant to give nan
+        done = False
         try:
             lifecycle.instantiate(self.units, self.logger, failures, grid.t0)
             lifecycle.initialize(alg.ex, self.parameter_values, alg.parameter_overrides())
@@ -168,10 +181,12 @@ class Simulation:
             stats = alg.finish()
             res = observer.result()
             res.stats = dict(stats, master=alg.name)
+            done = True
             return res
         finally:
             np.seterr(**np_err)
-            lifecycle.free_all(self.units)
+            if not (keep and done and lifecycle.reset_all(self.units)):
+                lifecycle.free_all(self.units)
 
     def _algorithm(self, master: str, start_time, stop_time, step_size, multipliers,
                    options: Options) -> Algorithm:
