@@ -7,6 +7,9 @@
   hydroleg simulate SYSTEM.ssp --stop T --step H [--master M] [--out results.csv]
                                 [--param component.variable=value ...]
                                 [--rtol R --atol A --min-step H0 --max-step H1]
+  hydroleg sweep SYSTEM.ssp|NAME --stop T --step H [--master M] [--vary comp.var=v1,v2,... ...]
+                [--sample comp.var=lo:hi ... --samples N --seed S] --output comp.var [comp.var ...]
+                [--workers N | --scheduler tcp://HOST:PORT] [--out DIR] [--resume]
   hydroleg bench [--out DIR]
   hydroleg soak [--system NAME] [--minutes M] [--step H] [--out DIR]
 """
@@ -179,6 +182,39 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from .sweeps import parse_sample, parse_vary, sweep
+    opts = _master_options(args, args.master)
+    if opts is None:
+        return 2
+    try:
+        vary, sample = parse_vary(args.vary), parse_sample(args.sample)
+    except ValueError as e:
+        print(f"hydroleg: {e}", file=sys.stderr)
+        return 2
+    if not (vary or sample):
+        print("hydroleg: sweep needs --vary and/or --sample", file=sys.stderr)
+        return 2
+    if args.workers is not None and args.scheduler:
+        print("hydroleg: --workers and --scheduler exclude each other", file=sys.stderr)
+        return 2
+    if not Path(args.system).exists():
+        args.system = _system_archive(args.system, args.fmus)
+    try:
+        r = sweep(args.system, args.stop, args.step, master=args.master, vary=vary, sample=sample,
+                  samples=args.samples, seed=args.seed, outputs=args.output, workers=args.workers,
+                  scheduler=args.scheduler, out=Path(args.out), resume=args.resume, options=opts)
+    except (ValueError, FileNotFoundError, OSError) as e:
+        print(f"hydroleg: {e}", file=sys.stderr)
+        return 2
+    s = r.summary
+    cost = (f"; first case {s['first_case_s'] * 1e3:.1f} ms, then {s['per_case_after_first_s'] * 1e3:.1f} ms per case"
+            if s.get("first_case_s") is not None and s.get("per_case_after_first_s") is not None else "")
+    print(f"sweep: {s['cases']} cases ({s['ok']} ok, {s['failed']} failed, {s['resumed']} resumed) in "
+          f"{s['wall_time_s']:.2f} s wall on {s['cluster']}{cost} -> {args.out}/cases.parquet")
+    return 0
+
+
 def cmd_bench(args) -> int:
     from .bench import main
     _ensure_built()
@@ -232,6 +268,24 @@ def main(argv=None) -> int:
                    help="component=N for --master multirate (overrides the SSD's org.hydroleg.multirate annotation)")
     _add_tolerance_options(s)
     s.set_defaults(fn=cmd_simulate)
+    w = sub.add_parser("sweep", help="parameter sweep / Monte Carlo of an SSP archive on dask (docs/sweeps.md)")
+    w.add_argument("system", help="an SSP archive, or the name of one of our systems (its built archive)")
+    w.add_argument("--stop", type=float, required=True)
+    w.add_argument("--step", type=float, required=True)
+    w.add_argument("--master", choices=MASTERS, default="jacobi")
+    w.add_argument("--vary", action="append", help="component.variable=v1,v2,... (repeatable: the grid is the product)")
+    w.add_argument("--sample", action="append", help="component.variable=lo:hi (Latin hypercube; with --samples)")
+    w.add_argument("--samples", type=int, default=0, help="number of Latin hypercube points")
+    w.add_argument("--seed", type=int, default=0, help="seed of the Latin hypercube (default 0)")
+    w.add_argument("--output", nargs="+", required=True, help="connectors: final, min, max, mean, rms per case")
+    w.add_argument("--workers", type=int, default=None, help="LocalCluster worker processes (default: one per core)")
+    w.add_argument("--scheduler", default=None, help="tcp://HOST:PORT of an existing dask.distributed cluster")
+    w.add_argument("--out", default="out/sweep", help="folder for cases.parquet, cases.csv, summary.json, plots")
+    w.add_argument("--resume", action="store_true", help="skip the cases already in --out")
+    w.add_argument("--fmus", choices=("pythonfmu", "native"), default="pythonfmu",
+                   help="with a system name: which build's archive (default pythonfmu)")
+    _add_tolerance_options(w)
+    w.set_defaults(fn=cmd_sweep)
     b = sub.add_parser("bench", help="benchmarks; writes OUT/bench.json")
     b.add_argument("--out", default="out")
     b.set_defaults(fn=cmd_bench)
