@@ -8,9 +8,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
-from . import cosim_accuracy, hdu, leg, leg_accuracy, support
+from . import cosim_accuracy, hdu, leg, leg_accuracy, support, sweep_studies
 
-_MODULES = (hdu, leg, leg_accuracy, cosim_accuracy, support)
+_MODULES = (hdu, leg, leg_accuracy, cosim_accuracy, support, sweep_studies)
 
 
 @dataclass(frozen=True)

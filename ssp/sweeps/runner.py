@@ -67,10 +67,10 @@ def _run_cases(client, todo: list[Case], task: tuple, store: Store, outputs, pro
     """Submit every case, record each as it finishes; the workers' timing records."""
     from distributed import as_completed
     from tqdm import tqdm
-    path, fixed, stop, step, master, options = task
+    path, fixed, stop, step, master, options, window = task
     token = uuid.uuid4().hex[:12]
     futures = {client.submit(run_case, path, {**fixed, **c.params}, stop, step, master, list(outputs),
-                             options, key=f"hydroleg-case-{token}-{c.index}", pure=False): c for c in todo}
+                             options, window, key=f"hydroleg-case-{token}-{c.index}", pure=False): c for c in todo}
     timings, failed = [], sum(r["status"] != "ok" for r in store.rows.values())
     bar = tqdm(total=len(store.rows) + len(todo), initial=len(store.rows), unit="case", desc="sweep",
                disable=not progress, dynamic_ncols=True)
@@ -119,12 +119,14 @@ def sweep(system: str, stop: float, step: float, *, master: str = "jacobi", vary
           sample: dict | None = None, samples: int = 0, seed: int | None = 0, outputs=(),
           fixed: dict | None = None, workers: int | None = None, scheduler: str | None = None,
           client=None, out=None, resume: bool = False, progress: bool = True, on_row=None,
-          options: dict | None = None, fmus: str = "pythonfmu", plots: bool = True) -> SweepResult:
+          options: dict | None = None, fmus: str = "pythonfmu", plots: bool = True,
+          window: float | None = None) -> SweepResult:
     """Run ``system`` (an .ssp path or one of our systems' names) once per case of the grid
     ``vary`` (name -> values; their product) times the Latin hypercube ``sample`` (name ->
     (lo, hi); ``samples`` points, ``seed``), each with ``fixed`` too, from 0 to ``stop`` by
     ``step`` with ``master`` (``options``: rtol, atol, ...).  ``outputs``: connectors whose
-    final, min, max, mean and rms each row gets.  On ``client`` (a distributed.Client), else the
+    final, min, max, mean and rms each row gets ('A-B': the difference of two connectors;
+    ``window``: min .. rms over the last ``window`` seconds only).  On ``client`` (a distributed.Client), else the
     cluster at ``scheduler``, else a LocalCluster of ``workers`` processes (default one per
     core).  ``out``: DIR for cases.csv / cases.parquet / summary.json / plots (None: in memory);
     ``resume``: skip the cases already in DIR.  ``on_row(row)`` is called as each case finishes."""
@@ -135,7 +137,7 @@ def sweep(system: str, stop: float, step: float, *, master: str = "jacobi", vary
     design = Design(dict(vary or {}), dict(sample or {}), samples, seed, dict(fixed or {}))
     cases, outputs = design.cases(), list(outputs)
     spec = {"system": os.path.abspath(path), "stop": stop, "step": step, "master": master,
-            "design": design.to_json(), "outputs": outputs, "options": dict(options or {})}
+            "design": design.to_json(), "outputs": outputs, "options": dict(options or {}), "window": window}
     store = Store(out, design.names, outputs, spec, resume)
     todo = [c for c in cases if c.index not in store.rows]
     resumed = len(cases) - len(todo)
@@ -144,7 +146,7 @@ def sweep(system: str, stop: float, step: float, *, master: str = "jacobi", vary
         if todo:
             if client is None:
                 client, cleanup, cluster = open_client(workers, scheduler)
-            task = (path, design.fixed, stop, step, master, dict(options or {}))
+            task = (path, design.fixed, stop, step, master, dict(options or {}), window)
             timings = _run_cases(client, todo, task, store, outputs, progress, on_row)
         else:
             timings = []

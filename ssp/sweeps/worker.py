@@ -40,21 +40,32 @@ def _simulation(path: str):
     return sim, True
 
 
-def metrics(result, outputs: list[str]) -> dict:
-    """Per output: final, min, max, mean and rms of its recorded samples."""
+def _series(result, name: str) -> np.ndarray:
+    """A connector's samples; 'A-B' (two connectors): their difference, e.g. a tracking error."""
+    if name in result:
+        return np.asarray(result[name], dtype=float)
+    a, sep, b = name.partition("-")
+    if sep and a in result and b in result:
+        return np.asarray(result[a], dtype=float) - np.asarray(result[b], dtype=float)
+    raise KeyError(f"--output {name}: no such connector in the results (one of {', '.join(result.columns)})")
+
+
+def metrics(result, outputs: list[str], window: float | None = None) -> dict:
+    """Per output: final, min, max, mean and rms of its recorded samples (of the last
+    ``window`` seconds only, if given; final is the last row either way)."""
     out = {}
+    keep = None if window is None else np.asarray(result.time) >= result.time[-1] - window - 1e-12
     for name in outputs:
-        if name not in result:
-            raise KeyError(f"--output {name}: no such connector in the results "
-                           f"(one of {', '.join(result.columns)})")
-        y = np.asarray(result[name], dtype=float)
+        y = _series(result, name)
+        if keep is not None:
+            y = y[keep]
         vals = (y[-1], np.min(y), np.max(y), np.mean(y), math.sqrt(float(np.mean(y * y))))
         out.update({f"{name}.{m}": float(v) for m, v in zip(METRICS, vals)})
     return out
 
 
 def run_case(path: str, params: dict, stop: float, step: float, master: str, outputs: list[str],
-             options: dict | None = None) -> dict:
+             options: dict | None = None, window: float | None = None) -> dict:
     """One case: {'status': 'ok'|'failed', 'error', 'metrics', 'wall_s', 'first', 'pid'}.
     A failure (a CosimError: fmi2Error, a non-finite output; a bad parameter; a missing
     output) is the row's status and message (as `hydroleg simulate` prints it), not an
@@ -68,7 +79,7 @@ def run_case(path: str, params: dict, stop: float, step: float, master: str, out
         t_start = sim.system.default_experiment.get("startTime", 0.0)   # as simulate_ssp
         result = sim.run(stop, step, master=master, start_time=t_start, keep=True,
                          **options_for(master, options or {}))
-        row["metrics"] = metrics(result, outputs)
+        row["metrics"] = metrics(result, outputs, window)
     except Exception as e:    # noqa: BLE001  recorded, the sweep goes on
         row.update(status="failed", error=e.args[0] if isinstance(e, KeyError) and e.args else str(e))
     row.update(wall_s=time.perf_counter() - t0, first=first)
