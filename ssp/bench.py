@@ -271,6 +271,34 @@ def python_vs_c_hdu(hdu_params: dict, t_hdu, u_hdu) -> tuple[float, float]:
     return py_s, c_first_s
 
 
+def sweep_rates(n_cases: int = 200, stop: float = 0.05) -> dict:
+    """Cases per second of a sweep (hdu-step, ``n_cases`` short cases, a Kp grid) on a warm
+    LocalCluster of 1 and of 2 worker processes, and the sweep's overhead per case on 1 worker
+    over the same cases run in this process by the worker's own code (cached Simulation)."""
+    from .sweeps import open_client, sweep
+    from .sweeps.worker import run_case
+    path = str(packing.ssp_path("hdu-step", "pythonfmu"))
+    vary = {"controller.Kp": [0.4 + 1e-3 * i for i in range(n_cases)]}
+    res = {}
+    for n in (1, 2):
+        client, cleanup, _ = open_client(workers=n)
+        try:
+            sweep(path, stop, STEP, vary={"controller.Kp": [0.5] * 4}, outputs=["hdu.F_out"], client=client,
+                  progress=False)                      # warm: every worker has its Simulation
+            t0 = time.perf_counter()
+            sweep(path, stop, STEP, vary=vary, outputs=["hdu.F_out"], client=client, progress=False)
+            res[n] = (time.perf_counter() - t0) / n_cases
+        finally:
+            cleanup()
+    run_case(path, {"controller.Kp": 0.5}, stop, STEP, "jacobi", ["hdu.F_out"])
+    t0 = time.perf_counter()
+    for kp in vary["controller.Kp"]:
+        run_case(path, {"controller.Kp": kp}, stop, STEP, "jacobi", ["hdu.F_out"])
+    local = (time.perf_counter() - t0) / n_cases
+    return {"sweep_cases_per_s_1_worker": 1.0 / res[1], "sweep_cases_per_s_2_workers": 1.0 / res[2],
+            "sweep_case_in_process_ms": local * 1e3, "sweep_per_case_overhead_ms": (res[1] - local) * 1e3}
+
+
 def main(out: Path) -> int:
     out.mkdir(parents=True, exist_ok=True)
     cos, r = measure_cosim()
@@ -297,6 +325,7 @@ def main(out: Path) -> int:
     engines = other_engines()
     leg_engines = leg_engine_ratios()
     rtf = realtime_factors()
+    sweeps = sweep_rates()
     inst = {"native_instantiate_ms": instantiate_ms("native"), "pythonfmu_instantiate_ms": instantiate_ms("pythonfmu")}
     ours_s = cos["loop_s"] / SIM_S
     res = {
@@ -328,6 +357,7 @@ def main(out: Path) -> int:
         "variable_load_hdu_c_vs_python_speedup": py_s / c_first_s,   # <component>_c_vs_python_speedup
         **leg_engines,
         **rtf,
+        **sweeps,
         **inst,
         "pythonfmu_over_native_instantiate": inst["pythonfmu_instantiate_ms"] / inst["native_instantiate_ms"],
         "machine": f"{platform.machine()} {platform.python_implementation()} {platform.python_version()}",
