@@ -14,7 +14,8 @@ BEGIN, END = "<!-- written by make run: begin -->", "<!-- written by make run: e
 PAPERS = (("Paper 002: the HDU under variable load stiffness and damping", ("hdu-",)),
           ("Paper 001: the HyQ leg, PID vs LQR vs feedback linearisation", ("leg-",)),
           ("Paper 000: hip force control in swing and support", ("imc-", "support-")),
-          ("Co-simulation accuracy (ours)", ("cosim-",)))
+          ("Co-simulation accuracy (ours)", ("cosim-",)),
+          ("Studies run as Dask sweeps (ours)", ("sweep-",)))
 
 
 def _fmt(v) -> str:
