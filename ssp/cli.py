@@ -7,6 +7,7 @@
   hydroleg simulate SYSTEM.ssp --stop T --step H [--master M] [--out results.csv]
                                 [--param component.variable=value ...]
                                 [--rtol R --atol A --min-step H0 --max-step H1]
+  hydroleg report DIR
   hydroleg bench [--out DIR]
   hydroleg soak [--system NAME] [--minutes M] [--step H] [--out DIR]
 """
@@ -51,21 +52,58 @@ def _ensure_built() -> None:
         build_everything()
 
 
-def print_table(outcomes) -> None:
+def print_checked(outcomes) -> None:
+    """The checked metrics only (paper, ours, ratio, check); every metric is in OUT/summary.md."""
+    from .report import metric_rows
     rows = [("experiment", "metric", "paper", "ours", "ratio", "check")]
     for o in outcomes:
-        for k, v in o.metrics.items():
-            p = o.paper.get(k)
-            tol = o.tolerance.get(k)
-            ratio = f"{v / p:.3f}" if p not in (None, 0) and v is not None else "-"
-            check = "-" if tol is None else ("ok" if v is not None and tol[0] <= v <= tol[1] else "FAIL")
-            rows.append((o.name, k, "-" if p is None else f"{p:g}", "never" if v is None else f"{v:.4g}",
-                         ratio, check))
+        summary = {"experiment": o.name, "metrics": o.metrics, "paper": o.paper, "tolerance": o.tolerance}
+        rows += [(r["experiment"], r["metric"], r["paper"], r["ours"], r["ratio"], r["check"])
+                 for r in metric_rows(summary) if r["check"]]
+    if len(rows) == 1:
+        print("no checked metrics")
+        return
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     for i, r in enumerate(rows):
-        print("  ".join(c.ljust(w) for c, w in zip(r, widths)))
+        print("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip())
         if i == 0:
             print("  ".join("-" * w for w in widths))
+
+
+def _warning_lines(caught) -> list[str]:
+    """The distinct warnings an experiment raised (the masters' RuntimeWarnings), in order."""
+    seen = []
+    for w in caught:
+        line = f"{w.category.__name__}: {w.message}"
+        if line not in seen:
+            seen.append(line)
+    return seen
+
+
+def _run_experiment(exp, out: Path, args):
+    """One experiment with its warnings recorded into its notes (summary.json, the report)
+    instead of printed with their source lines."""
+    import warnings
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        o = exp.run(out / exp.name, master=args.master or exp.master, step=args.step or exp.step)
+    found = _warning_lines(caught)
+    if found:
+        o.notes["warnings"] = found
+    o.write(out / exp.name)
+    return o, found
+
+
+def _experiment_line(o, found, width: int) -> str:
+    checked = [k for k, t in o.tolerance.items() if t is not None]
+    bad = len(o.failures())
+    line = (f"{o.name:<{width}}  {f'{len(checked) - bad}/{len(checked)}':>5} checks ok"
+            f"{f'  ({bad} FAIL)' if bad else ''}  {o.wall_time_s:7.2f} s wall")
+    if found:   # one line at most; all of them are in summary.json's notes and the report
+        first = found[0].split(": ", 1)[-1]
+        first = first if len(first) <= 80 else first[:77] + "..."
+        line += f"\n{'':<{width}}  {len(found)} warning(s), in summary.json: {first}"
+    return line
 
 
 def _master_options(args, master: str | None) -> dict | None:
@@ -100,25 +138,45 @@ def cmd_run(args) -> int:
             return 2
     _ensure_built()
     out = Path(args.out)
-    outcomes, failed = [], []
-    for n in names:
+    outcomes = []
+    from tqdm import tqdm
+    bar = tqdm(names, file=sys.stderr, unit="exp", leave=False, dynamic_ncols=True,
+               disable=None if args.name == "all" else True)   # None: off when stderr is not a TTY
+    width = max(len(n) for n in names)
+    for n in bar:
+        bar.set_description(n)
         try:
-            exp = exps[n]
-            o = exp.run(out / n, master=args.master or exp.master, step=args.step or exp.step)
+            o, found = _run_experiment(exps[n], out, args)
         except CosimError as e:
+            bar.close()
             print(f"hydroleg: {n}: {e}", file=sys.stderr)
             return 1
         except ValueError as e:
+            bar.close()
             print(f"hydroleg: {n}: {e}", file=sys.stderr)
             return 2
-        o.write(out / n)
         outcomes.append(o)
-        failed += [f"{n}: {f}" for f in o.failures()]
-        print(f"{n}: wrote {out / n}/summary.json ({o.wall_time_s:.2f} s wall for {o.simulated_time_s:g} s simulated)")
+        tqdm.write(_experiment_line(o, found, width), file=sys.stdout)
+    bar.close()
     print()
-    print_table(outcomes)
+    print_checked(outcomes)
+    from .report import write_all
+    md, page = write_all(out)
+    failed = sum(len(o.failures()) for o in outcomes)
     if failed:
-        print("\nmetrics outside their tolerance:\n  " + "\n  ".join(failed))
+        print(f"\n{failed} checked metric(s) outside their band (FAIL above)")
+    print(f"\nevery metric: {out / md.name}\nreport:       {out / page.name}")
+    return 0
+
+
+def cmd_report(args) -> int:
+    from .report import write_all
+    out = Path(args.dir)
+    if not any(out.glob("*/summary.json")):
+        print(f"hydroleg: {out} holds no NAME/summary.json (write them with `hydroleg run`)", file=sys.stderr)
+        return 2
+    md, page = write_all(out)
+    print(f"every metric: {out / md.name}\nreport:       {out / page.name}")
     return 0
 
 
@@ -232,6 +290,9 @@ def main(argv=None) -> int:
                    help="component=N for --master multirate (overrides the SSD's org.hydroleg.multirate annotation)")
     _add_tolerance_options(s)
     s.set_defaults(fn=cmd_simulate)
+    rp = sub.add_parser("report", help="write DIR/index.html (the report) and DIR/summary.md from a run's output folder")
+    rp.add_argument("dir", metavar="DIR", help="an output folder of `hydroleg run` (DIR/NAME/summary.json)")
+    rp.set_defaults(fn=cmd_report)
     b = sub.add_parser("bench", help="benchmarks; writes OUT/bench.json")
     b.add_argument("--out", default="out")
     b.set_defaults(fn=cmd_bench)

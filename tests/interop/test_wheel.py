@@ -90,7 +90,9 @@ def test_the_wheel_holds_one_import_name_and_everything_the_build_needs(wheel_ve
                  "hydroleg/components/common/hl_core.h", "hydroleg/components/servo_valve/ServoValve.toml",
                  "hydroleg/ssp/tools/design_lqr.py", "hydroleg/ssp/tools/identify_imc.py",
                  "hydroleg/ssp/references/leg_system.py", "hydroleg/ssp/systems/hdu-step/SystemStructure.ssd",
-                 "hydroleg/ssp/parameter_sets/servo_valve_proportional.ssv"):
+                 "hydroleg/ssp/parameter_sets/servo_valve_proportional.ssv",
+                 "hydroleg/ssp/report/papers.toml", "hydroleg/ssp/report/templates/index.html.j2",
+                 "hydroleg/ssp/report/templates/style.css"):
         assert need in names, need
     site = next((venv / "lib").glob("python3*/site-packages"))
     assert not (site / "ssp").exists() and not (site / "fmus").exists() and not (site / "components").exists()
@@ -110,6 +112,7 @@ def test_an_installed_hydroleg_runs_from_any_folder_with_the_repo_metrics(wheel_
     listed = _run([exe, "list"], cwd=work, env=env).stdout
     assert EXPERIMENT in listed
     _run([exe, "run", EXPERIMENT, "--out", str(work / "out")], cwd=work, env=env)
+    assert EXPERIMENT in (work / "out" / "index.html").read_text()     # the templates ship too
     sim = _run([exe, "simulate", "hdu-step", "--stop", "0.05", "--step", "1e-3", "--out", str(work / "r.csv")],
                cwd=work, env=env)
     assert "simulated" in sim.stdout and (work / "r.csv").stat().st_size > 0

@@ -1,0 +1,129 @@
+"""The report (issue 16): OUT/index.html of a real output folder rendered by headless Chromium,
+every checked metric on it with its value, nothing on the network; `hydroleg run`'s terminal
+output short, without Python warnings or the machine's paths."""
+import json
+import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import lxml.html
+import pytest
+
+from helpers import ROOT
+
+EXE = str(Path(sys.executable).parent / "hydroleg")
+RUNS = (["hdu-step"], ["leg-step"], ["hdu-compensation", "--master", "adaptive"])   # the last one warns
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    work = tmp_path_factory.mktemp("report")
+    done = {}
+    for args in RUNS:
+        p = subprocess.run([EXE, "run", *args, "--out", "out"], cwd=work, capture_output=True, text=True,
+                           timeout=900)
+        assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
+        done[args[0]] = p
+    return work / "out", done
+
+
+def _summaries(out: Path) -> list[dict]:
+    return [json.loads(p.read_text()) for p in sorted(out.glob("*/summary.json"))]
+
+
+def _checked(summary: dict):
+    for k, band in summary["tolerance"].items():
+        if band is not None:
+            yield k, summary["metrics"][k]
+
+
+def test_run_prints_one_line_per_experiment_the_checked_table_and_no_warnings_or_paths(runs):
+    out, done = runs
+    for name, p in done.items():
+        text = p.stdout + p.stderr
+        assert "RuntimeWarning" not in text and "Warning:" not in text, text
+        for path in {str(ROOT), sys.prefix, str(Path(sys.prefix).resolve()), str(out.parent)}:
+            assert path not in text, f"{path} printed by `hydroleg run {name}`"
+        summary = json.loads((out / name / "summary.json").read_text())
+        n_checked = len(list(_checked(summary)))
+        lines = p.stdout.splitlines()
+        assert lines[0].startswith(name) and f"{n_checked}/{n_checked} checks ok" in lines[0]
+        assert len(lines) <= n_checked + 10, p.stdout        # checked metrics only, no full table
+        assert "every metric: out/summary.md" in p.stdout and "report:       out/index.html" in p.stdout
+    warned = done["hdu-compensation"].stdout
+    assert sum("warning(s), in summary.json" in line for line in warned.splitlines()) == 1
+    notes = json.loads((out / "hdu-compensation" / "summary.json").read_text())["notes"]
+    assert notes["warnings"] and all(w.startswith("RuntimeWarning: adaptive master:") for w in notes["warnings"])
+
+
+def test_the_page_holds_every_checked_metric_with_its_value(runs):
+    out, _ = runs
+    page = lxml.html.parse(str(out / "index.html")).getroot()
+    for s in _summaries(out):
+        for k, v in _checked(s):
+            rows = page.xpath(f'//table[@class="checked"]//tr[@data-experiment="{s["experiment"]}"][@data-metric="{k}"]')
+            assert len(rows) == 1, (s["experiment"], k)
+            shown = rows[0].xpath('td[contains(@class, "ours")]')[0].text_content().strip()
+            assert shown == "never" if v is None else math.isclose(float(shown), v, rel_tol=1e-3, abs_tol=1e-12), \
+                (s["experiment"], k, shown, v)
+        assert page.get_element_by_id(f"exp-{s['experiment']}") is not None
+    for title in ("Paper 000", "Paper 001", "Paper 002", "Co-simulation accuracy and speed"):
+        assert title in page.text_content()
+    md = (out / "summary.md").read_text()
+    assert all(f"| {s['experiment']} | {k} |" in md for s in _summaries(out) for k in s["metrics"])
+
+
+def test_the_page_references_nothing_on_the_network_and_every_local_file_exists(runs):
+    out, _ = runs
+    text = (out / "index.html").read_text()
+    page = lxml.html.fromstring(text)
+    refs = [v for el in page.iter() for a, v in el.attrib.items() if a in ("src", "href")]
+    assert refs and "@import" not in text and "url(" not in text
+    for ref in refs:
+        assert not ref.startswith(("http:", "https:", "//", "/", "file:")), ref
+        if not ref.startswith("#"):
+            assert (out / ref).is_file(), ref
+    images = page.xpath("//img/@src")
+    assert len(images) == len(list(out.glob("*/*.png"))) > 0
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed (apt-get install chromium)")
+def test_chromium_renders_the_page_with_every_image_loaded(runs, tmp_path):
+    out, _ = runs
+    probe = out / "probe.html"     # the page plus a script that marks what loaded, next to it
+    probe.write_text((out / "index.html").read_text().replace("</body>", """<script>
+window.addEventListener("load", () => {
+  const broken = [...document.images].filter(i => !(i.complete && i.naturalWidth > 0)).map(i => i.src);
+  document.body.setAttribute("data-images", document.images.length);
+  document.body.setAttribute("data-broken", broken.length ? broken.join(" ") : "none");
+});
+</script></body>"""))
+    flags = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+             "--disable-component-update", "--disable-sync", "--no-first-run", "--virtual-time-budget=10000"]
+    dom = subprocess.run([*flags, f"--user-data-dir={tmp_path / 'p1'}", "--dump-dom", probe.as_uri()],
+                         capture_output=True, text=True, timeout=180)
+    body = lxml.html.fromstring(dom.stdout).xpath("//body")[0]
+    assert body.get("data-broken") == "none", body.get("data-broken")
+    assert int(body.get("data-images")) == len(list(out.glob("*/*.png")))
+    probe.unlink()
+    shot = tmp_path / "page.png"
+    subprocess.run([*flags, f"--user-data-dir={tmp_path / 'p2'}", f"--screenshot={shot}", "--window-size=1400,3000",
+                    (out / "index.html").as_uri()], capture_output=True, text=True, timeout=180)
+    from PIL import Image
+    img = Image.open(shot).convert("RGB")
+    assert img.size == (1400, 3000)
+    assert len(img.getcolors(maxcolors=1 << 20) or []) > 50, "the screenshot is blank"
+
+
+def test_report_command_rewrites_the_page_from_an_output_folder(runs, tmp_path):
+    out, _ = runs
+    (out / "index.html").unlink()
+    p = subprocess.run([EXE, "report", str(out)], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0 and (out / "index.html").is_file(), p.stderr
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    p = subprocess.run([EXE, "report", str(empty)], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "summary.json" in p.stderr
