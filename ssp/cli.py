@@ -56,14 +56,21 @@ def _ensure_built() -> None:
 
 
 def print_checked(outcomes) -> None:
-    """The checked metrics only (paper, ours, ratio, check); every metric is in OUT/summary.md."""
+    """The checked metrics (paper, ours, ratio, check): with several experiments, those with a
+    paper value and any that failed, the count of the others; every metric is in OUT/summary.md."""
     from .report import metric_rows
     rows = [("experiment", "metric", "paper", "ours", "ratio", "check")]
+    quiet = 0
     for o in outcomes:
         summary = {"experiment": o.name, "metrics": o.metrics, "paper": o.paper, "tolerance": o.tolerance}
-        rows += [(r["experiment"], r["metric"], r["paper"], r["ours"], r["ratio"], r["check"])
-                 for r in metric_rows(summary) if r["check"]]
-    if len(rows) == 1:
+        for r in metric_rows(summary):
+            if not r["check"]:
+                continue
+            if len(outcomes) > 3 and r["paper"] == "-" and r["check"] == "ok":
+                quiet += 1
+                continue
+            rows.append((r["experiment"], r["metric"], r["paper"], r["ours"], r["ratio"], r["check"]))
+    if len(rows) == 1 and not quiet:
         print("no checked metrics")
         return
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
@@ -71,6 +78,8 @@ def print_checked(outcomes) -> None:
         print("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip())
         if i == 0:
             print("  ".join("-" * w for w in widths))
+    if quiet:
+        print(f"(and {quiet} more checked metrics without a paper value, all ok: in summary.md)")
 
 
 def _warning_lines(caught) -> list[str]:
