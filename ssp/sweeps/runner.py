@@ -43,7 +43,7 @@ def open_client(workers: int | None = None, scheduler: str | None = None):
         return client, client.close, {"kind": "scheduler", "address": scheduler}
     n = workers or default_workers()
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                           silence_logs=logging.ERROR)
+                           silence_logs=logging.CRITICAL)   # worker heartbeats failing at shutdown are noise
     client = Client(cluster)
 
     def cleanup():
