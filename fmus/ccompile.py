@@ -1,8 +1,6 @@
 """Compile a component's C core with the system C compiler."""
 from __future__ import annotations
 
-import os
-import shutil
 import subprocess
 from pathlib import Path
 

@@ -167,7 +167,6 @@ def other_engines(system: str = "hdu-step", step: float = STEP, sim_s: float = 5
     fmpy.ssp's time includes its setup, so it is taken as the difference of a
     (1 + sim_s) s and a 1 s run; libcosim times its simulate_until call alone, in
     its own process (see ssp/interop.py for why)."""
-    import os
     import subprocess
     import sys
     import tempfile
@@ -214,16 +213,16 @@ def realtime_factors() -> dict:
     for system, step, sim_s in (("hdu-step", 1e-3, 5.0), ("leg-position", 2.5e-4, 1.0)):
         for master in MASTERS:
             rt = {}
-            for build in packing.BUILDS:
+            for fmus_build in packing.BUILDS:
                 def once():
                     with warnings.catch_warnings():
                         warnings.simplefilter("ignore", RuntimeWarning)   # forced steps, counted in stats
-                        with open_ssp(packing.ssp_path(system, build)) as folder:
+                        with open_ssp(packing.ssp_path(system, fmus_build)) as folder:
                             return Simulation(read_ssd(folder)).run(sim_s, step, master=master).wall_time_s
-                tag = "" if build == "pythonfmu" else "native_"
+                tag = "" if fmus_build == "pythonfmu" else "native_"
                 key = f"{system.replace('-', '_')}_{tag}{master.replace('-', '_')}_realtime_factor"
                 try:
-                    res[key] = rt[build] = sim_s / best_of(once)
+                    res[key] = rt[fmus_build] = sim_s / best_of(once)
                 except CosimError as e:   # reported, not hidden: the figure is missing for a reason
                     res[key] = None
                     res[key.replace("_realtime_factor", "_error")] = str(e).splitlines()[0][:200]

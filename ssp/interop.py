@@ -120,7 +120,6 @@ def nrmse_by_column(other: Result, ours: Result, columns) -> dict[str, float]:
 
 def compare(path, stop_time: float, step_size: float) -> dict[str, dict[str, float]]:
     """Our Jacobi master vs fmpy.ssp (in this process) and libcosim (its own process)."""
-    import os
     import subprocess
     from .master import simulate_ssp
     from .recorder import read_csv

@@ -39,7 +39,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from hydroleg.fmus import build, paths
+from hydroleg.fmus import paths
 from hydroleg.ssp.references.hdu import PythonHDU
 from hydroleg.ssp.references.leg_system import system_components, system_parameters
 

@@ -48,7 +48,7 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from hydroleg.fmus import build, paths, table as tbl
+from hydroleg.fmus import paths, table as tbl
 from hydroleg.fmus.ccompile import component_dir, load_core
 from hydroleg.ssp.masters.graph import kahn_order
 from hydroleg.ssp.reader import read_ssd

@@ -1,7 +1,6 @@
 """Paper 000's force-loop controllers through FMI: FlowCompensator, VelocityCompensator, IMC,
 ImprovedIMC, and the least-squares identification of the IMC's model."""
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest

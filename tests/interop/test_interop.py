@@ -1,5 +1,4 @@
 """Interoperability: validators, independent instances and versions, reset, other SSP engines."""
-import os
 import shutil
 import subprocess
 import sys
@@ -17,7 +16,7 @@ from hydroleg.ssp.master import simulate_ssp
 from hydroleg.ssp.recorder import read_csv
 
 MODELS = [next(d.glob("*.toml")).stem for d in build.component_dirs()]
-from helpers import FMPY_SYSTEMS, LEG_SYSTEMS, STEP, STOP, SUPPORT_SYSTEMS  # noqa: E402
+from helpers import FMPY_SYSTEMS, LEG_SYSTEMS, STEP, STOP  # noqa: E402
 
 # libcosim: every system, every output within 1 %. fmpy.ssp: the HDU systems
 # within 1 %; it starts every connector at 0 instead of the connected outputs

@@ -1,6 +1,5 @@
 """Paper 000's support-phase force loop as a system: what the compensators do, and the
 identified model the IMC systems carry."""
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -1,5 +1,4 @@
 """Native FMI 3.0 FMUs: valid, and in fmpy (FMU3Slave) equal to their FMI 2.0 twins bit for bit."""
-import ctypes
 import math
 
 import numpy as np
