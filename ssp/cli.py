@@ -8,7 +8,8 @@
                                 [--param component.variable=value ...]
                                 [--rtol R --atol A --min-step H0 --max-step H1]
   hydroleg sweep SYSTEM.ssp|NAME --stop T --step H [--master M] [--vary comp.var=v1,v2,... ...]
-                [--sample comp.var=lo:hi ... --samples N --seed S] --output comp.var [comp.var ...]
+                [--sample comp.var=lo:hi ... --samples N --seed S] [--oat comp.var=lo[:base]:hi ...]
+                --output comp.var [comp.var ...] [--reference REF.csv] [--chunk K]
                 [--workers N | --scheduler tcp://HOST:PORT] [--out DIR] [--resume]
   hydroleg report DIR
   hydroleg bench [--out DIR]
@@ -250,17 +251,18 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from .sweeps import parse_sample, parse_vary, sweep
+    from .sweeps import parse_oat, parse_sample, parse_vary, sweep
     opts = _master_options(args, args.master)
     if opts is None:
         return 2
     try:
-        vary, sample = parse_vary(args.vary), parse_sample(args.sample)
-    except ValueError as e:
+        vary, sample, oat = parse_vary(args.vary), parse_sample(args.sample), parse_oat(args.oat)
+        reference = _reference_columns(args.reference) if args.reference else None
+    except (ValueError, OSError) as e:
         print(f"hydroleg: {e}", file=sys.stderr)
         return 2
-    if not (vary or sample):
-        print("hydroleg: sweep needs --vary and/or --sample", file=sys.stderr)
+    if not (vary or sample or oat):
+        print("hydroleg: sweep needs --vary, --sample or --oat", file=sys.stderr)
         return 2
     if args.workers is not None and args.scheduler:
         print("hydroleg: --workers and --scheduler exclude each other", file=sys.stderr)
@@ -270,7 +272,8 @@ def cmd_sweep(args) -> int:
     try:
         r = sweep(args.system, args.stop, args.step, master=args.master, vary=vary, sample=sample,
                   samples=args.samples, seed=args.seed, outputs=args.output, workers=args.workers,
-                  scheduler=args.scheduler, out=Path(args.out), resume=args.resume, options=opts)
+                  scheduler=args.scheduler, out=Path(args.out), resume=args.resume, options=opts, oat=oat,
+                  reference=reference, chunk=args.chunk)
     except (ValueError, FileNotFoundError, OSError) as e:
         print(f"hydroleg: {e}", file=sys.stderr)
         return 2
@@ -280,6 +283,13 @@ def cmd_sweep(args) -> int:
     print(f"sweep: {s['cases']} cases ({s['ok']} ok, {s['failed']} failed, {s['resumed']} resumed) in "
           f"{s['wall_time_s']:.2f} s wall on {s['cluster']}{cost} -> {args.out}/cases.parquet")
     return 0
+
+
+def _reference_columns(path: str) -> dict:
+    """A result CSV (time first) as {'time': t, column: values}."""
+    from .recorder import read_csv
+    r = read_csv(path)
+    return {"time": r.time, **{c: r[c] for c in r.columns}}
 
 
 def cmd_bench(args) -> int:
@@ -343,8 +353,13 @@ def main(argv=None) -> int:
     w.add_argument("--vary", action="append", help="component.variable=v1,v2,... (repeatable: the grid is the product)")
     w.add_argument("--sample", action="append", help="component.variable=lo:hi (Latin hypercube; with --samples)")
     w.add_argument("--samples", type=int, default=0, help="number of Latin hypercube points")
+    w.add_argument("--oat", action="append", help="component.variable=lo:hi or lo:base:hi (repeatable): one at a "
+                   "time around the bases, a tornado chart; not with --vary / --sample")
     w.add_argument("--seed", type=int, default=0, help="seed of the Latin hypercube (default 0)")
     w.add_argument("--output", nargs="+", required=True, help="connectors: final, min, max, mean, rms per case")
+    w.add_argument("--reference", default=None, help="a CSV (time, connectors...; as `hydroleg simulate` writes): "
+                   "each output it holds gets <output>.nrmse_pct against it")
+    w.add_argument("--chunk", type=int, default=None, help="cases per dask task (default: about 8 tasks per worker)")
     w.add_argument("--workers", type=int, default=None, help="LocalCluster worker processes (default: one per core)")
     w.add_argument("--scheduler", default=None, help="tcp://HOST:PORT of an existing dask.distributed cluster")
     w.add_argument("--out", default="out/sweep", help="folder for cases.parquet, cases.csv, summary.json, plots")

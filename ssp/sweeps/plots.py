@@ -1,5 +1,6 @@
 """A sweep's plots: a heatmap for two varied parameters, lines for one, histogram and ECDF for
-sampled ones (one figure per output, of its rms)."""
+sampled ones, a tornado chart for one-at-a-time designs (one figure per output, of its rms, or
+of its nrmse_pct when the sweep had a reference)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -17,16 +18,41 @@ def _plt():
 def plot_sweep(out: Path, rows: list[dict], design, outputs: list[str], metric: str = "rms") -> list[Path]:
     made = []
     for o in outputs:
-        col = f"{o}.{metric}"
+        col = f"{o}.nrmse_pct" if f"{o}.nrmse_pct" in rows[0] else f"{o}.{metric}"
         y = np.array([r[col] for r in rows], dtype=float)
-        names = list(design.vary)
-        if design.sample:
+        names = [n for n in design.vary if len({str(r[n]) for r in rows}) > 1]
+        if design.oat:
+            made.append(tornado(out / f"{col}.tornado.png", rows, list(design.oat), col))
+        elif design.sample:
             made.append(_distribution(out / f"{o}.{metric}.hist.png", y, col))
         elif len(names) == 2:
             made.append(_heatmap(out / f"{o}.{metric}.heatmap.png", rows, names, col))
         elif len(names) == 1:
             made.append(_lines(out / f"{o}.lines.png", rows, names[0], o))
     return made
+
+
+def sensitivities(rows: list[dict], names: list[str], col: str) -> list[tuple[str, float, float]]:
+    """One at a time (rows in Design order: the baseline, then each name's lo and hi): per
+    name, the change of ``col`` from the baseline at lo and at hi; the largest swing first."""
+    y0 = rows[0][col]
+    out = [(n, rows[1 + 2 * k][col] - y0, rows[2 + 2 * k][col] - y0) for k, n in enumerate(names)]
+    return sorted(out, key=lambda s: -abs(s[2] - s[1]) if np.isfinite(s[2] - s[1]) else 0.0)
+
+
+def tornado(path: Path, rows: list[dict], names: list[str], col: str) -> Path:
+    plt = _plt()
+    sens = sensitivities(rows, names, col)[::-1]          # the largest at the top
+    fig, ax = plt.subplots(figsize=(7, 1.2 + 0.45 * len(sens)))
+    ys = np.arange(len(sens))
+    ax.barh(ys - 0.2, [s[1] for s in sens], height=0.4, color="tab:blue", label="parameter at its low value")
+    ax.barh(ys + 0.2, [s[2] for s in sens], height=0.4, color="tab:orange", label="parameter at its high value")
+    ax.set_yticks(ys, [s[0] for s in sens])
+    ax.axvline(0.0, color="k", lw=0.8)
+    ax.set_xlabel(f"change of {col} from the baseline ({rows[0][col]:.4g})")
+    ax.grid(True, axis="x", alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
 
 
 def _heatmap(path, rows, names, col):
@@ -38,8 +64,8 @@ def _heatmap(path, rows, names, col):
         z[ys.index(r[b]), xs.index(r[a])] = r[col]
     fig, ax = plt.subplots(figsize=(6, 4.5))
     im = ax.imshow(z, origin="lower", aspect="auto")
-    ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs])
-    ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys])
+    ax.set_xticks(range(len(xs)), [_label(v) for v in xs])
+    ax.set_yticks(range(len(ys)), [_label(v) for v in ys])
     ax.set_xlabel(a)
     ax.set_ylabel(b)
     fig.colorbar(im, ax=ax, label=col)
@@ -73,6 +99,10 @@ def _distribution(path, y, col):
     a2.set_ylabel("ECDF")
     a2.grid(True, alpha=0.3)
     return _save(fig, path)
+
+
+def _label(v) -> str:
+    return f"{v:g}" if isinstance(v, (int, float)) else str(v)
 
 
 def _save(fig, path: Path) -> Path:

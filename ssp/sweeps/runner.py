@@ -11,9 +11,9 @@ import uuid
 from dataclasses import dataclass
 from pathlib import Path
 
-from .design import METRICS, Case, Design
-from .store import Store
-from .worker import run_case
+from .design import Case, Design
+from .store import Store, columns
+from .worker import run_cases
 
 
 @dataclass
@@ -52,8 +52,8 @@ def open_client(workers: int | None = None, scheduler: str | None = None):
     return client, cleanup, {"kind": "local", "workers": n}
 
 
-def row_of(case: Case, r: dict, outputs: list[str]) -> dict:
-    nan = {f"{o}.{m}": math.nan for o in outputs for m in METRICS}
+def row_of(case: Case, r: dict, outputs: list[str], referenced: tuple = ()) -> dict:
+    nan = {c: math.nan for c in columns([], outputs, referenced)[3:]}
     return {"case": case.index, **case.params, "status": r["status"], "error": r["error"],
             **nan, **r.get("metrics", {})}
 
@@ -63,32 +63,60 @@ def _lost(e: BaseException) -> dict:
             "wall_s": math.nan, "first": False}
 
 
-def _run_cases(client, todo: list[Case], task: tuple, store: Store, outputs, progress, on_row) -> list[dict]:
-    """Submit every case, record each as it finishes; the workers' timing records."""
+def slots_of(client) -> int:
+    """The number of cases the cluster runs at once (its workers' threads)."""
+    return max(1, sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values()))
+
+
+def chunk_size(n_cases: int, slots: int) -> int:
+    """Cases per task: about eight tasks per slot (the last ones balance the load), at most 32
+    cases (a worker lost mid-task costs at most that many cases run again)."""
+    return max(1, min(32, n_cases // (8 * slots)))
+
+
+def _submit(client, todo: list[Case], task: tuple, outputs, chunk: int | None) -> dict:
+    """The futures of ``todo`` in chunks of cases: future -> its cases."""
+    path, fixed, stop, step, master, options, window, reference = task
+    size = chunk or chunk_size(len(todo), slots_of(client))
+    token = uuid.uuid4().hex[:12]
+    if reference is not None:      # sent to every worker once, not with every task
+        reference = client.scatter([reference], broadcast=True, hash=False)[0]
+    futures = {}
+    for k in range(0, len(todo), size):
+        part = todo[k:k + size]
+        cases = [(c.index, {**fixed, **c.params}) for c in part]
+        fut = client.submit(run_cases, path, cases, stop, step, master, list(outputs), options, window,
+                            reference, key=f"hydroleg-cases-{token}-{part[0].index}", pure=False)
+        futures[fut] = part
+    return futures
+
+
+def _run_cases(client, todo: list[Case], task: tuple, store: Store, outputs, progress, on_row,
+               chunk: int | None = None) -> list[dict]:
+    """Submit every case, record each as its chunk finishes; the workers' timing records."""
     from distributed import as_completed
     from tqdm import tqdm
-    path, fixed, stop, step, master, options, window = task
-    token = uuid.uuid4().hex[:12]
-    futures = {client.submit(run_case, path, {**fixed, **c.params}, stop, step, master, list(outputs),
-                             options, window, key=f"hydroleg-case-{token}-{c.index}", pure=False): c for c in todo}
+    futures = _submit(client, todo, task, outputs, chunk)
+    referenced = tuple(o for o in outputs if task[-1] is not None and o in task[-1])
     timings, failed = [], sum(r["status"] != "ok" for r in store.rows.values())
     bar = tqdm(total=len(store.rows) + len(todo), initial=len(store.rows), unit="case", desc="sweep",
                disable=not progress, dynamic_ncols=True)
     try:
         for fut in as_completed(futures):
-            case = futures.pop(fut)
+            part = futures.pop(fut)
             try:
-                r = fut.result()
+                results = fut.result()
             except Exception as e:     # noqa: BLE001  the worker died too often (KilledWorker)
-                r = _lost(e)
-            row = row_of(case, r, outputs)
-            store.add(row)
-            timings.append({k: r.get(k) for k in ("wall_s", "first", "pid")})
-            failed += row["status"] != "ok"
-            bar.update(1)
+                results = [{"case": c.index, **_lost(e)} for c in part]
+            for case, r in zip(part, results):
+                row = row_of(case, r, outputs, referenced)
+                store.add(row)
+                timings.append({k: r.get(k) for k in ("wall_s", "first", "pid", "done", "rss_mb")})
+                failed += row["status"] != "ok"
+                if on_row is not None:
+                    on_row(row)
+            bar.update(len(part))
             bar.set_postfix(failed=failed)
-            if on_row is not None:
-                on_row(row)
     finally:
         bar.close()
         for fut in futures:
@@ -96,12 +124,51 @@ def _run_cases(client, todo: list[Case], task: tuple, store: Store, outputs, pro
     return timings
 
 
+def _memory_summary(timings: list[dict]) -> dict:
+    """The resident memory of the worker process that ran the most cases: after its 10th case
+    and after its last (a worker that leaks grows with the cases)."""
+    by_pid: dict = {}
+    for t in timings:
+        if t.get("pid") and t.get("done"):
+            by_pid.setdefault(t["pid"], {})[t["done"]] = t.get("rss_mb")
+    if not by_pid:
+        return {}
+    seen = max(by_pid.values(), key=len)
+    last = max(seen)
+    return {"worker_cases": last, "worker_rss_mb_after_case_10": seen.get(10),
+            "worker_rss_mb_after_last_case": seen[last]}
+
+
 def _timing_summary(timings: list[dict]) -> dict:
     first = [t["wall_s"] for t in timings if t["first"] and t["wall_s"] == t["wall_s"]]
     later = [t["wall_s"] for t in timings if not t["first"] and t["wall_s"] == t["wall_s"]]
     return {"first_case_s": statistics.median(first) if first else None,
             "per_case_after_first_s": statistics.median(later) if later else None,
-            "worker_processes": len({t["pid"] for t in timings if t.get("pid")})}
+            "worker_processes": len({t["pid"] for t in timings if t.get("pid")}),
+            **_memory_summary(timings)}
+
+
+def _checked_reference(reference: dict | None, outputs: list[str]) -> dict | None:
+    """``reference`` as float arrays: a 'time' column and at least one of the outputs."""
+    if reference is None:
+        return None
+    import numpy as np
+    ref = {k: np.asarray(v, dtype=float) for k, v in dict(reference).items()}
+    if "time" not in ref or not any(o in ref for o in outputs):
+        raise ValueError(f"the reference needs a 'time' column and one of the outputs {outputs}; "
+                         f"it has {sorted(ref)}")
+    if any(len(v) != len(ref["time"]) for v in ref.values()) or len(ref["time"]) < 2:
+        raise ValueError("the reference's columns must have the same length (at least 2 samples)")
+    return {k: v for k, v in ref.items() if k == "time" or k in outputs}
+
+
+def _digest(reference: dict) -> str:
+    """A fingerprint of the reference (sweep.json: --resume continues only the same sweep)."""
+    import hashlib
+    h = hashlib.sha256()
+    for k in sorted(reference):
+        h.update(k.encode() + reference[k].tobytes())
+    return h.hexdigest()[:16]
 
 
 def resolve_system(system: str, fmus: str = "pythonfmu") -> str:
@@ -120,7 +187,8 @@ def sweep(system: str, stop: float, step: float, *, master: str = "jacobi", vary
           fixed: dict | None = None, workers: int | None = None, scheduler: str | None = None,
           client=None, out=None, resume: bool = False, progress: bool = True, on_row=None,
           options: dict | None = None, fmus: str = "pythonfmu", plots: bool = True,
-          window: float | None = None) -> SweepResult:
+          window: float | None = None, chunk: int | None = None, oat: dict | None = None,
+          reference: dict | None = None) -> SweepResult:
     """Run ``system`` (an .ssp path or one of our systems' names) once per case of the grid
     ``vary`` (name -> values; their product) times the Latin hypercube ``sample`` (name ->
     (lo, hi); ``samples`` points, ``seed``), each with ``fixed`` too, from 0 to ``stop`` by
@@ -129,16 +197,23 @@ def sweep(system: str, stop: float, step: float, *, master: str = "jacobi", vary
     ``window``: min .. rms over the last ``window`` seconds only).  On ``client`` (a distributed.Client), else the
     cluster at ``scheduler``, else a LocalCluster of ``workers`` processes (default one per
     core).  ``out``: DIR for cases.csv / cases.parquet / summary.json / plots (None: in memory);
-    ``resume``: skip the cases already in DIR.  ``on_row(row)`` is called as each case finishes."""
+    ``resume``: skip the cases already in DIR.  ``on_row(row)`` is called as each case finishes.
+    ``chunk``: cases per dask task (default ``chunk_size``: about eight tasks per worker thread).
+    ``oat``: name -> (lo, base, hi), one at a time instead of a grid (a tornado chart).
+    ``reference``: {'time': t, output: y, ...}, e.g. a monolithic reference; each output it
+    holds gets ``<output>.nrmse_pct`` against it.  Design names ``step`` and ``master`` vary
+    the communication step and the master."""
     t0 = time.perf_counter()
     path = resolve_system(system, fmus)
     if not Path(path).exists():
         raise FileNotFoundError(f"{path}: no such SSP archive")
-    design = Design(dict(vary or {}), dict(sample or {}), samples, seed, dict(fixed or {}))
+    design = Design(dict(vary or {}), dict(sample or {}), samples, seed, dict(fixed or {}), dict(oat or {}))
     cases, outputs = design.cases(), list(outputs)
+    reference = _checked_reference(reference, outputs)
     spec = {"system": os.path.abspath(path), "stop": stop, "step": step, "master": master,
-            "design": design.to_json(), "outputs": outputs, "options": dict(options or {}), "window": window}
-    store = Store(out, design.names, outputs, spec, resume)
+            "design": design.to_json(), "outputs": outputs, "options": dict(options or {}), "window": window,
+            **({"reference": _digest(reference)} if reference is not None else {})}
+    store = Store(out, design.names, outputs, spec, resume, tuple(o for o in outputs if o in (reference or {})))
     todo = [c for c in cases if c.index not in store.rows]
     resumed = len(cases) - len(todo)
     cleanup, cluster = None, {"kind": "client"}
@@ -146,8 +221,9 @@ def sweep(system: str, stop: float, step: float, *, master: str = "jacobi", vary
         if todo:
             if client is None:
                 client, cleanup, cluster = open_client(workers, scheduler)
-            task = (path, design.fixed, stop, step, master, dict(options or {}), window)
-            timings = _run_cases(client, todo, task, store, outputs, progress, on_row)
+            cluster = {**cluster, "worker_threads": slots_of(client)}
+            task = (path, design.fixed, stop, step, master, dict(options or {}), window, reference)
+            timings = _run_cases(client, todo, task, store, outputs, progress, on_row, chunk)
         else:
             timings = []
     finally:

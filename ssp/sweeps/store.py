@@ -10,11 +10,14 @@ import json
 import math
 from pathlib import Path
 
-from .design import METRICS
+from .design import METRICS, REFERENCE_METRIC
 
 
-def columns(names: list[str], outputs: list[str]) -> list[str]:
-    return ["case", *names, "status", "error", *[f"{o}.{m}" for o in outputs for m in METRICS]]
+def columns(names: list[str], outputs: list[str], referenced: tuple = ()) -> list[str]:
+    """case, the design's names, status, error, each output's metrics (and its nrmse_pct when
+    it is one of the ``referenced`` outputs)."""
+    return ["case", *names, "status", "error",
+            *[f"{o}.{m}" for o in outputs for m in (*METRICS, *((REFERENCE_METRIC,) if o in referenced else ()))]]
 
 
 def _cell(v) -> str:
@@ -26,7 +29,7 @@ def _cell(v) -> str:
 
 
 def _value(col: str, text: str):
-    if col in ("status", "error"):
+    if col in ("status", "error", "master"):
         return text
     if col == "case":
         return int(text)
@@ -38,8 +41,9 @@ def _value(col: str, text: str):
 class Store:
     """The rows of one sweep in ``out`` (columns: ``columns(names, outputs)``)."""
 
-    def __init__(self, out: Path | None, names: list[str], outputs: list[str], spec: dict, resume: bool):
-        self.cols = columns(names, outputs)
+    def __init__(self, out: Path | None, names: list[str], outputs: list[str], spec: dict, resume: bool,
+                 referenced: tuple = ()):
+        self.cols = columns(names, outputs, referenced)
         self.rows: dict[int, dict] = {}
         self.out = None if out is None else Path(out)
         self._fh = None

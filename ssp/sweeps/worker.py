@@ -18,9 +18,10 @@ import numpy as np
 from ..archive import open_ssp
 from ..master import Simulation, options_for
 from ..reader import read_ssd
-from .design import METRICS
+from .design import METRICS, REFERENCE_METRIC
 
 _CACHE: dict = {}     # (archive path, its mtime) -> (open_ssp context, Simulation)
+_DONE = [0]           # cases this worker process has run (its memory is reported against it)
 
 
 def _simulation(path: str):
@@ -50,10 +51,25 @@ def _series(result, name: str) -> np.ndarray:
     raise KeyError(f"--output {name}: no such connector in the results (one of {', '.join(result.columns)})")
 
 
-def metrics(result, outputs: list[str], window: float | None = None) -> dict:
+def nrmse_pct(result, name: str, reference: dict) -> float:
+    """RMS(output - reference) / peak-to-peak(reference) x 100 at the reference's times (the
+    output interpolated linearly between its communication points where they differ)."""
+    t_ref, y_ref = np.asarray(reference["time"], float), np.asarray(reference[name], float)
+    t = np.asarray(result.time, float)
+    if t[-1] < t_ref[-1] - 1e-9:
+        raise ValueError(f"{name}: the run ended at t = {t[-1]:g} s, before its reference ({t_ref[-1]:g} s)")
+    y = np.interp(t_ref, t, _series(result, name))
+    return float(np.sqrt(np.mean((y - y_ref) ** 2)) / np.ptp(y_ref) * 100.0)
+
+
+def metrics(result, outputs: list[str], window: float | None = None, reference: dict | None = None) -> dict:
     """Per output: final, min, max, mean and rms of its recorded samples (of the last
-    ``window`` seconds only, if given; final is the last row either way)."""
+    ``window`` seconds only, if given; final is the last row either way); and its nrmse_pct
+    against ``reference`` ({'time': t, output: y, ...}) where that has the output."""
     out = {}
+    for name in outputs:
+        if reference is not None and name in reference:
+            out[f"{name}.{REFERENCE_METRIC}"] = nrmse_pct(result, name, reference)
     keep = None if window is None else np.asarray(result.time) >= result.time[-1] - window - 1e-12
     for name in outputs:
         y = _series(result, name)
@@ -64,9 +80,28 @@ def metrics(result, outputs: list[str], window: float | None = None) -> dict:
     return out
 
 
+def rss_mb() -> float:
+    """This process's resident memory now [MiB] (Linux /proc; NaN elsewhere)."""
+    try:
+        with open("/proc/self/statm") as fh:
+            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError):
+        return math.nan
+
+
+def run_cases(path: str, cases: list[tuple[int, dict]], stop: float, step: float, master: str,
+              outputs: list[str], options: dict | None = None, window: float | None = None,
+              reference: dict | None = None) -> list[dict]:
+    """A chunk of cases (index, params) in one task: one dask task per case costs the scheduler
+    about a millisecond, as much as a short case itself.  Each result as ``run_case``'s plus 'case'."""
+    return [{"case": i, **run_case(path, p, stop, step, master, outputs, options, window, reference)}
+            for i, p in cases]
+
+
 def run_case(path: str, params: dict, stop: float, step: float, master: str, outputs: list[str],
-             options: dict | None = None, window: float | None = None) -> dict:
-    """One case: {'status': 'ok'|'failed', 'error', 'metrics', 'wall_s', 'first', 'pid'}.
+             options: dict | None = None, window: float | None = None, reference: dict | None = None) -> dict:
+    """One case: {'status': 'ok'|'failed', 'error', 'metrics', 'wall_s', 'first', 'pid', 'done',
+    'rss_mb'} ('done': the cases this worker process has run, this one included).
     A failure (a CosimError: fmi2Error, a non-finite output; a bad parameter; a missing
     output) is the row's status and message (as `hydroleg simulate` prints it), not an
     exception."""
@@ -74,13 +109,16 @@ def run_case(path: str, params: dict, stop: float, step: float, master: str, out
     first = False
     row = {"status": "ok", "error": "", "metrics": {}, "pid": os.getpid()}
     try:
+        params = dict(params)
+        step, master = float(params.pop("step", step)), str(params.pop("master", master))
         sim, first = _simulation(path)
         sim.set_parameters(params)
         t_start = sim.system.default_experiment.get("startTime", 0.0)   # as simulate_ssp
         result = sim.run(stop, step, master=master, start_time=t_start, keep=True,
                          **options_for(master, options or {}))
-        row["metrics"] = metrics(result, outputs, window)
+        row["metrics"] = metrics(result, outputs, window, reference)
     except Exception as e:    # noqa: BLE001  recorded, the sweep goes on
         row.update(status="failed", error=e.args[0] if isinstance(e, KeyError) and e.args else str(e))
-    row.update(wall_s=time.perf_counter() - t0, first=first)
+    _DONE[0] += 1
+    row.update(wall_s=time.perf_counter() - t0, first=first, done=_DONE[0], rss_mb=rss_mb())
     return row
