@@ -3,6 +3,7 @@
   hydroleg list
   hydroleg build
   hydroleg run NAME|all [--out DIR] [--master M] [--step H] [--fmus pythonfmu|native]
+                        [--full] [--scheduler tcp://HOST:PORT]
                         [--rtol R --atol A --min-step H0 --max-step H1]
   hydroleg simulate SYSTEM.ssp --stop T --step H [--master M] [--out results.csv]
                                 [--param component.variable=value ...]
@@ -143,6 +144,7 @@ def cmd_run(args) -> int:
     common.MASTER_OPTIONS.clear()
     common.MASTER_OPTIONS.update(opts)
     common.FMU_BUILD["build"] = args.fmus
+    common.SWEEPS.update(full=args.full, scheduler=args.scheduler)
     exps = _experiments()
     names = list(exps) if args.name == "all" else [args.name]
     for n in names:
@@ -269,11 +271,14 @@ def cmd_sweep(args) -> int:
         return 2
     if not Path(args.system).exists():
         args.system = _system_archive(args.system, args.fmus)
+    import warnings
     try:
-        r = sweep(args.system, args.stop, args.step, master=args.master, vary=vary, sample=sample,
-                  samples=args.samples, seed=args.seed, outputs=args.output, workers=args.workers,
-                  scheduler=args.scheduler, out=Path(args.out), resume=args.resume, options=opts, oat=oat,
-                  reference=reference, chunk=args.chunk)
+        with warnings.catch_warnings(record=True):     # counted in summary.json, one line below
+            warnings.simplefilter("always")
+            r = sweep(args.system, args.stop, args.step, master=args.master, vary=vary, sample=sample,
+                      samples=args.samples, seed=args.seed, outputs=args.output, workers=args.workers,
+                      scheduler=args.scheduler, out=Path(args.out), resume=args.resume, options=opts, oat=oat,
+                      reference=reference, chunk=args.chunk)
     except (ValueError, FileNotFoundError, OSError) as e:
         print(f"hydroleg: {e}", file=sys.stderr)
         return 2
@@ -282,6 +287,9 @@ def cmd_sweep(args) -> int:
             if s.get("first_case_s") is not None and s.get("per_case_after_first_s") is not None else "")
     print(f"sweep: {s['cases']} cases ({s['ok']} ok, {s['failed']} failed, {s['resumed']} resumed) in "
           f"{s['wall_time_s']:.2f} s wall on {s['cluster']}{cost} -> {args.out}/cases.parquet")
+    if s.get("cases_with_warnings"):
+        print(f"sweep: {s['cases_with_warnings']} case(s) raised warnings (summary.json); the first: "
+              f"{s['warnings'][0]}")
     return 0
 
 
@@ -330,6 +338,9 @@ def main(argv=None) -> int:
                    help="communication step [s] (default: the experiment's own, see README)")
     r.add_argument("--fmus", choices=("pythonfmu", "native"), default="pythonfmu",
                    help="which build of the FMUs the systems use (default pythonfmu; native: plain C, build/native/ssp)")
+    r.add_argument("--full", action="store_true", help="the sweep studies (sweep-*) at their full size, for a cluster")
+    r.add_argument("--scheduler", default=None,
+                   help="tcp://HOST:PORT: the sweep studies run on this dask cluster (default: a LocalCluster)")
     _add_tolerance_options(r)
     r.set_defaults(fn=cmd_run)
     s = sub.add_parser("simulate", help="run any SSP archive")

@@ -8,9 +8,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
-from . import cosim_accuracy, hdu, leg, leg_accuracy, support, sweep_studies
+from . import cosim_accuracy, hdu, leg, leg_accuracy, support, sweep_compensation, sweep_cosim_step, sweep_studies
 
-_MODULES = (hdu, leg, leg_accuracy, cosim_accuracy, support, sweep_studies)
+_MODULES = (hdu, leg, leg_accuracy, cosim_accuracy, support, sweep_studies, sweep_compensation, sweep_cosim_step)
 
 
 @dataclass(frozen=True)

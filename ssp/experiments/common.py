@@ -27,6 +27,9 @@ from .. import packing
 MASTER_OPTIONS: dict = {}
 # Which build of the FMUs the experiments' systems use (packing.BUILDS); `hydroleg run --fmus`.
 FMU_BUILD: dict = {"build": "pythonfmu"}
+# The sweep studies' size and cluster: `hydroleg run --full` (the size for a cluster) and
+# `--scheduler tcp://HOST:PORT` (an existing dask cluster; default a LocalCluster, one worker per core).
+SWEEPS: dict = {"full": False, "scheduler": None}
 
 
 @dataclass

@@ -16,6 +16,7 @@ from .common import Outcome
 from .leg import AMPLITUDE, DEG, ROBUSTNESS, STEP_TIME, _fl_model_defaults, _triple_pole_gains
 
 FL_SAMPLES = 20       # Latin hypercube points per law (the same points for both laws: paired)
+FL_SAMPLES_FULL = 1000   # hydroleg run --full (a cluster)
 FL_SEED = 15
 FL_WINDOW = 1.0       # s of the 1 Hz sine the RMS error is taken over (the last second)
 FL_STOP = STEP_TIME + 0.5 + FL_WINDOW
@@ -23,6 +24,10 @@ FL_STOP = STEP_TIME + 0.5 + FL_WINDOW
 # the gains that make it track our plant (a triple pole at -130 / -180 rad/s; leg-fl-robustness)
 FL_LAWS = {"modified": {},
            "theoretical": {"fl.modified": False, **_triple_pole_gains(130.0, 180.0), "fl.k_jerk_ref": 0.0}}
+
+
+def _fl_samples() -> int:
+    return FL_SAMPLES_FULL if common.SWEEPS["full"] else FL_SAMPLES
 
 
 def _sine_reference() -> dict:
@@ -43,7 +48,7 @@ def _fl_errors(out: Path, master: str, step: float, client) -> tuple[dict, dict,
     errors, summaries, params = {}, {}, []
     for law, fixed in FL_LAWS.items():
         r = sweep(packing.ssp_path("leg-position-fl", common.FMU_BUILD["build"]), stop, step,
-                  master=master, sample=sample, samples=FL_SAMPLES, seed=FL_SEED, outputs=outputs,
+                  master=master, sample=sample, samples=_fl_samples(), seed=FL_SEED, outputs=outputs,
                   fixed={**_sine_reference(), **fixed}, client=client, out=out / law, progress=False,
                   window=FL_WINDOW, options=options_for(master, common.MASTER_OPTIONS))
         bad = [row for row in r.rows if row["status"] != "ok"]
@@ -59,7 +64,7 @@ def sweep_fl_robustness(out: Path, master: str = "jacobi", step: float = 2.5e-4)
     """Monte Carlo (dask sweep) of the FL model's beta_eff, Kd and masses within +-20 %: RMS error of the modified and theoretical laws."""
     from ..sweeps import open_client
     out.mkdir(parents=True, exist_ok=True)
-    client, cleanup, cluster = open_client()
+    client, cleanup, cluster = open_client(scheduler=common.SWEEPS["scheduler"])
     try:
         errors, summaries, params = _fl_errors(out, master, step, client)
     finally:
@@ -82,8 +87,8 @@ def sweep_fl_robustness(out: Path, master: str = "jacobi", step: float = 2.5e-4)
     (out / "cluster.json").write_text(json.dumps({"cluster": cluster, "costs": costs}, indent=2) + "\n")
     tol = {"p_theoretical_worse": (0.5, 1.0), "modified_median_rms_error_deg": (0.0, 2.0)}
     return Outcome("sweep-fl-robustness", metrics, {k: None for k in metrics}, tol, master, step, wall,
-                   FL_STOP * FL_SAMPLES * len(FL_LAWS),
-                   notes={"cases": f"{FL_SAMPLES} Latin hypercube points (seed {FL_SEED}) of the FL model's "
+                   FL_STOP * _fl_samples() * len(FL_LAWS),
+                   notes={"cases": f"{_fl_samples()} Latin hypercube points (seed {FL_SEED}) of the FL model's "
                                    f"{', '.join(ROBUSTNESS)} in [0.8, 1.2] x nominal, the same for both laws; "
                                    "plant unchanged; worse of hip and knee; RMS over the last "
                                    f"{FL_WINDOW:g} s of a 1 Hz sine",

@@ -8,12 +8,15 @@ import os
 import statistics
 import time
 import uuid
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 from .design import Case, Design
 from .store import Store, columns
 from .worker import run_cases
+
+WARNINGS_KEPT = 10     # distinct warning messages in summary.json
 
 
 @dataclass
@@ -111,7 +114,8 @@ def _run_cases(client, todo: list[Case], task: tuple, store: Store, outputs, pro
             for case, r in zip(part, results):
                 row = row_of(case, r, outputs, referenced)
                 store.add(row)
-                timings.append({k: r.get(k) for k in ("wall_s", "first", "pid", "done", "rss_mb")})
+                timings.append({"case": case.index,
+                                **{k: r.get(k) for k in ("wall_s", "first", "pid", "done", "rss_mb", "warnings")}})
                 failed += row["status"] != "ok"
                 if on_row is not None:
                     on_row(row)
@@ -145,6 +149,8 @@ def _timing_summary(timings: list[dict]) -> dict:
     return {"first_case_s": statistics.median(first) if first else None,
             "per_case_after_first_s": statistics.median(later) if later else None,
             "worker_processes": len({t["pid"] for t in timings if t.get("pid")}),
+            "cases_with_warnings": sum(bool(t.get("warnings")) for t in timings),
+            "warnings": list(dict.fromkeys(w for t in timings for w in t.get("warnings") or ()))[:WARNINGS_KEPT],
             **_memory_summary(timings)}
 
 
@@ -236,6 +242,9 @@ def sweep(system: str, stop: float, step: float, *, master: str = "jacobi", vary
                "run": len(timings), "wall_time_s": time.perf_counter() - t0, "cluster": cluster,
                **_timing_summary(timings), **spec}
     store.finish(summary)
+    for t in sorted(timings, key=lambda t: t["case"]):   # the workers' warnings, raised here in case order
+        for w in t.get("warnings") or ():
+            warnings.warn(f"sweep case {t['case']}: {w}", RuntimeWarning, stacklevel=2)
     if out is not None and plots and rows:
         from .plots import plot_sweep
         plot_sweep(Path(out), rows, design, outputs)

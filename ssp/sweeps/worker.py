@@ -12,6 +12,7 @@ import hydroleg.fmus  # noqa: F401  before numpy: keeps OpenBLAS single-threaded
 import math
 import os
 import time
+import warnings
 
 import numpy as np
 
@@ -89,6 +90,16 @@ def rss_mb() -> float:
         return math.nan
 
 
+def linked(params: dict) -> dict:
+    """'a.x+b.y' -> value: the same value for each of the linked names (e.g. a load's stiffness
+    and the compensator's model of it)."""
+    out = {}
+    for key, value in params.items():
+        for name in key.split("+"):
+            out[name.strip()] = value
+    return out
+
+
 def run_cases(path: str, cases: list[tuple[int, dict]], stop: float, step: float, master: str,
               outputs: list[str], options: dict | None = None, window: float | None = None,
               reference: dict | None = None) -> list[dict]:
@@ -101,15 +112,29 @@ def run_cases(path: str, cases: list[tuple[int, dict]], stop: float, step: float
 def run_case(path: str, params: dict, stop: float, step: float, master: str, outputs: list[str],
              options: dict | None = None, window: float | None = None, reference: dict | None = None) -> dict:
     """One case: {'status': 'ok'|'failed', 'error', 'metrics', 'wall_s', 'first', 'pid', 'done',
-    'rss_mb'} ('done': the cases this worker process has run, this one included).
+    'rss_mb', 'warnings'} ('done': the cases this worker process has run, this one included;
+    'warnings': the distinct warnings the case raised, e.g. the adaptive master's).
     A failure (a CosimError: fmi2Error, a non-finite output; a bad parameter; a missing
     output) is the row's status and message (as `hydroleg simulate` prints it), not an
     exception."""
     t0 = time.perf_counter()
-    first = False
     row = {"status": "ok", "error": "", "metrics": {}, "pid": os.getpid()}
+    with warnings.catch_warnings(record=True) as caught:   # the master's RuntimeWarnings: into the row
+        warnings.simplefilter("always")
+        first = _run_into(row, path, params, stop, step, master, outputs, options, window, reference)
+    row["warnings"] = list(dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught))
+    _DONE[0] += 1
+    row.update(wall_s=time.perf_counter() - t0, first=first, done=_DONE[0], rss_mb=rss_mb())
+    return row
+
+
+def _run_into(row: dict, path: str, params: dict, stop: float, step: float, master: str, outputs: list[str],
+              options: dict | None, window: float | None, reference: dict | None) -> bool:
+    """Run one case into ``row`` (metrics, or status 'failed' and its error); True if it was the
+    worker's first case of this archive."""
+    first = False
     try:
-        params = dict(params)
+        params = linked(params)
         step, master = float(params.pop("step", step)), str(params.pop("master", master))
         sim, first = _simulation(path)
         sim.set_parameters(params)
@@ -119,6 +144,4 @@ def run_case(path: str, params: dict, stop: float, step: float, master: str, out
         row["metrics"] = metrics(result, outputs, window, reference)
     except Exception as e:    # noqa: BLE001  recorded, the sweep goes on
         row.update(status="failed", error=e.args[0] if isinstance(e, KeyError) and e.args else str(e))
-    _DONE[0] += 1
-    row.update(wall_s=time.perf_counter() - t0, first=first, done=_DONE[0], rss_mb=rss_mb())
-    return row
+    return first
