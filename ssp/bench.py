@@ -1,6 +1,10 @@
 """`hydroleg bench` / `make bench`: speed figures, measured in one run, written to OUT/bench.json.
 
-Never a test: it prints what it measured and exits 0.  Also
+Never a test: it prints what it measured and exits 0.  Every time of our masters is their
+loop alone (Result.loop_time_s, instantiation and initialisation left out, as the other
+engines' figures leave out theirs).  Per default system (default_systems): its FMUs replayed
+alone from C with their recorded inputs and the share of that limit its default master
+reaches (system_limit).  Also
 <system>_<master>_realtime_factor for hdu-step (1 ms) and leg-position
 (0.25 ms, ten FMUs) under every master of ssp.master.MASTERS, and
 leg_position_{fmpy_ssp,libcosim}_over_ours; the same realtime factors with the
@@ -82,8 +86,8 @@ def _measure_cosim() -> tuple[dict, object]:
             sim = Simulation(read_ssd(folder))
             r = sim.run(SIM_S, STEP, master=HDU_MASTER)
         total = time.perf_counter() - t0
-        if best is None or r.wall_time_s < best[0]["loop_s"]:
-            best = ({"loop_s": r.wall_time_s, "with_setup_s": total}, r)
+        if best is None or r.loop_time_s < best[0]["loop_s"]:
+            best = ({"loop_s": r.loop_time_s, "with_setup_s": total}, r)
     return best
 
 
@@ -196,7 +200,7 @@ def leg_engine_ratios(sim_s: float = 1.0) -> dict:
 
     def once():
         with open_ssp(packing.ssp_path("leg-position")) as folder:
-            return Simulation(read_ssd(folder)).run(sim_s, step, master="jacobi").wall_time_s
+            return Simulation(read_ssd(folder)).run(sim_s, step, master="jacobi").loop_time_s
     ours_s = best_of(once) / sim_s
     return {"leg_position_fmpy_ssp_over_ours": engines["fmpy_ssp_wall_s_per_sim_s"] / ours_s,
             "leg_position_libcosim_over_ours": (engines["libcosim_wall_s_per_sim_s"] / ours_s
@@ -218,17 +222,106 @@ def realtime_factors() -> dict:
                     with warnings.catch_warnings():
                         warnings.simplefilter("ignore", RuntimeWarning)   # forced steps, counted in stats
                         with open_ssp(packing.ssp_path(system, fmus_build)) as folder:
-                            return Simulation(read_ssd(folder)).run(sim_s, step, master=master).wall_time_s
+                            return Simulation(read_ssd(folder)).run(sim_s, step, master=master).loop_time_s
                 tag = "" if fmus_build == "pythonfmu" else "native_"
                 key = f"{system.replace('-', '_')}_{tag}{master.replace('-', '_')}_realtime_factor"
                 try:
-                    res[key] = rt[fmus_build] = sim_s / best_of(once)
+                    loop_s = best_of(once)
+                    res[key] = rt[fmus_build] = sim_s / loop_s
+                    res[key.replace("_realtime_factor", "_us_per_step")] = loop_s / round(sim_s / step) * 1e6
                 except CosimError as e:   # reported, not hidden: the figure is missing for a reason
                     res[key] = None
                     res[key.replace("_realtime_factor", "_error")] = str(e).splitlines()[0][:200]
             if len(rt) == 2:
                 ratios.append(rt["native"] / rt["pythonfmu"])
     res["native_over_pythonfmu_min"] = min(ratios) if ratios else None
+    return res
+
+
+# Every default system: its default master and step (those of its experiments, as in the
+# co-simulation accuracy study), N_LIMIT_STEPS communication steps.
+N_LIMIT_STEPS = 4000
+
+
+def default_systems() -> list[tuple[str, str, float]]:
+    """(system, default master, default step) of every system with a monolithic reference."""
+    from .experiments.cosim_accuracy import CHECKS, STUDIES, study, system_defaults
+    return [(study(n).system, *system_defaults(n)) for n in (*STUDIES, *CHECKS)]
+
+
+def _replay_once(sim: Simulation, r, step: float) -> dict:
+    """Seconds per step of each FMU of ``sim`` alone: instantiated and initialised as the
+    master does it, then setReal + doStep + getReal from C (kernel.time_unit) with the inputs
+    it received in the run ``r`` (row k + 1 holds what was set for step k)."""
+    import ctypes
+    from .masters import lifecycle
+    from .masters.base import Execution, Grid
+    from .masters.failures import Failures
+    from .masters.io import UnitIO
+    from .masters.layout import SignalLayout
+    from .masters.observer import RecordingObserver
+    from .recorder import Recorder
+    n = len(r.time) - 1
+    grid = Grid.of(0.0, n * step, step)
+    layout = SignalLayout.build(sim)
+    observer = RecordingObserver(Recorder(), layout, n)
+    failures = Failures(observer.result, layout.signals)
+    ex = Execution(sim, sim.units, layout, UnitIO(layout, failures), failures, observer, grid)
+    per = {}
+    try:
+        lifecycle.instantiate(sim.units, None, failures, 0.0)
+        lifecycle.initialize(ex, sim.parameter_values, {})
+        for u in sim.units:
+            p = u.ports
+            series = (np.column_stack([r[f"{u.name}.{c}"][1:] for c in p.real_in]) if p.n_real_in
+                      else np.zeros((0, 0)))
+            in_buf = (ctypes.c_double * max(p.n_real_in, 1))()
+            out_buf = (ctypes.c_double * p.n_real_out)()
+            per[u.name] = kernel.time_unit(u.fmu, p.in_vr, in_buf, p.out_vr, out_buf, series, n, step)
+    finally:
+        lifecycle.free_all(sim.units)
+    return per
+
+
+def system_limit(system: str, master: str, step: float, master_keys: bool = True) -> dict:
+    """Per system: its FMUs replayed alone (best of REPEAT each, summed) and the loop of its
+    default master (best of REPEAT), measured alternately: <sys>_fmus_alone_us_per_step,
+    <sys>_share_of_limit (the one over the other), ...; with ``master_keys`` also
+    <sys>_<master>_us_per_step and _realtime_factor (N_LIMIT_STEPS steps)."""
+    key = system.replace("-", "_")
+    m = master.replace("-", "_")
+    n = N_LIMIT_STEPS
+    with open_ssp(packing.ssp_path(system)) as folder:
+        sim = Simulation(read_ssd(folder))
+        runs, per = [], {}
+        for _ in range(REPEAT):   # alternately, so that both see the same load of the machine
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                runs.append(sim.run(n * step, step, master=master))
+            for name, dt in _replay_once(sim, runs[-1], step).items():
+                per[name] = min(dt, per.get(name, dt))
+        r = min(runs, key=lambda x: x.loop_time_s)
+    loop_s = r.loop_time_s / n
+    alone = sum(per.values())
+    res = {f"{key}_default_master": master, f"{key}_step_s": step,
+           f"{key}_fmus_alone_us_per_step": alone * 1e6,
+           f"{key}_fmus_alone_us_per_step_by_fmu": {k: v * 1e6 for k, v in per.items()},
+           f"{key}_share_of_limit": alone / loop_s,
+           f"{key}_master_overhead_us_per_fmu_step": (loop_s - alone) * 1e6 / len(per),
+           f"{key}_setup_ms": (r.wall_time_s - r.loop_time_s) * 1e3}
+    if master_keys:
+        res[f"{key}_{m}_us_per_step"] = loop_s * 1e6
+        res[f"{key}_{m}_realtime_factor"] = step / loop_s
+    return res
+
+
+def limits(rtf: dict) -> dict:
+    """system_limit of every default system; the <sys>_<master> keys that ``rtf``
+    (realtime_factors, every master on hdu-step and leg-position) has are kept from there."""
+    res = {}
+    for system, master, step in default_systems():
+        have = f"{system.replace('-', '_')}_{master.replace('-', '_')}_us_per_step" in rtf
+        res.update(system_limit(system, master, step, master_keys=not have))
     return res
 
 
@@ -325,6 +418,7 @@ def main(out: Path) -> int:
     engines = other_engines()
     leg_engines = leg_engine_ratios()
     rtf = realtime_factors()
+    lim = limits(rtf)
     sweeps = sweep_rates()
     inst = {"native_instantiate_ms": instantiate_ms("native"), "pythonfmu_instantiate_ms": instantiate_ms("pythonfmu")}
     ours_s = cos["loop_s"] / SIM_S
@@ -357,6 +451,7 @@ def main(out: Path) -> int:
         "variable_load_hdu_c_vs_python_speedup": py_s / c_first_s,   # <component>_c_vs_python_speedup
         **leg_engines,
         **rtf,
+        **lim,
         **sweeps,
         **inst,
         "pythonfmu_over_native_instantiate": inst["pythonfmu_instantiate_ms"] / inst["native_instantiate_ms"],

@@ -16,6 +16,8 @@ class Result:
     ``data`` holds the signal named ``columns[i]``.  ``stats``: what the master
     did (at least ``master``, ``accepted`` and ``rejected`` macro steps; the
     adaptive master adds its step sizes and counts, see docs/masters.md).
+    ``wall_time_s``: the whole run (instantiation and initialisation too);
+    ``loop_time_s``: the master's loop over the communication points alone.
     """
 
     time: np.ndarray
@@ -24,6 +26,7 @@ class Result:
     wall_time_s: float = 0.0
     meta: dict = field(default_factory=dict)
     stats: dict = field(default_factory=dict)
+    loop_time_s: float = 0.0
 
     def __post_init__(self):
         self._index = {c: i for i, c in enumerate(self.columns)}

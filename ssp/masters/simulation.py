@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
 from typing import Callable
 
@@ -177,9 +178,12 @@ class Simulation:
             lifecycle.initialize(alg.ex, self.parameter_values, alg.parameter_overrides())
             observer.simulation_initialized(grid.t0)
             alg.initialize(grid.t0)
+            t_loop = time.perf_counter()
             alg.advance(0, grid.n_steps)
+            t_loop = time.perf_counter() - t_loop
             stats = alg.finish()
             res = observer.result()
+            res.loop_time_s = t_loop
             res.stats = dict(stats, master=alg.name)
             done = True
             return res
