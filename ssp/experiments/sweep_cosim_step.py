@@ -125,9 +125,10 @@ def _plot(path: Path, rows: dict, masters: tuple) -> None:
     import matplotlib.pyplot as plt
     fig, axes = plt.subplots(1, len(SYSTEMS), figsize=(5 * len(SYSTEMS), 3.8))
     for ax, name in zip(axes, SYSTEMS):
-        for m in masters:
+        for i, m in enumerate(masters):      # markers and sizes differ: equal masters (jacobi = multirate on the HDU) show
             pts = sorted((r["step_s"], r["nrmse_pct"]) for r in rows[name] if r["master"] == m)
-            ax.plot([p[0] * 1e3 for p in pts], [p[1] for p in pts], marker="o", label=m)
+            ax.plot([p[0] * 1e3 for p in pts], [p[1] for p in pts], marker="os^vD"[i % 5], ms=9 - 1.3 * (i % 5),
+                    ls=("-", "--", ":", "-.")[i % 4], label=m)
         ax.axhline(TARGET_NRMSE_PCT, color="k", lw=0.8, ls="--")
         ax.set_xscale("log")
         ax.set_yscale("log")
