@@ -28,6 +28,7 @@ its default master Gauss-Seidel, 1 kHz communication step, 10 s simulated):
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import time
@@ -364,32 +365,38 @@ def python_vs_c_hdu(hdu_params: dict, t_hdu, u_hdu) -> tuple[float, float]:
     return py_s, c_first_s
 
 
-def sweep_rates(n_cases: int = 200, stop: float = 0.05) -> dict:
+def sweep_rates(n_cases: int = 200, stop: float = 0.05, repeat: int = 3) -> dict:
     """Cases per second of a sweep (hdu-step, ``n_cases`` short cases, a Kp grid) on a warm
-    LocalCluster of 1 and of 2 worker processes, and the sweep's overhead per case on 1 worker
-    over the same cases run in this process by the worker's own code (cached Simulation)."""
+    LocalCluster of 1 and of 2 worker processes, both open, measured alternately ``repeat``
+    times (best of each: both see the same load of the machine), and the sweep's overhead per
+    case on 1 worker over the same cases run in this process by the worker's own code (cached
+    Simulation)."""
     from .sweeps import open_client, sweep
     from .sweeps.worker import run_case
     path = str(packing.ssp_path("hdu-step", "pythonfmu"))
     vary = {"controller.Kp": [0.4 + 1e-3 * i for i in range(n_cases)]}
-    res = {}
-    for n in (1, 2):
-        client, cleanup, _ = open_client(workers=n)
-        try:
-            sweep(path, stop, STEP, vary={"controller.Kp": [0.5] * 4}, outputs=["hdu.F_out"], client=client,
+    clients = {n: open_client(workers=n) for n in (1, 2)}
+    best = {1: math.inf, 2: math.inf}
+    try:
+        for n, (client, _, _) in clients.items():
+            sweep(path, stop, STEP, vary={"controller.Kp": [0.5] * 4 * n}, outputs=["hdu.F_out"], client=client,
                   progress=False)                      # warm: every worker has its Simulation
-            t0 = time.perf_counter()
-            sweep(path, stop, STEP, vary=vary, outputs=["hdu.F_out"], client=client, progress=False)
-            res[n] = (time.perf_counter() - t0) / n_cases
-        finally:
+        for _ in range(repeat):
+            for n, (client, _, _) in clients.items():
+                t0 = time.perf_counter()
+                sweep(path, stop, STEP, vary=vary, outputs=["hdu.F_out"], client=client, progress=False)
+                best[n] = min(best[n], (time.perf_counter() - t0) / n_cases)
+    finally:
+        for _, cleanup, _ in clients.values():
             cleanup()
     run_case(path, {"controller.Kp": 0.5}, stop, STEP, "jacobi", ["hdu.F_out"])
     t0 = time.perf_counter()
     for kp in vary["controller.Kp"]:
         run_case(path, {"controller.Kp": kp}, stop, STEP, "jacobi", ["hdu.F_out"])
     local = (time.perf_counter() - t0) / n_cases
-    return {"sweep_cases_per_s_1_worker": 1.0 / res[1], "sweep_cases_per_s_2_workers": 1.0 / res[2],
-            "sweep_case_in_process_ms": local * 1e3, "sweep_per_case_overhead_ms": (res[1] - local) * 1e3}
+    return {"sweep_cases_per_s_1_worker": 1.0 / best[1], "sweep_cases_per_s_2_workers": 1.0 / best[2],
+            "sweep_speedup_2_over_1_workers": best[1] / best[2],
+            "sweep_case_in_process_ms": local * 1e3, "sweep_per_case_overhead_ms": (best[1] - local) * 1e3}
 
 
 def main(out: Path) -> int:
