@@ -47,6 +47,22 @@ static int advance_rk4(hl_ode *o, hl_rhs f, void *m, double t, double dt, double
     return HL_OK;
 }
 
+/* The sub-step after an accepted one of size hs with error norm err:
+ * hs min(5, 0.9 err^(-1/3)), at most h_max.  Where that reaches h_max anyway
+ * (err <= (0.9 hs / h_max)^3 and 5 hs >= h_max: a core whose step h_max
+ * bounds, e.g. a valve or the HDU at rest) the pow() is skipped: it was a
+ * large part of such a sub-step's cost. */
+static double next_step(const hl_ode *o, double hs, double err)
+{
+    if (5.0 * hs >= o->h_max) {
+        const double r = 0.9 * hs / o->h_max;
+        if (err <= r * r * r) return o->h_max;
+    }
+    double fac = err > 1e-10 ? 0.9 * pow(err, -1.0 / 3.0) : 5.0;
+    if (fac > 5.0) fac = 5.0;
+    return hs * fac;
+}
+
 int hl_ode_advance(hl_ode *o, hl_rhs f, void *m, double t, double dt, double *x)
 {
     if (dt <= 0.0) return HL_OK;
@@ -93,11 +109,9 @@ int hl_ode_advance(hl_ode *o, hl_rhs f, void *m, double t, double dt, double *x)
             memcpy(x, xn, (size_t)n * sizeof(double));
             memcpy(k1, k4, (size_t)n * sizeof(double));
             o->n_steps += 1;
-            double fac = err > 1e-10 ? 0.9 * pow(err, -1.0 / 3.0) : 5.0;
-            if (fac > 5.0) fac = 5.0;
             /* a truncated final step says nothing about the step the
              * dynamics allow: keep the previous proposal then */
-            if (!last || hs >= h) h = hs * fac;
+            if (!last || hs >= h) h = next_step(o, hs, err);
             if (h > o->h_max) h = o->h_max;
         } else {
             o->n_rejected += 1;

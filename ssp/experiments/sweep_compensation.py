@@ -155,11 +155,11 @@ def sweep_hdu_compensation(out: Path, master: str = "gauss-seidel", step: float 
 
 
 def _write(out: Path, points, lines, cluster, summary) -> None:
-    with open(out / "load_grid.csv", "w") as fh:
+    with open(out / "results.csv", "w") as fh:      # the load grid, one row per load point
         cols = list(points[0])
-        fh.write(",".join(c.split("+")[0] for c in cols) + "\n")
-        for p in points:
-            fh.write(",".join(repr(float(p[c])) for c in cols) + "\n")
+        fh.write(",".join(["case", *(c.split("+")[0] for c in cols)]) + "\n")
+        for i, p in enumerate(points):
+            fh.write(",".join([str(i), *(repr(float(p[c])) for c in cols)]) + "\n")
     with open(out / "frequency.csv", "w") as fh:
         fh.write("load,freq_hz,uncompensated_nrmse_pct,compensated_nrmse_pct,ratio\n")
         for load, rows in lines.items():

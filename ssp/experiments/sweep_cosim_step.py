@@ -110,12 +110,11 @@ def sweep_cosim_step(out: Path, master: str | None = None, step: float | None = 
 
 
 def _write(out: Path, rows: dict, cluster: dict) -> None:
-    with open(out / "nrmse.csv", "w") as fh:
-        fh.write("system,master,step_s,status,nrmse_pct,error\n")
-        for name in SYSTEMS:
-            for r in rows[name]:
-                err = r["error"].replace('"', "'").replace("\n", " ")
-                fh.write(f'{name},{r["master"]},{r["step_s"]!r},{r["status"]},{r["nrmse_pct"]!r},"{err}"\n')
+    with open(out / "results.csv", "w") as fh:
+        fh.write("case,system,master,step_s,status,nrmse_pct,error\n")
+        for i, r in enumerate(r for name in SYSTEMS for r in rows[name]):
+            err = r["error"].replace('"', "'").replace("\n", " ")
+            fh.write(f'{i},{r["system"]},{r["master"]},{r["step_s"]!r},{r["status"]},{r["nrmse_pct"]!r},"{err}"\n')
     (out / "cluster.json").write_text(json.dumps({"cluster": cluster}, indent=2) + "\n")
 
 

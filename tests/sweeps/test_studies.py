@@ -60,7 +60,7 @@ def test_compensation_grid_agrees_with_serial_runs_and_the_compensator_helps_lin
     assert o.metrics["grid_stiff_linear_ratio"] == pytest.approx(ratio, rel=1e-9)
     assert o.metrics["stiff_sine3hz_compensated_over_uncompensated"] == pytest.approx(ratio, rel=1e-9)
     # physics: on a linear load (M = N = 0) the compensator knows the whole load, so it helps everywhere
-    lines = (tmp_path / "load_grid.csv").read_text().splitlines()
+    lines = (tmp_path / "results.csv").read_text().splitlines()
     head = lines[0].split(",")
     rows = [dict(zip(head, map(float, line.split(",")))) for line in lines[1:]]
     assert len(rows) == o.metrics["grid_points"] == 81
@@ -92,12 +92,12 @@ def test_cosim_step_sweep_agrees_with_cosim_accuracy(tmp_path, monkeypatch):
     assert m["hdu_gauss_seidel_max_step_within_1pct_s"] == 4e-3
     assert m["leg_jacobi_max_step_within_1pct_s"] == 2.5e-4
     assert m["leg_gauss_seidel_max_step_within_1pct_s"] == 1e-3
-    lines = (tmp_path / "nrmse.csv").read_text().splitlines()
+    lines = (tmp_path / "results.csv").read_text().splitlines()
     assert len(lines) == 1 + 2 * (len(cosim_accuracy.STUDIES["hdu"].steps) + 2)
     ref = cosim_accuracy.reference("leg")
     own = cosim_accuracy.run_one("leg", "gauss-seidel", 1e-3, ref)
-    mine = [line for line in lines if line.startswith("leg,gauss-seidel,0.001,")][0]
-    assert float(mine.split(",")[4]) == pytest.approx(own.nrmse, rel=1e-6)
+    mine = [line.split(",", 1)[1] for line in lines[1:] if line.split(",")[1:4] == ["leg", "gauss-seidel", "0.001"]]
+    assert float(mine[0].split(",")[4]) == pytest.approx(own.nrmse, rel=1e-6)
 
 
 def test_run_full_and_scheduler_reach_the_sweep_studies(tmp_path, monkeypatch):
