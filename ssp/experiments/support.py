@@ -271,73 +271,182 @@ def contact_law_peak(m: float, v0: float, leg: dict, f_net: float = 0.0, dt: flo
 # transmission lines fed their start-of-step value under Gauss-Seidel (their full hose volume), the
 # first peak changes by -6.2 % from 0.25 to 0.125 ms and by -3.5 % from 0.125 to 0.0625 ms
 PHASES_STEP = STEP / 2
+DROPS_MM = (10.0, 20.0, 40.0)        # drop heights of the landing checks (the system's own: 20 mm)
+HOIST_LIFT_S = 1.5                   # hoist.step_time: the pull that ends the support phase
+RINGING_DELAY_S, RINGING_WINDOW_S, RINGING_MEAN_S = 0.05, 0.3, 0.025
+LAW_TOL_PCT = 3.0                    # recorded peak vs the law on the recorded penetration / rate
+
+
+def phases_leg() -> dict:
+    return {**_leg_defaults(), **_ssv(ROOT / "ssp" / "systems" / "leg-support-phases" / "leg.ssv")}
+
+
+def drop_ground(leg: dict, drop_mm: float) -> float:
+    """y_ground that puts the ground drop_mm below the foot at the start pose."""
+    q1, q2 = leg["q_hip_start"], leg["q_knee_start"]
+    foot_y = -leg["l_femur"] * math.cos(q1) - leg["l_tibia"] * math.cos(q1 + q2)
+    return foot_y - drop_mm * 1e-3
+
+
+def hunt_crossley(leg: dict, d, d_dot):
+    """The normal law of leg_mechanics.c on a penetration d [m] and its rate d_dot [m/s] (>= 0)."""
+    d, d_dot = np.asarray(d, float), np.asarray(d_dot, float)
+    dr = leg["d_ref_ground"]
+    if leg["hunt_crossley"]:
+        F = leg["k_ground"] * dr * (np.maximum(d, 0.0) / dr) ** leg["n_ground"] * (1.0 + 1.5 * leg["alpha_ground"] * d_dot)
+    else:
+        F = leg["k_ground"] * d + leg["c_ground"] * d_dot
+    return np.where(d > 0.0, np.maximum(F, 0.0), 0.0)
+
+
+def landing_metrics(r, leg: dict) -> dict:
+    """Contact changes after the first touch-down until the hoist pulls, whether the foot is still
+    down then, the first touch-down's peak ground force and the contact law on the recorded
+    penetration and its rate (central differences) at that sample."""
+    t, c = r.time, np.asarray(r["leg.contact"])
+    changes = t[1:][np.diff(c) != 0]
+    land = changes[changes < HOIST_LIFT_S]
+    k0 = int(np.argmax(c > 0.5))
+    w = (t >= t[k0]) & (t < t[k0] + 0.05)
+    F = np.asarray(r["leg.F_ground"])
+    kp = int(np.flatnonzero(w)[np.argmax(F[w])])
+    pen = np.asarray(r["leg.penetration"])
+    law = float(hunt_crossley(leg, pen[kp], np.gradient(pen, t)[kp]))
+    kl = int(np.searchsorted(t, HOIST_LIFT_S - 1e-9)) - 1
+    return {"touchdown_time_s": float(land[0]) if len(land) else math.nan,
+            "contact_changes_after_touchdown": float(max(len(land) - 1, 0)),
+            "in_contact_at_hoist_pull": float(c[kl] > 0.5),
+            "impact_velocity_m_s": float(-r["leg.v_body"][k0 - 1]),
+            "peak_ground_force_N": float(F[kp]), "peak_contact_law_N": law,
+            "peak_vs_contact_law_pct": (float(F[kp]) / law - 1.0) * 100.0 if law > 0 else math.nan,
+            "peak_penetration_um": float(pen[kp] * 1e6)}
+
+
+def ringing_after_stop(r, leg: dict) -> dict:
+    """Hip force ringing after the hoist brings the body to its upper stop: the largest deviation of
+    cyl_hip.F_hydraulic from its 25 ms moving mean in [t_stop + 50 ms, t_stop + 350 ms]."""
+    t, y = r.time, np.asarray(r["leg.y_body"])
+    hit = np.flatnonzero(y >= leg["y_body_max"] - 5e-4)
+    if not len(hit):
+        return {"hoist_stop_time_s": math.nan, "hip_ringing_after_stop_N": math.nan}
+    ts = float(t[hit[0]])
+    F = np.asarray(r["cyl_hip.F_hydraulic"])
+    n = max(1, int(round(RINGING_MEAN_S / (t[1] - t[0]))))
+    mean = np.convolve(F, np.ones(n) / n, mode="same")
+    w = (t >= ts + RINGING_DELAY_S) & (t <= ts + RINGING_DELAY_S + RINGING_WINDOW_S) & (t <= t[-1] - RINGING_MEAN_S)
+    shock = (t >= ts) & (t < ts + RINGING_DELAY_S)
+    return {"hoist_stop_time_s": ts, "hip_force_swing_at_stop_N": float(np.ptp(F[shock])) / 2.0,
+            "hip_ringing_after_stop_N": float(np.max(np.abs(F[w] - mean[w])))}
+
+
+def _first_peak(res) -> float:
+    ci = np.asarray(res["leg.contact"])
+    k = int(np.argmax(ci > 0.5))
+    w = (res.time >= res.time[k]) & (res.time < res.time[k] + 0.03)
+    return float(np.max(np.asarray(res["leg.F_ground"])[w]))
+
+
+def _drop_checks(runs: dict, leg: dict, W: float) -> tuple[dict, dict]:
+    metrics, tol = {}, {}
+    for h, r in runs.items():
+        pre = f"drop{h:g}mm_"
+        m = {**landing_metrics(r, leg), **ringing_after_stop(r, leg)}
+        metrics.update({pre + k: v for k, v in m.items()})
+        tol[pre + "contact_changes_after_touchdown"] = (0.0, 2.0)
+        tol[pre + "in_contact_at_hoist_pull"] = (1.0, 1.0)
+        tol[pre + "peak_vs_contact_law_pct"] = (-LAW_TOL_PCT, LAW_TOL_PCT)
+        tol[pre + "hip_ringing_after_stop_N"] = (0.0, 0.1 * W)
+    return metrics, tol
 
 
 def support_phases(out: Path, master: str = "gauss-seidel", step: float = PHASES_STEP) -> Outcome:
     """Swing -> touch-down -> support -> lift-off -> swing (ssp/systems/leg-support-phases).
 
-    The body hangs on a hoist with 0.9 W and falls 20 mm onto rigid (Hunt-Crossley) ground,
-    bounces, stands; at 1.5 s the hoist pulls 1.3 W and the foot lifts off.  The hip is
-    position controlled in swing and force controlled (F_ref = 0: IMC + compensators) in
-    support, ModeSwitch blending on the contact.  Checked: the contact never pulls, the
-    first touch-down peak converges with the step (0.125 vs 0.0625 ms within 5 %: no
-    numerical spike), the phases happen, the swing pose is held."""
+    The body hangs on a hoist with 0.9 W and falls 10, 20 (the system's own) and 40 mm onto rigid
+    (Hunt-Crossley) ground and stands; at 1.5 s the hoist pulls 1.3 W, the foot lifts off and
+    the body runs into the slider's upper stop.  The hip is position controlled in swing and force
+    controlled (F_ref = 0: IMC + compensators) in support, ModeSwitch blending on the contact; both
+    joints have dynamic pressure feedback (LoadCompensator knee_pf / hip_pf) on critically lapped
+    servo valves.  Checked per drop: at most two contact changes after the first touch-down and
+    the foot down when the hoist pulls; the peak ground force equals the contact law on the
+    recorded penetration and its rate within 3 %; the hip force rings less than 10 % of the
+    weight 50 ms after the body reaches the stop.  Also: the contact never pulls, the first
+    peak converges with the step (0.125 vs 0.0625 ms within 5 %), lift-off, the swing pose held."""
     stop = 2.5
-    leg = {**_leg_defaults(), **_ssv(ROOT / "ssp" / "systems" / "leg-support-phases" / "leg.ssv")}
+    leg = phases_leg()
+    W = (leg["m_body"] + leg["m_femur"] + leg["m_tibia"]) * leg["g"]
     runs, wall = {}, 0.0
-    for h in (step, step / 2):
-        run = simulate("leg-support-phases", {}, stop, h, master)
+    for h in DROPS_MM:
+        ov = {} if h == 20.0 else {"leg.y_ground": drop_ground(leg, h)}
+        run = simulate("leg-support-phases", ov, stop, step, master)
         runs[h], wall = run.result, wall + run.wall_time_s
-    r = runs[step]
+    fine = simulate("leg-support-phases", {}, stop, step / 2, master)
+    wall += fine.wall_time_s
+    r = runs[20.0]
     t, F, c = r.time, r["leg.F_ground"], r["leg.contact"]
     changes = t[1:][np.diff(c) != 0]
-    td = float(changes[0]) if len(changes) else math.nan
-    lifts = [x for x in changes[1:] if x > 1.5]
-    lo = float(lifts[0]) if lifts else math.nan
-    k0 = int(np.argmax(c > 0.5))
-    v0 = float(-r["leg.v_body"][k0 - 1])
-
-    def first_peak(res):
-        ci = np.asarray(res["leg.contact"])
-        k = int(np.argmax(ci > 0.5))
-        w = (res.time >= res.time[k]) & (res.time < res.time[k] + 0.03)
-        return float(np.max(np.asarray(res["leg.F_ground"])[w]))
-    peak, peak_fine = first_peak(runs[step]), first_peak(runs[step / 2])
-    W = (leg["m_body"] + leg["m_femur"] + leg["m_tibia"]) * leg["g"]
+    lifts = [x for x in changes if x > HOIST_LIFT_S]
+    v0 = float(-r["leg.v_body"][int(np.argmax(c > 0.5)) - 1])
+    peak, peak_fine = _first_peak(r), _first_peak(fine.result)
     f_net = W - _ssv(ROOT / "ssp" / "systems" / "leg-support-phases" / "hoist.ssv")["offset"]
-    law_rigid = contact_law_peak(W / leg["g"], v0, leg, f_net)
-    law_tibia = contact_law_peak(leg["m_tibia"], v0, leg)
     w_sw = np.asarray(r["switch.w"]) < 1e-3
     swing_err = float(np.degrees(np.max(np.abs(np.asarray(r["leg.q_hip"])[w_sw] - leg["q_hip_start"]))))
-    stance = (t > 1.2) & (t < 1.5) & (np.asarray(r["switch.w"]) > 0.999)
-    metrics = {"touchdown_time_s": td, "liftoff_time_s": lo, "contact_changes": float(len(changes)),
+    stance = (t > 1.2) & (t < HOIST_LIFT_S) & (np.asarray(r["switch.w"]) > 0.999)
+    metrics = {"touchdown_time_s": float(changes[0]) if len(changes) else math.nan,
+               "liftoff_time_s": float(lifts[0]) if lifts else math.nan, "contact_changes": float(len(changes)),
                "impact_velocity_m_s": v0, "touchdown_peak_force_N": peak,
                "touchdown_peak_force_half_step_N": peak_fine,
                "touchdown_peak_step_change_pct": (peak / peak_fine - 1.0) * 100.0,
-               "contact_law_peak_rigid_leg_N": law_rigid, "contact_law_peak_tibia_alone_N": law_tibia,
-               "min_ground_force_N": float(np.min(F)),
+               "contact_law_peak_rigid_leg_N": contact_law_peak(W / leg["g"], v0, leg, f_net),
+               "contact_law_peak_tibia_alone_N": contact_law_peak(leg["m_tibia"], v0, leg),
+               "min_ground_force_N": float(min(np.min(np.asarray(x["leg.F_ground"])) for x in runs.values())),
                "swing_hip_angle_error_max_deg": swing_err,
                "support_hip_force_rms_N": float(np.sqrt(np.mean((np.asarray(r["cyl_hip.F_hydraulic"])[stance]
                                                                  - np.asarray(r["ref_force.y"])[stance]) ** 2)))
                if stance.any() else math.nan,
-               "body_height_after_liftoff_mm": float(r["leg.y_body"][-1] * 1e3)}
+               "body_height_after_liftoff_mm": float(r["leg.y_body"][-1] * 1e3), "body_weight_N": W}
     tol = {"min_ground_force_N": (0.0, 1e9), "touchdown_peak_step_change_pct": (-5.0, 5.0),
            "swing_hip_angle_error_max_deg": (0.0, 2.0), "touchdown_time_s": (0.1, 0.4),
            "liftoff_time_s": (1.5, 1.7)}
+    dm, dt_ = _drop_checks(runs, leg, W)
+    metrics.update(dm)
+    tol.update(dt_)
+    _phases_output(out, runs)
+    return Outcome("support-phases", metrics, {k: None for k in metrics}, tol, master, step, wall,
+                   (len(DROPS_MM) + 1) * stop, notes=PHASES_NOTES)
+
+
+PHASES_NOTES = {
+    "peak": "first touch-down, from the recorded F_ground (communication points); contact_law_*: the "
+            "ground law alone on a rigid mass (the whole rig, or the tibia alone), landing at the "
+            "measured impact velocity; dropNmm_peak_contact_law_N: the Hunt-Crossley law of leg_mechanics.c "
+            "evaluated here on the recorded penetration and its rate (central differences) at the peak sample",
+    "landing": "dropNmm_contact_changes_after_touchdown: contact changes after the first touch-down "
+               "before the hoist pulls (1.5 s); 0 = lands and stays down",
+    "ringing": "dropNmm_hip_ringing_after_stop_N: max |F_hip - its 25 ms moving mean| from 50 to 350 ms "
+               "after the body reaches the slider's upper stop; checked below 10 % of body_weight_N",
+    "bouncing_cause": "before this change the foot bounced 7 times (contact_changes 16): the knee, held by "
+                      "paper 001's proportional valve (0.1 mm overlap, 37 Hz, 1.6 ms solenoid lag) whose "
+                      "spool stays inside the overlap during the 25 ms contact, is a locked hydraulic "
+                      "spring (about 4.5e5 N/m at the body) that returns 79 % of the impact velocity; "
+                      "docs: ssp/systems/leg-support-phases/README.md"}
+
+
+def _phases_output(out: Path, runs: dict) -> None:
+    r = runs[20.0]
+    t = r.time
     out.mkdir(parents=True, exist_ok=True)
     write_columns_csv(out / "results.csv", t, {c_: np.asarray(r[c_]) for c_ in (
-        "leg.y_body", "leg.F_ground", "leg.contact", "switch.w", "leg.q_hip", "leg.q_knee",
-        "cyl_hip.F_hydraulic", "ref_force.y")})
+        "leg.y_body", "leg.F_ground", "leg.contact", "leg.penetration", "switch.w", "leg.q_hip", "leg.q_knee",
+        "cyl_hip.F_hydraulic", "cyl_knee.F_hydraulic", "ref_force.y")})
     plot(out / "support_phases.png", t, [
-        ("body height [mm]", {"y_body": np.asarray(r["leg.y_body"]) * 1e3}, ""),
-        ("force [N]", {"F_ground": F, "F_hip": r["cyl_hip.F_hydraulic"]}, ""),
+        ("body height [mm]", {f"y_body, drop {h:g} mm": np.asarray(x["leg.y_body"]) * 1e3
+                              for h, x in runs.items() if len(x.time) == len(t)}, ""),
+        ("force [N]", {"F_ground": r["leg.F_ground"], "F_hip": r["cyl_hip.F_hydraulic"],
+                       "F_knee": r["cyl_knee.F_hydraulic"]}, ""),
         ("hip angle [deg]", {"q_hip": np.degrees(r["leg.q_hip"])}, ""),
-        ("mode", {"contact": c, "w (1 = force control)": r["switch.w"]}, "")],
-        "support-phases: swing -> touch-down -> support -> lift-off")
-    return Outcome("support-phases", metrics, {k: None for k in metrics}, tol, master, step, wall, 2 * stop,
-                   notes={"peak": "first touch-down, from the recorded F_ground (communication points); "
-                                  "contact_law_*: the ground law alone on a rigid mass (the whole rig, or the "
-                                  "tibia alone), landing at the measured impact velocity"})
+        ("mode", {"contact": r["leg.contact"], "w (1 = force control)": r["switch.w"]}, "")],
+        "support-phases: swing -> touch-down -> support -> lift-off (20 mm drop unless named)")
 
 
 EXPERIMENTS = {"imc-identify": imc_identify, "imc-force": imc_force, "imc-epsilon": imc_epsilon,
