@@ -166,7 +166,49 @@ def _sine_cases(f, rig, rig_ov, x_col, step, master, metrics, sines):
     for pv in ("peak", "valley"):
         metrics[f"sine{f}hz_{pv}_difference{rig}_mm"] = (metrics[f"sine{f}hz_{pv}_constant{rig}_mm"]
                                                          - metrics[f"sine{f}hz_{pv}_variable{rig}_mm"])
+    # paper 002's Fig. 13 plotted with compression negative: its "peak" is our smallest
+    # compression (our valley), its "valley" our largest (our peak); see SINE_CONVENTION_NOTE
+    metrics[f"sine{f}hz_peak_difference_compression_negative{rig}_mm"] = metrics[f"sine{f}hz_valley_difference{rig}_mm"]
+    metrics[f"sine{f}hz_valley_difference_compression_negative{rig}_mm"] = metrics[f"sine{f}hz_peak_difference{rig}_mm"]
     return t_s, wall
+
+
+SINE_CONVENTION_NOTE = (
+    "Paper 002 eq. 3-6: x_F is the displacement caused by the output force F (1000 +/- 500 N, "
+    "pushing: compression), and the load stiffens with it (K = K0 + M x^3, B = Bp0 + N x^2). The "
+    "variable and the constant curve therefore differ most at the largest compression (1 Hz, quasi "
+    "static: 1.5 - 0.885 = 0.615 mm) and least at the smallest (0.5 - 0.457 = 0.043 mm). The paper "
+    "calls the large difference (0.47 / 0.37 / 0.16 mm) 'valley' and the small one (0.083 / 0.117 / "
+    "0.152 mm) 'peak': Fig. 13 plots compression negative. With that reading (*_compression_negative_*) "
+    "the ordering at 1 and 3 Hz and both trends with frequency match (checked: "
+    "sine_trends_matched_compression_negative = 4 of 4; as plotted by us, 0 of 4). The sizes match "
+    "within +-30 % in 3 of 6 (peak 3 / 5 Hz, valley 1 Hz); the 5 Hz valley is 2.6x the paper's, "
+    "and the paper's own 5 Hz figures are inconsistent with its means: (peak + valley) / 2 = "
+    "0.156 mm against a mean difference of 0.942 - 0.704 = 0.238 mm (for near-symmetric curves the "
+    "two agree: 1 Hz 0.277 vs 0.285, 3 Hz 0.244 vs 0.264; ours 0.323 vs 0.300). Not checked in size.")
+SETTLING_NOTE = (
+    "Settling to 2 %: the load law's own time constant is Bp0 / K0 = 50 ms (constant load: about 4 tau "
+    "= 200 ms; ours 174 ms; variable, stiffer and with more damping: 95 ms). The paper's 531 / 1077 ms "
+    "are 5.6x / 6.2x ours, but their ratio (2.03) matches the load law's (ours 1.83, checked within "
+    "+-30 %), so the ratio does not point at the rig's loop. The emulated rig (Kp_sim 20, Ki_sim 3, "
+    "velocity feedforward) follows eq. 6 within 1 %; without the feedforward it creeps (no 2 % "
+    "settling within 1.5 s, ratio about 1); Bp0 x 6 gives 628-875 / 930 ms but makes the sine "
+    "differences at both extremes nearly equal, against the paper's 1 Hz 0.47 / 0.083 mm. Not "
+    "explained: an unmodelled slow element of the paper's rig or a different start of its time "
+    "count (Fig. 12a, the load force, is lost).")
+
+
+def _sine_trend_matches(metrics: dict, rig: str, key: str) -> float:
+    """How many of the paper's four sine signatures our differences show under a convention:
+    valley > peak at 1 and at 3 Hz, peak rising and valley falling from 1 to 5 Hz."""
+    p = _PAPER_VARIABLE_LOAD
+    pk = [metrics[f"sine{f}hz_peak_difference{key}{rig}_mm"] for f in (1, 3, 5)]
+    vl = [metrics[f"sine{f}hz_valley_difference{key}{rig}_mm"] for f in (1, 3, 5)]
+    ppk = [p[f"sine{f}hz_peak_difference_mm"] for f in (1, 3, 5)]
+    pvl = [p[f"sine{f}hz_valley_difference_mm"] for f in (1, 3, 5)]
+    signs = [(vl[0] > pk[0]) == (pvl[0] > ppk[0]), (vl[1] > pk[1]) == (pvl[1] > ppk[1]),
+             (pk[2] > pk[0]) == (ppk[2] > ppk[0]), (vl[2] < vl[0]) == (pvl[2] < pvl[0])]
+    return float(sum(signs))
 
 
 def _variable_load_checks(metrics: dict) -> tuple[dict, dict]:
@@ -186,6 +228,19 @@ def _variable_load_checks(metrics: dict) -> tuple[dict, dict]:
     for c in _CHAR:   # the emulated rig must hold the force (no limit cycle)
         tol[f"force_ripple_{c}_emulated_N"] = (0.0, 20.0)
         paper[f"force_ripple_{c}_emulated_N"] = None
+    for rig in _RIGS:
+        for f in (1, 3, 5):
+            for pv in ("peak", "valley"):
+                k = f"sine{f}hz_{pv}_difference_compression_negative{rig}_mm"
+                paper[k], tol[k] = _PAPER_VARIABLE_LOAD[f"sine{f}hz_{pv}_difference_mm"], None
+        for conv, key in (("compression_negative", "_compression_negative"), ("as_plotted", "")):
+            m = f"sine_trends_matched_{conv}{rig}"
+            metrics[m] = _sine_trend_matches(metrics, rig, key)
+            paper[m], tol[m] = 4.0, ((4.0, 4.0) if conv == "compression_negative" else None)
+        r = f"settling_time_ratio_constant_over_variable{rig}"
+        metrics[r] = metrics[f"settling_time_constant{rig}_ms"] / metrics[f"settling_time_variable{rig}_ms"]
+        paper[r] = _PAPER_VARIABLE_LOAD["settling_time_constant_ms"] / _PAPER_VARIABLE_LOAD["settling_time_variable_ms"]
+        tol[r] = (0.7 * paper[r], 1.3 * paper[r])
     return paper, tol
 
 
@@ -241,7 +296,8 @@ def hdu_variable_load(out: Path, master: str = "gauss-seidel", step: float = 1e-
                           "steady_window_s": [2.8, 3.0], "sine_window_s": [1.0, 3.0],
                           "emulated": "*_emulated_*: the rig of Fig. 10/11 (VariableLoadHDU emulated_load = true, "
                                       "Table 2's L0 = 20 mm, Ps = 7 MPa, Kp = 20, K1 = 3 as Ki); displacement x_sim "
-                                      "of the load simulation HDU"})
+                                      "of the load simulation HDU",
+                          "sine_convention": SINE_CONVENTION_NOTE, "settling": SETTLING_NOTE})
 
 
 DEFAULT_MASTER = {"hdu-step": "gauss-seidel", "hdu-compensation": "gauss-seidel", "hdu-variable-load": "gauss-seidel"}
