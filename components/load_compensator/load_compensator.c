@@ -16,6 +16,7 @@
  * (the 1/2 comes from the valve's edge equations, hl_valve.h; the drop is
  * floored at 5 % of ps - p0).  The filter is discretised by Tustin at Ts and
  * run as a direct-form-II-transposed difference equation.
+ * rigid_load: G3 = 0, q_c = -Ap s F / (B_pD s + K_D) (dynamic pressure feedback).
  */
 #include "LoadCompensator_vars.h"
 
@@ -78,9 +79,15 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
     const double *p = params;
     double num[MAXN + 1] = {0}, den[MAXN + 1] = {0}, tmp[MAXN + 1];
     /* ascending powers of s */
-    num[0] = 0.0; num[1] = p[P_Ap] * (p[P_K_D] - p[P_K]); num[2] = p[P_Ap] * (p[P_B_pD] - p[P_Bp]);
-    den[0] = p[P_K] * p[P_K_D]; den[1] = p[P_Bp] * p[P_K_D] + p[P_K] * p[P_B_pD]; den[2] = p[P_Bp] * p[P_B_pD];
     int nn = 3, nd = 3;
+    if (p[P_rigid_load] != 0.0) {   /* G3 = 0: q_c = -Ap s Gd F */
+        num[0] = 0.0; num[1] = -p[P_Ap];
+        den[0] = p[P_K_D]; den[1] = p[P_B_pD];
+        nn = nd = 2;
+    } else {
+        num[0] = 0.0; num[1] = p[P_Ap] * (p[P_K_D] - p[P_K]); num[2] = p[P_Ap] * (p[P_B_pD] - p[P_Bp]);
+        den[0] = p[P_K] * p[P_K_D]; den[1] = p[P_Bp] * p[P_K_D] + p[P_K] * p[P_B_pD]; den[2] = p[P_Bp] * p[P_B_pD];
+    }
     if (p[P_full_form] != 0.0) {
         const double v1[2] = {1.0, 1.0 / p[P_Kvf]};
         const double w = p[P_omega_mf], z = p[P_zeta_mf];

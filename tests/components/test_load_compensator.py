@@ -54,6 +54,28 @@ def test_compensation_flow_equals_tustin_discretised_eq2(raw_fmu, full, load):
     assert r[:, 2] == pytest.approx(r[:, 1], rel=1e-12)  # u_in = 0
 
 
+@pytest.mark.parametrize("full", [False, True])
+def test_rigid_load_is_dynamic_pressure_feedback(raw_fmu, full):
+    """rigid_load: G3 = 0, q_c = -Ap s Gd F (times the valve inverse in the full form); Bp, K unused."""
+    KD, BpD = 5e5, 5e4
+    c = raw_fmu("LoadCompensator", {"rigid_load": True, "K_D": KD, "B_pD": BpD, "K": 1.0, "Bp": 1.0,
+                                    "full_form": full})
+    t = np.arange(300) * P["Ts"]
+    F = 1000.0 + 500.0 * np.sin(2 * math.pi * 5 * t)
+    r = drive(c, F)
+    s = control.tf("s")
+    g = -P["Ap"] * s / (BpD * s + KD)
+    if full:
+        w, z = P["omega_mf"], P["zeta_mf"]
+        g = g * (s / P["Kvf"] + 1) * (s * s / w ** 2 + 2 * z * s / w + 1) / (P["tau_f"] * s + 1) ** 3
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        _, q = control.forced_response(control.c2d(g, P["Ts"], "tustin"), T=t, U=F)
+    assert np.max(np.abs(r[:, 0] - q)) < 1e-7 * np.max(np.abs(q))
+    if not full:   # a rising force makes the piston yield: negative flow (retraction)
+        assert r[5, 0] < 0.0
+
+
 def test_desired_load_needs_no_compensation(raw_fmu):
     c = raw_fmu("LoadCompensator", {"K": P["K_D"], "Bp": P["B_pD"]})
     r = drive(c, np.linspace(0, 2000, 50), u_in=0.3)
