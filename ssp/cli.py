@@ -226,9 +226,13 @@ def cmd_simulate(args) -> int:
             print(f"hydroleg: --multiplier wants component=N, got {item!r}", file=sys.stderr)
             return 2
         mults[k.strip()] = int(v)
+    import warnings
     try:
-        result = simulate_ssp(args.system, stop_time=args.stop, step_size=args.step, master=args.master,
-                              parameters=params, out_csv=args.out, multipliers=mults or None, **opts)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            result = simulate_ssp(args.system, stop_time=args.stop, step_size=args.step, master=args.master,
+                                  parameters=params, out_csv=args.out, multipliers=mults or None,
+                                  energy_tol=args.energy_tol, **opts)
     except CosimError as e:
         print(f"hydroleg: {e}", file=sys.stderr)
         partial = getattr(e, "result", None)
@@ -246,6 +250,24 @@ def cmd_simulate(args) -> int:
         print(f"adaptive: {st['accepted']} steps accepted, {st['rejected']} rejected; above tolerance: "
               f"{st['forced']} at min_step, {st['stalled']} stalled; step {st['h_min']:.3g} .. {st['h_max']:.3g} s"
               + (f"; limited by {', '.join(st['limiting'])}" if st.get("limiting") else ""))
+    return _report_trust(result, _warning_lines(caught), args)
+
+
+def _report_trust(result, found: list[str], args) -> int:
+    """The power bonds' residuals (one line), then every warning of the run: the masters', the
+    energy residuals above --energy-tol and the components' plausibility warnings; with
+    --strict any of the last two is exit code 3."""
+    bonds = result.energy.get("bonds", {})
+    if bonds:
+        worst = max(bonds.values(), key=lambda b: b["residual_rel"])
+        print(f"energy: {len(bonds)} power bond(s), largest residual {100 * worst['residual_rel']:.3g} % "
+              f"of the energy transferred ('{worst['bond']}'; tolerance {100 * args.energy_tol:g} %)")
+    for line in found:
+        print(f"warning: {line.split(': ', 1)[-1]}", file=sys.stderr)
+    untrusted = bool(result.energy.get("above_tolerance")) or bool(result.plausibility)
+    if args.strict and untrusted:
+        print("hydroleg: --strict: the result did not pass its energy / plausibility checks", file=sys.stderr)
+        return 3
     return 0
 
 
@@ -305,6 +327,15 @@ def _add_tolerance_options(p) -> None:
                    help="adaptive: largest macro step [s], at most --step (default: --step)")
 
 
+def _add_trust_options(p) -> None:
+    from .masters.energy import DEFAULT_TOL
+    p.add_argument("--energy-tol", dest="energy_tol", type=float, default=DEFAULT_TOL,
+                   help="warn when a power bond's energy residual exceeds this fraction of the energy "
+                        f"transferred (default {DEFAULT_TOL:g})")
+    p.add_argument("--strict", action="store_true",
+                   help="exit code 3 when an energy residual or a component's plausibility check warns")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="hydroleg", description="hydroleg: FMI co-simulation of hydraulic legged-robot actuators")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -334,6 +365,7 @@ def main(argv=None) -> int:
     s.add_argument("--multiplier", action="append",
                    help="component=N for --master multirate (overrides the SSD's org.hydroleg.multirate annotation)")
     _add_tolerance_options(s)
+    _add_trust_options(s)
     s.set_defaults(fn=cmd_simulate)
     w = sub.add_parser("sweep", help="parameter sweep / Monte Carlo of an SSP archive on dask (docs/sweeps.md)")
     w.add_argument("system", help="an SSP archive, or the name of one of our systems (its built archive)")

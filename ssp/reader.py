@@ -65,6 +65,27 @@ class Connection:
                 f"{self.end_element}.{self.end_connector}")
 
 
+@dataclass(frozen=True)
+class BondSide:
+    element: str
+    effort: str    # connector whose value is the effort (pressure, force)
+    flow: str      # connector whose value is the flow (volume flow, velocity)
+
+
+@dataclass(frozen=True)
+class PowerBond:
+    """Two components exchanging power effort x flow over connections (org.hydroleg.power-bonds):
+    ``a`` computes the power it sends as a.effort x a.flow, ``b`` the power it receives as
+    b.effort x b.flow; positive from a to b."""
+    name: str
+    a: BondSide
+    b: BondSide
+    power: str = ""   # what the product is ("p q", "F v"), for the reports
+
+    def __str__(self) -> str:
+        return self.name
+
+
 @dataclass
 class System:
     name: str
@@ -72,6 +93,7 @@ class System:
     connections: list[Connection]
     default_experiment: dict[str, float]
     root: Path
+    power_bonds: list[PowerBond] = field(default_factory=list)
 
     def component(self, name: str) -> Component:
         for c in self.components:
@@ -257,8 +279,10 @@ def read_ssd(folder, source_tree: bool = False) -> System:
         raise SSPError("SystemStructure.ssd: no ssd:System element")
     sys_name = sys_el.get("name") or doc.get("name") or "system"
     components = _read_components(sys_el, root, source_tree)
-    connections = _read_connections(sys_el, {c.name: c for c in components})
-    return System(sys_name, components, connections, _default_experiment(doc), root)
+    by_name = {c.name: c for c in components}
+    connections = _read_connections(sys_el, by_name)
+    bonds = _read_power_bonds(sys_el, by_name, connections)
+    return System(sys_name, components, connections, _default_experiment(doc), root, bonds)
 
 
 def _read_components(sys_el, root: Path, source_tree: bool) -> list[Component]:
@@ -362,3 +386,47 @@ def _default_experiment(doc) -> dict[str, float]:
                 except ValueError:
                     raise SSPError(f"ssd:DefaultExperiment: invalid {attr} {v!r}") from None
     return default_experiment
+
+
+POWER_BONDS_ANNOTATION = "org.hydroleg.power-bonds"
+
+
+def _read_power_bonds(sys_el, by_name: dict[str, Component], connections: list[Connection]) -> list[PowerBond]:
+    """<ssd:System>...<ssd:Annotations><ssc:Annotation type="org.hydroleg.power-bonds">
+    <hl:PowerBond name="N" power="p q"><hl:Side element="A" effort="e" flow="f"/><hl:Side .../>
+    </hl:PowerBond>...: each side's effort and flow are Real connectors of its element, each
+    connected to the other side's element (the pair of connections that carries the power)."""
+    bonds: list[PowerBond] = []
+    for ann in sys_el.iterfind("ssd:Annotations/ssc:Annotation", NS):
+        if ann.get("type") != POWER_BONDS_ANNOTATION:
+            continue
+        for el in ann:
+            if not isinstance(el.tag, str) or not el.tag.endswith("PowerBond"):
+                continue
+            name = el.get("name") or ""
+            sides = [BondSide(s.get("element") or "", s.get("effort") or "", s.get("flow") or "")
+                     for s in el if isinstance(s.tag, str) and s.tag.endswith("Side")]
+            if not name or any(b.name == name for b in bonds):
+                raise SSPError(f"power bond {name!r}: needs a unique, non-empty name")
+            if len(sides) != 2:
+                raise SSPError(f"power bond {name!r}: needs exactly two Side elements, got {len(sides)}")
+            for side, other in (sides, sides[::-1]):
+                _check_bond_side(name, side, other, by_name, connections)
+            bonds.append(PowerBond(name, sides[0], sides[1], el.get("power") or ""))
+    return bonds
+
+
+def _check_bond_side(name: str, side: BondSide, other: BondSide, by_name: dict[str, Component],
+                     connections: list[Connection]) -> None:
+    comp = by_name.get(side.element)
+    if comp is None:
+        raise SSPError(f"power bond {name!r}: unknown element {side.element!r}")
+    for cname in (side.effort, side.flow):
+        k = comp.connector(cname)
+        if k is None or k.type not in (None, "Real"):
+            raise SSPError(f"power bond {name!r}: {side.element}.{cname} is not a Real connector")
+        linked = any((c.start_element, c.start_connector, c.end_element) == (side.element, cname, other.element)
+                     or (c.end_element, c.end_connector, c.start_element) == (side.element, cname, other.element)
+                     for c in connections)
+        if not linked:
+            raise SSPError(f"power bond {name!r}: {side.element}.{cname} is not connected to {other.element!r}")

@@ -16,6 +16,8 @@ class Result:
     ``data`` holds the signal named ``columns[i]``.  ``stats``: what the master
     did (at least ``master``, ``accepted`` and ``rejected`` macro steps; the
     adaptive master adds its step sizes and counts, see docs/masters.md).
+    ``energy``: per power bond of the system, its energy residual (docs/masters.md, "Power
+    bonds"); ``plausibility``: the warnings the components logged (variable, value, bound).
     """
 
     time: np.ndarray
@@ -24,6 +26,8 @@ class Result:
     wall_time_s: float = 0.0
     meta: dict = field(default_factory=dict)
     stats: dict = field(default_factory=dict)
+    energy: dict = field(default_factory=dict)     # power bonds' residuals (ssp/masters/energy.py)
+    plausibility: list = field(default_factory=list)   # the components' plausibility warnings
 
     def __post_init__(self):
         self._index = {c: i for i, c in enumerate(self.columns)}

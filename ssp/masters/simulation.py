@@ -13,7 +13,7 @@ from fmpy import read_model_description
 from ..archive import open_ssp
 from ..reader import SSPError, System, component_path, read_ssd
 from ..recorder import Recorder, Result
-from . import algorithm_class, canonical, graph, lifecycle
+from . import algorithm_class, canonical, energy, graph, lifecycle
 from .adaptive import line_delays
 from .base import Algorithm, Execution, Grid, Options
 from .failures import Failures
@@ -151,7 +151,8 @@ class Simulation:
             recorder: Recorder | None = None, order: list[str] | None = None,
             multipliers: dict[str, int] | None = None, rtol: float | None = None,
             atol: float | None = None, max_iterations: int = 30, min_step: float | None = None,
-            max_step: float | None = None, keep: bool = False) -> Result:
+            max_step: float | None = None, keep: bool = False,
+            energy_tol: float = energy.DEFAULT_TOL) -> Result:
         """Co-simulation from ``start_time`` to ``stop_time``, recorded every ``step_size`` (the
         communication step; the adaptive master's output interval and grid), by ``master``, one
         of MASTERS.  ``order``: the order of the FMUs (Gauss-Seidel, iterative: default
@@ -161,7 +162,8 @@ class Simulation:
         defaults and its statistics (Result.stats): docs/masters.md.  ``keep``: after a run that
         succeeded, reset the instances (fmi2Reset) and keep them, libraries loaded, for the next
         run of this Simulation (same results, bit for bit; a failed run frees them; ``close``
-        frees them)."""
+        frees them).  ``energy_tol``: the power bonds' residual above which a run warns
+        (Result.energy, ssp/masters/energy.py)."""
         alg = self._algorithm(master, start_time, stop_time, step_size, multipliers,
                               Options(rtol, atol, max_iterations, min_step, max_step))
         grid = alg.grid
@@ -181,6 +183,8 @@ class Simulation:
             stats = alg.finish()
             res = observer.result()
             res.stats = dict(stats, master=alg.name)
+            if observer.every == 1 and self.system.power_bonds:
+                res.energy = energy.assess(self.system, res, energy_tol)
             done = True
             return res
         finally:
@@ -227,7 +231,7 @@ def simulate_ssp(path, stop_time: float | None = None, step_size: float | None =
                  out_csv=None, start_time: float | None = None, logger=None,
                  multipliers: dict[str, int] | None = None, rtol: float | None = None,
                  atol: float | None = None, min_step: float | None = None,
-                 max_step: float | None = None) -> Result:
+                 max_step: float | None = None, energy_tol: float = energy.DEFAULT_TOL) -> Result:
     """Extract ``path`` (.ssp), read the SSD, run the co-simulation, optionally write CSV.
     rtol, atol (iterative, adaptive), min_step, max_step (adaptive): see Simulation.run."""
     with open_ssp(path) as folder:
@@ -245,7 +249,8 @@ def simulate_ssp(path, stop_time: float | None = None, step_size: float | None =
             step_size = de["stepSize"]
         sim = Simulation(system, parameters=parameters, logger=logger)
         result = sim.run(stop_time, step_size, master=master, start_time=start_time, multipliers=multipliers,
-                         rtol=rtol, atol=atol, min_step=min_step, max_step=max_step)
+                         rtol=rtol, atol=atol, min_step=min_step, max_step=max_step,
+                         energy_tol=energy_tol)
     if out_csv is not None:
         result.to_csv(out_csv)
     return result

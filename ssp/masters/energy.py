@@ -1,0 +1,128 @@
+"""Energy residuals of the power bonds (org.hydroleg.power-bonds, ssp/reader.py), after
+Sadjina et al. 2017, "Energy conservation-based co-simulation" (ECCO).
+
+A bond joins side a (the power it sends: a.effort x a.flow) and side b (the power it
+receives: b.effort x b.flow), each computed from that component's own port values.  Over the
+step [t_k, t_k+1] each side's energy is the integral of its power, with the values the
+component itself used: an input is held over the step (the value recorded at t_k+1 is the
+one set for the step), an output is integrated by the trapezoidal rule between the
+communication points.  The energy residual of the step is
+
+    dE_k = E_a,k - E_b,k    (energy sent by a minus energy received by b; > 0: lost)
+
+With continuous (monolithic) coupling dE_k = 0.  A zero-order hold makes dE_k = O(h^2) per
+step (first order over a run: for a held effort e_k and flow f_k,
+dE_k ~ h^2/2 (f e' - e f')), and a coupling that goes unstable creates energy (dE_k < 0,
+growing).  Reported per bond:
+
+    residual_rel = |sum_k dE_k| / sum_k max(|E_a,k|, |E_b,k|)
+
+the energy the coupling created or destroyed relative to the energy transferred (for a
+transmission line the net also holds the energy in transit, bounded), with the gross
+sum_k |dE_k| (its per-step noise: a line's energy arrives a step late), the step with the
+largest |dE_k| and the first time t at which the running residual_rel (over [t0, t], once
+1 % of the run's energy has crossed) exceeds the tolerance.  Pure numpy on the recorded rows
+(every communication point): no FMI call, no change to the step loops.
+"""
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+DEFAULT_TOL = 0.05     # 5 %: --energy-tol (docs/masters.md, "Power bonds": why not 1 %)
+_TINY = 1e-300
+
+
+@dataclass
+class BondReport:
+    bond: str
+    power: str
+    energy_sent_J: float          # sum of E_a (side a)
+    energy_received_J: float      # sum of E_b (side b)
+    energy_transferred_J: float   # sum of max(|E_a|, |E_b|)
+    residual_J: float             # sum of dE_k (net: > 0 lost, < 0 created by the coupling)
+    residual_abs_J: float         # sum of |dE_k| (gross)
+    residual_rel: float           # |residual_J| / energy_transferred_J
+    worst_step_J: float           # the dE_k of largest magnitude
+    worst_time_s: float           # the end of that step
+    first_above_s: float | None   # first time the running residual_rel exceeds the tolerance
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def _side_energy(result, kinds: dict, element: str, effort: str, flow: str, dt: np.ndarray) -> np.ndarray:
+    """The energy each step of one side: inputs held, outputs by the trapezoidal rule."""
+    e, f = result[f"{element}.{effort}"], result[f"{element}.{flow}"]
+    e_in, f_in = kinds[(element, effort)] == "input", kinds[(element, flow)] == "input"
+    if e_in and f_in:
+        p = e[1:] * f[1:]
+    elif e_in:
+        p = e[1:] * 0.5 * (f[:-1] + f[1:])
+    elif f_in:
+        p = f[1:] * 0.5 * (e[:-1] + e[1:])
+    else:
+        prod = e * f
+        p = 0.5 * (prod[:-1] + prod[1:])
+    return p * dt
+
+
+def step_residuals(system, result, bond) -> tuple[np.ndarray, np.ndarray]:
+    """(E_a, E_b) per step of ``bond`` from the rows of ``result`` (every communication point)."""
+    kinds = {(c.name, k.name): k.kind for c in system.components for k in c.connectors}
+    dt = np.diff(result.time)
+    a, b = bond.a, bond.b
+    return (_side_energy(result, kinds, a.element, a.effort, a.flow, dt),
+            _side_energy(result, kinds, b.element, b.effort, b.flow, dt))
+
+
+def _first_above(t_end: np.ndarray, d: np.ndarray, level: np.ndarray, tol: float) -> float | None:
+    """First step end at which |sum dE| / sum max|E| over [t0, t] exceeds tol, counted once
+    1 % of the run's transferred energy has crossed (before that the ratio is noise)."""
+    cd, cl = np.cumsum(d), np.cumsum(level)
+    if len(cl) == 0 or cl[-1] <= 0:
+        return None
+    above = np.nonzero((cl >= 0.01 * cl[-1]) & (np.abs(cd) > tol * cl))[0]
+    return float(t_end[above[0]]) if len(above) else None
+
+
+def bond_report(system, result, bond, tol: float = DEFAULT_TOL) -> BondReport:
+    ea, eb = step_residuals(system, result, bond)
+    d = ea - eb
+    level = np.maximum(np.abs(ea), np.abs(eb))
+    transferred = float(level.sum())
+    k = int(np.argmax(np.abs(d))) if len(d) else 0
+    return BondReport(bond.name, bond.power, float(ea.sum()), float(eb.sum()), transferred,
+                      float(d.sum()), float(np.abs(d).sum()),
+                      float(abs(d.sum()) / transferred) if transferred > 0 else 0.0,
+                      float(d[k]) if len(d) else 0.0, float(result.time[k + 1]) if len(d) else float("nan"),
+                      _first_above(result.time[1:], d, level, tol))
+
+
+def assess(system, result, tol: float = DEFAULT_TOL) -> dict:
+    """Every bond's BondReport (as dicts) and the bonds above ``tol``; warns (RuntimeWarning)
+    once per bond above it, naming the bond, the time and the size."""
+    reports = [bond_report(system, result, b, tol) for b in system.power_bonds]
+    above = [r for r in reports if r.residual_rel > tol]
+    for r in above:
+        warnings.warn(warning_text(r, tol), RuntimeWarning, stacklevel=3)
+    return {"tolerance": tol, "bonds": {r.bond: r.as_dict() for r in reports},
+            "above_tolerance": [r.bond for r in above],
+            "worst_rel": max((r.residual_rel for r in reports), default=0.0)}
+
+
+def warning_text(r: BondReport, tol: float) -> str:
+    when = r.first_above_s if r.first_above_s is not None else r.worst_time_s
+    sign = "created" if r.residual_J < 0 else "lost"
+    return (f"energy residual of power bond '{r.bond}' ({r.power}): {100 * r.residual_rel:.3g} % of the "
+            f"{r.energy_transferred_J:.3g} J transferred ({abs(r.residual_J):.3g} J {sign} by the coupling; "
+            f"tolerance {100 * tol:g} %), above it from t={when:.4g} s, largest step "
+            f"{r.worst_step_J:.3g} J at t={r.worst_time_s:.4g} s: the coupling, not the physics, "
+            f"sets this result (smaller step or another master)")
+
+
+def is_finite_report(rep: dict) -> bool:
+    return all(math.isfinite(v["residual_rel"]) for v in rep.get("bonds", {}).values())
