@@ -32,6 +32,7 @@ from pythonfmu.fmi2slave import Fmi2Slave as _PyFmi2Slave
 from pythonfmu.variables import Boolean, Integer, Real
 
 _c_double_p = ctypes.POINTER(ctypes.c_double)
+HL_WARN = 4   # hl_core.h: the step was taken, hl_last_error holds a plausibility warning
 
 
 class CoreError(RuntimeError):
@@ -285,6 +286,9 @@ class CoreSlave(_PyFmi2Slave):
                 self._error(f"{self.modelName}: doStep before initialisation")
             return False
         rc = self.core.step(current_time, step_size)
+        if rc == HL_WARN:   # step done; the core's plausibility warning (hl_core.h)
+            self.log(f"{self.modelName}: {self.core.last_error()}".replace("%", "%%"), Fmi2Status.warning)
+            return True
         if rc:
             self._error(f"{self.modelName}: {self.core.last_error()}")
             return False

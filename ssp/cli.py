@@ -232,14 +232,16 @@ def cmd_simulate(args) -> int:
             warnings.simplefilter("always")
             result = simulate_ssp(args.system, stop_time=args.stop, step_size=args.step, master=args.master,
                                   parameters=params, out_csv=args.out, multipliers=mults or None,
-                                  energy_tol=args.energy_tol, **opts)
+                                  energy_tol=args.energy_tol, strict=args.strict, **opts)
     except CosimError as e:
         print(f"hydroleg: {e}", file=sys.stderr)
+        for line in _warning_lines(caught):
+            print(f"warning: {line.split(': ', 1)[-1]}", file=sys.stderr)
         partial = getattr(e, "result", None)
         if partial is not None and args.out:
             partial.to_csv(args.out)
             print(f"hydroleg: wrote the {len(partial.time)} rows recorded before the error to {args.out}", file=sys.stderr)
-        return 1
+        return 3 if args.strict and str(e).startswith("--strict") else 1
     except (ValueError, FileNotFoundError, OSError) as e:
         print(f"hydroleg: {e}", file=sys.stderr)
         return 2
@@ -259,9 +261,10 @@ def _report_trust(result, found: list[str], args) -> int:
     --strict any of the last two is exit code 3."""
     bonds = result.energy.get("bonds", {})
     if bonds:
-        worst = max(bonds.values(), key=lambda b: b["residual_rel"])
-        print(f"energy: {len(bonds)} power bond(s), largest residual {100 * worst['residual_rel']:.3g} % "
-              f"of the energy transferred ('{worst['bond']}'; tolerance {100 * args.energy_tol:g} %)")
+        worst = max(bonds.values(), key=lambda b: b["residual_rel_system"])
+        print(f"energy: {len(bonds)} power bond(s), largest residual {100 * worst['residual_rel_system']:.3g} % "
+              f"of the energy transferred ('{worst['bond']}', {worst['residual_J']:.3g} J; "
+              f"{100 * worst['residual_rel']:.3g} % of its own; tolerance {100 * args.energy_tol:g} %)")
     for line in found:
         print(f"warning: {line.split(': ', 1)[-1]}", file=sys.stderr)
     untrusted = bool(result.energy.get("above_tolerance")) or bool(result.plausibility)
@@ -333,7 +336,8 @@ def _add_trust_options(p) -> None:
                    help="warn when a power bond's energy residual exceeds this fraction of the energy "
                         f"transferred (default {DEFAULT_TOL:g})")
     p.add_argument("--strict", action="store_true",
-                   help="exit code 3 when an energy residual or a component's plausibility check warns")
+                   help="a component's plausibility warning stops the run, an energy residual above "
+                        "--energy-tol fails it after the run: exit code 3 either way")
 
 
 def main(argv=None) -> int:

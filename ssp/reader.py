@@ -81,6 +81,12 @@ class PowerBond:
     a: BondSide
     b: BondSide
     power: str = ""   # what the product is ("p q", "F v"), for the reports
+    # a transmission line (TLM) between the sides: side a's Boolean parameter that switches it
+    # on, its parameters for the characteristic impedance Zc and for the delay (0 or absent:
+    # the communication step); the energy in transit is then part of the balance (energy.py)
+    line: str = ""
+    impedance: str = ""
+    delay: str = ""
 
     def __str__(self) -> str:
         return self.name
@@ -395,7 +401,9 @@ def _read_power_bonds(sys_el, by_name: dict[str, Component], connections: list[C
     """<ssd:System>...<ssd:Annotations><ssc:Annotation type="org.hydroleg.power-bonds">
     <hl:PowerBond name="N" power="p q"><hl:Side element="A" effort="e" flow="f"/><hl:Side .../>
     </hl:PowerBond>...: each side's effort and flow are Real connectors of its element, each
-    connected to the other side's element (the pair of connections that carries the power)."""
+    connected to the other side's element (the pair of connections that carries the power).
+    A transmission line between them: line="tlm" impedance="Zc_A" delay="T_line", parameters
+    of side a's element (docs/energy.md)."""
     bonds: list[PowerBond] = []
     for ann in sys_el.iterfind("ssd:Annotations/ssc:Annotation", NS):
         if ann.get("type") != POWER_BONDS_ANNOTATION:
@@ -412,7 +420,11 @@ def _read_power_bonds(sys_el, by_name: dict[str, Component], connections: list[C
                 raise SSPError(f"power bond {name!r}: needs exactly two Side elements, got {len(sides)}")
             for side, other in (sides, sides[::-1]):
                 _check_bond_side(name, side, other, by_name, connections)
-            bonds.append(PowerBond(name, sides[0], sides[1], el.get("power") or ""))
+            line, imp = el.get("line") or "", el.get("impedance") or ""
+            if bool(line) != bool(imp):
+                raise SSPError(f"power bond {name!r}: a line needs both 'line' and 'impedance'")
+            bonds.append(PowerBond(name, sides[0], sides[1], el.get("power") or "", line, imp,
+                                   el.get("delay") or ""))
     return bonds
 
 

@@ -75,7 +75,7 @@ class RawFMU:
 
     def step(self, h: float) -> int:
         st = self.f["fmi2DoStep"](self.c, self.t, h, 1)
-        if st == 0:
+        if st in (0, 1):   # fmi2Warning: the step was taken (a plausibility warning, hl_core.h)
             self.t += h
         return st
 
@@ -86,7 +86,7 @@ class RawFMU:
         n = int(round(duration / h))
         rows = []
         for _ in range(n):
-            assert self.step(h) == 0, self.log
+            assert self.step(h) in (0, 1), self.log   # 1: a plausibility warning, logged once
             if record:
                 rows.append([self.t] + ([self.get(*record)] if len(record) == 1 else self.get(*record)))
         return np.array(rows)

@@ -20,6 +20,9 @@
  *     Continuous in the flow (the factor multiplies a flow that is zero at the
  *     switch).  After each step a pressure below p_min (an overshoot at the
  *     level of the tolerance) is set to p_min.
+ * Plausibility (hl_step returns HL_WARN, logged once each as fmi2Warning): a
+ * chamber pressure above k_p_max ps (the supply cannot make it: a coupling
+ * artefact), the piston at an end stop (x_piston outside [0, stroke]).
  * Outputs: F_piston = Ap pA - alpha Ap pB - F_friction(v) + F_endstop(x, v),
  *   F_friction = (F_c + (F_s - F_c) exp(-(v/v_s)^2)) tanh(v/v_tanh) + b_v v,
  *   F_endstop  = max(-k x - d v, 0) for x < 0, min(-k (x - stroke) - d v, 0)
@@ -50,8 +53,11 @@ struct hl_core {
         double x[NS];
         hl_ode ode;
     } st;
+    unsigned warned;   /* plausibility warnings given (W_*): once per instance, not state */
     char err[HL_ERRLEN];
 };
+
+enum { W_PA = 1u, W_PB = 2u, W_ENDSTOP = 4u };
 
 static double clamp_stroke(const hl_core *c, double x)
 {
@@ -205,6 +211,26 @@ int hl_outputs(hl_core *c, const double *u, double *y)
     return HL_OK;
 }
 
+/* the plausibility checks after a step to t: HL_WARN with the message(s) in c->err, once each */
+static int plausibility(hl_core *c, double t, double x)
+{
+    const double bound = c->p[P_k_p_max] * c->p[P_ps];
+    const char *name[2] = {"pA", "pB"};
+    int w = 0;
+    c->err[0] = '\0';
+    for (int i = S_PA; i <= S_PB; ++i)
+        if (c->st.x[i] > bound)
+            w |= hl_warn_once(&c->warned, i == S_PA ? W_PA : W_PB, c->err, sizeof c->err,
+                              "implausible chamber pressure at t = %.6g s: %s = %.4g Pa above k_p_max ps = "
+                              "%.4g Pa (k_p_max = %g, ps = %.4g Pa)", t, name[i], c->st.x[i], bound,
+                              c->p[P_k_p_max], c->p[P_ps]);
+    if (x < 0.0 || x > c->p[P_stroke])
+        w |= hl_warn_once(&c->warned, W_ENDSTOP, c->err, sizeof c->err,
+                          "piston at its end stop at t = %.6g s: x_piston = %.4g m outside the stroke "
+                          "[0, %.4g] m", t, x, c->p[P_stroke]);
+    return w ? HL_WARN : HL_OK;
+}
+
 int hl_step(hl_core *c, double t, double h, const double *u, double *y)
 {
     int rc = hl_inputs_finite(INPUT_INFO, NU, u, c->err, sizeof c->err);
@@ -241,5 +267,5 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
         if (c->st.x[i] < c->p[P_p_min]) c->st.x[i] = c->p[P_p_min];
     c->st.t = t + h;
     outputs(c, u[U_x_piston] + u[U_v_piston] * h, u[U_v_piston], y);
-    return HL_OK;
+    return plausibility(c, t + h, u[U_x_piston] + u[U_v_piston] * h);
 }

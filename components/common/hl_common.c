@@ -2,7 +2,9 @@
 #include "hl_core.h"
 
 #include <math.h>
+#include <stdarg.h>
 #include <stdio.h>
+#include <string.h>
 
 static void fmt_bound(double v, char *buf, size_t n)
 {
@@ -56,4 +58,21 @@ int hl_inputs_finite(const hl_var_info *info, int n, const double *u, char *err,
         }
     }
     return HL_OK;
+}
+
+int hl_warn_once(unsigned *warned, unsigned bit, char *buf, size_t n, const char *fmt, ...)
+{
+    if (*warned & bit) return 0;
+    *warned |= bit;
+    size_t used = strlen(buf);
+    if (used && used + 2 < n) {
+        memcpy(buf + used, "; ", 3);
+        used += 2;
+    }
+    if (used + 1 >= n) return 1;
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf + used, n - used, fmt, ap);
+    va_end(ap);
+    return 1;
 }

@@ -14,7 +14,11 @@
  *                             internal state (integrator memory included)
  *   hl_free(c)
  *
- * Status codes returned by hl_step / hl_outputs.
+ * Status codes returned by hl_step / hl_outputs.  HL_WARN is not an error: the
+ * step was taken and its outputs are valid, but the core found something
+ * physically implausible (a plausibility check, each reported once per
+ * instance); hl_last_error then holds the message, naming the variable, its
+ * value and the bound.  The FMI layer logs it as a warning (fmi2Warning).
  */
 #ifndef HL_CORE_H
 #define HL_CORE_H
@@ -25,6 +29,7 @@
 #define HL_ERR_INPUT 1    /* a non-finite input                              */
 #define HL_ERR_SOLVER 2   /* non-finite or non-physical state                */
 #define HL_ERR_PARAM 3    /* parameter out of its valid range                */
+#define HL_WARN 4         /* step done; a plausibility warning in the message */
 
 #define HL_ERRLEN 320
 
@@ -59,6 +64,14 @@ int hl_range_check(const hl_var_info *info, double value, char *err, size_t errl
 int hl_check_all(const hl_var_info *info, int n, const double *values, char *err, size_t errlen);
 int hl_inputs_finite(const hl_var_info *info, int n, const double *u, char *err, size_t errlen);
 void hl_format_range(const hl_var_info *info, char *buf, size_t n);
+/* a plausibility warning, once per instance: when bit `bit` of *warned is not
+ * set yet, set it and append the message to buf ("; " between two of one step);
+ * returns 1 when it warned.  Start a step with buf[0] = 0. */
+int hl_warn_once(unsigned *warned, unsigned bit, char *buf, size_t n, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 5, 6)))
+#endif
+    ;
 
 /*
  * The part of the API that is the same for every core, written once.  A core
@@ -84,11 +97,13 @@ void hl_format_range(const hl_var_info *info, char *buf, size_t n);
     void hl_set_state(hl_core *c, const void *buf) { memcpy(&c->st, buf, sizeof c->st); } \
     int hl_step_series(hl_core *c, double t0, double h, int n, const double *u, double *y) \
     {                                                                          \
+        int warn = HL_OK;                                                      \
         for (int k = 0; k < n; ++k) {                                          \
             int rc = hl_step(c, t0 + k * h, h, u + (size_t)k * NU, y);          \
-            if (rc) return rc;                                                 \
+            if (rc == HL_WARN) warn = HL_WARN;                                 \
+            else if (rc) return rc;                                            \
         }                                                                      \
-        return HL_OK;                                                          \
+        return warn;                                                           \
     }
 
 /* For a core whose outputs depend on its state only: it defines

@@ -35,6 +35,12 @@ void hl_valve_derivs(const hl_valve_params *v, double u, const double *s, double
     ds[2] = v->omega * v->omega * (s[0] - s[1]) - 2.0 * v->zeta * v->omega * s[2];
 }
 
+int hl_valve_saturated(const hl_valve_params *v, double u, const double *s)
+{
+    const double x_cmd = v->T_sol > 0.0 ? v->Kxv * s[3] : v->Ka * v->Kxv * u;
+    return fabs(x_cmd) >= v->xv_max;
+}
+
 void hl_valve_flows(const hl_valve_params *v, double xv, double pA, double pB, double *qA, double *qB)
 {
     const double x = hl_valve_limit(v, xv);

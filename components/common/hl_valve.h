@@ -42,6 +42,9 @@ int hl_valve_nstates(const hl_valve_params *v);
 void hl_valve_derivs(const hl_valve_params *v, double u, const double *s, double *ds);
 void hl_valve_flows(const hl_valve_params *v, double xv, double pA, double pB, double *qA, double *qB);
 double hl_valve_limit(const hl_valve_params *v, double xv);
+/* 1 when the spool command (Ka Kxv u, or Kxv i with the solenoid lag) is at or
+ * beyond +-xv_max: the valve is saturated, the controller's command is cut */
+int hl_valve_saturated(const hl_valve_params *v, double u, const double *s);
 /* TLM port (transmission-line coupling, see components/servo_valve/README.md):
  * the flow q into the line at one port (0 = A, 1 = B) when the port pressure
  * obeys p = c + Zc q; the root of q = q_port(c + Zc q) (unique: the port flow

@@ -2,7 +2,9 @@
  * servo_valve.c -- the valve of hl_valve.h as a component of its own.
  * States: y1, xv, vv (spool) and, when T_sol > 0, the solenoid current i.
  * Flows are algebraic in the spool position and the port pressures (inputs),
- * evaluated at the communication points.  With T_sol = 0 the integrator sees
+ * evaluated at the communication points.  Plausibility: the spool command
+ * saturated (|Ka Kxv u| >= xv_max) for longer than t_sat_max -> hl_step
+ * returns HL_WARN, logged once as fmi2Warning.  With T_sol = 0 the integrator sees
  * the same 3 states as before the solenoid lag existed (bit-for-bit the same
  * steps); the overlaps enter only the flow law.
  */
@@ -24,7 +26,9 @@ struct hl_core {
         hl_ode ode;
         double t;          /* time of the last communication point */
         hl_line line;      /* TLM with a fixed delay T_line > 0: the waves received */
+        double t_sat;      /* time the spool command has been saturated without a break */
     } st;
+    unsigned warned;       /* plausibility warning given: once per instance, not state */
     char err[HL_ERRLEN];
 };
 
@@ -124,5 +128,14 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
         return HL_ERR_SOLVER;
     }
     c->st.t = t + h;
-    return hl_outputs(c, u, y);
+    hl_outputs(c, u, y);
+    c->st.t_sat = hl_valve_saturated(&c->valve, c->u, c->st.x) ? c->st.t_sat + h : 0.0;
+    c->err[0] = '\0';
+    if (c->st.t_sat > c->p[P_t_sat_max] &&
+        hl_warn_once(&c->warned, 1u, c->err, sizeof c->err,
+                     "valve saturated at t = %.6g s: spool command Ka Kxv u = %.4g m (u = %.4g V) at or beyond "
+                     "xv_max = %.4g m for %.4g s, longer than t_sat_max = %.4g s", t + h,
+                     c->valve.Ka * c->valve.Kxv * c->u, c->u, c->valve.xv_max, c->st.t_sat, c->p[P_t_sat_max]))
+        return HL_WARN;
+    return HL_OK;
 }

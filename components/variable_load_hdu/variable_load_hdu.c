@@ -56,9 +56,13 @@ struct hl_core {
         double t;
         double x[NS];
         hl_ode ode;
+        double t_sat;         /* time the spool command has been saturated without a break */
     } st;
+    unsigned warned;          /* plausibility warnings given (W_*): once per instance, not state */
     char err[HL_ERRLEN];
 };
+
+enum { W_P1 = 1u, W_P2 = 2u, W_ENDSTOP = 4u, W_SAT = 8u };
 
 static void load_law(const hl_core *c, double x, double *K, double *B)
 {
@@ -251,6 +255,33 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
 
 HL_OUTPUTS_FROM_STATE
 
+/* plausibility after a step to t (the tested HDU): chamber pressures above k_p_max ps, the
+ * piston at an end stop, the valve saturated longer than t_sat_max; HL_WARN, once each */
+static int plausibility(hl_core *c, double t, double h)
+{
+    const double *p = c->p, *s = c->st.x;
+    const double bound = p[P_k_p_max] * p[P_ps], pos = p[P_L0] + s[S_X];
+    int w = 0;
+    c->err[0] = '\0';
+    for (int i = S_P1; i <= S_P2; ++i)
+        if (s[i] > bound)
+            w |= hl_warn_once(&c->warned, i == S_P1 ? W_P1 : W_P2, c->err, sizeof c->err,
+                              "implausible chamber pressure at t = %.6g s: %s = %.4g Pa above k_p_max ps = "
+                              "%.4g Pa (k_p_max = %g, ps = %.4g Pa)", t, i == S_P1 ? "p1" : "p2", s[i], bound,
+                              p[P_k_p_max], p[P_ps]);
+    if (pos < 0.0 || pos > p[P_L])
+        w |= hl_warn_once(&c->warned, W_ENDSTOP, c->err, sizeof c->err,
+                          "piston at its end stop at t = %.6g s: L0 + x_piston = %.4g m outside the stroke "
+                          "[0, %.4g] m", t, pos, p[P_L]);
+    c->st.t_sat = hl_valve_saturated(&c->valve, c->u, s) ? c->st.t_sat + h : 0.0;
+    if (c->st.t_sat > p[P_t_sat_max])
+        w |= hl_warn_once(&c->warned, W_SAT, c->err, sizeof c->err,
+                          "valve saturated at t = %.6g s: spool command Ka Kxv u = %.4g m (u = %.4g V) at or "
+                          "beyond xv_max = %.4g m for %.4g s, longer than t_sat_max = %.4g s", t,
+                          c->valve.Ka * c->valve.Kxv * c->u, c->u, c->valve.xv_max, c->st.t_sat, p[P_t_sat_max]);
+    return w ? HL_WARN : HL_OK;
+}
+
 int hl_step(hl_core *c, double t, double h, const double *u, double *y)
 {
     int rc = hl_inputs_finite(INPUT_INFO, NU, u, c->err, sizeof c->err);
@@ -274,5 +305,5 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     }
     c->st.t = t + h;
     outputs(c, y);
-    return HL_OK;
+    return plausibility(c, t + h, h);
 }

@@ -181,7 +181,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 t, fmi3Float64 h, fmi3B
     *eventHandlingNeeded = fmi3False;
     *terminateSimulation = fmi3False;
     *earlyReturn = fmi3False;
-    *lastSuccessfulTime = st == HL_FMI_OK ? x->time : t;
+    *lastSuccessfulTime = st <= HL_FMI_WARNING ? x->time : t;
     return (fmi3Status)st;
 }
 

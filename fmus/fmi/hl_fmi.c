@@ -184,7 +184,13 @@ int hl_fmi_do_step(hl_fmi_instance *x, double t, double h)
     char err[ERRLEN];
     if (x->api->check_inputs && x->api->check_inputs(x->u, err, sizeof err))
         return hl_fmi_error(x, "%s: %s", x->model->name, err);
-    if (x->api->step(x->core, t, h, x->u, x->y) != 0)
+    const int rc = x->api->step(x->core, t, h, x->u, x->y);
+    if (rc == HL_CORE_WARN) {   /* step done; the core's plausibility warning (hl_core.h) */
+        hl_fmi_log(x, HL_FMI_WARNING, "%s: %s", x->model->name, x->api->last_error(x->core));
+        x->time = t + h;
+        return HL_FMI_WARNING;
+    }
+    if (rc != 0)
         return hl_fmi_error(x, "%s: %s", x->model->name, x->api->last_error(x->core));
     x->time = t + h;
     return HL_FMI_OK;

@@ -22,6 +22,11 @@
 /* status codes: the numbers of fmi2Status and fmi3Status */
 enum { HL_FMI_OK = 0, HL_FMI_WARNING = 1, HL_FMI_DISCARD = 2, HL_FMI_ERROR = 3, HL_FMI_FATAL = 4 };
 
+/* the core's "step done, with a plausibility warning" code (HL_WARN of
+ * components/common/hl_core.h): doStep logs the core's message as a warning
+ * and returns HL_FMI_WARNING */
+#define HL_CORE_WARN 4
+
 /* modes of the state machine; "error" is the failed flag on top of a mode */
 typedef enum { HL_MODE_INSTANTIATED = 0, HL_MODE_INIT = 1, HL_MODE_STEP = 2, HL_MODE_TERMINATED = 3 } hl_fmi_mode;
 

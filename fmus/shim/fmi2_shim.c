@@ -373,9 +373,11 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean nsp)
 {
     if (!c) return fmi2Error;
     Shim *s = c;
-    if (s->fast.on) {   /* a failing hl_step: "<Model>: <core's text>", fmi2Error (hl_fmi.c) */
+    if (s->fast.on) {   /* a failing hl_step: "<Model>: <core's text>", fmi2Error (hl_fmi.c);
+                           a plausibility warning: logged, fmi2Warning */
         if (s->error) return fmi2Error;
-        return hl_fmi_do_step(&s->inst, t, h) == HL_FMI_OK ? fmi2OK : fmi2Error;
+        const int st = hl_fmi_do_step(&s->inst, t, h);
+        return st == HL_FMI_OK ? fmi2OK : st == HL_FMI_WARNING ? fmi2Warning : fmi2Error;
     }
     fmi2DoStepTYPE *f = INNER(fmi2DoStep);
     if (!f) return fmi2Error;

@@ -32,7 +32,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-DEFAULT_TOL = 0.05     # 5 %: --energy-tol (docs/masters.md, "Power bonds": why not 1 %)
+DEFAULT_TOL = 0.01     # 1 %: --energy-tol (docs/energy.md)
 _TINY = 1e-300
 
 
@@ -43,9 +43,11 @@ class BondReport:
     energy_sent_J: float          # sum of E_a (side a)
     energy_received_J: float      # sum of E_b (side b)
     energy_transferred_J: float   # sum of max(|E_a|, |E_b|)
+    line_energy_J: float          # change of the energy in transit in its line (0: no line)
     residual_J: float             # sum of dE_k (net: > 0 lost, < 0 created by the coupling)
     residual_abs_J: float         # sum of |dE_k| (gross)
     residual_rel: float           # |residual_J| / energy_transferred_J
+    residual_rel_system: float    # |residual_J| / max(energy_transferred_J, the system's largest)
     worst_step_J: float           # the dE_k of largest magnitude
     worst_time_s: float           # the end of that step
     first_above_s: float | None   # first time the running residual_rel exceeds the tolerance
@@ -79,6 +81,31 @@ def step_residuals(system, result, bond) -> tuple[np.ndarray, np.ndarray]:
             _side_energy(result, kinds, b.element, b.effort, b.flow, dt))
 
 
+def line_energy(system, result, bond, parameters: dict | None = None) -> np.ndarray | None:
+    """The energy in transit in the bond's transmission line at every row, or None (no line,
+    or switched off).  A lossless line of impedance Zc carries the wave c_a = e_a + Zc f_a from
+    a to b and c_b = e_b - Zc f_b back, each with the power c^2 / (4 Zc) (e f = (c_in^2 -
+    c_out^2) / (4 Zc) at either end); over its delay T it holds T (c_a^2 + c_b^2) / (4 Zc).
+    T: the delay parameter, or (0 / absent) the communication step."""
+    if not bond.line:
+        return None
+    values = dict(system.component(bond.a.element).parameter_values)
+    values.update((parameters or {}).get(bond.a.element, {}))
+    if not values.get(bond.line) or values.get(bond.impedance) is None:
+        return None
+    zc = float(values[bond.impedance])
+    delay = float(values.get(bond.delay) or 0.0) if bond.delay else 0.0
+    a, b = bond.a, bond.b
+    ca = result[f"{a.element}.{a.effort}"] + zc * result[f"{a.element}.{a.flow}"]
+    cb = result[f"{b.element}.{b.effort}"] - zc * result[f"{b.element}.{b.flow}"]
+    dt = np.diff(result.time)
+    if delay > 0:
+        T = np.full(len(result.time), delay)
+    else:
+        T = np.concatenate([dt[:1], dt]) if len(dt) else np.zeros(len(result.time))
+    return T * (ca * ca + cb * cb) / (4.0 * zc)
+
+
 def _first_above(t_end: np.ndarray, d: np.ndarray, level: np.ndarray, tol: float) -> float | None:
     """First step end at which |sum dE| / sum max|E| over [t0, t] exceeds tol, counted once
     1 % of the run's transferred energy has crossed (before that the ratio is noise)."""
@@ -89,37 +116,53 @@ def _first_above(t_end: np.ndarray, d: np.ndarray, level: np.ndarray, tol: float
     return float(t_end[above[0]]) if len(above) else None
 
 
-def bond_report(system, result, bond, tol: float = DEFAULT_TOL) -> BondReport:
+def bond_report(system, result, bond, tol: float = DEFAULT_TOL, parameters: dict | None = None,
+                system_scale: float = 0.0) -> BondReport:
+    """One bond's balance over the run: dE_k = E_a,k - E_b,k minus the change of the energy in
+    transit in its line (line_energy) over the step.  ``system_scale``: the energy transferred
+    by the system's busiest bond, the floor of the denominator of residual_rel_system."""
     ea, eb = step_residuals(system, result, bond)
     d = ea - eb
+    stored = line_energy(system, result, bond, parameters)
+    line_J = 0.0
+    if stored is not None and len(d):
+        d = d - np.diff(stored)
+        line_J = float(stored[-1] - stored[0])
     level = np.maximum(np.abs(ea), np.abs(eb))
     transferred = float(level.sum())
     k = int(np.argmax(np.abs(d))) if len(d) else 0
-    return BondReport(bond.name, bond.power, float(ea.sum()), float(eb.sum()), transferred,
+    scale = max(transferred, system_scale)
+    return BondReport(bond.name, bond.power, float(ea.sum()), float(eb.sum()), transferred, line_J,
                       float(d.sum()), float(np.abs(d).sum()),
                       float(abs(d.sum()) / transferred) if transferred > 0 else 0.0,
+                      float(abs(d.sum()) / scale) if scale > 0 else 0.0,
                       float(d[k]) if len(d) else 0.0, float(result.time[k + 1]) if len(d) else float("nan"),
-                      _first_above(result.time[1:], d, level, tol))
+                      _first_above(result.time[1:], d, np.maximum(level, system_scale / max(len(d), 1)), tol))
 
 
-def assess(system, result, tol: float = DEFAULT_TOL) -> dict:
+def assess(system, result, tol: float = DEFAULT_TOL, parameters: dict | None = None) -> dict:
     """Every bond's BondReport (as dicts) and the bonds above ``tol``; warns (RuntimeWarning)
-    once per bond above it, naming the bond, the time and the size."""
-    reports = [bond_report(system, result, b, tol) for b in system.power_bonds]
-    above = [r for r in reports if r.residual_rel > tol]
+    once per bond above it, naming the bond, the time and the size.  ``parameters``: the run's
+    parameter values per component (Simulation.parameter_values; default the SSD's)."""
+    first = [bond_report(system, result, b, tol, parameters) for b in system.power_bonds]
+    scale = max((r.energy_transferred_J for r in first), default=0.0)
+    reports = [bond_report(system, result, b, tol, parameters, scale) for b in system.power_bonds]
+    above = [r for r in reports if r.residual_rel_system > tol]
     for r in above:
         warnings.warn(warning_text(r, tol), RuntimeWarning, stacklevel=3)
     return {"tolerance": tol, "bonds": {r.bond: r.as_dict() for r in reports},
-            "above_tolerance": [r.bond for r in above],
-            "worst_rel": max((r.residual_rel for r in reports), default=0.0)}
+            "above_tolerance": [r.bond for r in above], "system_scale_J": scale,
+            "worst_rel": max((r.residual_rel for r in reports), default=0.0),
+            "worst_rel_system": max((r.residual_rel_system for r in reports), default=0.0)}
 
 
 def warning_text(r: BondReport, tol: float) -> str:
     when = r.first_above_s if r.first_above_s is not None else r.worst_time_s
     sign = "created" if r.residual_J < 0 else "lost"
-    return (f"energy residual of power bond '{r.bond}' ({r.power}): {100 * r.residual_rel:.3g} % of the "
-            f"{r.energy_transferred_J:.3g} J transferred ({abs(r.residual_J):.3g} J {sign} by the coupling; "
-            f"tolerance {100 * tol:g} %), above it from t={when:.4g} s, largest step "
+    return (f"energy residual of power bond '{r.bond}' ({r.power}): {abs(r.residual_J):.3g} J {sign} by the "
+            f"coupling, {100 * r.residual_rel_system:.3g} % of the energy transferred ({100 * r.residual_rel:.3g} % "
+            f"of the bond's own {r.energy_transferred_J:.3g} J; tolerance {100 * tol:g} %), above it from "
+            f"t={when:.4g} s, largest step "
             f"{r.worst_step_J:.3g} J at t={r.worst_time_s:.4g} s: the coupling, not the physics, "
             f"sets this result (smaller step or another master)")
 

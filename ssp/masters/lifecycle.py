@@ -79,6 +79,7 @@ class Unit:
         self.handle = None                      # the fmi2Component
         self.ports: UnitPorts | None = None     # its slots in the signal array (layout.py)
         self.logs: collections.deque[str] = collections.deque(maxlen=LOG_KEEP)
+        self.warnings: list[str] = []           # the fmi2Warning messages of this run
         self.log_fn = None                      # the logger callback, kept alive
         self.instantiated = False
         self.initialized = False
@@ -92,6 +93,7 @@ def instantiate(units: list[Unit], logger, failures: Failures, t: float) -> None
     by_name = {u.name: u for u in units}
     for u in units:
         u.logs.clear()
+        u.warnings.clear()
         if u.instantiated and u.fmu is not None and u.kept:   # reset by reset_all: reuse it
             u.initialized = u.failed_hard = u.kept = False
             _enable_status_logging(u, t, failures)
@@ -125,6 +127,8 @@ def _callbacks(u: Unit, by_name: dict[str, Unit], user_logger) -> fmi2CallbackFu
             cat = category.decode("utf-8", "replace") if category else ""
             w.logs.append(f"[{status_name(status)}] {cat}: {msg}" if cat else
                           f"[{status_name(status)}] {msg}")
+            if status == fmi.WARNING:   # a component's plausibility warning (hl_core.h HL_WARN)
+                w.warnings.append(msg)
             if user_logger is not None:
                 user_logger(w.name, status, cat, msg)
         except Exception:  # never propagate into the FMU

@@ -13,7 +13,7 @@ from fmpy import read_model_description
 from ..archive import open_ssp
 from ..reader import SSPError, System, component_path, read_ssd
 from ..recorder import Recorder, Result
-from . import algorithm_class, canonical, energy, graph, lifecycle
+from . import algorithm_class, canonical, energy, graph, lifecycle, plausibility
 from .adaptive import line_delays
 from .base import Algorithm, Execution, Grid, Options
 from .failures import Failures
@@ -152,7 +152,7 @@ class Simulation:
             multipliers: dict[str, int] | None = None, rtol: float | None = None,
             atol: float | None = None, max_iterations: int = 30, min_step: float | None = None,
             max_step: float | None = None, keep: bool = False,
-            energy_tol: float = energy.DEFAULT_TOL) -> Result:
+            energy_tol: float = energy.DEFAULT_TOL, strict: bool = False) -> Result:
         """Co-simulation from ``start_time`` to ``stop_time``, recorded every ``step_size`` (the
         communication step; the adaptive master's output interval and grid), by ``master``, one
         of MASTERS.  ``order``: the order of the FMUs (Gauss-Seidel, iterative: default
@@ -163,13 +163,18 @@ class Simulation:
         succeeded, reset the instances (fmi2Reset) and keep them, libraries loaded, for the next
         run of this Simulation (same results, bit for bit; a failed run frees them; ``close``
         frees them).  ``energy_tol``: the power bonds' residual above which a run warns
-        (Result.energy, ssp/masters/energy.py)."""
+        (Result.energy, ssp/masters/energy.py); the components' plausibility warnings are in
+        Result.plausibility (ssp/masters/plausibility.py); ``strict``: a plausibility warning
+        stops the run (CosimError at the next recorded row)."""
         alg = self._algorithm(master, start_time, stop_time, step_size, multipliers,
                               Options(rtol, atol, max_iterations, min_step, max_step))
         grid = alg.grid
         units = self._run_units(alg, order)
         layout = SignalLayout.build(self, held_delay_lines=alg.HOLDS_DELAY_LINES)
-        observer = RecordingObserver(recorder or Recorder(), layout, grid.n_steps)
+        recorder = recorder or Recorder()
+        if strict:
+            recorder.on_row = plausibility.strict_guard(units, lambda: observer.result(), recorder.on_row)
+        observer = RecordingObserver(recorder, layout, grid.n_steps)
         failures = Failures(observer.result, layout.signals)
         alg.setup(Execution(self, units, layout, UnitIO(layout, failures), failures, observer, grid))
         np_err = np.seterr(invalid="ignore")   # inf * 0 in the finiteness probe is meant to give nan
@@ -183,8 +188,10 @@ class Simulation:
             stats = alg.finish()
             res = observer.result()
             res.stats = dict(stats, master=alg.name)
+            res.plausibility = plausibility.collect(units)
+            plausibility.warn(res.plausibility)
             if observer.every == 1 and self.system.power_bonds:
-                res.energy = energy.assess(self.system, res, energy_tol)
+                res.energy = energy.assess(self.system, res, energy_tol, self.parameter_values)
             done = True
             return res
         finally:
@@ -231,7 +238,8 @@ def simulate_ssp(path, stop_time: float | None = None, step_size: float | None =
                  out_csv=None, start_time: float | None = None, logger=None,
                  multipliers: dict[str, int] | None = None, rtol: float | None = None,
                  atol: float | None = None, min_step: float | None = None,
-                 max_step: float | None = None, energy_tol: float = energy.DEFAULT_TOL) -> Result:
+                 max_step: float | None = None, energy_tol: float = energy.DEFAULT_TOL,
+                 strict: bool = False) -> Result:
     """Extract ``path`` (.ssp), read the SSD, run the co-simulation, optionally write CSV.
     rtol, atol (iterative, adaptive), min_step, max_step (adaptive): see Simulation.run."""
     with open_ssp(path) as folder:
@@ -250,7 +258,7 @@ def simulate_ssp(path, stop_time: float | None = None, step_size: float | None =
         sim = Simulation(system, parameters=parameters, logger=logger)
         result = sim.run(stop_time, step_size, master=master, start_time=start_time, multipliers=multipliers,
                          rtol=rtol, atol=atol, min_step=min_step, max_step=max_step,
-                         energy_tol=energy_tol)
+                         energy_tol=energy_tol, strict=strict)
     if out_csv is not None:
         result.to_csv(out_csv)
     return result
