@@ -96,9 +96,13 @@ def _run_experiment(exp, out: Path, args):
     """One experiment with its warnings recorded into its notes (summary.json, the report)
     instead of printed with their source lines."""
     import warnings
+    from .experiments import common
+    common.TRUST.clear()
+    common.STUDIED.clear()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         o = exp.run(out / exp.name, master=args.master or exp.master, step=args.step or exp.step)
+    o.energy, o.plausibility = common.trust_summary()
     found = _warning_lines(caught)
     if found:
         o.notes["warnings"] = found

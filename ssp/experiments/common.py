@@ -2,14 +2,17 @@
 
 Every experiment writes DIR/NAME/results.csv, DIR/NAME/*.png and
 DIR/NAME/summary.json = {"experiment", "metrics", "paper", "tolerance",
-"master", "step_s", "wall_time_s", "simulated_time_s"} (tolerance: the band
-each metric is checked against, or null).
+"master", "step_s", "wall_time_s", "simulated_time_s", "notes", "energy",
+"plausibility"} (tolerance: the band each metric is checked against, or null;
+energy, plausibility: trust_summary(), docs/energy.md).
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -41,6 +44,64 @@ class Run:
     wall_time_s: float = 0.0
 
 
+# The trust checks of the current experiment's runs (ssp/masters/energy.py, plausibility.py):
+# (system, Result.energy, Result.plausibility) of every run it checks; `hydroleg run` clears it
+# before an experiment and writes trust_summary() into summary.json ("energy", "plausibility").
+TRUST: list = []
+STUDIED: list = []   # the same of the runs a study made at a step or master it varies on purpose
+_STUDY = [0]         # > 0 inside studied()
+
+
+@contextlib.contextmanager
+def studied():
+    """Runs a study makes on purpose at steps / masters that break the coupling (the accuracy
+    studies): their energy and plausibility warnings are results there, not warnings; they go
+    to STUDIED instead of TRUST."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="(energy residual|plausibility)")
+        _STUDY[0] += 1
+        try:
+            yield
+        finally:
+            _STUDY[0] -= 1
+
+
+
+def record_trust(system: str, result) -> None:
+    (STUDIED if _STUDY[0] else TRUST).append((system, result.energy, result.plausibility))
+
+
+def trust_summary(runs: list | None = None) -> tuple[dict, list]:
+    """summary.json's "energy" (per '<system>: <bond>' its worst run: residual_rel,
+    residual_rel_system, residual_J, energy_transferred_J; the runs counted) and
+    "plausibility" (the distinct component warnings, with their system)."""
+    runs = TRUST if runs is None else runs
+    bonds: dict = {}
+    tol = None
+    for system, rep, _ in runs:
+        tol = rep.get("tolerance", tol)
+        for name, b in rep.get("bonds", {}).items():
+            key = f"{system}: {name}"
+            cur = bonds.get(key)
+            if cur is None or b["residual_rel_system"] > cur["residual_rel_system"]:
+                bonds[key] = {k: b[k] for k in ("residual_rel", "residual_rel_system", "residual_J",
+                                                  "energy_transferred_J", "line_energy_J")}
+                bonds[key]["runs"] = (cur or {}).get("runs", 0)
+            bonds[key]["runs"] += 1
+    above = sorted(k for k, b in bonds.items() if tol is not None and b["residual_rel_system"] > tol)
+    energy = {"tolerance": tol, "runs": len(runs), "studied_runs": len(STUDIED), "bonds": bonds,
+              "worst_rel_system": max((b["residual_rel_system"] for b in bonds.values()), default=0.0),
+              "above_tolerance": above}
+    seen, plaus = set(), []
+    for system, _, items in runs:
+        for it in items:
+            key = (system, it["component"], it["message"])
+            if key not in seen:
+                seen.add(key)
+                plaus.append({"system": system, **it})
+    return energy, plaus
+
+
 def simulate(system: str, overrides: dict, stop: float, step: float, master: str):
     path = packing.ssp_path(system, FMU_BUILD["build"])
     if not path.exists():
@@ -50,6 +111,7 @@ def simulate(system: str, overrides: dict, stop: float, step: float, master: str
         sim = Simulation(read_ssd(folder), parameters=overrides)
         opts = options_for(master, MASTER_OPTIONS)
         result = sim.run(stop, step, master=master, **opts)
+    record_trust(system, result)
     return Run(system, overrides, stop, step, master, result, time.perf_counter() - t0)
 
 
@@ -94,6 +156,8 @@ class Outcome:
     wall_time_s: float
     simulated_time_s: float
     notes: dict = field(default_factory=dict)
+    energy: dict = field(default_factory=dict)        # trust_summary(): the power bonds' residuals
+    plausibility: list = field(default_factory=list)  # trust_summary(): the components' warnings
 
     def failures(self) -> list[str]:
         bad = []
@@ -113,7 +177,7 @@ class Outcome:
         summary = {"experiment": self.name, "metrics": metrics, "paper": self.paper,
                    "tolerance": self.tolerance, "master": self.master, "step_s": self.step_s,
                    "wall_time_s": self.wall_time_s, "simulated_time_s": self.simulated_time_s,
-                   "notes": self.notes}
+                   "notes": self.notes, "energy": self.energy, "plausibility": self.plausibility}
         path = out_dir / "summary.json"
         path.write_text(json.dumps(summary, indent=2, default=_json_default, allow_nan=False) + "\n")
         return path

@@ -185,9 +185,11 @@ def _simulate(system: str, overrides: dict, stop: float, h: float, master: str, 
     path = packing.ssp_path(system, common.FMU_BUILD["build"])
     if not path.exists():
         raise FileNotFoundError(f"{path} is not built: run `make build` (or `hydroleg build`)")
-    with open_ssp(path) as folder:
+    with open_ssp(path) as folder, common.studied():   # the steps that break the coupling are the study
         sim = Simulation(read_ssd(folder), parameters=overrides)
-        return sim.run(stop, h, master=master, recorder=Recorder(on_row=guard))
+        result = sim.run(stop, h, master=master, recorder=Recorder(on_row=guard))
+        common.record_trust(system, result)
+        return result
 
 
 def run_one(name: str, master: str, h: float, ref: dict, deadline: float = math.inf) -> RunRecord:

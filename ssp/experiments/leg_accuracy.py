@@ -21,7 +21,7 @@ import numpy as np
 
 from hydroleg.ssp.references.leg_system import JOINTS, simulate_monolithic
 
-from .common import Outcome, nrmse_pct, plot, simulate, write_columns_csv
+from .common import Outcome, nrmse_pct, plot, simulate, studied, write_columns_csv
 
 STOP = 1.0
 STEPS = (2.5e-4, 1.25e-4)
@@ -67,7 +67,8 @@ def leg_cosim_accuracy(out: Path, master: str = "jacobi", step: float = 2.5e-4) 
     metrics, runs, wall, sim_s = {}, {}, wall_ref, STOP
     for m in masters:
         for h in steps:
-            run = simulate("leg-position", tlm_overrides(h), STOP, h, m)
+            with studied():   # the steps and masters that break the coupling are the study
+                run = simulate("leg-position", tlm_overrides(h), STOP, h, m)
             wall += run.wall_time_s
             sim_s += STOP
             e = joint_nrmse(run.result, ref)

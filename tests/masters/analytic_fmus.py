@@ -131,6 +131,47 @@ class HlaSpring(Fmi2Slave):
         return True
 '''
 
+# Mass m1 on a spring k whose far end moves with the held input v2: with d = x1 - x2,
+# d'' = -(k/m1) d over the step (x2' = v2 held), integrated exactly.  Outputs: the spring's force
+# on the far end F = k d, the mass's velocity v1.  Its energy m1 v1^2/2 + F^2/(2k) changes by
+# exactly -integral(F v2) over a step: the power it sends through the far end is F v2.
+SPRING_MASS = '''
+import math
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+
+
+class HlaSpringMass(Fmi2Slave):
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.v2 = 0.0
+        self.F = 0.0
+        self.v1 = 0.0
+        self.d = 0.0
+        self.m1 = 1.0
+        self.k = 1.0
+        self.d0 = 0.0
+        self.register_variable(Real("v2", causality=Fmi2Causality.input))
+        self.register_variable(Real("F", causality=Fmi2Causality.output))
+        self.register_variable(Real("v1", causality=Fmi2Causality.output))
+        self.register_variable(Real("d", causality=Fmi2Causality.local))
+        for p in ("m1", "k", "d0"):
+            self.register_variable(Real(p, causality=Fmi2Causality.parameter,
+                                        variability=Fmi2Variability.tunable))
+
+    def exit_initialization_mode(self):
+        self.d = self.d0
+        self.F = self.k * self.d
+
+    def do_step(self, current_time, step_size):
+        w = math.sqrt(self.k / self.m1)
+        c, s = math.cos(w * step_size), math.sin(w * step_size)
+        dd = self.v1 - self.v2
+        self.d, dd = self.d * c + dd / w * s, -self.d * w * s + dd * c
+        self.v1 = dd + self.v2
+        self.F = self.k * self.d
+        return True
+'''
+
 # y = base - jump sign(x - centre) at once (sign(0) = 1): a switching law whose loop with y -> x has no
 # fixed point (the map jumps across the diagonal at x = centre).
 SWITCH = '''
@@ -173,6 +214,7 @@ SLAVES = {  # key: (module name, source, {output: [inputs it depends on directly
     "mass": ("hla_mass.py", MASS, {"x": [], "v": []}),
     "spring": ("hla_spring.py", SPRING, {"F": []}),
     "switch": ("hla_switch.py", SWITCH, {"y": ["x"]}),
+    "spring_mass": ("hla_spring_mass.py", SPRING_MASS, {"F": [], "v1": []}),
 }
 
 
