@@ -21,8 +21,10 @@
  *     switch).  After each step a pressure below p_min (an overshoot at the
  *     level of the tolerance) is set to p_min.
  * Plausibility (hl_step returns HL_WARN, logged once each as fmi2Warning): a
- * chamber pressure above k_p_max ps (the supply cannot make it: a coupling
- * artefact), the piston at an end stop (x_piston outside [0, stroke]).
+ * chamber pressure above k_p_max times the highest the supply makes there
+ * (pA: ps; pB: ps / alpha, the annulus intensifying A's supply pressure) --
+ * not from the supply: load work or a coupling artefact; the piston at an end
+ * stop (x_piston outside [0, stroke]).
  * Outputs: F_piston = Ap pA - alpha Ap pB - F_friction(v) + F_endstop(x, v),
  *   F_friction = (F_c + (F_s - F_c) exp(-(v/v_s)^2)) tanh(v/v_tanh) + b_v v,
  *   F_endstop  = max(-k x - d v, 0) for x < 0, min(-k (x - stroke) - d v, 0)
@@ -214,16 +216,19 @@ int hl_outputs(hl_core *c, const double *u, double *y)
 /* the plausibility checks after a step to t: HL_WARN with the message(s) in c->err, once each */
 static int plausibility(hl_core *c, double t, double x)
 {
-    const double bound = c->p[P_k_p_max] * c->p[P_ps];
-    const char *name[2] = {"pA", "pB"};
+    /* the highest pressure the supply alone makes in each chamber: ps in A, ps / alpha in B
+     * (A at ps holding against B: the annulus intensifies by the area ratio) */
+    const double kps = c->p[P_k_p_max] * c->p[P_ps];
+    const double bound[2] = {kps, kps / c->alpha};
+    const char *name[2] = {"pA", "pB"}, *what[2] = {"k_p_max ps", "k_p_max ps / alpha"};
     int w = 0;
     c->err[0] = '\0';
     for (int i = S_PA; i <= S_PB; ++i)
-        if (c->st.x[i] > bound)
+        if (c->st.x[i] > bound[i])
             w |= hl_warn_once(&c->warned, i == S_PA ? W_PA : W_PB, c->err, sizeof c->err,
-                              "implausible chamber pressure at t = %.6g s: %s = %.4g Pa above k_p_max ps = "
-                              "%.4g Pa (k_p_max = %g, ps = %.4g Pa)", t, name[i], c->st.x[i], bound,
-                              c->p[P_k_p_max], c->p[P_ps]);
+                              "implausible chamber pressure at t = %.6g s: %s = %.4g Pa above %s = "
+                              "%.4g Pa (k_p_max = %g, ps = %.4g Pa, alpha = %.4g)", t, name[i], c->st.x[i],
+                              what[i], bound[i], c->p[P_k_p_max], c->p[P_ps], c->alpha);
     if (x < 0.0 || x > c->p[P_stroke])
         w |= hl_warn_once(&c->warned, W_ENDSTOP, c->err, sizeof c->err,
                           "piston at its end stop at t = %.6g s: x_piston = %.4g m outside the stroke "

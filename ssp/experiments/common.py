@@ -71,11 +71,8 @@ def record_trust(system: str, result) -> None:
     (STUDIED if _STUDY[0] else TRUST).append((system, result.energy, result.plausibility))
 
 
-def trust_summary(runs: list | None = None) -> tuple[dict, list]:
-    """summary.json's "energy" (per '<system>: <bond>' its worst run: residual_rel,
-    residual_rel_system, residual_J, energy_transferred_J; the runs counted) and
-    "plausibility" (the distinct component warnings, with their system)."""
-    runs = TRUST if runs is None else runs
+def _bond_table(runs: list) -> tuple[dict, float | None]:
+    """Per '<system>: <bond>' its worst run (by residual_rel_system) and the runs counted."""
     bonds: dict = {}
     tol = None
     for system, rep, _ in runs:
@@ -88,18 +85,40 @@ def trust_summary(runs: list | None = None) -> tuple[dict, list]:
                                                   "energy_transferred_J", "line_energy_J")}
                 bonds[key]["runs"] = (cur or {}).get("runs", 0)
             bonds[key]["runs"] += 1
-    above = sorted(k for k, b in bonds.items() if tol is not None and b["residual_rel_system"] > tol)
-    energy = {"tolerance": tol, "runs": len(runs), "studied_runs": len(STUDIED), "bonds": bonds,
-              "worst_rel_system": max((b["residual_rel_system"] for b in bonds.values()), default=0.0),
-              "above_tolerance": above}
-    seen, plaus = set(), []
+    return bonds, tol
+
+
+def _plausibility(runs: list, studied: bool) -> list:
+    seen, out = set(), []
     for system, _, items in runs:
         for it in items:
             key = (system, it["component"], it["message"])
             if key not in seen:
                 seen.add(key)
-                plaus.append({"system": system, **it})
-    return energy, plaus
+                out.append({"system": system, **it, **({"studied": True} if studied else {})})
+    return out
+
+
+def trust_summary() -> tuple[dict, list]:
+    """summary.json's "energy" (per '<system>: <bond>' its worst checked run: residual_rel,
+    residual_rel_system, residual_J, energy_transferred_J, line_energy_J, runs; the tolerance,
+    the bonds above it; "studied": the same counts of the studies' deliberate runs) and
+    "plausibility" (the distinct component warnings with their system; the studies' marked
+    "studied": true)."""
+    bonds, tol = _bond_table(TRUST)
+    sbonds, stol = _bond_table(STUDIED)
+    tol = tol if tol is not None else stol
+
+    def above(table):
+        return sorted(k for k, b in table.items() if tol is not None and b["residual_rel_system"] > tol)
+
+    def worst(table):
+        return max((b["residual_rel_system"] for b in table.values()), default=0.0)
+
+    energy = {"tolerance": tol, "runs": len(TRUST), "bonds": bonds, "worst_rel_system": worst(bonds),
+              "above_tolerance": above(bonds),
+              "studied": {"runs": len(STUDIED), "worst_rel_system": worst(sbonds), "above_tolerance": above(sbonds)}}
+    return energy, _plausibility(TRUST, False) + _plausibility(STUDIED, True)
 
 
 def simulate(system: str, overrides: dict, stop: float, step: float, master: str):

@@ -1,12 +1,13 @@
 """The HyQ leg experiments of paper 001 (position control)."""
 from __future__ import annotations
 
+import contextlib
 import math
 from pathlib import Path
 
 import numpy as np
 
-from .common import Outcome, plot, simulate, write_columns_csv
+from .common import Outcome, plot, simulate, studied, write_columns_csv
 
 STEP_TIME = 0.1      # s: both references step here (ssp/systems/leg-position/ref_*.ssv)
 DEG = math.pi / 180.0
@@ -30,7 +31,7 @@ def step_specs(t, q, t0, q_start, q_end) -> dict:
     return {"rise_time_s": rise, "settling_time_s": settle, "overshoot_pct": max(0.0, float(yy.max() - 1.0) * 100)}
 
 
-def leg_step(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcome:
+def leg_step(out: Path, master: str = "gauss-seidel", step: float = 2.5e-4) -> Outcome:
     """PID (and LQR, FL) step response of hip (+20 deg) and knee (-20 deg) (specs: rise 0.3 s, settling 0.5 s, overshoot <= 10 %)."""
     stop = 1.5
     run = simulate("leg-position", {}, stop, step, master)
@@ -60,7 +61,8 @@ def leg_step(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcome
     rl = others["lqr"].result
     # the same run with Table I's gains read per degree (the PID FMU's defaults): reported, not checked
     ov = {f"pid_{j}.{n}": g for j, gains in TABLE_I.items() for n, g in zip(("Kp", "Ki", "Kd"), gains)}
-    run_t1 = simulate("leg-position", ov, stop, step, master)
+    with studied():   # off the design on purpose: its pressure peaks are a result, not a warning
+        run_t1 = simulate("leg-position", ov, stop, step, master)
     r1 = run_t1.result
     for j in ("hip", "knee"):
         ref = r1[f"ref_{j}.y"]
@@ -131,7 +133,7 @@ def _sine_run(system, f, master, step, periods=2, settle=1.0, amplitude=AMPLITUD
     return res, run, r
 
 
-def leg_sine(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcome:
+def leg_sine(out: Path, master: str = "gauss-seidel", step: float = 2.5e-4) -> Outcome:
     """1 Hz, 20 deg sines on both joints: RMS tracking error and phase delay of each controller."""
     metrics, paper, tol, wall, sim_s = {}, {}, {}, 0.0, 0.0
     cols, t_plot = {}, None
@@ -185,7 +187,7 @@ PHASE_FREQS = (0.5, 1.0, 2.0, 3.0, 4.0)
 PHASE_AMPLITUDE = 10.0 * DEG
 
 
-def leg_phase(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcome:
+def leg_phase(out: Path, master: str = "gauss-seidel", step: float = 2.5e-4) -> Outcome:
     """Phase delay of joint angle behind the reference, 0.5 to 4 Hz, for each controller (Bode-style plot)."""
     metrics, wall, sim_s = {}, 0.0, 0.0
     table = {}
@@ -257,7 +259,7 @@ def _fl_model_defaults() -> dict:
     return table.defaults("FeedbackLinearisation")
 
 
-def leg_fl_robustness(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcome:
+def leg_fl_robustness(out: Path, master: str = "gauss-seidel", step: float = 2.5e-4) -> Outcome:
     """FL with its model's bulk modulus, flow gain and masses off by +-20 %: 1 Hz sine RMS error, modified vs theoretical."""
     defaults = _fl_model_defaults()
     forms = {"modified": {},
@@ -279,7 +281,9 @@ def leg_fl_robustness(out: Path, master: str = "jacobi", step: float = 2.5e-4) -
                 ov.update({f"ref_{j}.step_height": 0.0, f"ref_{j}.sine_amplitude": AMPLITUDE,
                            f"ref_{j}.sine_freq": 1.0, f"ref_{j}.sine_start": STEP_TIME})
             stop = round((STEP_TIME + 1.0 + 2.0) / step) * step
-            run = simulate("leg-position-fl", ov, stop, step, master)
+            # the model errors and the theoretical laws are off the design on purpose (studied)
+            with studied() if (form, case) != ("modified", "nominal") else contextlib.nullcontext():
+                run = simulate("leg-position-fl", ov, stop, step, master)
             wall += run.wall_time_s
             sim_s += stop
             r = run.result
@@ -328,5 +332,8 @@ def leg_fl_robustness(out: Path, master: str = "jacobi", step: float = 2.5e-4) -
 
 EXPERIMENTS = {"leg-step": leg_step, "leg-sine": leg_sine, "leg-phase": leg_phase,
                "leg-fl-robustness": leg_fl_robustness}
-DEFAULT_MASTER = {n: "jacobi" for n in EXPERIMENTS}
+# Gauss-Seidel: its power bonds close (energy residuals ~1e-5 of the energy transferred, and
+# 0.05 % NRMSE against the monolithic reference); Jacobi at 0.25 ms creates 1-3 % of the energy
+# at the cylinder rods, above the 1 % energy tolerance (docs/energy.md)
+DEFAULT_MASTER = {n: "gauss-seidel" for n in EXPERIMENTS}
 DEFAULT_STEP = {n: 2.5e-4 for n in EXPERIMENTS}

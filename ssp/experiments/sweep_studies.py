@@ -55,7 +55,7 @@ def _fl_errors(out: Path, master: str, step: float, client) -> tuple[dict, dict,
     return errors, summaries, params
 
 
-def sweep_fl_robustness(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcome:
+def sweep_fl_robustness(out: Path, master: str = "gauss-seidel", step: float = 2.5e-4) -> Outcome:
     """Monte Carlo (dask sweep) of the FL model's beta_eff, Kd and masses within +-20 %: RMS error of the modified and theoretical laws."""
     from ..sweeps import open_client
     out.mkdir(parents=True, exist_ok=True)
@@ -112,5 +112,8 @@ def _plot(path: Path, errors: dict) -> None:
 
 
 EXPERIMENTS = {"sweep-fl-robustness": sweep_fl_robustness}
-DEFAULT_MASTER = {n: "jacobi" for n in EXPERIMENTS}
+# Gauss-Seidel: its power bonds close (energy residuals ~1e-5 of the energy transferred, and
+# 0.05 % NRMSE against the monolithic reference); Jacobi at 0.25 ms creates 1-3 % of the energy
+# at the cylinder rods, above the 1 % energy tolerance (docs/energy.md)
+DEFAULT_MASTER = {n: "gauss-seidel" for n in EXPERIMENTS}
 DEFAULT_STEP = {n: 2.5e-4 for n in EXPERIMENTS}

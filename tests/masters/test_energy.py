@@ -98,7 +98,8 @@ def test_leg_jacobi_1ms_warns_naming_the_bond_and_the_pressure_bound():
     assert set(r.energy["above_tolerance"]) >= {"knee rod"}
     assert any("power bond 'knee rod'" in w and "created by the coupling" in w for w in found)
     pressure = [w for w in found if "implausible chamber pressure" in w]
-    assert pressure and all("above k_p_max ps = 2.4e+07 Pa" in w for w in pressure)
+    assert pressure and all("above k_p_max ps = 2.4e+07 Pa" in w or "above k_p_max ps / alpha" in w for w in pressure)
+    assert any("pA = " in w and "above k_p_max ps = 2.4e+07 Pa" in w for w in pressure)
     assert any(p["component"] == "cyl_hip" for p in r.plausibility)
 
 
