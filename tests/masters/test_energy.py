@@ -131,3 +131,16 @@ def test_cli_simulate_warns_and_strict_exits_3(capsys):
                  "--strict"]) == 0
     out = capsys.readouterr().out
     assert "energy: 6 power bond(s)" in out
+
+
+@pytest.mark.parametrize("build, env", [("native", None), ("pythonfmu", "1")])
+def test_plausibility_warnings_are_the_same_in_every_build(build, env, monkeypatch):
+    """The same C core warns through the native FMU's FMI layer, the pythonfmu shim's C fast
+    path (the default above) and the pythonfmu slave's Python path (HYDROLEG_NO_FASTPATH=1)."""
+    ref, _ = _leg(1e-3, "jacobi")
+    if env:
+        monkeypatch.setenv("HYDROLEG_NO_FASTPATH", env)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        r = simulate_ssp(str(packing.ssp_path("leg-position", build)), 1.0, 1e-3, "jacobi")
+    assert r.plausibility == ref.plausibility and len(ref.plausibility) >= 2
