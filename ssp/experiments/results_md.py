@@ -35,6 +35,28 @@ def _rows(summary: dict) -> list[str]:
     return rows
 
 
+def _trust_rows(summary: dict) -> list[str]:
+    """One row per experiment: its power bonds' worst residual and the warnings (docs/energy.md)."""
+    e, plaus = summary.get("energy") or {}, summary.get("plausibility") or []
+    bonds = e.get("bonds") or {}
+    if not bonds and not plaus and not e.get("studied", {}).get("runs"):
+        worst = "no power bond (HDU and load in one FMU)" if summary["experiment"].startswith("hdu-") else "-"
+    elif bonds:
+        key = max(bonds, key=lambda k: bonds[k]["residual_rel_system"])
+        b = bonds[key]
+        worst = (f"{100 * b['residual_rel_system']:.2g} % ({key}, {b['residual_J']:.2g} J; "
+                 f"{100 * b['residual_rel']:.2g} % of its own)")
+    else:
+        worst = "-"
+    checked = [p for p in plaus if not p.get("studied")]
+    above = e.get("above_tolerance") or []
+    st = e.get("studied") or {}
+    studied = (f"{st.get('runs', 0)} runs, worst {100 * st.get('worst_rel_system', 0):.2g} %, "
+               f"{len(plaus) - len(checked)} plausibility" if st.get("runs") else "-")
+    return [f"| {summary['experiment']} | {e.get('runs', 0)} | {worst} | "
+            f"{', '.join(above) or 'none'} | {len(checked)} | {studied} |"]
+
+
 def tables(out: Path) -> str:
     summaries = [json.loads(p.read_text()) for p in sorted(Path(out).glob("*/summary.json"))]
     parts = [BEGIN, "", "Every checked metric of the last `make run` (paper value, ours, ratio, the band it "
@@ -44,6 +66,14 @@ def tables(out: Path) -> str:
         if rows:
             parts += [f"### {title}", "", "| experiment | metric | paper | ours | ratio | band | check |",
                       "|---|---|---|---|---|---|---|", *rows, ""]
+    trust = [r for s in summaries for r in _trust_rows(s)]
+    if trust:
+        parts += ["### Trust checks: power-bond energy residuals and plausibility (docs/energy.md)", "",
+                  "Per experiment, over its checked runs: the largest energy residual of a power bond (of the "
+                  "energy transferred; tolerance 1 %), the bonds above the tolerance, the components' "
+                  "plausibility warnings; and the runs its study makes off the design on purpose.", "",
+                  "| experiment | runs | largest residual | above 1 % | plausibility warnings | studied runs |",
+                  "|---|---|---|---|---|---|", *trust, ""]
     return "\n".join(parts + [END])
 
 
