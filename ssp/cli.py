@@ -21,7 +21,7 @@ import os
 import sys
 from pathlib import Path
 
-from .masters import MASTERS   # the one registry (light: no numpy / fmpy)
+from .masters import MASTERS, MODES   # the one registry (light: no numpy / fmpy)
 
 
 def _experiments():
@@ -256,6 +256,12 @@ def cmd_simulate(args) -> int:
         print(f"adaptive: {st['accepted']} steps accepted, {st['rejected']} rejected; above tolerance: "
               f"{st['forced']} at min_step, {st['stalled']} stalled; step {st['h_min']:.3g} .. {st['h_max']:.3g} s"
               + (f"; limited by {', '.join(st['limiting'])}" if st.get("limiting") else ""))
+    if args.master == "ecco":
+        st = result.stats
+        res = ", ".join(f"'{b}' {st['bond_residual_J'][b]:.3g} J of {st['bond_transferred_J'][b]:.3g} J"
+                        for b in st["bonds"])
+        print(f"ecco: {st['accepted']} steps, step {st['h_min']:.3g} .. {st['h_max']:.3g} s; "
+              f"energy residual per bond (sub-steps): {res}")
     return _report_trust(result, _warning_lines(caught), args)
 
 
@@ -353,7 +359,7 @@ def main(argv=None) -> int:
     r = sub.add_parser("run", help="run an experiment (or all)")
     r.add_argument("name")
     r.add_argument("--out", default="out")
-    r.add_argument("--master", choices=MASTERS, default=None,
+    r.add_argument("--master", choices=MASTERS + MODES, default=None,
                    help="co-simulation master (default: the experiment's own, see README)")
     r.add_argument("--step", type=float, default=None,
                    help="communication step [s] (default: the experiment's own, see README)")
@@ -365,7 +371,7 @@ def main(argv=None) -> int:
     s.add_argument("system", help="an SSP archive, or the name of one of our systems (its built archive)")
     s.add_argument("--stop", type=float, required=True)
     s.add_argument("--step", type=float, required=True)
-    s.add_argument("--master", choices=MASTERS, default="jacobi")
+    s.add_argument("--master", choices=MASTERS + MODES, default="jacobi")
     s.add_argument("--out", default=None, help="CSV file for the recorded connectors")
     s.add_argument("--param", action="append", help="component.variable=value (after the SSP's bindings)")
     s.add_argument("--fmus", choices=("pythonfmu", "native"), default="pythonfmu",
@@ -379,7 +385,7 @@ def main(argv=None) -> int:
     w.add_argument("system", help="an SSP archive, or the name of one of our systems (its built archive)")
     w.add_argument("--stop", type=float, required=True)
     w.add_argument("--step", type=float, required=True)
-    w.add_argument("--master", choices=MASTERS, default="jacobi")
+    w.add_argument("--master", choices=MASTERS + MODES, default="jacobi")
     w.add_argument("--vary", action="append", help="component.variable=v1,v2,... (repeatable: the grid is the product)")
     w.add_argument("--sample", action="append", help="component.variable=lo:hi (Latin hypercube; with --samples)")
     w.add_argument("--samples", type=int, default=0, help="number of Latin hypercube points")

@@ -15,8 +15,13 @@ _REGISTRY = {
     "multirate": ("jacobi", "Multirate"),
     "iterative": ("iterative", "Iterative"),
     "adaptive": ("adaptive", "Adaptive"),
+    "ecco": ("ecco", "Ecco"),   # the adaptive master's ECCO mode (energy residual, PI control)
 }
-MASTERS = tuple(_REGISTRY)
+# the five masters; "ecco" is a mode of the adaptive master (ecco.py), accepted everywhere a
+# master is, listed apart so that what iterates over the masters (the accuracy study, the
+# bench, the systems test) keeps to the five
+MODES = ("ecco",)
+MASTERS = tuple(n for n in _REGISTRY if n not in MODES)
 _ALIASES = {"gs": "gauss-seidel", "gaussseidel": "gauss-seidel"}
 
 
@@ -26,7 +31,7 @@ def canonical(master: str) -> str:
     name = master.lower().replace("_", "-")
     name = _ALIASES.get(name, name)
     if name not in _REGISTRY:
-        raise ValueError(f"unknown master algorithm {name!r} (use one of {', '.join(MASTERS)})")
+        raise ValueError(f"unknown master algorithm {name!r} (use one of {', '.join(MASTERS + MODES)})")
     return name
 
 

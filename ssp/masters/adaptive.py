@@ -50,6 +50,7 @@ class Adaptive(Algorithm):
     OPTIONS = ("rtol", "atol", "min_step", "max_step")
     TOLERANCES = (1e-3, 1e-6)
     NEEDS_STATES = True
+    ROWS_ARE_STEPS = False   # macro steps between the rows
 
     def check(self) -> None:
         o, step_size = self.options, self.grid.h

@@ -83,6 +83,8 @@ class Algorithm(ABC):
     NEEDS_STATES = False             # rolls back: fmi2GetFMUstate / fmi2SetFMUstate
     TOPOLOGICAL_ORDER = False        # steps the FMUs in Simulation.topological_order (else SSD order)
     HOLDS_DELAY_LINES = False        # the layout's held copy of the outputs at t, for the delay lines
+    ROWS_ARE_STEPS = True            # every FMU steps once per row, inputs held: the rows carry the
+                                     # power bonds' energies (energy.py); not with sub-steps
 
     def __init__(self, sim: Simulation, options: Options, grid: Grid):
         self.sim, self.options, self.grid = sim, options, grid

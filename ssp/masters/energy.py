@@ -81,20 +81,28 @@ def step_residuals(system, result, bond) -> tuple[np.ndarray, np.ndarray]:
             _side_energy(result, kinds, b.element, b.effort, b.flow, dt))
 
 
-def line_energy(system, result, bond, parameters: dict | None = None) -> np.ndarray | None:
-    """The energy in transit in the bond's transmission line at every row, or None (no line,
-    or switched off).  A lossless line of impedance Zc carries the wave c_a = e_a + Zc f_a from
-    a to b and c_b = e_b - Zc f_b back, each with the power c^2 / (4 Zc) (e f = (c_in^2 -
-    c_out^2) / (4 Zc) at either end); over its delay T it holds T (c_a^2 + c_b^2) / (4 Zc).
-    T: the delay parameter, or (0 / absent) the communication step."""
+def line_params(system, bond, parameters: dict | None = None) -> tuple[float, float] | None:
+    """(Zc, delay) of the bond's transmission line when it has one switched on, else None
+    (delay 0: the communication step)."""
     if not bond.line:
         return None
     values = dict(system.component(bond.a.element).parameter_values)
     values.update((parameters or {}).get(bond.a.element, {}))
     if not values.get(bond.line) or values.get(bond.impedance) is None:
         return None
-    zc = float(values[bond.impedance])
-    delay = float(values.get(bond.delay) or 0.0) if bond.delay else 0.0
+    return float(values[bond.impedance]), float(values.get(bond.delay) or 0.0) if bond.delay else 0.0
+
+
+def line_energy(system, result, bond, parameters: dict | None = None) -> np.ndarray | None:
+    """The energy in transit in the bond's transmission line at every row, or None (no line,
+    or switched off).  A lossless line of impedance Zc carries the wave c_a = e_a + Zc f_a from
+    a to b and c_b = e_b - Zc f_b back, each with the power c^2 / (4 Zc) (e f = (c_in^2 -
+    c_out^2) / (4 Zc) at either end); over its delay T it holds T (c_a^2 + c_b^2) / (4 Zc).
+    T: the delay parameter, or (0 / absent) the communication step."""
+    line = line_params(system, bond, parameters)
+    if line is None:
+        return None
+    zc, delay = line
     a, b = bond.a, bond.b
     ca = result[f"{a.element}.{a.effort}"] + zc * result[f"{a.element}.{a.flow}"]
     cb = result[f"{b.element}.{b.effort}"] - zc * result[f"{b.element}.{b.flow}"]

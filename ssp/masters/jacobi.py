@@ -28,6 +28,10 @@ class Jacobi(FixedStep):
 class Multirate(Jacobi):
     name = "multirate"
 
+    @property
+    def ROWS_ARE_STEPS(self) -> bool:   # noqa: N802 -- a unit stepping over m rows holds its inputs m rows
+        return all(m == 1 for m in self.options.multipliers.values())
+
     def check(self) -> None:
         super().check()
         mult = self.options.multipliers

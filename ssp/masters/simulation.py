@@ -190,7 +190,7 @@ class Simulation:
             res.stats = dict(stats, master=alg.name)
             res.plausibility = plausibility.collect(units)
             plausibility.warn(res.plausibility)
-            if observer.every == 1 and self.system.power_bonds:
+            if observer.every == 1 and self.system.power_bonds and alg.ROWS_ARE_STEPS:
                 res.energy = energy.assess(self.system, res, energy_tol, self.parameter_values)
             done = True
             return res

@@ -58,3 +58,29 @@ class StepController:
         elif err > 1.0:   # the estimate said nothing about H: back to the first try, or up
             H_new = min(self.hmax, max(self.h_first, FMAX * hh))
         self.H = H_new
+
+
+# ECCO's PI controller (Sadjina et al. 2017; libcosim ecco_algorithm's defaults)
+ECCO_SAFETY, ECCO_P, ECCO_I, ECCO_FMIN, ECCO_FMAX = 0.8, 0.2, 0.15, 0.2, 1.5
+
+
+class EccoController(StepController):
+    """H_new = H clamp(SAFETY err^-I (err_prev / err)^P, FMIN, FMAX) within [min_step,
+    max_step] from the energy residual's error norm err (energy residual over atol + rtol x
+    the energy level); no step is rejected."""
+
+    def __init__(self, min_step: float, max_step: float):
+        super().__init__(min_step, max_step)
+        self.err_prev = 1.0
+
+    def accept(self, err: float, hh: float, land: bool) -> None:
+        if err <= 0.0:
+            f = ECCO_FMAX
+        else:
+            f = ECCO_SAFETY * err ** -ECCO_I * (self.err_prev / err) ** ECCO_P
+            f = min(ECCO_FMAX, max(ECCO_FMIN, f))
+        self.err_prev = max(err, 1e-12)
+        H_new = min(self.hmax, max(self.hmin, hh * f))
+        if land and hh < self.H:
+            H_new = max(H_new, min(self.H, self.hmax))   # cut short by the grid, not by the error
+        self.H = H_new

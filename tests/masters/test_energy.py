@@ -144,3 +144,23 @@ def test_plausibility_warnings_are_the_same_in_every_build(build, env, monkeypat
         warnings.simplefilter("ignore", RuntimeWarning)
         r = simulate_ssp(str(packing.ssp_path("leg-position", build)), 1.0, 1e-3, "jacobi")
     assert r.plausibility == ref.plausibility and len(ref.plausibility) >= 2
+
+
+# ------------------------------------------------------------------------ ECCO mode
+def test_ecco_mode_is_reproducible_bit_for_bit_and_stable_at_1ms():
+    path = str(packing.ssp_path("leg-position"))
+    runs = [simulate_ssp(path, 0.5, 1e-3, "ecco") for _ in range(2)]
+    a, b = runs
+    assert a.stats["step_sizes"] == b.stats["step_sizes"]          # the step sequence, bit for bit
+    assert np.array_equal(a.data, b.data)
+    assert a.stats["h_min"] < 1e-4 < a.stats["h_max"] == pytest.approx(1e-3)
+    knee = a["leg.q_knee"][a.time >= 0.3]
+    assert knee.max() - knee.min() < 0.01                         # Jacobi at 1 ms swings by 0.6 rad
+    for name in ("hip rod", "knee rod"):
+        assert abs(a.stats["bond_residual_J"][name]) < 0.02 * a.stats["bond_transferred_J"][name]
+    assert a.energy == {}    # sub-steps between the rows: the rows do not carry the bonds' energies
+
+
+def test_ecco_refuses_a_system_without_a_bond():
+    with pytest.raises(ValueError, match="no power bond"):
+        simulate_ssp(str(packing.ssp_path("hdu-step")), 0.01, 1e-3, "ecco")
