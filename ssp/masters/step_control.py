@@ -60,7 +60,9 @@ class StepController:
         self.H = H_new
 
 
-# ECCO's PI controller (Sadjina et al. 2017; libcosim ecco_algorithm's defaults)
+# ECCO's PI controller (Sadjina et al. 2017): safety factor and gains as libcosim's ecco_algorithm
+# defaults (libcosimpy EccoParams: 0.8, p_gain 0.2, i_gain 0.15); the change of H per step is
+# limited to [0.2, 1.5] (ours)
 ECCO_SAFETY, ECCO_P, ECCO_I, ECCO_FMIN, ECCO_FMAX = 0.8, 0.2, 0.15, 0.2, 1.5
 
 
