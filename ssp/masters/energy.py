@@ -8,25 +8,29 @@ component itself used: an input is held over the step (the value recorded at t_k
 one set for the step), an output is integrated by the trapezoidal rule between the
 communication points.  The energy residual of the step is
 
-    dE_k = E_a,k - E_b,k    (energy sent by a minus energy received by b; > 0: lost)
+    dE_k = E_a,k - E_b,k - (W_k+1 - W_k)   (sent by a minus received by b; > 0: lost)
 
-With continuous (monolithic) coupling dE_k = 0.  A zero-order hold makes dE_k = O(h^2) per
-step (first order over a run: for a held effort e_k and flow f_k,
-dE_k ~ h^2/2 (f e' - e f')), and a coupling that goes unstable creates energy (dE_k < 0,
-growing).  Reported per bond:
+W the energy in transit in the bond's transmission line, if it has one (line_energy: a TLM
+line holds T (c_a^2 + c_b^2) / (4 Zc)).  With continuous (monolithic) coupling dE_k = 0.  A
+zero-order hold makes dE_k = O(h^2) per step (first order over a run: for a held effort e_k
+and flow f_k, dE_k ~ h^2/2 (f e' - e f')), and a coupling that goes unstable creates energy
+(dE_k < 0, growing).  Reported per bond:
 
-    residual_rel = |sum_k dE_k| / sum_k max(|E_a,k|, |E_b,k|)
+    residual_rel        = |sum_k dE_k| / sum_k max(|E_a,k|, |E_b,k|)   (its own transfer)
+    residual_rel_system = |sum_k dE_k| / max(its own, the system's busiest bond's)
 
-the energy the coupling created or destroyed relative to the energy transferred (for a
-transmission line the net also holds the energy in transit, bounded), with the gross
-sum_k |dE_k| (its per-step noise: a line's energy arrives a step late), the step with the
-largest |dE_k| and the first time t at which the running residual_rel (over [t0, t], once
-1 % of the run's energy has crossed) exceeds the tolerance.  Pure numpy on the recorded rows
-(every communication point): no FMI call, no change to the step loops.
+the energy the coupling created or destroyed relative to the energy transferred; the
+tolerance judges residual_rel_system (a bond that carries a small share of the system's
+energy is not judged against less than the system's scale, as ECCO's absolute tolerance
+does); with the gross sum_k |dE_k|, the step with the largest |dE_k| and the first time t at
+which the running residual (over [t0, t], once 1 % of the run's energy has crossed) exceeds
+the tolerance (approximate: the system's scale spread evenly over the steps).  Pure numpy
+on the recorded rows (every communication point, each one step of every FMU: not for the
+adaptive / ecco masters' sub-steps): no FMI call, no change to the step loops.
+docs/energy.md.
 """
 from __future__ import annotations
 
-import math
 import warnings
 from dataclasses import asdict, dataclass
 
@@ -174,6 +178,3 @@ def warning_text(r: BondReport, tol: float) -> str:
             f"{r.worst_step_J:.3g} J at t={r.worst_time_s:.4g} s: the coupling, not the physics, "
             f"sets this result (smaller step or another master)")
 
-
-def is_finite_report(rep: dict) -> bool:
-    return all(math.isfinite(v["residual_rel"]) for v in rep.get("bonds", {}).values())
