@@ -83,7 +83,7 @@ def _run_cases(client, todo: list[Case], task: tuple, store: Store, outputs, pro
                 r = _lost(e)
             row = row_of(case, r, outputs)
             store.add(row)
-            timings.append({k: r.get(k) for k in ("wall_s", "first", "pid")})
+            timings.append({**{k: r.get(k) for k in ("wall_s", "first", "pid")}, "trust": len(r.get("trust", []))})
             failed += row["status"] != "ok"
             bar.update(1)
             bar.set_postfix(failed=failed)
@@ -101,7 +101,9 @@ def _timing_summary(timings: list[dict]) -> dict:
     later = [t["wall_s"] for t in timings if not t["first"] and t["wall_s"] == t["wall_s"]]
     return {"first_case_s": statistics.median(first) if first else None,
             "per_case_after_first_s": statistics.median(later) if later else None,
-            "worker_processes": len({t["pid"] for t in timings if t.get("pid")})}
+            "worker_processes": len({t["pid"] for t in timings if t.get("pid")}),
+            # cases (of those run now) whose run gave energy / plausibility warnings (docs/energy.md)
+            "cases_with_trust_warnings": sum(1 for t in timings if t.get("trust"))}
 
 
 def resolve_system(system: str, fmus: str = "pythonfmu") -> str:

@@ -12,6 +12,7 @@ import hydroleg.fmus  # noqa: F401  before numpy: keeps OpenBLAS single-threaded
 import math
 import os
 import time
+import warnings
 
 import numpy as np
 
@@ -66,7 +67,8 @@ def metrics(result, outputs: list[str], window: float | None = None) -> dict:
 
 def run_case(path: str, params: dict, stop: float, step: float, master: str, outputs: list[str],
              options: dict | None = None, window: float | None = None) -> dict:
-    """One case: {'status': 'ok'|'failed', 'error', 'metrics', 'wall_s', 'first', 'pid'}.
+    """One case: {'status': 'ok'|'failed', 'error', 'metrics', 'wall_s', 'first', 'pid', 'trust'
+    (the energy / plausibility warnings of its run, docs/energy.md)}.
     A failure (a CosimError: fmi2Error, a non-finite output; a bad parameter; a missing
     output) is the row's status and message (as `hydroleg simulate` prints it), not an
     exception."""
@@ -77,8 +79,15 @@ def run_case(path: str, params: dict, stop: float, step: float, master: str, out
         sim, first = _simulation(path)
         sim.set_parameters(params)
         t_start = sim.system.default_experiment.get("startTime", 0.0)   # as simulate_ssp
-        result = sim.run(stop, step, master=master, start_time=t_start, keep=True,
-                         **options_for(master, options or {}))
+        with warnings.catch_warnings(record=True) as caught:   # the trust checks: counted, not printed
+            warnings.filterwarnings("always", message="(energy residual|plausibility)")
+            result = sim.run(stop, step, master=master, start_time=t_start, keep=True,
+                             **options_for(master, options or {}))
+        row["trust"] = [str(w.message) for w in caught
+                        if str(w.message).startswith(("energy residual", "plausibility"))]
+        for w in caught:   # any other warning as it would have been
+            if not str(w.message).startswith(("energy residual", "plausibility")):
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
         row["metrics"] = metrics(result, outputs, window)
     except Exception as e:    # noqa: BLE001  recorded, the sweep goes on
         row.update(status="failed", error=e.args[0] if isinstance(e, KeyError) and e.args else str(e))
