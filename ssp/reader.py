@@ -399,8 +399,9 @@ POWER_BONDS_ANNOTATION = "org.hydroleg.power-bonds"
 
 def _read_power_bonds(sys_el, by_name: dict[str, Component], connections: list[Connection]) -> list[PowerBond]:
     """<ssd:System>...<ssd:Annotations><ssc:Annotation type="org.hydroleg.power-bonds">
-    <hl:PowerBond name="N" power="p q"><hl:Side element="A" effort="e" flow="f"/><hl:Side .../>
-    </hl:PowerBond>...: each side's effort and flow are Real connectors of its element, each
+    <hl:PowerBonds><hl:PowerBond name="N" power="p q"><hl:Side element="A" effort="e" flow="f"/><hl:Side .../>
+    </hl:PowerBond>...</hl:PowerBonds> (the SSP schema allows one element in an Annotation):
+    each side's effort and flow are Real connectors of its element, each
     connected to the other side's element (the pair of connections that carries the power).
     A transmission line between them: line="tlm" impedance="Zc_A" delay="T_line", parameters
     of side a's element (docs/energy.md)."""
@@ -408,8 +409,8 @@ def _read_power_bonds(sys_el, by_name: dict[str, Component], connections: list[C
     for ann in sys_el.iterfind("ssd:Annotations/ssc:Annotation", NS):
         if ann.get("type") != POWER_BONDS_ANNOTATION:
             continue
-        for el in ann:
-            if not isinstance(el.tag, str) or not el.tag.endswith("PowerBond"):
+        for el in ann.iter():   # the bonds, in one container element (an Annotation holds one)
+            if not isinstance(el.tag, str) or el.tag.rsplit("}", 1)[-1] != "PowerBond":
                 continue
             name = el.get("name") or ""
             sides = [BondSide(s.get("element") or "", s.get("effort") or "", s.get("flow") or "")

@@ -28,9 +28,9 @@ M1, M2, K, D0 = 1.0, 2.0, 40.0, 0.05
 SPRING_MASS_CONNS = [("v2", "input", "Real"), ("F", "output", "Real"), ("v1", "output", "Real")]
 MASS_CONNS = [("F", "input", "Real"), ("x", "output", "Real"), ("v", "output", "Real")]
 BOND = ('<ssd:Annotations><ssc:Annotation type="org.hydroleg.power-bonds">'
-        '<hl:PowerBond xmlns:hl="urn:hydroleg:power-bonds" name="spring end" power="F v">'
+        '<hl:PowerBonds xmlns:hl="urn:hydroleg:power-bonds"><hl:PowerBond name="spring end" power="F v">'
         '<hl:Side element="a" effort="F" flow="v2"/><hl:Side element="b" effort="F" flow="v"/>'
-        '</hl:PowerBond></ssc:Annotation></ssd:Annotations>')
+        '</hl:PowerBond></hl:PowerBonds></ssc:Annotation></ssd:Annotations>')
 
 
 @pytest.fixture(scope="module")

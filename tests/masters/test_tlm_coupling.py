@@ -46,7 +46,8 @@ def run(mode, h, stop=0.2, u_amp=8.0, x_amp=0.002, T_line=0.0, steps=None):
             for n, value in (("qA", qA), ("qB", qB), ("pA_port", pAp), ("pB_port", pBp),
                              ("x_piston", x), ("v_piston", v)):
                 cyl.set(n, value)
-            assert val.step(h) == 0 and cyl.step(h) == 0, (val.log, cyl.log)
+            # 1 = fmi2Warning: the step was taken with a plausibility warning (docs/energy.md)
+            assert val.step(h) in (0, 1) and cyl.step(h) in (0, 1), (val.log, cyl.log)
             val.t = cyl.t
             t = cyl.t
             rows.append([t] + cyl.get("pA", "pB", "F_hydraulic"))
