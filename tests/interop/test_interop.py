@@ -1,4 +1,5 @@
 """Interoperability: validators, independent instances and versions, reset, other SSP engines."""
+import os
 import shutil
 import subprocess
 import sys
@@ -181,3 +182,22 @@ def test_fmpy_logs_after_our_master_ran_in_the_same_process(tmp_path):
     p = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300)
     assert p.returncode == 0 and "alive" in p.stdout, (p.returncode, p.stdout[-1000:], p.stderr[-1000:])
     assert p.stdout.count("refused:") == 2 and "outside its valid range" in p.stdout + p.stderr
+
+
+def test_libcosim_ecco_runs_leg_position_with_its_rod_bonds(tmp_path):
+    """libcosim's ECCO (ssp/interop_ecco.py) on the native leg-position archive: the two rod
+    bonds registered (the TLM lines left out, as in our ECCO mode), steps between the
+    communication points, the knee held (docs/masters.md, "ecco": the comparison)."""
+    pytest.importorskip("libcosimpy")
+    import json
+    ov = {c: {"T_line": 1e-3} for c in ("valve_hip", "valve_knee", "cyl_hip", "cyl_knee")}
+    csv = tmp_path / "ecco.csv"
+    p = subprocess.run([sys.executable, "-m", "hydroleg.ssp.interop_ecco", str(packing.ssp_path("leg-position", "native")),
+                        "--stop", "0.3", "--step", "1e-3", "--columns", "leg.q_knee", "--overrides", json.dumps(ov),
+                        "--out", str(csv)], capture_output=True, text=True,
+                       env={**os.environ, "OPENBLAS_NUM_THREADS": "1"}, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    info = json.loads(p.stdout.strip().splitlines()[-1])
+    assert info["bonds"] == ["hip rod", "knee rod"] and info["steps"] > 300
+    r = read_csv(csv)
+    assert np.all(np.isfinite(r["leg.q_knee"])) and np.ptp(r["leg.q_knee"][r.time > 0.2]) < 0.01
