@@ -23,7 +23,7 @@ import os
 import sys
 from pathlib import Path
 
-from .masters import MASTERS   # the one registry (light: no numpy / fmpy)
+from .masters import MASTERS, MODES   # the one registry (light: no numpy / fmpy)
 
 
 def _experiments():
@@ -98,9 +98,13 @@ def _run_experiment(exp, out: Path, args):
     """One experiment with its warnings recorded into its notes (summary.json, the report)
     instead of printed with their source lines."""
     import warnings
+    from .experiments import common
+    common.TRUST.clear()
+    common.STUDIED.clear()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         o = exp.run(out / exp.name, master=args.master or exp.master, step=args.step or exp.step)
+    o.energy, o.plausibility = common.trust_summary()
     found = _warning_lines(caught)
     if found:
         o.notes["warnings"] = found
@@ -229,16 +233,22 @@ def cmd_simulate(args) -> int:
             print(f"hydroleg: --multiplier wants component=N, got {item!r}", file=sys.stderr)
             return 2
         mults[k.strip()] = int(v)
+    import warnings
     try:
-        result = simulate_ssp(args.system, stop_time=args.stop, step_size=args.step, master=args.master,
-                              parameters=params, out_csv=args.out, multipliers=mults or None, **opts)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            result = simulate_ssp(args.system, stop_time=args.stop, step_size=args.step, master=args.master,
+                                  parameters=params, out_csv=args.out, multipliers=mults or None,
+                                  energy_tol=args.energy_tol, strict=args.strict, **opts)
     except CosimError as e:
         print(f"hydroleg: {e}", file=sys.stderr)
+        for line in _warning_lines(caught):
+            print(f"warning: {line.split(': ', 1)[-1]}", file=sys.stderr)
         partial = getattr(e, "result", None)
         if partial is not None and args.out:
             partial.to_csv(args.out)
             print(f"hydroleg: wrote the {len(partial.time)} rows recorded before the error to {args.out}", file=sys.stderr)
-        return 1
+        return 3 if args.strict and str(e).startswith("--strict") else 1
     except (ValueError, FileNotFoundError, OSError) as e:
         print(f"hydroleg: {e}", file=sys.stderr)
         return 2
@@ -249,6 +259,31 @@ def cmd_simulate(args) -> int:
         print(f"adaptive: {st['accepted']} steps accepted, {st['rejected']} rejected; above tolerance: "
               f"{st['forced']} at min_step, {st['stalled']} stalled; step {st['h_min']:.3g} .. {st['h_max']:.3g} s"
               + (f"; limited by {', '.join(st['limiting'])}" if st.get("limiting") else ""))
+    if args.master == "ecco":
+        st = result.stats
+        res = ", ".join(f"'{b}' {st['bond_residual_J'][b]:.3g} J of {st['bond_transferred_J'][b]:.3g} J"
+                        for b in st["bonds"])
+        print(f"ecco: {st['accepted']} steps, step {st['h_min']:.3g} .. {st['h_max']:.3g} s; "
+              f"energy residual per bond (sub-steps): {res}")
+    return _report_trust(result, _warning_lines(caught), args)
+
+
+def _report_trust(result, found: list[str], args) -> int:
+    """The power bonds' residuals (one line), then every warning of the run: the masters', the
+    energy residuals above --energy-tol and the components' plausibility warnings; with
+    --strict any of the last two is exit code 3."""
+    bonds = result.energy.get("bonds", {})
+    if bonds:
+        worst = max(bonds.values(), key=lambda b: b["residual_rel_system"])
+        print(f"energy: {len(bonds)} power bond(s), largest residual {100 * worst['residual_rel_system']:.3g} % "
+              f"of the energy transferred ('{worst['bond']}', {worst['residual_J']:.3g} J; "
+              f"{100 * worst['residual_rel']:.3g} % of its own; tolerance {100 * args.energy_tol:g} %)")
+    for line in found:
+        print(f"warning: {line.split(': ', 1)[-1]}", file=sys.stderr)
+    untrusted = bool(result.energy.get("above_tolerance")) or bool(result.plausibility)
+    if args.strict and untrusted:
+        print("hydroleg: --strict: the result did not pass its energy / plausibility checks", file=sys.stderr)
+        return 3
     return 0
 
 
@@ -323,6 +358,16 @@ def _add_tolerance_options(p) -> None:
                    help="adaptive: largest macro step [s], at most --step (default: --step)")
 
 
+def _add_trust_options(p) -> None:
+    from .masters.energy import DEFAULT_TOL
+    p.add_argument("--energy-tol", dest="energy_tol", type=float, default=DEFAULT_TOL,
+                   help="warn when a power bond's energy residual exceeds this fraction of the energy "
+                        f"transferred (default {DEFAULT_TOL:g})")
+    p.add_argument("--strict", action="store_true",
+                   help="a component's plausibility warning stops the run, an energy residual above "
+                        "--energy-tol fails it after the run: exit code 3 either way")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="hydroleg", description="hydroleg: FMI co-simulation of hydraulic legged-robot actuators")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -332,7 +377,7 @@ def main(argv=None) -> int:
     r = sub.add_parser("run", help="run an experiment (or all)")
     r.add_argument("name")
     r.add_argument("--out", default="out")
-    r.add_argument("--master", choices=MASTERS, default=None,
+    r.add_argument("--master", choices=MASTERS + MODES, default=None,
                    help="co-simulation master (default: the experiment's own, see README)")
     r.add_argument("--step", type=float, default=None,
                    help="communication step [s] (default: the experiment's own, see README)")
@@ -347,7 +392,7 @@ def main(argv=None) -> int:
     s.add_argument("system", help="an SSP archive, or the name of one of our systems (its built archive)")
     s.add_argument("--stop", type=float, required=True)
     s.add_argument("--step", type=float, required=True)
-    s.add_argument("--master", choices=MASTERS, default="jacobi")
+    s.add_argument("--master", choices=MASTERS + MODES, default="jacobi")
     s.add_argument("--out", default=None, help="CSV file for the recorded connectors")
     s.add_argument("--param", action="append", help="component.variable=value (after the SSP's bindings)")
     s.add_argument("--fmus", choices=("pythonfmu", "native"), default="pythonfmu",
@@ -355,12 +400,13 @@ def main(argv=None) -> int:
     s.add_argument("--multiplier", action="append",
                    help="component=N for --master multirate (overrides the SSD's org.hydroleg.multirate annotation)")
     _add_tolerance_options(s)
+    _add_trust_options(s)
     s.set_defaults(fn=cmd_simulate)
     w = sub.add_parser("sweep", help="parameter sweep / Monte Carlo of an SSP archive on dask (docs/sweeps.md)")
     w.add_argument("system", help="an SSP archive, or the name of one of our systems (its built archive)")
     w.add_argument("--stop", type=float, required=True)
     w.add_argument("--step", type=float, required=True)
-    w.add_argument("--master", choices=MASTERS, default="jacobi")
+    w.add_argument("--master", choices=MASTERS + MODES, default="jacobi")
     w.add_argument("--vary", action="append", help="component.variable=v1,v2,... (repeatable: the grid is the product)")
     w.add_argument("--sample", action="append", help="component.variable=lo:hi (Latin hypercube; with --samples)")
     w.add_argument("--samples", type=int, default=0, help="number of Latin hypercube points")

@@ -18,6 +18,8 @@ class Result:
     adaptive master adds its step sizes and counts, see docs/masters.md).
     ``wall_time_s``: the whole run (instantiation and initialisation too);
     ``loop_time_s``: the master's loop over the communication points alone.
+    ``energy``: per power bond of the system, its energy residual (docs/masters.md, "Power
+    bonds"); ``plausibility``: the warnings the components logged (variable, value, bound).
     """
 
     time: np.ndarray
@@ -27,6 +29,8 @@ class Result:
     meta: dict = field(default_factory=dict)
     stats: dict = field(default_factory=dict)
     loop_time_s: float = 0.0
+    energy: dict = field(default_factory=dict)     # power bonds' residuals (ssp/masters/energy.py)
+    plausibility: list = field(default_factory=list)   # the components' plausibility warnings
 
     def __post_init__(self):
         self._index = {c: i for i, c in enumerate(self.columns)}

@@ -115,7 +115,8 @@ def _run_cases(client, todo: list[Case], task: tuple, store: Store, outputs, pro
                 row = row_of(case, r, outputs, referenced)
                 store.add(row)
                 timings.append({"case": case.index,
-                                **{k: r.get(k) for k in ("wall_s", "first", "pid", "done", "rss_mb", "warnings")}})
+                                **{k: r.get(k) for k in ("wall_s", "first", "pid", "done", "rss_mb", "warnings")},
+                                "trust": len(r.get("trust") or ())})
                 failed += row["status"] != "ok"
                 if on_row is not None:
                     on_row(row)
@@ -151,6 +152,8 @@ def _timing_summary(timings: list[dict]) -> dict:
             "worker_processes": len({t["pid"] for t in timings if t.get("pid")}),
             "cases_with_warnings": sum(bool(t.get("warnings")) for t in timings),
             "warnings": list(dict.fromkeys(w for t in timings for w in t.get("warnings") or ()))[:WARNINGS_KEPT],
+            # cases (of those run now) whose run gave energy / plausibility warnings (docs/energy.md)
+            "cases_with_trust_warnings": sum(1 for t in timings if t.get("trust")),
             **_memory_summary(timings)}
 
 

@@ -81,6 +81,9 @@ def metrics(result, outputs: list[str], window: float | None = None, reference: 
     return out
 
 
+TRUST_PREFIXES = ("energy residual", "plausibility")   # the trust checks' warnings (docs/energy.md)
+
+
 def rss_mb() -> float:
     """This process's resident memory now [MiB] (Linux /proc; NaN elsewhere)."""
     try:
@@ -112,8 +115,9 @@ def run_cases(path: str, cases: list[tuple[int, dict]], stop: float, step: float
 def run_case(path: str, params: dict, stop: float, step: float, master: str, outputs: list[str],
              options: dict | None = None, window: float | None = None, reference: dict | None = None) -> dict:
     """One case: {'status': 'ok'|'failed', 'error', 'metrics', 'wall_s', 'first', 'pid', 'done',
-    'rss_mb', 'warnings'} ('done': the cases this worker process has run, this one included;
-    'warnings': the distinct warnings the case raised, e.g. the adaptive master's).
+    'rss_mb', 'warnings', 'trust'} ('done': the cases this worker process has run, this one
+    included; 'warnings': the distinct warnings the case raised, e.g. the adaptive master's;
+    'trust': its energy / plausibility warnings, docs/energy.md).
     A failure (a CosimError: fmi2Error, a non-finite output; a bad parameter; a missing
     output) is the row's status and message (as `hydroleg simulate` prints it), not an
     exception."""
@@ -122,7 +126,9 @@ def run_case(path: str, params: dict, stop: float, step: float, master: str, out
     with warnings.catch_warnings(record=True) as caught:   # the master's RuntimeWarnings: into the row
         warnings.simplefilter("always")
         first = _run_into(row, path, params, stop, step, master, outputs, options, window, reference)
-    row["warnings"] = list(dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught))
+    trust = [w for w in caught if str(w.message).startswith(TRUST_PREFIXES)]   # counted, not raised again
+    row["trust"] = [str(w.message) for w in trust]
+    row["warnings"] = list(dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught if w not in trust))
     _DONE[0] += 1
     row.update(wall_s=time.perf_counter() - t0, first=first, done=_DONE[0], rss_mb=rss_mb())
     return row
