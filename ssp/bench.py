@@ -239,6 +239,28 @@ def realtime_factors() -> dict:
     return res
 
 
+LARGE_STEP = 1e-3   # s: the leg's largest step within 1 % of its reference under Gauss-Seidel (sweep-cosim-step)
+
+
+def leg_large_step(step: float = LARGE_STEP, sim_s: float = 1.0) -> dict:
+    """leg-position under Gauss-Seidel at ``step`` (the lines' impedances set for it, as the
+    accuracy studies do): its realtime factor (loop alone, best of REPEAT) and its NRMSE
+    against the monolithic reference (cosim-accuracy's run_one), so the figure states the
+    accuracy it was bought at."""
+    from .experiments import cosim_accuracy as ca
+    from .experiments.leg_accuracy import tlm_overrides
+    nrmse = ca.run_one("leg", "gauss-seidel", step, ca.reference("leg")).nrmse
+
+    def once():
+        with open_ssp(packing.ssp_path("leg-position")) as folder:
+            sim = Simulation(read_ssd(folder), parameters=tlm_overrides(step))
+            return sim.run(sim_s, step, master="gauss-seidel").loop_time_s
+    loop_s = best_of(once)
+    return {"leg_position_gauss_seidel_large_step_s": step,
+            "leg_position_gauss_seidel_large_step_realtime_factor": sim_s / loop_s,
+            "leg_position_gauss_seidel_large_step_nrmse_pct": nrmse}
+
+
 # Every default system: its default master and step (those of its experiments, as in the
 # co-simulation accuracy study), N_LIMIT_STEPS communication steps.
 N_LIMIT_STEPS = 4000
@@ -426,6 +448,7 @@ def main(out: Path) -> int:
     leg_engines = leg_engine_ratios()
     rtf = realtime_factors()
     lim = limits(rtf)
+    large = leg_large_step()
     sweeps = sweep_rates()
     inst = {"native_instantiate_ms": instantiate_ms("native"), "pythonfmu_instantiate_ms": instantiate_ms("pythonfmu")}
     ours_s = cos["loop_s"] / SIM_S
@@ -458,7 +481,7 @@ def main(out: Path) -> int:
         "variable_load_hdu_c_vs_python_speedup": py_s / c_first_s,   # <component>_c_vs_python_speedup
         **leg_engines,
         **rtf,
-        **lim,
+        **lim, **large,
         **sweeps,
         **inst,
         "pythonfmu_over_native_instantiate": inst["pythonfmu_instantiate_ms"] / inst["native_instantiate_ms"],
