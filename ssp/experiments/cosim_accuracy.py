@@ -48,6 +48,7 @@ from ..reader import read_ssd
 from ..recorder import Recorder
 from . import common
 from .common import Outcome, nrmse_pct, write_columns_csv
+from . import ecco_compare
 from .leg_accuracy import tlm_overrides
 
 PER_SYSTEM = "per-system"   # master / step argument: each system's own default
@@ -346,11 +347,14 @@ def cosim_accuracy(out: Path, master: str | None = PER_SYSTEM, step: float | Non
     _write_timeseries(out, sw.refs, sw.records, sw.defaults)
     _plot_error_vs_step(out / "cosim_accuracy.png", sw.records, sw.defaults)
     _plot_timeseries(out, sw.refs, sw.records, sw.defaults)
-    (out / "table.md").write_text(markdown_tables(sw.records, sw.defaults) + "\n" + checks_table(sw.checks, sw.defaults))
+    ecco, ecco_tol, ecco_notes = ecco_compare.compare(sw.refs["leg"])   # ours against libcosim's ECCO
+    (out / "table.md").write_text(markdown_tables(sw.records, sw.defaults) + "\n" + checks_table(sw.checks, sw.defaults)
+                                  + "\n" + ecco_table(ecco))
     tolerance = {f"{n}_default_nrmse_pct": (0.0, TARGET_NRMSE_PCT) for n in (*STUDIES, *CHECKS)}
-    return Outcome("cosim-accuracy", sw.metrics, {k: None for k in sw.metrics}, tolerance, sw.master or PER_SYSTEM,
-                   {n: d[1] for n, d in sw.defaults.items()}, time.perf_counter() - wall0, sw.sim_s,
-                   notes=_study_notes(sw))
+    metrics = {**sw.metrics, **ecco}
+    return Outcome("cosim-accuracy", metrics, {k: None for k in metrics}, {**tolerance, **ecco_tol},
+                   sw.master or PER_SYSTEM, {n: d[1] for n, d in sw.defaults.items()}, time.perf_counter() - wall0,
+                   sw.sim_s + 3 * ecco_compare.STOP, notes={**_study_notes(sw), **ecco_notes})
 
 
 # ------------------------------------------------------------------ outputs
@@ -481,6 +485,19 @@ def checks_table(checks: dict, defaults: dict) -> str:
         cells = [(f"**{_fmt(checks[(n, m, h_def)])}**" if m == m_def else _fmt(checks[(n, m, h_def)])) for m in ms]
         lines.append(f"| {st.system} | {h_def * 1e3:g} ms | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def ecco_table(m: dict) -> str:
+    """Our ECCO mode against libcosim's (ecco_compare), as a markdown table."""
+    rows = [("ours, --master ecco (rtol 1e-2, atol 1e-6 J)", "ours"),
+            ("libcosim ECCO, our tolerances", "libcosim"), ("libcosim ECCO, EccoParams defaults", "libcosim_defaults")]
+    out = ["ECCO on leg-position (1 s, largest step 1 ms, T_line 1 ms), worse joint:", "",
+           "| run | steps | NRMSE [%] | wall [s] |", "|---|---|---|---|"]
+    for label, tag in rows:
+        if f"leg_ecco_{tag}_steps" in m:
+            out.append(f"| {label} | {m[f'leg_ecco_{tag}_steps']} | {m[f'leg_ecco_{tag}_nrmse_pct']:.3f} | "
+                       f"{m[f'leg_ecco_{tag}_wall_s']:.2f} |")
+    return "\n".join(out) + "\n"
 
 
 EXPERIMENTS = {"cosim-accuracy": cosim_accuracy}

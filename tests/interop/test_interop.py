@@ -201,3 +201,17 @@ def test_libcosim_ecco_runs_leg_position_with_its_rod_bonds(tmp_path):
     assert info["bonds"] == ["hip rod", "knee rod"] and info["steps"] > 300
     r = read_csv(csv)
     assert np.all(np.isfinite(r["leg.q_knee"])) and np.ptp(r["leg.q_knee"][r.time > 0.2]) < 0.01
+
+
+def test_our_ecco_is_at_least_as_accurate_as_libcosims_in_no_more_steps():
+    """cosim-accuracy's ECCO comparison (ssp/experiments/ecco_compare.py): on leg-position at
+    the same tolerances ours needs no more steps than libcosim's and is no less accurate;
+    both within 1 % of the monolithic reference."""
+    pytest.importorskip("libcosimpy")
+    from hydroleg.ssp.experiments import cosim_accuracy as ca, ecco_compare
+    m, tol, notes = ecco_compare.compare(ca.reference("leg"))
+    assert "ecco_libcosim" not in notes, notes
+    for k, (lo, hi) in tol.items():
+        assert lo <= m[k] <= hi, (k, m[k])
+    assert m["leg_ecco_ours_nrmse_pct"] <= 1.0 and m["leg_ecco_libcosim_nrmse_pct"] <= 1.0
+    assert m["leg_ecco_libcosim_defaults_steps"] > m["leg_ecco_libcosim_steps"]   # tighter defaults: more steps
