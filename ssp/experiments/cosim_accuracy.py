@@ -349,7 +349,7 @@ def cosim_accuracy(out: Path, master: str | None = PER_SYSTEM, step: float | Non
     _plot_timeseries(out, sw.refs, sw.records, sw.defaults)
     ecco, ecco_tol, ecco_notes = ecco_compare.compare(sw.refs["leg"])   # ours against libcosim's ECCO
     (out / "table.md").write_text(markdown_tables(sw.records, sw.defaults) + "\n" + checks_table(sw.checks, sw.defaults)
-                                  + "\n" + ecco_table(ecco))
+                                  + "\n" + ecco_table(ecco, ecco_notes.get("ecco_wall_s", {})))
     tolerance = {f"{n}_default_nrmse_pct": (0.0, TARGET_NRMSE_PCT) for n in (*STUDIES, *CHECKS)}
     metrics = {**sw.metrics, **ecco}
     return Outcome("cosim-accuracy", metrics, {k: None for k in metrics}, {**tolerance, **ecco_tol},
@@ -487,7 +487,7 @@ def checks_table(checks: dict, defaults: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def ecco_table(m: dict) -> str:
+def ecco_table(m: dict, wall: dict) -> str:
     """Our ECCO mode against libcosim's (ecco_compare), as a markdown table."""
     rows = [("ours, --master ecco (rtol 1e-2, atol 1e-6 J)", "ours"),
             ("libcosim ECCO, our tolerances", "libcosim"), ("libcosim ECCO, EccoParams defaults", "libcosim_defaults")]
@@ -496,7 +496,7 @@ def ecco_table(m: dict) -> str:
     for label, tag in rows:
         if f"leg_ecco_{tag}_steps" in m:
             out.append(f"| {label} | {m[f'leg_ecco_{tag}_steps']} | {m[f'leg_ecco_{tag}_nrmse_pct']:.3f} | "
-                       f"{m[f'leg_ecco_{tag}_wall_s']:.2f} |")
+                       f"{wall.get(tag, float('nan')):.2f} |")
     return "\n".join(out) + "\n"
 
 

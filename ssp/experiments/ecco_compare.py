@@ -3,7 +3,7 @@ ssp/interop_ecco.py in its own process on the native FMUs), for cosim-accuracy: 
 STOP s, largest step STEP, the transmission lines with the fixed delay T_line = STEP and the
 impedances of that step (leg_accuracy.tlm_overrides), joint-angle NRMSE of the worse joint
 against the monolithic reference at its 1 ms samples (the co-simulations interpolated
-linearly), number of steps and wall time (the master's loop / libcosim's simulate_until).
+linearly), number of steps and wall time (the master's loop / libcosim's simulate_until; in the notes).
 
 libcosim runs twice: with libcosimpy's EccoParams defaults (rel / abs tolerance 1e-4) and with
 our mode's tolerances (rel 1e-2, abs 1e-6 J, smallest step STEP / 32, change of the step per
@@ -74,15 +74,19 @@ def _libcosim(ref: dict, params: dict) -> dict:
 def compare(ref: dict) -> tuple[dict, dict, dict]:
     """(metrics, tolerances, notes); ``ref``: leg-position's monolithic reference (1 s).  A
     missing libcosimpy or a failing libcosim run is a note, not an error of cosim-accuracy."""
-    m = {f"leg_ecco_ours_{k}": v for k, v in _ours(ref).items()}
+    runs = {"ours": _ours(ref)}
     notes = {"ecco": f"{SYSTEM}, {STOP:g} s, largest step {STEP * 1e3:g} ms, T_line = {STEP * 1e3:g} ms: our ECCO "
                      "mode (rtol 1e-2, atol 1e-6 J) and libcosim's (libcosimpy EccoParams defaults; and our "
                      "tolerances: rel 1e-2, abs 1e-6, smallest step 31.25 us, change 0.2 .. 1.5); worse joint's NRMSE"}
     try:
         for tag, params in (("libcosim_defaults", {}), ("libcosim", OUR_TOLERANCES)):
-            m.update({f"leg_ecco_{tag}_{k}": v for k, v in _libcosim(ref, params).items()})
+            runs[tag] = _libcosim(ref, params)
     except (ImportError, RuntimeError, subprocess.TimeoutExpired, OSError) as e:
         notes["ecco_libcosim"] = f"not run: {e}"
+    # wall times vary from run to run: notes, not metrics (the metrics repeat bit for bit)
+    notes["ecco_wall_s"] = {tag: r.pop("wall_s") for tag, r in runs.items()}
+    m = {f"leg_ecco_{tag}_{k}": v for tag, r in runs.items() for k, v in r.items()}
+    if "libcosim" not in runs:
         return m, {}, notes
     m["leg_ecco_ours_over_libcosim_nrmse"] = m["leg_ecco_ours_nrmse_pct"] / m["leg_ecco_libcosim_nrmse_pct"]
     m["leg_ecco_ours_over_libcosim_steps"] = m["leg_ecco_ours_steps"] / m["leg_ecco_libcosim_steps"]
