@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 OUT    ?= out
 # The lock: the exact versions CI tested, for the packages and for pip's isolated build environments
-LOCK   := .ci/constraints.txt
+LOCK   := constraints.txt
 export PIP_CONSTRAINT       := $(abspath $(LOCK))
 export PIP_BUILD_CONSTRAINT := $(abspath $(LOCK))
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
@@ -42,7 +42,7 @@ clean:
 	rm -rf build $(OUT)
 
 # Refresh the lock: resolve pyproject.toml's ranges anew in a scratch venv and freeze it.
-# Then `make test` (it reinstalls .venv from the new lock) and commit .ci/constraints.txt.
+# Then `make test` (it reinstalls .venv from the new lock) and commit constraints.txt.
 lock: export PIP_CONSTRAINT :=
 lock: export PIP_BUILD_CONSTRAINT :=
 lock:

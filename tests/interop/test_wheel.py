@@ -14,7 +14,7 @@ import pytest
 from hydroleg.fmus import paths
 
 from helpers import ROOT
-LOCK = ROOT / ".ci" / "constraints.txt"
+LOCK = ROOT / "constraints.txt"
 EXPERIMENT = "hdu-step"
 
 
