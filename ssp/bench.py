@@ -21,8 +21,11 @@ its default master Gauss-Seidel, 1 kHz communication step, 10 s simulated):
   in Python (HYDROLEG_PY_MASTER=1) and with every FMI call through pythonfmu
   as well (+ HYDROLEG_NO_FASTPATH=1), as macro_step_* and
   hdu_realtime_factor_* keys;
-  hdu_c_vs_python_speedup: the same HDU equations, the same integrator and
-  tolerances, in pure Python (numpy) vs the C core, on the input sequence the
+  c_hdu_explicit_us_per_step and hdu_core_explicit_over_stiff: the HDU core
+  under its explicit scheme (solver_stiff = false, h_max 50 us) against its
+  default Rosenbrock-W one, same recorded inputs, same run;
+  hdu_c_vs_python_speedup: the same HDU equations, the same integrator (BS23)
+  and tolerances, in pure Python (numpy) vs the C core, on the input sequence the
   co-simulation produced (ratio of times per step, one process, one run).
 """
 from __future__ import annotations
@@ -370,10 +373,15 @@ def instantiate_ms(build: str, model: str = "ServoValve", n: int = 30) -> float:
     return float(np.median(times) * 1e3)
 
 
+# the VariableLoadHDU's explicit scheme, as before solver_stiff (components/common/README.md)
+EXPLICIT_HDU = {"solver_stiff": False, "solver_h_max": 5e-5}
+
+
 def python_vs_c_hdu(hdu_params: dict, t_hdu, u_hdu) -> tuple[float, float]:
     """Seconds per step of the pure Python port of the HDU core and of the C core: same
     equations, integrator, tolerances and (the co-simulation's recorded) inputs."""
     n_py = 300
+    hdu_params = {**hdu_params, **EXPLICIT_HDU}    # the port's scheme: BS23
     p = {v.name: float(hdu_params.get(v.name, v.start)) for v in t_hdu.parameters}
 
     def python_once():
@@ -434,6 +442,8 @@ def main(out: Path) -> int:
     u_hdu = r["hdu.u"][1:].reshape(-1, 1)
     u_ctl = np.column_stack([r["controller.F_ref"][1:], r["controller.F_meas"][1:]])
     c_hdu_s = time_core_steps(lambda: _core("VariableLoadHDU", hdu_params)[0], u_hdu, STEP)
+    c_hdu_explicit_s = time_core_steps(lambda: _core("VariableLoadHDU", {**hdu_params, **EXPLICIT_HDU})[0],
+                                       u_hdu, STEP)
     c_ctl_s = time_core_steps(lambda: _core("ForceController", ctl_params)[0], u_ctl, STEP)
     c_src_s = time_core_steps(lambda: _core("SignalSource", src_params)[0], np.zeros((n, 0)), STEP)
     c_total = c_hdu_s + c_ctl_s + c_src_s
@@ -465,6 +475,8 @@ def main(out: Path) -> int:
         "hdu_realtime_factor_all_python": SIM_S / py_all["loop_s"],
         "c_cores_us_per_step": c_total * 1e6,
         "c_hdu_us_per_step": c_hdu_s * 1e6,
+        "c_hdu_explicit_us_per_step": c_hdu_explicit_s * 1e6,
+        "hdu_core_explicit_over_stiff": c_hdu_explicit_s / c_hdu_s,
         "fmi_calls_us_per_step": fmi_total * 1e6,
         "fmi_calls_us_per_step_by_fmu": {k: v * 1e6 for k, v in fmi.items()},
         "fmi_glue_us_per_step": (fmi_total - c_total) * 1e6,

@@ -63,10 +63,178 @@ static double next_step(const hl_ode *o, double hs, double err)
     return hs * fac;
 }
 
+/* ---- ROS34PW2 (Rang & Angermann 2005, BIT 45), in the classical form
+ *   (I - h g J) k_i = h f(x + sum_j a_ij k_j) + h J sum_j g_ij k_j,
+ *   x_new = x + sum_i b_i k_i, error = sum_i (b_i - bh_i) k_i.
+ * a41 = a42 = 0, a43 = 1; b_i = a4i + g4i + (i == 4) g (stiffly accurate). */
+#define RW_G 4.3586652150845900e-01
+static const double RW_A[4][3] = {{0, 0, 0},
+                                  {8.7173304301691801e-01, 0, 0},
+                                  {8.4457060015369423e-01, -1.1299064236484185e-01, 0},
+                                  {0, 0, 1.0}};
+static const double RW_GAM[4][3] = {{0, 0, 0},
+                                    {-8.7173304301691801e-01, 0, 0},
+                                    {-9.0338057013044082e-01, 5.4180672388095326e-02, 0},
+                                    {2.4212380706095346e-01, -1.2232505839045147e+00, 5.4526025533510214e-01}};
+static const double RW_B[4] = {2.4212380706095346e-01, -1.2232505839045147e+00,
+                               1.5452602553351020e+00, 4.3586652150845900e-01};
+static const double RW_BH[4] = {3.7810903145819369e-01, -9.6042292212423178e-02,
+                                5.0000000000000000e-01, 2.1793326075422950e-01};
+
+/* J[i][j] = d f_i / d x_j by forward differences, step sqrt(eps) max(|x_j|, atol_j / rtol) */
+static void fd_jacobian(hl_ode *o, hl_rhs f, void *m, double t, const double *x, const double *f0,
+                        double J[HL_ODE_MAX][HL_ODE_MAX])
+{
+    const int n = o->n;
+    double xp[HL_ODE_MAX], fp[HL_ODE_MAX];
+    memcpy(xp, x, (size_t)n * sizeof(double));
+    for (int j = 0; j < n; ++j) {
+        const double d = 1.4901161193847656e-08 * fmax(fabs(x[j]), o->atol[j] / o->rtol);
+        xp[j] = x[j] + d;
+        f(m, t, xp, fp);
+        const double inv = 1.0 / (xp[j] - x[j]);
+        for (int i = 0; i < n; ++i) J[i][j] = (fp[i] - f0[i]) * inv;
+        xp[j] = x[j];
+    }
+    o->n_evals += n;
+}
+
+/* LU with partial pivoting of W = I - hg J in place; 0 when singular */
+static int lu_factor(int n, double hg, double J[HL_ODE_MAX][HL_ODE_MAX], double W[HL_ODE_MAX][HL_ODE_MAX],
+                     int *piv)
+{
+    for (int i = 0; i < n; ++i)
+        for (int j = 0; j < n; ++j) W[i][j] = (i == j) - hg * J[i][j];
+    for (int k = 0; k < n; ++k) {
+        int p = k;
+        for (int i = k + 1; i < n; ++i)
+            if (fabs(W[i][k]) > fabs(W[p][k])) p = i;
+        if (!(W[p][k] != 0.0) || !isfinite(W[p][k])) return 0;
+        piv[k] = p;
+        if (p != k)
+            for (int j = 0; j < n; ++j) { double s = W[k][j]; W[k][j] = W[p][j]; W[p][j] = s; }
+        for (int i = k + 1; i < n; ++i) {
+            const double l = W[i][k] / W[k][k];
+            W[i][k] = l;
+            for (int j = k + 1; j < n; ++j) W[i][j] -= l * W[k][j];
+        }
+    }
+    return 1;
+}
+
+static void lu_solve(int n, double W[HL_ODE_MAX][HL_ODE_MAX], const int *piv, double *b)
+{
+    /* the row interchanges were applied to whole rows (multipliers too): all of them first */
+    for (int k = 0; k < n; ++k)
+        if (piv[k] != k) { double s = b[k]; b[k] = b[piv[k]]; b[piv[k]] = s; }
+    for (int k = 0; k < n; ++k)
+        for (int i = k + 1; i < n; ++i) b[i] -= W[i][k] * b[k];
+    for (int i = n - 1; i >= 0; --i) {
+        double s = b[i];
+        for (int j = i + 1; j < n; ++j) s -= W[i][j] * b[j];
+        b[i] = s / W[i][i];
+    }
+}
+
+typedef struct {
+    double J[HL_ODE_MAX][HL_ODE_MAX], W[HL_ODE_MAX][HL_ODE_MAX];
+    int piv[HL_ODE_MAX];
+    double h_lu;             /* the sub-step W was factorised for, 0: none */
+} rosw_work;
+
+/* One ROS34PW2 step of hs from x (f0 = f(x)): xn and the error norm (inf when non-finite
+ * or W singular) */
+static double rosw_step(hl_ode *o, hl_rhs f, void *m, double t, double hs, const double *x,
+                        const double *f0, rosw_work *w, double *xn)
+{
+    const int n = o->n;
+    double k[4][HL_ODE_MAX], xs[HL_ODE_MAX], fs[HL_ODE_MAX], gk[HL_ODE_MAX];
+    if (w->h_lu != hs) {
+        w->h_lu = lu_factor(n, hs * RW_G, w->J, w->W, w->piv) ? hs : 0.0;
+        if (w->h_lu == 0.0) return INFINITY;
+    }
+    for (int s = 0; s < 4; ++s) {
+        const double *fx = f0;
+        double c = 0.0;
+        for (int j = 0; j < s; ++j) c += RW_A[s][j];
+        if (s) {
+            for (int i = 0; i < n; ++i) {
+                double a = x[i];
+                for (int j = 0; j < s; ++j) a += RW_A[s][j] * k[j][i];
+                xs[i] = a;
+            }
+            f(m, t + c * hs, xs, fs);
+            fx = fs;
+        }
+        for (int i = 0; i < n; ++i) {
+            double g = 0.0;
+            for (int j = 0; j < s; ++j) g += RW_GAM[s][j] * k[j][i];
+            gk[i] = g;
+        }
+        for (int i = 0; i < n; ++i) {
+            double jg = 0.0;
+            if (s)
+                for (int j = 0; j < n; ++j) jg += w->J[i][j] * gk[j];
+            k[s][i] = hs * (fx[i] + jg);
+        }
+        lu_solve(n, w->W, w->piv, k[s]);
+    }
+    o->n_evals += 3;
+    double err = 0.0;
+    for (int i = 0; i < n; ++i) {
+        double a = x[i], e = 0.0;
+        for (int s = 0; s < 4; ++s) { a += RW_B[s] * k[s][i]; e += (RW_B[s] - RW_BH[s]) * k[s][i]; }
+        xn[i] = a;
+        const double r = e / (o->atol[i] + o->rtol * fmax(fabs(x[i]), fabs(a)));
+        if (!isfinite(r) || !isfinite(a)) return INFINITY;
+        err += r * r;
+    }
+    return sqrt(err / n);
+}
+
+static int advance_rosw(hl_ode *o, hl_rhs f, void *m, double t, double dt, double *x)
+{
+    const int n = o->n;
+    rosw_work w;
+    double f0[HL_ODE_MAX], xn[HL_ODE_MAX];
+    const double t_end = t + dt;
+    double h = o->h;
+    if (!(h > 0.0) || h > o->h_max) h = o->h_max;
+    f(m, t, x, f0);
+    o->n_evals += 1;
+    fd_jacobian(o, f, m, t, x, f0, w.J);   /* once per communication step: a W-method */
+    w.h_lu = 0.0;
+    while (t < t_end) {
+        const double remaining = t_end - t;
+        int last = 0;
+        double hs = h;
+        if (hs >= remaining * (1.0 - 1e-12)) { hs = remaining; last = 1; }
+        const double err = rosw_step(o, f, m, t, hs, x, f0, &w, xn);
+        if (err <= 1.0) {
+            t = last ? t_end : t + hs;
+            memcpy(x, xn, (size_t)n * sizeof(double));
+            o->n_steps += 1;
+            if (!last || hs >= h) h = next_step(o, hs, err);
+            if (h > o->h_max) h = o->h_max;
+            if (t < t_end) { f(m, t, x, f0); o->n_evals += 1; }
+        } else {
+            o->n_rejected += 1;
+            double fac = isfinite(err) ? 0.9 * pow(err, -1.0 / 3.0) : 0.25;
+            if (fac < 0.2) fac = 0.2;
+            if (fac > 0.9) fac = 0.9;
+            h = hs * fac;
+            if (h < o->h_min) return HL_ERR_SOLVER;
+        }
+    }
+    o->h = h;
+    return all_finite(x, n) ? HL_OK : HL_ERR_SOLVER;
+}
+
 int hl_ode_advance(hl_ode *o, hl_rhs f, void *m, double t, double dt, double *x)
 {
     if (dt <= 0.0) return HL_OK;
     if (o->h_fixed > 0.0) return advance_rk4(o, f, m, t, dt, x);
+    if (o->method == HL_ODE_ROSW) return advance_rosw(o, f, m, t, dt, x);
 
     const int n = o->n;
     double k1[HL_ODE_MAX], k2[HL_ODE_MAX], k3[HL_ODE_MAX], k4[HL_ODE_MAX], xn[HL_ODE_MAX];

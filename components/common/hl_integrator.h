@@ -6,6 +6,15 @@
  * FSAL, adaptive sub-step bounded by h_max and carried over from one
  * communication step to the next (it is part of the saved state).
  * Optional: classical RK4 with a fixed sub-step (h_fixed > 0).
+ * Optional (method = HL_ODE_ROSW): the linearly implicit Rosenbrock-W method
+ * ROS34PW2 (Rang & Angermann 2005): 4 stages, order 3 with an embedded order-2
+ * estimate, L-stable and stiffly accurate, order 3 with any approximation W of
+ * the Jacobian.  W = I - h gamma J with J by forward differences once per
+ * communication step (at its start, inputs held), LU-factorised anew for each
+ * sub-step size.  For cores whose sub-step the explicit scheme holds at its
+ * stability limit (the HDU's load damper on the piston mass): the step is
+ * then set by accuracy alone.  Same error norm and step-size law as BS23
+ * (error O(h^3) in both).
  *
  * Why this scheme for hydraulics: the HDU's fastest eigenvalues (damper on
  * the piston mass, B/m_t ~ 4e4..9e4 1/s; hydraulic resonance ~4e3 rad/s;
@@ -22,6 +31,8 @@
 
 #define HL_ODE_MAX 24
 
+enum { HL_ODE_BS23 = 0, HL_ODE_ROSW = 1 };
+
 typedef void (*hl_rhs)(void *model, double t, const double *x, double *dx);
 
 typedef struct {
@@ -32,9 +43,11 @@ typedef struct {
     double h_max;            /* largest sub-step [s]                      */
     double h_min;            /* smallest sub-step before giving up [s]    */
     double h_fixed;          /* > 0: fixed-step RK4 with this sub-step    */
+    int method;              /* HL_ODE_BS23 (default) or HL_ODE_ROSW      */
     /* memory (saved with the state) */
     double h;                /* next proposed sub-step [s]                */
-    double n_steps, n_rejected, n_evals;  /* statistics (doubles: POD state) */
+    double n_steps, n_rejected, n_evals;  /* statistics (doubles: POD state); n_evals
+                                             counts the Jacobian's evaluations too */
 } hl_ode;
 
 void hl_ode_init(hl_ode *o, int n, double rtol, double h_max);

@@ -233,6 +233,7 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
                / (params[P_Ka] * params[P_Kxv] * params[P_Kd] * sqrt(0.5 * (params[P_ps_sim] - params[P_p0])));
     c->emulated = params[P_emulated_load] != 0.0;
     hl_ode_init(&c->st.ode, c->emulated ? NS : NS_IDEAL, params[P_solver_rtol], params[P_solver_h_max]);
+    c->st.ode.method = params[P_solver_stiff] != 0.0 ? HL_ODE_ROSW : HL_ODE_BS23;
     const double xv_scale = params[P_xv_max] * 1e-3;
     c->st.ode.atol[S_Y1] = xv_scale;
     c->st.ode.atol[S_XV] = xv_scale;

@@ -94,17 +94,24 @@ def _command(k, h):
     return 1.2 * math.sin(2 * math.pi * 8 * k * h) + 0.3
 
 
-def test_c_core_matches_python_port_and_stiff_reference(raw_fmu):
-    """Same equations three ways: C core via FMI, Python port (same BS23), scipy Radau (tight tol)."""
-    h, n = 1e-3, 60
-    hdu = raw_fmu("VariableLoadHDU", {"variable_load": True})
-    F_c = []
+def _fmu_forces(raw_fmu, n, h, **params):
+    hdu = raw_fmu("VariableLoadHDU", {"variable_load": True, **params})
+    F, steps = [], 0.0
     for k in range(n):
         hdu.set("u", _command(k, h))
         assert hdu.step(h) == 0
-        F_c.append(hdu.get("F_out"))
-    py = PythonHDU({**P, "variable_load": 1.0})
-    F_py = [py.step(k * h, h, _command(k, h)) for k in range(n)]
+        F.append(hdu.get("F_out"))
+    return np.array(F), hdu.get("solver_steps")
+
+
+def test_c_core_matches_python_port_and_stiff_reference(raw_fmu):
+    """Same equations three ways: C core via FMI under both of its schemes (explicit BS23,
+    the Rosenbrock-W default), the Python port (BS23), scipy Radau (tight tolerance)."""
+    h, n = 1e-3, 60
+    F_bs23, steps_bs23 = _fmu_forces(raw_fmu, n, h, solver_stiff=False, solver_h_max=5e-5)
+    F_rosw, steps_rosw = _fmu_forces(raw_fmu, n, h)
+    py = PythonHDU({**P, "variable_load": 1.0, "solver_h_max": 5e-5})
+    F_py = np.array([py.step(k * h, h, _command(k, h)) for k in range(n)])
     ref = PythonHDU({**P, "variable_load": 1.0})
     x = ref.x.copy()
     F_rad = []
@@ -115,11 +122,14 @@ def test_c_core_matches_python_port_and_stiff_reference(raw_fmu):
         x = sol.y[:, -1]
         K, B = ref._load(x[5])
         F_rad.append(K * x[5] + B * x[6])
-    F_c, F_py, F_rad = map(np.array, (F_c, F_py, F_rad))
+    F_rad = np.array(F_rad)
     scale = np.max(np.abs(F_rad))
     assert scale > 500
-    assert np.max(np.abs(F_c - F_py)) < 1e-4 * scale
-    assert np.max(np.abs(F_c - F_rad)) < 1e-3 * scale
+    assert np.max(np.abs(F_bs23 - F_py)) < 1e-4 * scale
+    assert np.max(np.abs(F_bs23 - F_rad)) < 1e-3 * scale
+    assert np.max(np.abs(F_rosw - F_rad)) < 1e-3 * scale
+    # the explicit scheme sits at its stability limit / h_max; the L-stable one does not
+    assert steps_bs23 >= 20 * n and steps_rosw < 5 * n
 
 
 def test_fmu_state_restores_the_full_core_state(raw_fmu):
@@ -231,3 +241,16 @@ def test_emulated_rig_without_velocity_feedforward_is_far_worse(raw_fmu):
                                                           "ff_sim": ff}, f=40.0, a=0.1) - ideal) ** 2))
            for ff in (0.0, 1.0)}
     assert err[0.0] > 3.0 * err[1.0], err
+
+
+def test_hdu_solvers_tool_compares_both_schemes(capsys):
+    """ssp/tools/hdu_solvers.py (the table in components/common/README.md): the Rosenbrock-W
+    default takes far fewer sub-steps than the explicit scheme and both stay close to the
+    tight reference."""
+    from hydroleg.ssp.tools import hdu_solvers
+    assert hdu_solvers.main(["--systems", "hdu-step", "--stop", "0.3"]) == 0
+    rows = [r.split("|")[1:-1] for r in capsys.readouterr().out.splitlines()[2:]]
+    assert [r[1].split(",")[0].strip() for r in rows] == ["BS23", "ROS34PW2"]
+    steps = [float(r[2]) for r in rows]
+    assert steps[0] > 10 * steps[1]
+    assert all(float(r[4].replace("%", "")) < 0.01 for r in rows)
