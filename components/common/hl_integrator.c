@@ -63,6 +63,17 @@ static double next_step(const hl_ode *o, double hs, double err)
     return hs * fac;
 }
 
+/* The sub-step after a rejected one of size hs: hs clamp(0.9 err^(-1/3), 0.2, 0.9), or hs / 4
+ * when the attempt was not finite */
+static double after_rejection(hl_ode *o, double hs, double err, int finite)
+{
+    o->n_rejected += 1;
+    double fac = finite ? 0.9 * pow(err, -1.0 / 3.0) : 0.25;
+    if (fac < 0.2) fac = 0.2;
+    if (fac > 0.9) fac = 0.9;
+    return hs * fac;
+}
+
 /* ---- ROS34PW2 (Rang & Angermann 2005, BIT 45), in the classical form
  *   (I - h g J) k_i = h f(x + sum_j a_ij k_j) + h J sum_j g_ij k_j,
  *   x_new = x + sum_i b_i k_i, error = sum_i (b_i - bh_i) k_i.
@@ -218,11 +229,7 @@ static int advance_rosw(hl_ode *o, hl_rhs f, void *m, double t, double dt, doubl
             if (h > o->h_max) h = o->h_max;
             if (t < t_end) { f(m, t, x, f0); o->n_evals += 1; }
         } else {
-            o->n_rejected += 1;
-            double fac = isfinite(err) ? 0.9 * pow(err, -1.0 / 3.0) : 0.25;
-            if (fac < 0.2) fac = 0.2;
-            if (fac > 0.9) fac = 0.9;
-            h = hs * fac;
+            h = after_rejection(o, hs, err, isfinite(err));
             if (h < o->h_min) return HL_ERR_SOLVER;
         }
     }
@@ -282,11 +289,7 @@ int hl_ode_advance(hl_ode *o, hl_rhs f, void *m, double t, double dt, double *x)
             if (!last || hs >= h) h = next_step(o, hs, err);
             if (h > o->h_max) h = o->h_max;
         } else {
-            o->n_rejected += 1;
-            double fac = finite ? 0.9 * pow(err, -1.0 / 3.0) : 0.25;
-            if (fac < 0.2) fac = 0.2;
-            if (fac > 0.9) fac = 0.9;
-            h = hs * fac;
+            h = after_rejection(o, hs, err, finite);
             if (h < o->h_min) return HL_ERR_SOLVER;
         }
     }
