@@ -1,8 +1,9 @@
-"""The fixed-step hot loop of the masters (ssp/masters) in C (hl_master.c), loaded through ctypes.
+"""The fixed-step hot loop of the masters (ssp/masters) in C (hl_master.c), loaded through ctypes;
+also the iterative master's whole macro step (hl_iterate_step: rollback, passes, IQN-ILS).
 
 Compiled on first use with the system C compiler into build/kernel/ (or a
 temporary folder when that is not writable), under a name carrying the hash
-of its source.  `prepare` returns None -- and the master keeps its Python
+of its source and flags.  `prepare` returns None -- and the master keeps its Python
 loop -- when no compiler is there, when HYDROLEG_PY_MASTER=1, or when a
 component needs the slow paths (Integer/Boolean connections).
 """
@@ -23,8 +24,12 @@ HERE = Path(__file__).resolve().parent
 SOURCE = HERE / "hl_master.c"
 MODES = {"jacobi": 0, "gauss-seidel": 1, "multirate": 2}
 # hl_fail.function: where the C loop stopped (hl_master.c, enum hl_fail_function)
-FAIL_SET_REAL, FAIL_DO_STEP, FAIL_GET_REAL, FAIL_NON_FINITE = 1, 2, 3, 4
-FUNCTIONS = {FAIL_SET_REAL: "fmi2SetReal", FAIL_DO_STEP: "fmi2DoStep", FAIL_GET_REAL: "fmi2GetReal"}
+FAIL_SET_REAL, FAIL_DO_STEP, FAIL_GET_REAL, FAIL_NON_FINITE, FAIL_GET_STATE, FAIL_SET_STATE = 1, 2, 3, 4, 5, 6
+FUNCTIONS = {FAIL_SET_REAL: "fmi2SetReal", FAIL_DO_STEP: "fmi2DoStep", FAIL_GET_REAL: "fmi2GetReal",
+             FAIL_GET_STATE: "fmi2GetFMUstate", FAIL_SET_STATE: "fmi2SetFMUstate"}
+# no fused multiply-add: the iterative step's arithmetic must equal the Python reference's
+EXTRA_CFLAGS = ["-ffp-contract=off"]
+MAX_COLUMNS = 8      # hl_master.c HL_MAX_COLUMNS
 
 _c_long_p = ctypes.POINTER(ctypes.c_long)
 _c_double_p = ctypes.POINTER(ctypes.c_double)
@@ -34,12 +39,24 @@ class Unit(ctypes.Structure):
     _fields_ = [("c", ctypes.c_void_p), ("set_real", ctypes.c_void_p), ("do_step", ctypes.c_void_p),
                 ("get_real", ctypes.c_void_p), ("n_in", ctypes.c_long), ("in_vr", ctypes.c_void_p),
                 ("in_idx", ctypes.c_void_p), ("in_buf", ctypes.c_void_p), ("n_out", ctypes.c_long),
-                ("out_vr", ctypes.c_void_p), ("out_buf", ctypes.c_void_p), ("mult", ctypes.c_long)]
+                ("out_vr", ctypes.c_void_p), ("out_buf", ctypes.c_void_p), ("mult", ctypes.c_long),
+                ("get_state", ctypes.c_void_p), ("set_state", ctypes.c_void_p), ("free_state", ctypes.c_void_p)]
 
 
 class Fail(ctypes.Structure):
     _fields_ = [("unit", ctypes.c_long), ("function", ctypes.c_int), ("status", ctypes.c_int),
                 ("k", ctypes.c_long), ("slot", ctypes.c_long)]
+
+
+class Iter(ctypes.Structure):
+    """hl_iter: the iterative master's macro step (hl_master.c)."""
+    _fields_ = [("n_x", ctypes.c_long), ("x_slots", ctypes.c_void_p), ("rtol", ctypes.c_double),
+                ("atol", ctypes.c_double), ("max_iterations", ctypes.c_long), ("stall_rel", ctypes.c_double),
+                ("stall_iters", ctypes.c_long), ("omega0", ctypes.c_double), ("rcond", ctypes.c_double),
+                ("max_columns", ctypes.c_long), ("peak", ctypes.c_void_p), ("states", ctypes.c_void_p),
+                ("work", ctypes.c_void_p), ("change", ctypes.c_void_p), ("passes", ctypes.c_long),
+                ("converged", ctypes.c_int), ("stalled", ctypes.c_int), ("worst", ctypes.c_long),
+                ("c_max", ctypes.c_double)]
 
 
 _lib = None
@@ -49,7 +66,8 @@ _tried = False
 def _compile() -> Path:
     from hydroleg.fmus import paths
     from hydroleg.fmus.toolchain import CFLAGS, compiler
-    digest = hashlib.sha256(SOURCE.read_bytes()).hexdigest()[:12]
+    flags = [*CFLAGS, *EXTRA_CFLAGS]
+    digest = hashlib.sha256(SOURCE.read_bytes() + " ".join(flags).encode()).hexdigest()[:12]
     for d in (paths.KERNEL_DIR,
               Path(tempfile.gettempdir()) / "hydroleg_kernel"):
         lib = d / f"hl_master_{digest}.so"
@@ -58,7 +76,7 @@ def _compile() -> Path:
         try:
             d.mkdir(parents=True, exist_ok=True)
             tmp = d / f".{lib.name}.{os.getpid()}"
-            subprocess.run([compiler(), *CFLAGS, str(SOURCE), "-o", str(tmp), "-lm"], check=True,
+            subprocess.run([compiler(), *flags, str(SOURCE), "-o", str(tmp), "-lm"], check=True,
                            capture_output=True, text=True)
             os.replace(tmp, lib)     # atomic: concurrent first uses do not see half a file
             return lib
@@ -84,6 +102,11 @@ def library():
             lib.hl_master_time_unit.argtypes = [ctypes.POINTER(Unit), _c_double_p, ctypes.c_long,
                                                 ctypes.c_long, ctypes.c_double]
             lib.hl_master_time_unit.restype = ctypes.c_double
+            lib.hl_iterate_step.argtypes = [ctypes.POINTER(Unit), ctypes.c_long, _c_double_p, ctypes.c_double,
+                                            ctypes.c_double, ctypes.POINTER(Iter), ctypes.POINTER(Fail)]
+            lib.hl_iterate_step.restype = ctypes.c_int
+            lib.hl_iterate_free.argtypes = [ctypes.POINTER(Unit), ctypes.c_long, ctypes.POINTER(ctypes.c_void_p)]
+            lib.hl_iterate_free.restype = ctypes.c_long
             _lib = lib
         except (RuntimeError, OSError):
             _lib = None
@@ -119,6 +142,10 @@ class Kernel:
             cu.out_vr = ctypes.addressof(p.out_vr)
             cu.out_buf = base + 8 * p.out_start
             cu.mult = m
+            for field, name in (("get_state", "fmi2GetFMUstate"), ("set_state", "fmi2SetFMUstate"),
+                                ("free_state", "fmi2FreeFMUstate")):
+                if name in f:
+                    setattr(cu, field, ctypes.cast(f[name], ctypes.c_void_p).value)
         if not (rec.flags.c_contiguous and rec.dtype == np.float64 and signals.flags.c_contiguous):
             raise ValueError("kernel needs C-contiguous float64 buffers")
         self.signals = signals.ctypes.data_as(_c_double_p)
@@ -181,3 +208,52 @@ def time_unit(fmu, in_vr, in_buf, out_vr, out_buf, series: np.ndarray, n_steps: 
     if dt < 0:
         raise RuntimeError("an FMI call failed while timing")
     return dt / n_steps
+
+
+class IterateStep:
+    """The iterative master's macro step in C (hl_iterate_step) over the units and signals of a
+    single-step Gauss-Seidel kernel (prepare_step): ``step(t, h)`` saves the FMU states,
+    iterates with the IQN-ILS update to a fixed point (or a stall, or max_iterations) and
+    leaves the last pass in the signals; the states are kept between steps (fmi2GetFMUstate
+    overwrites them) until ``free``.  ``peak`` (the largest |x| so far) is updated in place."""
+
+    def __init__(self, kern: Kernel, x_slots: np.ndarray, peak: np.ndarray, rtol: float, atol: float,
+                 max_iterations: int, stall: tuple[float, int], iqn: tuple[float, int, float]):
+        if kern.mode != MODES["gauss-seidel"] or kern.n_hold:
+            raise ValueError("kernel: the iterative step runs on a Gauss-Seidel step kernel without held copy")
+        omega0, max_columns, rcond = iqn
+        if not 1 <= max_columns <= MAX_COLUMNS:
+            raise ValueError(f"kernel: IQN-ILS keeps 1 .. {MAX_COLUMNS} columns, not {max_columns}")
+        if not (peak.dtype == np.float64 and peak.flags.c_contiguous and len(peak) == len(x_slots)):
+            raise ValueError("kernel: peak must be a C-contiguous float64 array, one per iterated value")
+        n = len(x_slots)
+        self.kern = kern
+        self.x_slots = np.ascontiguousarray(x_slots, dtype=np.int64)
+        self.peak, self.change = peak, np.zeros(n)
+        self.work = np.zeros(max((7 + 3 * max_columns) * n, 1))
+        self.states = (ctypes.c_void_p * len(kern.units))()
+        it = self.it = Iter()
+        it.n_x, it.x_slots, it.rtol, it.atol, it.max_iterations = n, self.x_slots.ctypes.data, rtol, atol, max_iterations
+        it.stall_rel, it.stall_iters = stall
+        it.omega0, it.rcond, it.max_columns = omega0, rcond, max_columns
+        it.peak, it.work, it.change = peak.ctypes.data, self.work.ctypes.data, self.change.ctypes.data
+        it.states = ctypes.addressof(self.states)
+
+    def step(self, t: float, h: float) -> tuple[Iter, Fail]:
+        """One macro step from t over h: (the outcome, Fail with unit -1 when no call failed)."""
+        k = self.kern
+        k.lib.hl_iterate_step(k.arr, len(k.units), k.signals, t, h, ctypes.byref(self.it), ctypes.byref(k.fail))
+        return self.it, k.fail
+
+    def free(self, skip=()) -> None:
+        """fmi2FreeFMUstate on the states kept (not on the units whose index is in ``skip``)."""
+        for i in skip:
+            self.states[i] = None
+        self.kern.lib.hl_iterate_free(self.kern.arr, len(self.kern.units), self.states)
+
+
+def prepare_iterate(kern: Kernel | None, x_slots, peak, rtol, atol, max_iterations, stall, iqn) -> IterateStep | None:
+    """The iterative master's macro step in C over ``kern`` (prepare_step's), or None without one."""
+    if kern is None:
+        return None
+    return IterateStep(kern, x_slots, peak, rtol, atol, max_iterations, stall, iqn)

@@ -9,6 +9,7 @@ A run (simulation.Simulation.run) calls, in this order:
     alg.initialize(t0)                 # the values at t0 are in the signals
     alg.advance(0, n_steps)            # do_step(t, h) at each communication point
     stats = alg.finish()
+    alg.release()                      # after every run, failed or not, before the FMUs go
 """
 from __future__ import annotations
 
@@ -124,3 +125,7 @@ class Algorithm(ABC):
     def finish(self) -> dict:
         """The run's statistics (Result.stats)."""
         return {"accepted": self.grid.n_steps, "rejected": 0}
+
+    def release(self) -> None:
+        """Whatever it holds of the FMUs (the iterative master's FMU states in C), before they
+        are reset or freed; after every run, failed or not."""

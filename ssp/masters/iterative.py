@@ -8,6 +8,11 @@ Real inputs of a sampled component (org.hydroleg.sampled) from a component stepp
 after it (a digital controller samples at t).  The unknowns x are the other values from an
 output that enter an FMU stepped before (or as) their source; Integer / Boolean ones are
 iterated plainly.  See docs/masters.md for the stall acceptance and the statistics.
+
+Where the passes run in C (ssp/kernel) and nothing but Real values is iterated, the whole
+macro step does (hl_master.c, hl_iterate_step: the states, the passes, the convergence and
+stall tests, IQN-ILS), with the same arithmetic in the same order as ``_iterate`` here, the
+reference (HYDROLEG_PY_MASTER=1): the same results and statistics bit for bit.
 """
 from __future__ import annotations
 
@@ -21,6 +26,7 @@ from .. import kernel as _kernel
 from ..reader import SSPError
 from .base import Algorithm, Execution
 from .errors import CosimError
+from . import iqn_ils
 from .io import SavedStates
 from .iqn_ils import IQNILS
 from .layout import REAL
@@ -50,6 +56,12 @@ class Iterative(Algorithm):
     OPTIONS = ("rtol", "atol")
     NEEDS_STATES = True
     TOPOLOGICAL_ORDER = True
+
+    def check(self) -> None:
+        super().check()
+        m = self.options.max_iterations
+        if not (isinstance(m, int) and m >= 1):
+            raise ValueError(f"max_iterations must be an integer >= 1, got {m!r}")
 
     def setup(self, ex: Execution) -> None:
         super().setup(ex)
@@ -93,24 +105,49 @@ class Iterative(Algorithm):
         self.states = SavedStates(ex.units, ex.failures)
         # the pass in C (ssp/kernel, Gauss-Seidel over one step) when it can: its own signal
         # array [outputs | inputs | outputs at t], the held inputs reading the last part
-        self.kernel = None
+        self.kernel = self.c_step = None
         if not any(u.ports.slow for u in ex.units):
             n_sig = len(ex.layout.signals)
             self.sig2 = np.zeros(n_sig + ex.layout.n_out_region)
             self.kernel = _kernel.prepare_step(ex.units, self.sig2, "gauss-seidel", in_idx=self._input_slots(n_sig))
+        if not len(self.o_slots):   # the whole step in C: only Real values are iterated
+            o = self.options
+            self.c_step = _kernel.prepare_iterate(self.kernel, self.x_slots, self.peak, o.rtol, o.atol,
+                                                  o.max_iterations, (STALL_REL, STALL_ITERS),
+                                                  (iqn_ils.OMEGA0, iqn_ils.MAX_COLUMNS, iqn_ils.RCOND))
 
     def do_step(self, t: float, h: float) -> float:
         n_o = self.ex.layout.n_out_region
         self.y_t[:] = self.out_region
-        self.feed[n_o:n_o + n_o] = self.y_t
-        self.states.save(t)
-        it, converged, change, o_change = self._iterate(t, h)
+        if self.c_step is not None:
+            it, converged, change = self._step_c(t, h)
+            o_change = np.zeros(0)
+        else:
+            self.feed[n_o:n_o + n_o] = self.y_t
+            self.states.save(t)
+            it, converged, change, o_change = self._iterate(t, h)
         if not converged:
             raise self._no_fixed_point(t, it, change, o_change)
         self.st["iterations"] += it + 1
         self.st["max_iterations_used"] = max(self.st["max_iterations_used"], it + 1)
-        self.states.free()
+        if self.c_step is None:
+            self.states.free()
         return h
+
+    def _step_c(self, t: float, h: float):
+        """The step in C (hl_iterate_step, the states kept between steps): (iterations - 1,
+        converged, the last changes), as ``_iterate``."""
+        layout, sig2 = self.ex.layout, self.sig2
+        n_sig = len(layout.signals)
+        sig2[:layout.n_out_region] = self.out_region
+        sig2[n_sig:] = self.y_t
+        res, fail = self.c_step.step(t, h)
+        layout.signals[:] = sig2[:n_sig]
+        if fail.unit >= 0:
+            raise self.ex.failures.kernel(fail, self.ex.units, t, h)
+        if res.stalled:
+            self._count_stall(res.c_max, res.worst)
+        return res.passes - 1, bool(res.converged), self.c_step.change.copy()
 
     def _iterate(self, t: float, h: float):
         """Passes from the states at t until a fixed point: (iterations - 1, converged, the
@@ -146,11 +183,14 @@ class Iterative(Algorithm):
         if not (progress.since_best >= STALL_ITERS and np.all(o_change <= 1.0) and np.all(
                 np.abs(xt - x) <= STALL_REL * np.maximum(np.abs(xt), self.peak))):
             return False
-        worst = self.ex.layout.slot_names.get(int(self.x_slots[int(np.argmax(change))]), "?")
+        self._count_stall(c_max, int(np.argmax(change)))
+        return True
+
+    def _count_stall(self, c_max: float, worst_index: int) -> None:
+        worst = self.ex.layout.slot_names.get(int(self.x_slots[worst_index]), "?")
         self.st["stalled"] += 1
         self.st["stalled_worst"] = max(self.st["stalled_worst"], c_max)
         self.stalled_on[worst] = self.stalled_on.get(worst, 0) + 1
-        return True
 
     def _evaluate(self, t: float, h: float, x, o):
         """One pass over the FMUs in order from the states at t with the iterated values x, o;
@@ -192,6 +232,11 @@ class Iterative(Algorithm):
                           f"(largest change relative to atol + rtol |y|: "
                           f"{self.ex.layout.slot_names.get(worst, str(worst))}, {float(allc[worst]):.3g})",
                           result=self.ex.failures.result(), time=t)
+
+    def release(self) -> None:
+        if getattr(self, "c_step", None) is not None:
+            self.c_step.free(skip=[i for i, u in enumerate(self.ex.units) if u.failed_hard])
+            self.c_step = None
 
     def finish(self) -> dict:
         st = self.st

@@ -200,6 +200,7 @@ class Simulation:
             return res
         finally:
             np.seterr(**np_err)
+            alg.release()
             if not (keep and done and lifecycle.reset_all(self.units)):
                 lifecycle.free_all(self.units)
 

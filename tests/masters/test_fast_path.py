@@ -89,8 +89,8 @@ def python_master():
 @pytest.mark.parametrize("master", ["jacobi", "gauss-seidel", "multirate", "adaptive", "iterative"])
 @pytest.mark.parametrize("name,stop,step", [("hdu-compensation", 0.05, 1e-3), ("leg-position", 0.12, 2.5e-4)])
 def test_c_hot_loop_is_bit_identical_to_the_python_loop(request, master, name, stop, step):
-    """(adaptive: its Jacobi attempts run in C, the step control in Python; iterative: each
-    pass over the FMUs in C, the IQN-ILS update in Python)"""
+    """(adaptive: its Jacobi attempts run in C, the step control in Python; iterative: its
+    whole macro step in C, hl_iterate_step)"""
     from hydroleg.ssp import kernel
     assert kernel.library() is not None      # a C compiler is part of the build environment
     fast = simulate_ssp(str(packing.ssp_path(name)), stop, step, master=master)
@@ -100,6 +100,32 @@ def test_c_hot_loop_is_bit_identical_to_the_python_loop(request, master, name, s
     assert fast.columns == slow.columns
     assert np.array_equal(np.asarray(fast.data), np.asarray(slow.data))
     assert np.array_equal(fast.time, slow.time)
+
+
+@pytest.mark.parametrize("name,stop", [("leg-position", 0.1), ("leg-support-imc", 0.1)])
+def test_iterative_step_in_c_is_bit_identical_to_python_with_the_same_stats(request, name, stop):
+    """The iterative master's macro step in C (rollback, passes, convergence and stall tests,
+    IQN-ILS with its explicit least squares) against the Python reference, 400 steps of
+    0.25 ms: the same rows and the same statistics (iterations, max_iterations_used, stalls)."""
+    from hydroleg.ssp import kernel
+    from hydroleg.ssp.archive import open_ssp
+    from hydroleg.ssp.master import Simulation
+    from hydroleg.ssp.reader import read_ssd
+
+    def run():
+        with open_ssp(packing.ssp_path(name)) as folder:
+            sim = Simulation(read_ssd(folder))
+            r = sim.run(stop, 2.5e-4, master="iterative")
+            return r, sim
+    assert kernel.library() is not None
+    fast, sim = run()
+    request.getfixturevalue("python_master")
+    slow, _ = run()
+    assert fast.columns == slow.columns
+    assert np.array_equal(np.asarray(fast.data), np.asarray(slow.data))
+    assert fast.stats == slow.stats
+    n = round(stop / 2.5e-4)
+    assert fast.stats["iterated_signals"] >= 4 and fast.stats["iterations"] > 2 * n, fast.stats
 
 
 def test_c_hot_loop_records_every_nth_row_and_calls_on_row():

@@ -405,7 +405,7 @@ def test_rollback_restores_bit_for_bit_hydroleg_fmus(built, model, inputs, h):
 
 @pytest.mark.parametrize("jump,accepted", [(0.1, True), (10.0, False)])
 def test_iterative_accepts_a_stalled_switch_within_1e3_of_the_signal_else_raises(analytic_fmus, tmp_path,
-                                                                                 jump, accepted):
+                                                                                 monkeypatch, jump, accepted):
     """ft (y = x) <-> switch (y = 1000 - jump sign(x - 1000)): no fixed point, the map jumps by
     2 jump across x = 1000.  The iteration closes in on 1000 and stalls with |H(x) - x| = jump:
     accepted (counted, warned) when that is within 1e-3 of the signal (1 here), raised otherwise."""
@@ -422,6 +422,11 @@ def test_iterative_accepts_a_stalled_switch_within_1e3_of_the_signal_else_raises
                 res = sim.run(0.3, 0.1, master="iterative")
             assert res.stats["stalled"] == 3 and set(res.stats["stalled_on"]) <= {"ft.y", "sw.y"}, res.stats
             assert res["ft.y"][1:] == pytest.approx(1000.0, abs=jump * 1.01)
+            # the step in C (hl_iterate_step) stalls as the Python reference does, bit for bit
+            monkeypatch.setenv("HYDROLEG_PY_MASTER", "1")
+            with pytest.warns(RuntimeWarning, match="iteration stalled"):
+                ref = sim.run(0.3, 0.1, master="iterative")
+            assert np.array_equal(res.data, ref.data) and res.stats == ref.stats, (res.stats, ref.stats)
         else:
             with pytest.raises(CosimError, match="no fixed point after 30 iterations"):
                 sim.run(0.3, 0.1, master="iterative")
