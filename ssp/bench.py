@@ -6,7 +6,9 @@ engines' figures leave out theirs).  Per default system (default_systems): its F
 alone from C with their recorded inputs and the share of that limit its default master
 reaches (system_limit).  Also
 <system>_<master>_realtime_factor for hdu-step (1 ms) and leg-position
-(0.25 ms, ten FMUs) under every master of ssp.master.MASTERS, and
+(0.25 ms, ten FMUs) under every master of ssp.master.MASTERS;
+leg_position_{gauss_seidel,iterative}_large_step_{s,realtime_factor,nrmse_pct} (1 ms, with
+the NRMSE against the monolithic reference); and
 leg_position_{fmpy_ssp,libcosim}_over_ours; the same realtime factors with the
 native FMUs (<system>_native_<master>_realtime_factor, native_over_pythonfmu_min);
 native_instantiate_ms / pythonfmu_instantiate_ms (instantiate + initialise one
@@ -242,23 +244,22 @@ def realtime_factors() -> dict:
 LARGE_STEP = 1e-3   # s: the leg's largest step within 1 % of its reference under Gauss-Seidel (sweep-cosim-step)
 
 
-def leg_large_step(step: float = LARGE_STEP, sim_s: float = 1.0) -> dict:
-    """leg-position under Gauss-Seidel at ``step`` (the lines' impedances set for it, as the
-    accuracy studies do): its realtime factor (loop alone, best of REPEAT) and its NRMSE
-    against the monolithic reference (cosim-accuracy's run_one), so the figure states the
-    accuracy it was bought at."""
+def leg_large_step(step: float = LARGE_STEP, sim_s: float = 1.0, master: str = "gauss-seidel") -> dict:
+    """leg-position under ``master`` (Gauss-Seidel, iterative) at ``step`` (the lines' impedances
+    set for it, as the accuracy studies do): its realtime factor (loop alone, best of REPEAT)
+    and its NRMSE against the monolithic reference (cosim-accuracy's run_one), so the figure
+    states the accuracy it was bought at."""
     from .experiments import cosim_accuracy as ca
     from .experiments.leg_accuracy import tlm_overrides
-    nrmse = ca.run_one("leg", "gauss-seidel", step, ca.reference("leg")).nrmse
+    nrmse = ca.run_one("leg", master, step, ca.reference("leg")).nrmse
 
     def once():
         with open_ssp(packing.ssp_path("leg-position")) as folder:
             sim = Simulation(read_ssd(folder), parameters=tlm_overrides(step))
-            return sim.run(sim_s, step, master="gauss-seidel").loop_time_s
+            return sim.run(sim_s, step, master=master).loop_time_s
     loop_s = best_of(once)
-    return {"leg_position_gauss_seidel_large_step_s": step,
-            "leg_position_gauss_seidel_large_step_realtime_factor": sim_s / loop_s,
-            "leg_position_gauss_seidel_large_step_nrmse_pct": nrmse}
+    key = f"leg_position_{master.replace('-', '_')}_large_step"
+    return {f"{key}_s": step, f"{key}_realtime_factor": sim_s / loop_s, f"{key}_nrmse_pct": nrmse}
 
 
 # Every default system: its default master and step (those of its experiments, as in the
@@ -448,7 +449,7 @@ def main(out: Path) -> int:
     leg_engines = leg_engine_ratios()
     rtf = realtime_factors()
     lim = limits(rtf)
-    large = leg_large_step()
+    large = {**leg_large_step(), **leg_large_step(master="iterative")}
     sweeps = sweep_rates()
     inst = {"native_instantiate_ms": instantiate_ms("native"), "pythonfmu_instantiate_ms": instantiate_ms("pythonfmu")}
     ours_s = cos["loop_s"] / SIM_S
