@@ -53,7 +53,8 @@ class Iter(ctypes.Structure):
     _fields_ = [("n_x", ctypes.c_long), ("x_slots", ctypes.c_void_p), ("rtol", ctypes.c_double),
                 ("atol", ctypes.c_double), ("max_iterations", ctypes.c_long), ("stall_rel", ctypes.c_double),
                 ("stall_iters", ctypes.c_long), ("omega0", ctypes.c_double), ("rcond", ctypes.c_double),
-                ("max_columns", ctypes.c_long), ("peak", ctypes.c_void_p), ("states", ctypes.c_void_p),
+                ("max_columns", ctypes.c_long), ("peak", ctypes.c_void_p), ("x_last", ctypes.c_void_p),
+                ("have_last", ctypes.c_long), ("states", ctypes.c_void_p),
                 ("work", ctypes.c_void_p), ("change", ctypes.c_void_p), ("passes", ctypes.c_long),
                 ("converged", ctypes.c_int), ("stalled", ctypes.c_int), ("worst", ctypes.c_long),
                 ("c_max", ctypes.c_double)]
@@ -214,7 +215,8 @@ class IterateStep:
     """The iterative master's macro step in C (hl_iterate_step) over the units and signals of a
     single-step Gauss-Seidel kernel (prepare_step): ``step(t, h)`` saves the FMU states,
     iterates with the IQN-ILS update to a fixed point (or a stall, or max_iterations) and
-    leaves the last pass in the signals; the states are kept between steps (fmi2GetFMUstate
+    leaves the last pass in the signals (the first guess: the values at the last two points
+    extrapolated linearly); the states are kept between steps (fmi2GetFMUstate
     overwrites them) until ``free``.  ``peak`` (the largest |x| so far) is updated in place."""
 
     def __init__(self, kern: Kernel, x_slots: np.ndarray, peak: np.ndarray, rtol: float, atol: float,
@@ -229,7 +231,7 @@ class IterateStep:
         n = len(x_slots)
         self.kern = kern
         self.x_slots = np.ascontiguousarray(x_slots, dtype=np.int64)
-        self.peak, self.change = peak, np.zeros(n)
+        self.peak, self.change, self.x_last = peak, np.zeros(n), np.zeros(n)
         self.work = np.zeros(max((7 + 3 * max_columns) * n, 1))
         self.states = (ctypes.c_void_p * len(kern.units))()
         it = self.it = Iter()
@@ -237,6 +239,7 @@ class IterateStep:
         it.stall_rel, it.stall_iters = stall
         it.omega0, it.rcond, it.max_columns = omega0, rcond, max_columns
         it.peak, it.work, it.change = peak.ctypes.data, self.work.ctypes.data, self.change.ctypes.data
+        it.x_last, it.have_last = self.x_last.ctypes.data, 0
         it.states = ctypes.addressof(self.states)
 
     def step(self, t: float, h: float) -> tuple[Iter, Fail]:

@@ -162,6 +162,8 @@ typedef struct {
     double omega0, rcond;    /* iqn_ils.OMEGA0, RCOND, MAX_COLUMNS                        */
     long max_columns;
     double *peak;            /* n_x: largest |value| of each so far, updated               */
+    double *x_last;          /* n_x: the values at the last point (first guess), updated   */
+    long have_last;          /* x_last holds them (0 before the first step)                */
     void **states;           /* n_units FMU states: NULL at first, overwritten each step    */
     double *work;            /* (7 + 3 max_columns) n_x doubles                            */
     double *change;          /* out, n_x: |xt - x| / (atol + rtol |xt|) of the last pass    */
@@ -302,7 +304,14 @@ int hl_iterate_step(hl_unit *units, long n_units, double *signals, double t, dou
     fail->unit = -1;
     it->passes = 0; it->converged = 0; it->stalled = 0; it->worst = -1; it->c_max = 0.0;
     if (q.cap < 1 || q.cap > HL_MAX_COLUMNS) { fail->function = 0; return 1; }
-    for (long i = 0; i < n; ++i) { x[i] = signals[it->x_slots[i]]; it->peak[i] = larger(it->peak[i], fabs(x[i])); }
+    /* first guess: the linear extrapolation of the values at the last two points */
+    for (long i = 0; i < n; ++i) {
+        const double x0 = signals[it->x_slots[i]];
+        it->peak[i] = larger(it->peak[i], fabs(x0));
+        x[i] = it->have_last ? x0 + (x0 - it->x_last[i]) : x0;
+        it->x_last[i] = x0;
+    }
+    it->have_last = 1;
     for (long u = 0; u < n_units; ++u) {
         int st = units[u].get_state(units[u].c, &it->states[u]);
         if (st > 1) FAIL_STATE(u, FAIL_GET_STATE, st);

@@ -7,7 +7,8 @@ Held at their value at t, not iterated: the delay lines (org.hydroleg.delay-line
 Real inputs of a sampled component (org.hydroleg.sampled) from a component stepped at or
 after it (a digital controller samples at t).  The unknowns x are the other values from an
 output that enter an FMU stepped before (or as) their source; Integer / Boolean ones are
-iterated plainly.  See docs/masters.md for the stall acceptance and the statistics.
+iterated plainly.  The first guess of a step extrapolates the values at the last two
+communication points linearly.  See docs/masters.md for the stall acceptance and the statistics.
 
 Where the passes run in C (ssp/kernel) and nothing but Real values is iterated, the whole
 macro step does (hl_master.c, hl_iterate_step: the states, the passes, the convergence and
@@ -86,6 +87,7 @@ class Iterative(Algorithm):
         self.idx_feed = self._input_slots(n_o)
         self.out_region, self.y_t = layout.out_region, np.empty(n_o)
         self.peak = np.zeros(len(self.x_slots))     # largest |value| of each iterated signal so far
+        self.x_last = None                          # the Real iterated values at the last point
         self.stalled_on: dict[str, int] = {}
         o = self.options
         self.st = {"accepted": self.grid.n_steps, "rejected": 0, "iterations": 0, "max_iterations_used": 0,
@@ -153,9 +155,10 @@ class Iterative(Algorithm):
         """Passes from the states at t until a fixed point: (iterations - 1, converged, the
         last changes relative to atol + rtol |y| of the Real and of the other iterated values)."""
         rtol, atol = self.options.rtol, self.options.atol
-        x, o = self.y_t[self.x_slots], self.y_t[self.o_slots]    # first guess: the values at t (Jacobi)
+        x, o = self.y_t[self.x_slots], self.y_t[self.o_slots]
         accel, progress = IQNILS(rtol, atol), _Progress()
-        np.maximum(self.peak, np.abs(self.y_t[self.x_slots]), out=self.peak)
+        np.maximum(self.peak, np.abs(x), out=self.peak)
+        x, self.x_last = (x if self.x_last is None else x + (x - self.x_last)), x
         for it in range(self.options.max_iterations):
             xt, ot = self._evaluate(t, h, x, o)
             change = np.abs(xt - x) / (atol + rtol * np.abs(xt))
