@@ -53,7 +53,7 @@ class Iter(ctypes.Structure):
     _fields_ = [("n_x", ctypes.c_long), ("x_slots", ctypes.c_void_p), ("rtol", ctypes.c_double),
                 ("atol", ctypes.c_double), ("max_iterations", ctypes.c_long), ("stall_rel", ctypes.c_double),
                 ("stall_iters", ctypes.c_long), ("omega0", ctypes.c_double), ("rcond", ctypes.c_double),
-                ("max_columns", ctypes.c_long), ("peak", ctypes.c_void_p), ("x_last", ctypes.c_void_p),
+                ("max_columns", ctypes.c_long), ("first", ctypes.c_long), ("peak", ctypes.c_void_p), ("x_last", ctypes.c_void_p),
                 ("have_last", ctypes.c_long), ("states", ctypes.c_void_p),
                 ("work", ctypes.c_void_p), ("change", ctypes.c_void_p), ("passes", ctypes.c_long),
                 ("converged", ctypes.c_int), ("stalled", ctypes.c_int), ("worst", ctypes.c_long),
@@ -220,7 +220,7 @@ class IterateStep:
     overwrites them) until ``free``.  ``peak`` (the largest |x| so far) is updated in place."""
 
     def __init__(self, kern: Kernel, x_slots: np.ndarray, peak: np.ndarray, rtol: float, atol: float,
-                 max_iterations: int, stall: tuple[float, int], iqn: tuple[float, int, float]):
+                 max_iterations: int, stall: tuple[float, int], iqn: tuple[float, int, float], first: int = 0):
         if kern.mode != MODES["gauss-seidel"] or kern.n_hold:
             raise ValueError("kernel: the iterative step runs on a Gauss-Seidel step kernel without held copy")
         omega0, max_columns, rcond = iqn
@@ -238,6 +238,7 @@ class IterateStep:
         it.n_x, it.x_slots, it.rtol, it.atol, it.max_iterations = n, self.x_slots.ctypes.data, rtol, atol, max_iterations
         it.stall_rel, it.stall_iters = stall
         it.omega0, it.rcond, it.max_columns = omega0, rcond, max_columns
+        it.first = first   # units before it step once per macro step (hl_iter.first)
         it.peak, it.work, it.change = peak.ctypes.data, self.work.ctypes.data, self.change.ctypes.data
         it.x_last, it.have_last = self.x_last.ctypes.data, 0
         it.states = ctypes.addressof(self.states)
@@ -255,8 +256,10 @@ class IterateStep:
         self.kern.lib.hl_iterate_free(self.kern.arr, len(self.kern.units), self.states)
 
 
-def prepare_iterate(kern: Kernel | None, x_slots, peak, rtol, atol, max_iterations, stall, iqn) -> IterateStep | None:
-    """The iterative master's macro step in C over ``kern`` (prepare_step's), or None without one."""
+def prepare_iterate(kern: Kernel | None, x_slots, peak, rtol, atol, max_iterations, stall, iqn,
+                    first: int = 0) -> IterateStep | None:
+    """The iterative master's macro step in C over ``kern`` (prepare_step's), or None without one;
+    ``first``: the first unit that reads an iterated value (the ones before it step once)."""
     if kern is None:
         return None
-    return IterateStep(kern, x_slots, peak, rtol, atol, max_iterations, stall, iqn)
+    return IterateStep(kern, x_slots, peak, rtol, atol, max_iterations, stall, iqn, first)

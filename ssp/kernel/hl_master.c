@@ -85,12 +85,13 @@ static int out_or_fail(hl_unit *u, long ui, long k, hl_fail *fail)
     return 0;
 }
 
-/* One Gauss-Seidel pass: each unit in turn gets its inputs, steps from t over h and
- * publishes its outputs.  Returns 0, or 1 with *fail filled (step index k). */
-static int gauss_seidel_pass(hl_unit *units, long n_units, double *signals, double t, double h,
+/* One Gauss-Seidel pass over units first .. n_units - 1: each unit in turn gets its inputs,
+ * steps from t over h and publishes its outputs.  Returns 0, or 1 with *fail filled (step
+ * index k). */
+static int gauss_seidel_pass(hl_unit *units, long first, long n_units, double *signals, double t, double h,
                              long k, hl_fail *fail)
 {
-    for (long i = 0; i < n_units; ++i) {
+    for (long i = first; i < n_units; ++i) {
         hl_unit *u = &units[i];
         int st = set_inputs(u, signals);
         if (st > 1) FAIL(i, FAIL_SET_REAL, st);
@@ -114,7 +115,7 @@ int hl_master_run(hl_unit *units, long n_units, double *signals, int mode,
         if (mode == MODE_GAUSS_SEIDEL) {
             /* delay lines read the outputs of the start of the step: their copy */
             if (n_hold) memcpy(signals + hold_off, signals, (size_t)n_hold * sizeof(double));
-            if (gauss_seidel_pass(units, n_units, signals, t, h, k, fail)) return 1;
+            if (gauss_seidel_pass(units, 0, n_units, signals, t, h, k, fail)) return 1;
         } else {
             const int mr = mode == MODE_MULTIRATE;
             for (long i = 0; i < n_units; ++i) {
@@ -161,6 +162,9 @@ typedef struct {
     long stall_iters;
     double omega0, rcond;    /* iqn_ils.OMEGA0, RCOND, MAX_COLUMNS                        */
     long max_columns;
+    long first;              /* the first unit that reads an iterated value: the units before it
+                                see the same inputs in every pass, so they step once (first pass)
+                                and are neither saved nor restored                             */
     double *peak;            /* n_x: largest |value| of each so far, updated               */
     double *x_last;          /* n_x: the values at the last point (first guess), updated   */
     long have_last;          /* x_last holds them (0 before the first step)                */
@@ -312,14 +316,15 @@ int hl_iterate_step(hl_unit *units, long n_units, double *signals, double t, dou
         it->x_last[i] = x0;
     }
     it->have_last = 1;
-    for (long u = 0; u < n_units; ++u) {
+    const long first = it->first < 0 ? 0 : (it->first > n_units ? n_units : it->first);
+    for (long u = first; u < n_units; ++u) {
         int st = units[u].get_state(units[u].c, &it->states[u]);
         if (st > 1) FAIL_STATE(u, FAIL_GET_STATE, st);
     }
     for (long k = 0; k < it->max_iterations; ++k) {
         for (long i = 0; i < n; ++i) signals[it->x_slots[i]] = x[i];
         it->passes = k + 1;
-        if (gauss_seidel_pass(units, n_units, signals, t, h, 0, fail)) return 1;
+        if (gauss_seidel_pass(units, k ? first : 0, n_units, signals, t, h, 0, fail)) return 1;
         int converged = 1, finite = 1;
         for (long i = 0; i < n; ++i) {
             xt[i] = signals[it->x_slots[i]];
@@ -330,7 +335,7 @@ int hl_iterate_step(hl_unit *units, long n_units, double *signals, double t, dou
         if (converged) { it->converged = 1; return 0; }
         if (!finite) return 0;
         if (stalled(it, x, xt, &best, &since_best)) { it->converged = it->stalled = 1; return 0; }
-        for (long u = 0; u < n_units; ++u) {
+        for (long u = first; u < n_units; ++u) {
             int st = units[u].set_state(units[u].c, it->states[u]);
             if (st > 1) FAIL_STATE(u, FAIL_SET_STATE, st);
         }

@@ -85,6 +85,11 @@ class Iterative(Algorithm):
         self.held_in = {(c.end_element, c.end_connector) for c in conns if c.delay_line or id(c) in sampled_held}
         self.feed = np.zeros(2 * max(n_o, 1))
         self.idx_feed = self._input_slots(n_o)
+        # the first unit that reads an iterated value (held inputs read from n_o on): the ones
+        # before it get the same inputs in every pass, so they step once per macro step
+        iterated = set(self.x_slots.tolist()) | set(self.o_slots.tolist())
+        self.first = next((i for i, ix in enumerate(self.idx_feed) if iterated.intersection(ix.tolist())),
+                          len(ex.units))
         self.out_region, self.y_t = layout.out_region, np.empty(n_o)
         self.peak = np.zeros(len(self.x_slots))     # largest |value| of each iterated signal so far
         self.x_last = None                          # the Real iterated values at the last point
@@ -104,7 +109,6 @@ class Iterative(Algorithm):
 
     def initialize(self, t0: float) -> None:
         ex = self.ex
-        self.states = SavedStates(ex.units, ex.failures)
         # the pass in C (ssp/kernel, Gauss-Seidel over one step) when it can: its own signal
         # array [outputs | inputs | outputs at t], the held inputs reading the last part
         self.kernel = self.c_step = None
@@ -116,7 +120,11 @@ class Iterative(Algorithm):
             o = self.options
             self.c_step = _kernel.prepare_iterate(self.kernel, self.x_slots, self.peak, o.rtol, o.atol,
                                                   o.max_iterations, (STALL_REL, STALL_ITERS),
-                                                  (iqn_ils.OMEGA0, iqn_ils.MAX_COLUMNS, iqn_ils.RCOND))
+                                                  (iqn_ils.OMEGA0, iqn_ils.MAX_COLUMNS, iqn_ils.RCOND),
+                                                  self.first)
+        if self.kernel is not None and self.c_step is None:
+            self.first = 0      # the C pass (_evaluate_c) steps every unit
+        self.states = SavedStates(ex.units[self.first:], ex.failures)
 
     def do_step(self, t: float, h: float) -> float:
         n_o = self.ex.layout.n_out_region
@@ -160,7 +168,7 @@ class Iterative(Algorithm):
         np.maximum(self.peak, np.abs(x), out=self.peak)
         x, self.x_last = (x if self.x_last is None else x + (x - self.x_last)), x
         for it in range(self.options.max_iterations):
-            xt, ot = self._evaluate(t, h, x, o)
+            xt, ot = self._evaluate(t, h, x, o, first=self.first if it else 0)
             change = np.abs(xt - x) / (atol + rtol * np.abs(xt))
             o_change = np.where(ot == o, 0.0, np.inf)
             if np.all(change <= 1.0) and np.all(o_change <= 1.0):
@@ -195,8 +203,9 @@ class Iterative(Algorithm):
         self.st["stalled_worst"] = max(self.st["stalled_worst"], c_max)
         self.stalled_on[worst] = self.stalled_on.get(worst, 0) + 1
 
-    def _evaluate(self, t: float, h: float, x, o):
-        """One pass over the FMUs in order from the states at t with the iterated values x, o;
+    def _evaluate(self, t: float, h: float, x, o, first: int = 0):
+        """One pass over the FMUs in order, from unit ``first`` on (the ones before it already
+        stepped with the same inputs), from the states at t with the iterated values x, o;
         returns their new values."""
         out_region = self.out_region
         if self.kernel is not None:
@@ -205,7 +214,7 @@ class Iterative(Algorithm):
         out_region[self.o_slots] = o
         feed, io = self.feed, self.ex.io
         feed[:self.ex.layout.n_out_region] = out_region
-        for u, ix in zip(self.ex.units, self.idx_feed):
+        for u, ix in zip(self.ex.units[first:], self.idx_feed[first:]):
             io.set_inputs(u, t, source=feed, idx=ix)
             io.do_step(u, t, h)
             io.get_outputs(u, t + h)

@@ -128,6 +128,38 @@ def test_iterative_step_in_c_is_bit_identical_to_python_with_the_same_stats(requ
     assert fast.stats["iterated_signals"] >= 4 and fast.stats["iterations"] > 2 * n, fast.stats
 
 
+@pytest.mark.parametrize("name,first", [("leg-position", 7), ("leg-support-imc", 5)])
+def test_iterative_steps_the_units_before_the_first_iterated_input_once(monkeypatch, name, first):
+    """The units before the first one that reads an iterated value see the same inputs in every
+    pass: stepped once per macro step, not saved or restored (Iterative.first).  The same bits
+    as stepping every unit in every pass, in C and in Python."""
+    from hydroleg.ssp.archive import open_ssp
+    from hydroleg.ssp.master import Simulation
+    from hydroleg.ssp.masters import iterative
+    from hydroleg.ssp.reader import read_ssd
+    seen = []
+
+    def run():
+        with open_ssp(packing.ssp_path(name)) as folder:
+            return Simulation(read_ssd(folder)).run(0.05, 2.5e-4, master="iterative")
+    setup = iterative.Iterative.setup
+
+    def every_unit(self, ex):
+        setup(self, ex)
+        seen.append(self.first)
+        self.first = 0
+    once = run()
+    monkeypatch.setattr(iterative.Iterative, "setup", every_unit)
+    all_units = run()
+    assert seen == [first]
+    assert np.array_equal(np.asarray(once.data), np.asarray(all_units.data))
+    assert once.stats == all_units.stats
+    monkeypatch.setenv("HYDROLEG_PY_MASTER", "1")
+    monkeypatch.setattr(iterative.Iterative, "setup", setup)
+    python = run()
+    assert np.array_equal(np.asarray(once.data), np.asarray(python.data))
+
+
 def test_c_hot_loop_records_every_nth_row_and_calls_on_row():
     from hydroleg.ssp.archive import open_ssp
     from hydroleg.ssp.master import Simulation
