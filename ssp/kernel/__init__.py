@@ -1,5 +1,7 @@
 """The fixed-step hot loop of the masters (ssp/masters) in C (hl_master.c), loaded through ctypes;
-also the iterative master's whole macro step (hl_iterate_step: rollback, passes, IQN-ILS).
+also the iterative master's whole macro step (hl_iterate_step: rollback, passes, IQN-ILS) and
+the adaptive master's whole communication interval (hl_adaptive_step: step doubling, rollback,
+the step controller).
 
 Compiled on first use with the system C compiler into build/kernel/ (or a
 temporary folder when that is not writable), under a name carrying the hash
@@ -11,6 +13,7 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import math
 import os
 import subprocess
 import tempfile
@@ -60,6 +63,24 @@ class Iter(ctypes.Structure):
                 ("c_max", ctypes.c_double)]
 
 
+class Adapt(ctypes.Structure):
+    """hl_adapt: the adaptive master's communication interval (hl_master.c)."""
+    _fields_ = [("n_err", ctypes.c_long), ("err_slots", ctypes.c_void_p), ("n_out", ctypes.c_long),
+                ("rtol", ctypes.c_double), ("atol", ctypes.c_double), ("hmin", ctypes.c_double),
+                ("hmax", ctypes.c_double), ("peak", ctypes.c_void_p), ("y_t", ctypes.c_void_p),
+                ("y_big", ctypes.c_void_p), ("e", ctypes.c_void_p), ("states", ctypes.c_void_p),
+                ("limiting", ctypes.c_void_p), ("first_seen", ctypes.c_void_p), ("n_seen", ctypes.c_long),
+                ("H", ctypes.c_double), ("prev_err", ctypes.c_double), ("prev_hh", ctypes.c_double),
+                ("h_first", ctypes.c_double), ("stalls", ctypes.c_long),
+                ("accepted", ctypes.c_long), ("rejected", ctypes.c_long), ("forced", ctypes.c_long),
+                ("stalled", ctypes.c_long), ("do_steps", ctypes.c_long),
+                ("h_min", ctypes.c_double), ("h_max", ctypes.c_double),
+                ("status", ctypes.c_int), ("fail_t", ctypes.c_double), ("fail_h", ctypes.c_double)]
+
+
+# hl_adapt.status
+AD_OK, AD_FAIL_FMI, AD_NONFINITE_AT_MIN = 0, 1, 2
+
 _lib = None
 _tried = False
 
@@ -108,6 +129,9 @@ def library():
             lib.hl_iterate_step.restype = ctypes.c_int
             lib.hl_iterate_free.argtypes = [ctypes.POINTER(Unit), ctypes.c_long, ctypes.POINTER(ctypes.c_void_p)]
             lib.hl_iterate_free.restype = ctypes.c_long
+            lib.hl_adaptive_step.argtypes = [ctypes.POINTER(Unit), ctypes.c_long, _c_double_p, ctypes.c_double,
+                                             ctypes.c_double, ctypes.POINTER(Adapt), ctypes.POINTER(Fail)]
+            lib.hl_adaptive_step.restype = ctypes.c_int
             _lib = lib
         except (RuntimeError, OSError):
             _lib = None
@@ -263,3 +287,59 @@ def prepare_iterate(kern: Kernel | None, x_slots, peak, rtol, atol, max_iteratio
     if kern is None:
         return None
     return IterateStep(kern, x_slots, peak, rtol, atol, max_iterations, stall, iqn, first)
+
+
+class AdaptiveStep:
+    """The adaptive master's communication interval in C (hl_adaptive_step) over the units and
+    signals of a single-step Jacobi kernel (prepare_step): ``step(t, t_next)`` makes the
+    error-controlled macro steps from t to t_next (step doubling, rollback, the controller,
+    whose proposal H is carried from interval to interval); the states are kept between steps
+    (fmi2GetFMUstate overwrites them) until ``free``.  ``peak`` (the largest |y| of each
+    coupling signal at accepted points) is updated in place; the statistics accumulate in
+    ``ad`` and ``limiting`` / ``first_seen`` (per coupling signal: how often it limited the
+    step, and in which order each was first counted)."""
+
+    def __init__(self, kern: Kernel, err_slots: np.ndarray, n_out: int, peak: np.ndarray, rtol: float,
+                 atol: float, min_step: float, max_step: float):
+        if kern.mode != MODES["jacobi"]:
+            raise ValueError("kernel: the adaptive step runs on a Jacobi step kernel")
+        if not (peak.dtype == np.float64 and peak.flags.c_contiguous and len(peak) == len(err_slots)):
+            raise ValueError("kernel: peak must be a C-contiguous float64 array, one per coupling signal")
+        n = len(err_slots)
+        self.kern = kern
+        self.err_slots = np.ascontiguousarray(err_slots, dtype=np.int64)
+        self.peak = peak
+        self.y_t, self.y_big, self.e = np.zeros(max(n_out, 1)), np.zeros(max(n, 1)), np.zeros(max(n, 1))
+        self.limiting, self.first_seen = np.zeros(n, dtype=np.int64), np.full(n, -1, dtype=np.int64)
+        self.states = (ctypes.c_void_p * len(kern.units))()
+        ad = self.ad = Adapt()
+        ad.n_err, ad.err_slots, ad.n_out = n, self.err_slots.ctypes.data, n_out
+        ad.rtol, ad.atol, ad.hmin, ad.hmax = rtol, atol, min_step, max_step
+        ad.peak, ad.y_t, ad.y_big, ad.e = (a.ctypes.data for a in (peak, self.y_t, self.y_big, self.e))
+        ad.states = ctypes.addressof(self.states)
+        ad.limiting, ad.first_seen = self.limiting.ctypes.data, self.first_seen.ctypes.data
+        ad.H = max_step                       # StepController: the first proposal
+        ad.h_min, ad.h_max = math.inf, 0.0
+
+    def step(self, t: float, t_next: float) -> tuple[Adapt, Fail]:
+        """The macro steps from t to t_next: (the outcome, with status AD_OK or where it stopped;
+        Fail with unit -1 when no call failed)."""
+        k = self.kern
+        k.lib.hl_adaptive_step(k.arr, len(k.units), k.signals, t, t_next, ctypes.byref(self.ad),
+                               ctypes.byref(k.fail))
+        return self.ad, k.fail
+
+    def free(self, skip=()) -> None:
+        """fmi2FreeFMUstate on the states kept (not on the units whose index is in ``skip``)."""
+        for i in skip:
+            self.states[i] = None
+        self.kern.lib.hl_iterate_free(self.kern.arr, len(self.kern.units), self.states)
+
+
+def prepare_adaptive(kern: Kernel | None, err_slots, n_out, peak, rtol, atol, min_step,
+                     max_step) -> AdaptiveStep | None:
+    """The adaptive master's communication interval in C over ``kern`` (prepare_step's, Jacobi),
+    or None without one; ``n_out``: the length of the out region (signals[:n_out])."""
+    if kern is None:
+        return None
+    return AdaptiveStep(kern, err_slots, n_out, peak, rtol, atol, min_step, max_step)

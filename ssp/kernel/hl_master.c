@@ -11,7 +11,9 @@
  * are fmpy's, passed in by ssp/kernel/__init__.py.  Stops at the first FMI status
  * above fmi2Warning or the first non-finite output and says where
  * (hl_fail); the Python side turns that into the same CosimError.
- * Pure C, no globals, no Python: one call runs steps [k0, k1).
+ * Pure C, no globals, no Python: one call runs steps [k0, k1).  Also the iterative master's
+ * macro step (hl_iterate_step) and the adaptive master's communication interval
+ * (hl_adaptive_step), over the same Gauss-Seidel / Jacobi pass code.
  */
 #include <math.h>
 #include <stddef.h>
@@ -102,6 +104,32 @@ static int gauss_seidel_pass(hl_unit *units, long first, long n_units, double *s
     return 0;
 }
 
+/* One Jacobi pass (multirate: mr, only the units due at step k, each over mult h): every unit
+ * gets its inputs, then every unit steps from t, then every unit publishes its outputs.
+ * Returns 0, or 1 with *fail filled (step index k; a non-finite output stops at the first). */
+static int jacobi_pass(hl_unit *units, long n_units, double *signals, double t, double h, long k, int mr,
+                       hl_fail *fail)
+{
+    for (long i = 0; i < n_units; ++i) {
+        hl_unit *u = &units[i];
+        if (mr && k % u->mult) continue;
+        int st = set_inputs(u, signals);
+        if (st > 1) FAIL(i, FAIL_SET_REAL, st);
+    }
+    for (long i = 0; i < n_units; ++i) {
+        hl_unit *u = &units[i];
+        if (mr && k % u->mult) continue;
+        int st = u->do_step(u->c, t, mr ? u->mult * h : h, 1);
+        if (st > 1) FAIL(i, FAIL_DO_STEP, st);
+    }
+    for (long i = 0; i < n_units; ++i) {
+        hl_unit *u = &units[i];
+        if (mr && k % u->mult) continue;
+        if (out_or_fail(u, i, k, fail)) return 1;
+    }
+    return 0;
+}
+
 /* Runs steps k0 <= k < k1 from t0 + k h.  Returns 0, or 1 with *fail filled.
  * *rows_done = number of recorded rows after the call. */
 int hl_master_run(hl_unit *units, long n_units, double *signals, int mode,
@@ -116,25 +144,8 @@ int hl_master_run(hl_unit *units, long n_units, double *signals, int mode,
             /* delay lines read the outputs of the start of the step: their copy */
             if (n_hold) memcpy(signals + hold_off, signals, (size_t)n_hold * sizeof(double));
             if (gauss_seidel_pass(units, 0, n_units, signals, t, h, k, fail)) return 1;
-        } else {
-            const int mr = mode == MODE_MULTIRATE;
-            for (long i = 0; i < n_units; ++i) {
-                hl_unit *u = &units[i];
-                if (mr && k % u->mult) continue;
-                int st = set_inputs(u, signals);
-                if (st > 1) FAIL(i, FAIL_SET_REAL, st);
-            }
-            for (long i = 0; i < n_units; ++i) {
-                hl_unit *u = &units[i];
-                if (mr && k % u->mult) continue;
-                int st = u->do_step(u->c, t, mr ? u->mult * h : h, 1);
-                if (st > 1) FAIL(i, FAIL_DO_STEP, st);
-            }
-            for (long i = 0; i < n_units; ++i) {
-                hl_unit *u = &units[i];
-                if (mr && k % u->mult) continue;
-                if (out_or_fail(u, i, k, fail)) return 1;
-            }
+        } else if (jacobi_pass(units, n_units, signals, t, h, k, mode == MODE_MULTIRATE, fail)) {
+            return 1;
         }
         if ((k + 1) % every == 0) {
             double *row = rec + ((k + 1) / every) * (n_cols + 1);
@@ -344,8 +355,8 @@ int hl_iterate_step(hl_unit *units, long n_units, double *signals, double t, dou
     return 0;
 }
 
-/* Frees the states hl_iterate_step kept (fmi2FreeFMUstate); returns the first unit whose
- * call failed, or -1. */
+/* Frees the states hl_iterate_step or hl_adaptive_step kept (fmi2FreeFMUstate); returns the
+ * first unit whose call failed, or -1. */
 long hl_iterate_free(hl_unit *units, long n_units, void **states)
 {
     long bad = -1;
@@ -355,6 +366,203 @@ long hl_iterate_free(hl_unit *units, long n_units, void **states)
             states[u] = NULL;
         }
     return bad;
+}
+
+/* ------------------------------------------------------------------------------------------
+ * The adaptive master's communication interval (ssp/masters/adaptive.py, Adaptive.do_step,
+ * _macro_step, _estimate, and its controller ssp/masters/step_control.py, StepController):
+ * the same scalar operations in the same order as the Python reference (pow(err, -0.5) is
+ * Python's err ** -0.5, sqrt is math.sqrt; min / max as Python's built-ins: the first
+ * argument unless the second is strictly smaller / larger).
+ */
+#define AD_SAFETY 0.9        /* step_control.SAFETY, FMIN, FMAX */
+#define AD_FMIN 0.2
+#define AD_FMAX 2.0
+
+enum { AD_OK = 0, AD_FAIL_FMI = 1, AD_NONFINITE_AT_MIN = 2 };
+
+typedef struct {
+    long n_err;              /* the coupling signals (connected Real outputs)              */
+    const long *err_slots;   /* their slots in signals                                     */
+    long n_out;              /* the out region: signals[0 .. n_out)                        */
+    double rtol, atol, hmin, hmax;
+    double *peak;            /* n_err: largest |y| at accepted points so far, updated       */
+    double *y_t;             /* n_out: the out region at the start of a macro step (work)  */
+    double *y_big;           /* n_err: the big step's values (work)                         */
+    double *e;               /* n_err: the errors of the last estimate (work)               */
+    void **states;           /* n_units FMU states: NULL at first, overwritten each step    */
+    long *limiting;          /* n_err: how often each had the largest error (err > 1)       */
+    long *first_seen;        /* n_err: the order in which each was first counted, -1: never */
+    long n_seen;
+    double H, prev_err, prev_hh, h_first;    /* StepController: the proposal, carried over  */
+    long stalls;
+    long accepted, rejected, forced, stalled, do_steps;   /* statistics, cumulative         */
+    double h_min, h_max;
+    int status;              /* out: AD_OK, AD_FAIL_FMI (*fail), AD_NONFINITE_AT_MIN         */
+    double fail_t, fail_h;   /* out: the failing pass's t and h (states: the step's t); at min:
+                                the macro step's t and H                                    */
+} hl_adapt;
+
+static double py_min(double a, double b) { return b < a ? b : a; }
+static double py_max(double a, double b) { return b > a ? b : a; }
+
+/* StepController.first: the first H to try with rem left to the next point; *land. */
+static double ctl_first(hl_adapt *ad, double rem, int *land)
+{
+    double hh;
+    if (ad->H >= rem - 1e-9 * ad->hmin) { hh = rem; *land = 1; }
+    else if (ad->H > 0.5 * rem) { hh = 0.5 * rem; *land = 0; }
+    else { hh = ad->H; *land = 0; }
+    ad->prev_err = INFINITY; ad->prev_hh = hh; ad->stalls = 0; ad->h_first = hh;
+    return hh;
+}
+
+/* StepController.not_falling */
+static int ctl_not_falling(hl_adapt *ad, double err, double hh, int finite)
+{
+    ad->stalls = finite && err >= ad->prev_err * sqrt(hh / ad->prev_hh) ? ad->stalls + 1 : 0;
+    return ad->stalls >= 2;
+}
+
+/* StepController.reject: the H to try after hh was rejected with err */
+static double ctl_reject(hl_adapt *ad, double err, double hh, int finite)
+{
+    ad->prev_err = err; ad->prev_hh = hh;
+    const double f = !finite ? AD_FMIN : py_min(1.0, py_max(AD_FMIN, AD_SAFETY * pow(err, -0.5)));
+    ad->H = py_max(ad->hmin, hh * f);
+    return ad->H;
+}
+
+/* StepController.accept: the proposal after hh was accepted with err */
+static void ctl_accept(hl_adapt *ad, double err, double hh, int land)
+{
+    const double f = err == 0.0 ? AD_FMAX : py_min(AD_FMAX, py_max(AD_FMIN, AD_SAFETY * pow(err, -0.5)));
+    double H_new = py_min(ad->hmax, py_max(ad->hmin, hh * f));
+    if (land && hh < ad->H && err <= 1.0) H_new = py_max(H_new, ad->H);
+    else if (err > 1.0) H_new = py_min(ad->hmax, py_max(ad->h_first, AD_FMAX * hh));
+    ad->H = H_new;
+}
+
+/* One Jacobi pass of the estimate: 0 (*ok: all outputs finite), or 1 with *fail filled. */
+static int ad_pass(hl_unit *units, long n_units, double *signals, double t, double h, hl_adapt *ad,
+                   int *ok, hl_fail *fail)
+{
+    ad->do_steps += n_units;
+    *ok = 1;
+    if (!jacobi_pass(units, n_units, signals, t, h, 0, 0, fail)) return 0;
+    if (fail->function == FAIL_NON_FINITE) { fail->unit = -1; *ok = 0; return 0; }
+    ad->fail_t = t; ad->fail_h = h; ad->status = AD_FAIL_FMI;
+    return 1;
+}
+
+static int ad_states(hl_unit *units, long n_units, hl_adapt *ad, int save, double t, hl_fail *fail)
+{
+    for (long u = 0; u < n_units; ++u) {
+        int st = save ? units[u].get_state(units[u].c, &ad->states[u]) : units[u].set_state(units[u].c, ad->states[u]);
+        if (st > 1) {
+            fail->unit = u; fail->function = save ? FAIL_GET_STATE : FAIL_SET_STATE; fail->status = st; fail->k = 0;
+            ad->fail_t = t; ad->fail_h = 0.0; ad->status = AD_FAIL_FMI;
+            return 1;
+        }
+    }
+    return 0;
+}
+
+/* Adaptive._estimate: step doubling from the states at t.  A non-finite output in any of the
+ * three passes makes the estimate non-finite (*finite 0, *err inf, *have_e 0) and skips the
+ * passes after it (the signals keep that pass's outputs).  Otherwise *err and ad->e, and
+ * *finite = err is finite; the signals hold the outputs after the half steps. */
+static int ad_estimate(hl_unit *units, long n_units, double *signals, double t, double hh, hl_adapt *ad,
+                       double *err, int *finite, int *have_e, hl_fail *fail)
+{
+    const long n = ad->n_err;
+    int ok;
+    *err = INFINITY; *finite = 0; *have_e = 0;
+    if (ad_pass(units, n_units, signals, t, hh, ad, &ok, fail)) return 1;
+    if (!ok) return 0;
+    for (long i = 0; i < n; ++i) ad->y_big[i] = signals[ad->err_slots[i]];
+    if (ad_states(units, n_units, ad, 0, t, fail)) return 1;
+    memcpy(signals, ad->y_t, (size_t)ad->n_out * sizeof(double));
+    const double half = 0.5 * hh;
+    if (ad_pass(units, n_units, signals, t, half, ad, &ok, fail)) return 1;
+    if (!ok) return 0;
+    if (ad_pass(units, n_units, signals, t + half, hh - half, ad, &ok, fail)) return 1;
+    if (!ok) return 0;
+    double e_max = 0.0;
+    for (long i = 0; i < n; ++i) {
+        const double y = signals[ad->err_slots[i]];
+        const double ei = fabs(ad->y_big[i] - y) / (ad->atol + ad->rtol * py_max(fabs(y), ad->peak[i]));
+        ad->e[i] = ei;
+        if (i == 0 || (!isnan(e_max) && (isnan(ei) || ei > e_max))) e_max = ei;   /* numpy's max */
+    }
+    *err = e_max;
+    *have_e = n > 0;
+    *finite = isfinite(e_max);
+    return 0;
+}
+
+/* The limiting signal of an estimate with err > 1 (Adaptive._macro_step: the first largest
+ * error, or the first non-finite one), counted. */
+static void ad_count_limiting(hl_adapt *ad, double err, int finite)
+{
+    long worst = 0;
+    while (worst < ad->n_err - 1 && (finite ? ad->e[worst] != err : isfinite(ad->e[worst]))) ++worst;
+    if (ad->first_seen[worst] < 0) ad->first_seen[worst] = ad->n_seen++;
+    ++ad->limiting[worst];
+}
+
+/* Adaptive._macro_step: one accepted macro step from *t towards t_next (*t then where it ended,
+ * *landed whether at t_next).  Returns 0, or 1 with ad->status (and *fail) set. */
+static int ad_macro_step(hl_unit *units, long n_units, double *signals, double *t, double t_next, hl_adapt *ad,
+                         int *landed, hl_fail *fail)
+{
+    int land, finite, have_e;
+    double err, hh = ctl_first(ad, t_next - *t, &land);
+    memcpy(ad->y_t, signals, (size_t)ad->n_out * sizeof(double));
+    if (ad_states(units, n_units, ad, 1, *t, fail)) return 1;
+    for (;;) {
+        if (ad_estimate(units, n_units, signals, *t, hh, ad, &err, &finite, &have_e, fail)) return 1;
+        const int at_min = hh <= ad->hmin * (1 + 1e-9);
+        const int stalled = ctl_not_falling(ad, err, hh, finite);
+        if (err > 1.0 && have_e) ad_count_limiting(ad, err, finite);
+        if (finite && (err <= 1.0 || at_min || stalled)) {
+            if (err > 1.0) { if (at_min) ++ad->forced; else ++ad->stalled; }
+            break;
+        }
+        if (!finite && at_min) {
+            ad->status = AD_NONFINITE_AT_MIN; ad->fail_t = *t; ad->fail_h = hh;
+            return 1;
+        }
+        ++ad->rejected;
+        if (ad_states(units, n_units, ad, 0, *t, fail)) return 1;
+        memcpy(signals, ad->y_t, (size_t)ad->n_out * sizeof(double));
+        hh = ctl_reject(ad, err, hh, finite);
+        land = 0;
+    }
+    ++ad->accepted;
+    ad->h_min = py_min(ad->h_min, hh);
+    ad->h_max = py_max(ad->h_max, hh);
+    for (long i = 0; i < ad->n_err; ++i) ad->peak[i] = py_max(ad->peak[i], fabs(signals[ad->err_slots[i]]));
+    ctl_accept(ad, err, hh, land);
+    *landed = land;
+    *t = land ? t_next : *t + hh;
+    return 0;
+}
+
+/* Adaptive.do_step: the macro steps from communication point t to the next one, t_next.  The
+ * states are kept between steps (fmi2GetFMUstate overwrites them; hl_iterate_free frees them).
+ * Returns 0, or 1 with ad->status: AD_FAIL_FMI (*fail filled, ad->fail_t, fail_h: the failing
+ * call's pass) or AD_NONFINITE_AT_MIN (ad->fail_t, fail_h: the macro step; the signals hold the
+ * pass with the non-finite output). */
+int hl_adaptive_step(hl_unit *units, long n_units, double *signals, double t, double t_next, hl_adapt *ad,
+                     hl_fail *fail)
+{
+    int landed = 0;
+    fail->unit = -1;
+    ad->status = AD_OK;
+    while (!landed)
+        if (ad_macro_step(units, n_units, signals, &t, t_next, ad, &landed, fail)) return 1;
+    return 0;
 }
 
 /* Benchmark helper: n_steps of fmi2SetReal + fmi2DoStep + fmi2GetReal on one

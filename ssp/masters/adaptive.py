@@ -8,6 +8,15 @@ outputs (the coupling signals):
 peak_i the largest |y_i| at accepted points so far.  err <= 1 accepts; else the FMUs are
 rolled back to t and H shrinks (step_control.py).  No macro step crosses a communication
 point.  See docs/masters.md for the forced and stalled steps and the transmission lines.
+
+A non-finite output in any of the three passes makes the estimate non-finite (rejected; at
+min_step a CosimError) and skips the passes after it.
+
+Where the passes run in C (ssp/kernel) the whole communication interval does (hl_master.c,
+hl_adaptive_step: the states, the three passes, the error, the controller's arithmetic, the
+statistics), with the same operations in the same order as ``_macro_step`` here and
+StepController, the reference (HYDROLEG_PY_MASTER=1, or Integer / Boolean connections): the
+same results and statistics bit for bit.
 """
 from __future__ import annotations
 
@@ -51,6 +60,8 @@ class Adaptive(Algorithm):
     TOLERANCES = (1e-3, 1e-6)
     NEEDS_STATES = True
     ROWS_ARE_STEPS = False   # macro steps between the rows
+    C_STEP = True            # the whole interval in C where the passes run in C (False: the
+                             # passes only, the control in Python; for measurements)
 
     def check(self) -> None:
         o, step_size = self.options, self.grid.h
@@ -108,14 +119,38 @@ class Adaptive(Algorithm):
         # the Jacobi step in C (ssp/kernel: the same calls, order and arithmetic) when it can
         self.kernel = (None if any(u.ports.slow for u in ex.units)
                        else _kernel.prepare_step(ex.units, ex.layout.signals, "jacobi"))
+        o = self.options
+        self.c_step = (_kernel.prepare_adaptive(self.kernel, self.err_idx, len(self.out_region), self.peak,
+                                                o.rtol, o.atol, self.min_step, self.max_step)
+                       if self.C_STEP else None)
 
     def do_step(self, t: float, h: float) -> float:
         """Macro steps from communication point t until the next one."""
         t_next = self.grid.point(self.grid.index(t) + 1)
+        if self.c_step is not None:
+            self._step_c(t, t_next)
+            return h
         landed = False
         while not landed:
             t, landed = self._macro_step(t, t_next)
         return h
+
+    def _step_c(self, t: float, t_next: float) -> None:
+        """The interval in C (hl_adaptive_step, the states kept between steps); its errors raised
+        as ``_macro_step`` raises them."""
+        res, fail = self.c_step.step(t, t_next)
+        if res.status == _kernel.AD_FAIL_FMI:
+            raise self.ex.failures.kernel(fail, self.ex.units, res.fail_t, res.fail_h)
+        if res.status == _kernel.AD_NONFINITE_AT_MIN:
+            raise self._nonfinite_at_min(res.fail_t, res.fail_h)
+
+    def _nonfinite_at_min(self, t: float, hh: float) -> CosimError:
+        """The estimate from t over the minimum step hh was not finite: the first non-finite
+        output (the signals hold the pass that gave it), else the error itself."""
+        for u in self.ex.units:
+            self.ex.io.check_finite(u, t + hh)
+        return CosimError(f"adaptive master: non-finite coupling error at t={t!r} "
+                          f"with the minimum step {self.min_step!r}", result=self.ex.failures.result(), time=t)
 
     def _macro_step(self, t: float, t_next: float) -> tuple[float, bool]:
         """One accepted macro step from t towards t_next: (where it ended, whether at t_next)."""
@@ -127,7 +162,7 @@ class Adaptive(Algorithm):
             err, e, finite, y_half = self._estimate(t, hh)
             at_min = ctl.at_min(hh)
             stalled = ctl.not_falling(err, hh, finite)
-            if err > 1.0 and len(self.err_idx):   # which signal limits the step
+            if err > 1.0 and e is not None:   # which signal limits the step
                 worst = self.ex.layout.slot_names[self.err_slots[int(np.nanargmax(e)) if finite else
                                                                  int(np.argmax(~np.isfinite(e)))]]
                 self.limiting[worst] = self.limiting.get(worst, 0) + 1
@@ -136,10 +171,7 @@ class Adaptive(Algorithm):
                     st["forced" if at_min else "stalled"] += 1
                 break
             if not finite and at_min:
-                for u in self.ex.units:
-                    self.ex.io.check_finite(u, t + hh)
-                raise CosimError(f"adaptive master: non-finite coupling error at t={t!r} "
-                                 f"with the minimum step {ctl.hmin!r}", result=self.ex.failures.result(), time=t)
+                raise self._nonfinite_at_min(t, hh)
             st["rejected"] += 1
             self.states.restore(t)
             self.out_region[:] = self.y_t
@@ -153,27 +185,35 @@ class Adaptive(Algorithm):
         return (t_next, True) if land else (t + hh, False)
 
     def _estimate(self, t: float, hh: float):
-        """Step doubling from the states at t: (err, the errors per signal, all outputs finite,
-        the outputs after the two half steps, which the signals then hold)."""
-        self._jacobi(t, hh)
+        """Step doubling from the states at t: (err, the errors per signal or None, finite, the
+        outputs after the two half steps, which the signals then hold).  A non-finite output in
+        any of the three passes makes the estimate non-finite, (inf, None, False, None), and
+        skips the passes after it: the signals keep that pass's outputs."""
+        if not self._pass(t, hh):
+            return math.inf, None, False, None
         y_big = self.out_region[self.err_idx]
         self.states.restore(t)
         self.out_region[:] = self.y_t
         half = 0.5 * hh
-        self._jacobi(t, half)
-        self._jacobi(t + half, hh - half)
-        self.st["do_steps"] += 3 * len(self.ex.units)
+        if not (self._pass(t, half) and self._pass(t + half, hh - half)):
+            return math.inf, None, False, None
         y_half = self.out_region[self.err_idx]
-        finite = bool(np.isfinite(self.out_region[self.real_out]).all())
         e, err = None, 0.0
         if len(self.err_idx):
             o = self.options
             e = np.abs(y_big - y_half) / (o.atol + o.rtol * np.maximum(np.abs(y_half), self.peak))
             err = float(e.max())
-        return err, e, finite and math.isfinite(err), y_half
+        return err, e, math.isfinite(err), y_half
 
-    def _jacobi(self, t: float, hh: float) -> None:
-        """One Jacobi step; the finiteness of the outputs is judged by the caller."""
+    def _pass(self, t: float, hh: float) -> bool:
+        """One Jacobi pass of an estimate, counted; whether all its Real outputs are finite."""
+        self.st["do_steps"] += len(self.ex.units)
+        return self._jacobi(t, hh) and (self.kernel is not None
+                                        or bool(np.isfinite(self.out_region[self.real_out]).all()))
+
+    def _jacobi(self, t: float, hh: float) -> bool:
+        """One Jacobi step; False when the C pass stopped at a non-finite output, True otherwise
+        (the Python pass reads every output: the caller judges their finiteness)."""
         ex = self.ex
         if self.kernel is not None:
             _, fail = self.kernel.run(t, hh, 0, 1, 0)
@@ -181,16 +221,35 @@ class Adaptive(Algorithm):
                 err = ex.failures.kernel(fail, ex.units, t, hh, nonfinite=False)
                 if err is not None:
                     raise err
-            return
+                return False
+            return True
         for u in ex.units:
             ex.io.set_inputs(u, t)
         for u in ex.units:
             ex.io.do_step(u, t, hh)
         for u in ex.units:
             ex.io.get_outputs(u, t + hh, check_finite=False)
+        return True
+
+    def _c_stats(self) -> None:
+        """The statistics the C step accumulated, into st and limiting (in the order in which
+        each signal was first counted, as the Python path inserts them)."""
+        c, st = self.c_step, self.st
+        for key in ("accepted", "rejected", "forced", "stalled", "do_steps", "h_min", "h_max"):
+            st[key] = getattr(c.ad, key)
+        names = self.ex.layout.slot_names
+        order = sorted((int(f), i) for i, f in enumerate(c.first_seen) if f >= 0)
+        self.limiting = {names[self.err_slots[i]]: int(c.limiting[i]) for _, i in order}
+
+    def release(self) -> None:
+        if getattr(self, "c_step", None) is not None:
+            self.c_step.free(skip=[i for i, u in enumerate(self.ex.units) if u.failed_hard])
+            self.c_step = None
 
     def finish(self) -> dict:
         st = self.st
+        if self.c_step is not None:
+            self._c_stats()
         st["limiting"] = dict(sorted(self.limiting.items(), key=lambda kv: -kv[1])[:5])
         if st["forced"]:
             warnings.warn(f"adaptive master: {st['forced']} step(s) accepted at min_step "

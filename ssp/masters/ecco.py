@@ -31,6 +31,7 @@ class Ecco(Adaptive):
     name = "ecco"
     TOLERANCES = (1e-2, 1e-6)   # rtol of the energy level per step, atol [J]
     NEEDS_STATES = False
+    C_STEP = False              # its own macro step (below), over the Jacobi passes in C
 
     def check(self) -> None:
         super().check()

@@ -89,7 +89,7 @@ def python_master():
 @pytest.mark.parametrize("master", ["jacobi", "gauss-seidel", "multirate", "adaptive", "iterative"])
 @pytest.mark.parametrize("name,stop,step", [("hdu-compensation", 0.05, 1e-3), ("leg-position", 0.12, 2.5e-4)])
 def test_c_hot_loop_is_bit_identical_to_the_python_loop(request, master, name, stop, step):
-    """(adaptive: its Jacobi attempts run in C, the step control in Python; iterative: its
+    """(adaptive: its whole communication interval in C, hl_adaptive_step; iterative: its
     whole macro step in C, hl_iterate_step)"""
     from hydroleg.ssp import kernel
     assert kernel.library() is not None      # a C compiler is part of the build environment
@@ -158,6 +158,39 @@ def test_iterative_steps_the_units_before_the_first_iterated_input_once(monkeypa
     monkeypatch.setattr(iterative.Iterative, "setup", setup)
     python = run()
     assert np.array_equal(np.asarray(once.data), np.asarray(python.data))
+
+
+@pytest.mark.filterwarnings("ignore:adaptive master:RuntimeWarning")
+@pytest.mark.parametrize("name,stop,step", [("leg-position", 0.1, 2.5e-4), ("leg-support-imc", 0.1, 2.5e-4),
+                                            ("hdu-step", 0.3, 1e-3)])
+def test_adaptive_step_in_c_is_bit_identical_to_python_with_the_same_stats(monkeypatch, name, stop, step):
+    """The adaptive master's communication interval in C (hl_adaptive_step: step doubling,
+    rollback, the step controller, the statistics) against the passes alone in C
+    (Adaptive.C_STEP off, the control in Python) and against all of it in Python: the same
+    rows, times and statistics (accepted, rejected, forced, do_steps, h_min, limiting ...)."""
+    from hydroleg.ssp import kernel
+    from hydroleg.ssp.archive import open_ssp
+    from hydroleg.ssp.master import Simulation
+    from hydroleg.ssp.masters import adaptive
+    from hydroleg.ssp.reader import read_ssd
+
+    def run():
+        with open_ssp(packing.ssp_path(name)) as folder:
+            return Simulation(read_ssd(folder)).run(stop, step, master="adaptive")
+    assert kernel.library() is not None
+    fast = run()
+    monkeypatch.setattr(adaptive.Adaptive, "C_STEP", False)
+    passes = run()
+    monkeypatch.setenv("HYDROLEG_PY_MASTER", "1")
+    slow = run()
+    for other in (passes, slow):
+        assert fast.columns == other.columns
+        assert np.array_equal(np.asarray(fast.data), np.asarray(other.data))
+        assert np.array_equal(fast.time, other.time)
+        assert fast.stats == other.stats
+        assert list(fast.stats["limiting"]) == list(other.stats["limiting"])
+    n = round(stop / step)
+    assert fast.stats["accepted"] > n and fast.stats["rejected"] > 0, fast.stats
 
 
 def test_c_hot_loop_records_every_nth_row_and_calls_on_row():

@@ -17,6 +17,7 @@ No master here extrapolates the inputs, so none is of second order.
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -140,6 +141,60 @@ def test_adaptive_at_min_step_accepts_and_counts(coupled):
         res = coupled.run(0.5, 0.25, master="adaptive", rtol=1e-14, atol=1e-16, min_step=0.05)
     assert res.stats["forced"] == res.stats["accepted"] == 10
     assert res.stats["limiting"]
+
+
+def _adaptive_error_three_ways(coupled, monkeypatch, parameters=None, fail_do_step=None, **options):
+    """The CosimError of one adaptive run with the interval in C, with the passes only in C
+    (Adaptive.C_STEP off) and all in Python (HYDROLEG_PY_MASTER=1): (message, component,
+    function, status, time, rows) of each.  ``fail_do_step``: s1's fmi2DoStep call (counted
+    from 1) that returns fmi2Error instead of stepping."""
+    import ctypes
+    from hydroleg.ssp.masters import adaptive
+    out, initialize = [], adaptive.Adaptive.initialize
+
+    def failing(self, t0):   # s1's fmi2DoStep through a wrapper, for C and Python alike
+        fn, calls = self.ex.units[0].fn, [0]
+        real = fn["fmi2DoStep"]
+
+        def do_step(c, t, h, new_step):
+            calls[0] += 1
+            return 3 if calls[0] == fail_do_step else real(c, t, h, new_step)
+        fn["fmi2DoStep"] = self._failing = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double,
+                                                            ctypes.c_double, ctypes.c_int)(do_step)
+        initialize(self, t0)
+    if fail_do_step:
+        monkeypatch.setattr(adaptive.Adaptive, "initialize", failing)
+    coupled.set_parameters(parameters)
+    try:
+        for c_step, py in ((True, None), (False, None), (True, "1")):
+            monkeypatch.setattr(adaptive.Adaptive, "C_STEP", c_step)
+            if py:
+                monkeypatch.setenv("HYDROLEG_PY_MASTER", py)
+            with pytest.raises(CosimError) as e, warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                coupled.run(1.0, 0.25, master="adaptive", **options)
+            v = e.value
+            out.append((str(v), v.component, v.function, v.status, v.time, len(v.result.time)))
+    finally:
+        coupled.set_parameters(None)
+    return out
+
+
+def test_adaptive_non_finite_output_at_min_step_raises_the_same_error_each_way(coupled, monkeypatch):
+    """s1 unstable (x' = 2000 x): its output overflows to inf; rejected down to min_step, where
+    the run stops naming the output, in C as in Python."""
+    errs = _adaptive_error_three_ways(coupled, monkeypatch, {"s1.a": -2000.0, "s1.y0": 1e100}, min_step=0.05)
+    assert errs[0] == errs[1] == errs[2], errs
+    assert "output s1.y is inf" in errs[0][0] and errs[0][1] == "s1", errs[0]
+
+
+@pytest.mark.parametrize("call", [1, 2, 3, 8])
+def test_adaptive_failing_fmi_call_raises_the_same_error_each_way(coupled, monkeypatch, call):
+    """s1's fmi2DoStep returns fmi2Error in the big step, the first or the second half step of
+    the first interval, or later: the same CosimError (and time) each way."""
+    errs = _adaptive_error_three_ways(coupled, monkeypatch, fail_do_step=call)
+    assert errs[0] == errs[1] == errs[2], errs
+    assert errs[0][1:4] == ("s1", "fmi2DoStep", 3), errs[0]
 
 
 # ------------------------------------------------------------ algebraic loop
