@@ -83,6 +83,9 @@ def _annotate_model_description(xml_bytes: bytes, table: tbl.Table) -> bytes:
             real.set("unit", v.var.unit)
             for k, text in v.bounds().items():
                 real.set(k, text)
+    va = md.vendor_annotations(table)   # FMI 2.0 order: ..., DefaultExperiment, VendorAnnotations, ModelVariables
+    if va is not None:
+        root.insert(list(root).index(root.find("ModelVariables")), va)
     svs = list(root.find("ModelVariables"))
     md.fmi2_model_structure(root.find("ModelStructure"), [(sv.get("name"), sv.get("causality")) for sv in svs])
     return md.to_bytes(root)

@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
+import zipfile
 from dataclasses import dataclass
+from pathlib import Path
 
 from . import table as tbl
 from .units import BASE, base_unit
@@ -113,6 +115,38 @@ def log_categories() -> ET.Element:
     for name, text in LOG_CATEGORIES:
         ET.SubElement(el, "Category", name=name, description=text)
     return el
+
+
+# FMI 2.0 VendorAnnotations of ours: <Tool name="org.hydroleg"><StartOfStepInputs names="a b"/>
+VENDOR = "org.hydroleg"
+
+
+def vendor_annotations(table: tbl.Table) -> ET.Element | None:
+    """The FMI 2.0 <VendorAnnotations> of a table (its start-of-step inputs), or None."""
+    names = table.start_of_step_inputs
+    if not names:
+        return None
+    va = ET.Element("VendorAnnotations")
+    ET.SubElement(ET.SubElement(va, "Tool", name=VENDOR), "StartOfStepInputs", names=" ".join(names))
+    return va
+
+
+def start_of_step_inputs(fmu: str | Path) -> frozenset[str]:
+    """The start-of-step inputs an FMU (.fmu archive or extracted folder) declares in its
+    modelDescription's VendorAnnotations (none for FMUs not built here)."""
+    fmu = Path(fmu)
+    if fmu.is_dir():
+        data = (fmu / "modelDescription.xml").read_bytes()
+    else:
+        with zipfile.ZipFile(fmu) as z:
+            data = z.read("modelDescription.xml")
+    root = ET.fromstring(data)
+    names: set[str] = set()
+    for tool in root.iterfind("VendorAnnotations/Tool"):
+        if tool.get("name") == VENDOR:
+            for el in tool.iterfind("StartOfStepInputs"):
+                names.update((el.get("names") or "").split())
+    return frozenset(names)
 
 
 def to_bytes(root: ET.Element) -> bytes:

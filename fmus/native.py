@@ -270,6 +270,9 @@ def model_description_fmi2(table: tbl.Table, tok: str, sources: list[str]) -> by
         ET.SubElement(files, "File", name=s)
     root.append(md.unit_definitions(md.real_units(table)))
     root.append(md.log_categories())
+    va = md.vendor_annotations(table)
+    if va is not None:
+        root.append(va)
     mv = ET.SubElement(root, "ModelVariables")
     for v in md.variables(table):
         attrs = dict(name=v.var.name, valueReference=str(v.vr), description=v.var.description,

@@ -18,6 +18,10 @@ from pathlib import Path
 from .units import base_unit
 
 SECTIONS = ("parameters", "inputs", "outputs", "calculated")
+# an input's `hold`: "start" = the core takes it as the value at the start of the step and
+# extrapolates it over the step itself (e.g. a rod position with the rod velocity): an implicit
+# master must give it the value at t, not an iterate at t + h (docs/masters.md)
+HOLDS = ("", "start")
 _RANGE = re.compile(r"^\s*([\[(])\s*([^,]+?)\s*,\s*([^,]+?)\s*([\])])\s*$")
 
 
@@ -34,6 +38,8 @@ class Var:
     lo_open: bool
     hi_open: bool
     description: str
+    hold: str = ""          # inputs: "start" = the value at the start of the step, which the
+                            # core extrapolates itself (HOLDS); "" = held over the step as given
 
     @property
     def range_text(self) -> str:
@@ -81,6 +87,11 @@ class Table:
         """Core outputs: the [outputs] then the [calculated] entries (one C array)."""
         return self.section("outputs") + self.section("calculated")
 
+    @property
+    def start_of_step_inputs(self) -> list[str]:
+        """The inputs the core takes as their value at the start of the step (hold = "start")."""
+        return [v.name for v in self.inputs if v.hold == "start"]
+
     def by_name(self) -> dict[str, Var]:
         return {v.name: v for v in self.variables}
 
@@ -111,8 +122,11 @@ def load(path: str | Path) -> Table:
             start = float(start) if not isinstance(start, bool) else float(start)
             default_range = "[0, 1]" if vtype == "Boolean" else "(-inf, inf)"
             lo, hi, lo_open, hi_open = parse_range(spec.get("range", default_range))
+            hold = spec.get("hold", "")
+            if hold not in HOLDS or (hold and section != "inputs"):
+                raise ValueError(f"{path}: {name}: hold = {hold!r}: only inputs take hold, one of {HOLDS}")
             var = Var(name, section, base + i, vtype, start, spec["unit"], lo, hi,
-                      lo_open, hi_open, spec["description"])
+                      lo_open, hi_open, spec["description"], hold)
             if section == "parameters" and not var.in_range(start):
                 raise ValueError(f"{path}: default of {name} = {start} outside {var.range_text}")
             variables.append(var)

@@ -265,6 +265,22 @@ def leg_large_step(step: float = LARGE_STEP, sim_s: float = 1.0, master: str = "
     return {f"{key}_s": step, f"{key}_realtime_factor": sim_s / loop_s, f"{key}_nrmse_pct": nrmse}
 
 
+def iterating_system(system: str = "leg-support-imc", step: float = 2.5e-4, sim_s: float = 0.5) -> dict:
+    """The iterative master where it has something to iterate (on leg-position it has not, the
+    cylinders' rod inputs being start-of-step values: there it is Gauss-Seidel): realtime
+    factor (loop alone, best of REPEAT) and passes per step."""
+    key = system.replace("-", "_") + "_iterative"
+    passes = []
+
+    def once():
+        with open_ssp(packing.ssp_path(system)) as folder:
+            r = Simulation(read_ssd(folder)).run(sim_s, step, master="iterative")
+        passes.append(r.stats["iterations"] / r.stats["accepted"])
+        return r.loop_time_s
+    loop_s = best_of(once)
+    return {f"{key}_realtime_factor": sim_s / loop_s, f"{key}_passes_per_step": passes[-1]}
+
+
 # Every default system: its default master and step (those of its experiments, as in the
 # co-simulation accuracy study), N_LIMIT_STEPS communication steps.
 N_LIMIT_STEPS = 4000
@@ -459,7 +475,7 @@ def main(out: Path) -> int:
     leg_engines = leg_engine_ratios()
     rtf = realtime_factors()
     lim = limits(rtf)
-    large = {**leg_large_step(), **leg_large_step(master="iterative")}
+    large = {**leg_large_step(), **leg_large_step(master="iterative"), **iterating_system()}
     sweeps = sweep_rates()
     inst = {"native_instantiate_ms": instantiate_ms("native"), "pythonfmu_instantiate_ms": instantiate_ms("pythonfmu")}
     ours_s = cos["loop_s"] / SIM_S

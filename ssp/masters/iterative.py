@@ -3,9 +3,11 @@ until every iterated input equals, to atol + rtol |y|, the output at t + h it is
 to (a fixed point), the iterates given by IQN-ILS (iqn_ils.py).
 
 A pass steps the FMUs in Gauss-Seidel's order, each with the outputs this pass already gave.
-Held at their value at t, not iterated: the delay lines (org.hydroleg.delay-line), and the
+Held at their value at t, not iterated: the delay lines (org.hydroleg.delay-line), the
 Real inputs of a sampled component (org.hydroleg.sampled) from a component stepped at or
-after it (a digital controller samples at t).  The unknowns x are the other values from an
+after it (a digital controller samples at t), and the inputs an FMU declares as its
+start-of-step values (modelDescription VendorAnnotations, fmus/model_description.py: the
+cylinder's rod position and velocity, which it extrapolates over the step itself).  The unknowns x are the other values from an
 output that enter an FMU stepped before (or as) their source; Integer / Boolean ones are
 iterated plainly.  The first guess of a step extrapolates the values at the last two
 communication points linearly.  See docs/masters.md for the stall acceptance and the statistics.
@@ -72,6 +74,10 @@ class Iterative(Algorithm):
         sampled_held = {id(c) for c in conns
                         if _from_output(sim, c) and _is_real(sim, c) and not c.delay_line
                         and sim._by_name[c.end_element].comp.sampled and pos[c.end_element] <= pos[c.start_element]}
+        # inputs the FMU takes as their value at the start of the step (it extrapolates them over
+        # the step itself, e.g. the cylinder's rod position with its velocity): held at t too
+        start_held = {id(c) for c in conns if c.end_connector in sim._by_name[c.end_element].start_of_step}
+        sampled_held |= start_held
         it_conns = [c for c in conns if not c.delay_line and _from_output(sim, c) and id(c) not in sampled_held]
         self.x_slots = np.asarray(sorted({slot[(c.start_element, c.start_connector)] for c in it_conns
                                           if _is_real(sim, c) and pos[c.end_element] <= pos[c.start_element]}),
@@ -99,7 +105,8 @@ class Iterative(Algorithm):
                    "stalled": 0, "stalled_worst": 0.0,
                    "rtol": o.rtol, "atol": o.atol, "max_iterations": o.max_iterations,
                    "delay_lines": sum(1 for c in conns if c.delay_line),
-                   "sampled_held": len(sampled_held), "iterated_signals": len(self.x_slots) + len(self.o_slots)}
+                   "sampled_held": len(sampled_held - start_held), "start_of_step_held": len(start_held),
+                   "iterated_signals": len(self.x_slots) + len(self.o_slots)}
 
     def _input_slots(self, held_off: int) -> list[np.ndarray]:
         """Per unit the slots its Real inputs read, the held ones from ``held_off`` on."""

@@ -72,6 +72,9 @@ class Unit:
         self.md = md
         self.fmu_path = fmu_path
         self.vars = {v.name: v for v in md.modelVariables}
+        # inputs the FMU takes as their value at the start of the step (it extrapolates them):
+        # the iterative master holds them at t (fmus/model_description.py, start_of_step_inputs)
+        self.start_of_step: frozenset[str] = frozenset()
         self.conn_types: dict[str, str] = {}    # connector -> Real / Integer / Boolean / String
         # during a run
         self.fmu: FMU2Slave | None = None

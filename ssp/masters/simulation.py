@@ -11,6 +11,8 @@ from typing import Callable
 import numpy as np
 from fmpy import read_model_description
 
+from hydroleg.fmus.model_description import start_of_step_inputs
+
 from ..archive import open_ssp
 from ..reader import SSPError, System, component_path, read_ssd
 from ..recorder import Recorder, Result
@@ -49,21 +51,22 @@ class Simulation:
         if not names:
             raise SSPError(f"system {system.name!r} has no components")
         self.units: list[Unit] = []
-        md_cache: dict[Path, object] = {}
+        md_cache: dict[Path, tuple] = {}
         for comp in system.components:
             path = component_path(system, comp)
             if path not in md_cache:
                 try:
-                    md_cache[path] = read_model_description(str(path), validate=False)
+                    md_cache[path] = (read_model_description(str(path), validate=False), start_of_step_inputs(path))
                 except Exception as e:
                     raise SSPError(f"component {comp.name!r}: cannot read modelDescription of "
                                    f"{comp.source}: {e}") from e
-            md = md_cache[path]
+            md, start_of_step = md_cache[path]
             if md.fmiVersion != "2.0":
                 raise SSPError(f"component {comp.name!r}: FMI version {md.fmiVersion} is not supported")
             if md.coSimulation is None:
                 raise SSPError(f"component {comp.name!r}: FMU does not support co-simulation")
             self.units.append(Unit(comp, md, path))
+            self.units[-1].start_of_step = start_of_step
         self._by_name = {u.name: u for u in self.units}
         self._resolve_connector_types()
 

@@ -87,6 +87,26 @@ def test_table_rejects_bad_entries(tmp_path):
     bad.write_text('model = "Bad"\n[parameters]\nx = { start = 1.0, range = "[0, 1]", description = "d" }\n')
     with pytest.raises(ValueError, match="unit"):
         table.load(bad)
+    bad.write_text('model = "Bad"\n[parameters]\nx = { start = 1.0, unit = "m", hold = "start", description = "d" }\n')
+    with pytest.raises(ValueError, match="only inputs take hold"):
+        table.load(bad)
+    bad.write_text('model = "Bad"\n[inputs]\nx = { unit = "m", hold = "end", description = "d" }\n')
+    with pytest.raises(ValueError, match="only inputs take hold"):
+        table.load(bad)
+
+
+def test_start_of_step_inputs_are_declared_in_both_builds_modeldescriptions():
+    """The cylinder's rod position and velocity are start-of-step values (hold = "start"): both
+    FMUs say so in FMI 2.0 VendorAnnotations, which the iterative master reads; FMUs without
+    the annotation declare none."""
+    from hydroleg.fmus import paths
+    from hydroleg.fmus.model_description import start_of_step_inputs
+    declared = {table.load(toml).model: set(table.load(toml).start_of_step_inputs) for _, toml in MODELS}
+    assert declared["AsymmetricCylinder"] == {"x_piston", "v_piston"}
+    assert all(not v for k, v in declared.items() if k != "AsymmetricCylinder")
+    for model, names in declared.items():
+        assert start_of_step_inputs(build.FMU_DIR / f"{model}.fmu") == names
+        assert start_of_step_inputs(paths.NATIVE_DIR / "fmi2" / f"{model}.fmu") == names
 
 
 @pytest.mark.parametrize("name", packing.names())

@@ -102,7 +102,7 @@ def test_c_hot_loop_is_bit_identical_to_the_python_loop(request, master, name, s
     assert np.array_equal(fast.time, slow.time)
 
 
-@pytest.mark.parametrize("name,stop", [("leg-position", 0.1), ("leg-support-imc", 0.1)])
+@pytest.mark.parametrize("name,stop", [("leg-support-phases", 0.1), ("leg-support-imc", 0.1)])
 def test_iterative_step_in_c_is_bit_identical_to_python_with_the_same_stats(request, name, stop):
     """The iterative master's macro step in C (rollback, passes, convergence and stall tests,
     IQN-ILS with its explicit least squares) against the Python reference, 400 steps of
@@ -125,10 +125,10 @@ def test_iterative_step_in_c_is_bit_identical_to_python_with_the_same_stats(requ
     assert np.array_equal(np.asarray(fast.data), np.asarray(slow.data))
     assert fast.stats == slow.stats
     n = round(stop / 2.5e-4)
-    assert fast.stats["iterated_signals"] >= 4 and fast.stats["iterations"] > 2 * n, fast.stats
+    assert fast.stats["iterated_signals"] >= 3 and fast.stats["iterations"] > 2 * n, fast.stats
 
 
-@pytest.mark.parametrize("name,first", [("leg-position", 7), ("leg-support-imc", 5)])
+@pytest.mark.parametrize("name,first", [("leg-support-phases", 10), ("leg-support-imc", 5)])
 def test_iterative_steps_the_units_before_the_first_iterated_input_once(monkeypatch, name, first):
     """The units before the first one that reads an iterated value see the same inputs in every
     pass: stepped once per macro step, not saved or restored (Iterative.first).  The same bits
@@ -191,6 +191,24 @@ def test_adaptive_step_in_c_is_bit_identical_to_python_with_the_same_stats(monke
         assert list(fast.stats["limiting"]) == list(other.stats["limiting"])
     n = round(stop / step)
     assert fast.stats["accepted"] > n and fast.stats["rejected"] > 0, fast.stats
+
+
+@pytest.mark.parametrize("name", ["leg-position", "leg-support-pid"])
+def test_iterative_with_nothing_left_to_iterate_is_gauss_seidel_bit_for_bit(name):
+    """The cylinders' rod position and velocity are start-of-step inputs (held at t), the
+    valves meet the cylinders through transmission lines and the controllers sample: nothing
+    is iterated there, and the iterative master gives Gauss-Seidel's rows bit for bit."""
+    from hydroleg.ssp.archive import open_ssp
+    from hydroleg.ssp.master import Simulation
+    from hydroleg.ssp.reader import read_ssd
+
+    def run(master):
+        with open_ssp(packing.ssp_path(name)) as folder:
+            return Simulation(read_ssd(folder)).run(0.1, 2.5e-4, master=master)
+    it, gs = run("iterative"), run("gauss-seidel")
+    assert it.stats["iterated_signals"] == 0 and it.stats["start_of_step_held"] == 4
+    assert it.stats["iterations"] == 400
+    assert np.array_equal(np.asarray(it.data), np.asarray(gs.data))
 
 
 def test_c_hot_loop_records_every_nth_row_and_calls_on_row():
