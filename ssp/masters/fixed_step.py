@@ -27,14 +27,23 @@ class FixedStep(Algorithm):
     def advance(self, k0: int, k1: int) -> None:
         if self.kernel is None:
             return super().advance(k0, k1)
-        grid, observer, failures = self.grid, self.ex.observer, self.ex.failures
-        chunk = observer.every if observer.on_row is not None else _CHUNK
-        k = k0
-        while k < k1:
-            k_end = min(k1, k + chunk)
-            n_rows, fail = self.kernel.run(grid.t0, grid.h, k, k_end, observer.n_rows)
-            observer.n_rows = n_rows
-            if fail.unit >= 0:
-                raise failures.kernel(fail, self.ex.units, grid.point(fail.k), grid.h)
-            observer.rows_written(n_rows, k_end)
-            k = k_end
+        run_in_c(self.kernel, self.grid, self.ex, k0, k1)
+
+
+def run_in_c(kernel, grid, ex, k0: int, k1: int, after_chunk=None) -> None:
+    """Communication points k0 + 1 .. k1 in the C hot loop (``kernel``: _kernel.prepare's),
+    in chunks (one per row when someone waits for the rows), each reported to the observer;
+    ``after_chunk()`` runs after each chunk, before a failure is raised."""
+    observer, failures = ex.observer, ex.failures
+    chunk = observer.every if observer.on_row is not None else _CHUNK
+    k = k0
+    while k < k1:
+        k_end = min(k1, k + chunk)
+        n_rows, fail = kernel.run(grid.t0, grid.h, k, k_end, observer.n_rows)
+        observer.n_rows = n_rows
+        if after_chunk is not None:
+            after_chunk()
+        if fail.unit >= 0:
+            raise failures.kernel(fail, ex.units, grid.point(fail.k), grid.h)
+        observer.rows_written(n_rows, k_end)
+        k = k_end

@@ -28,6 +28,7 @@ import numpy as np
 from .. import kernel as _kernel
 from ..reader import SSPError
 from .base import Algorithm, Execution
+from .fixed_step import run_in_c
 from .errors import CosimError
 from . import iqn_ils
 from .io import SavedStates
@@ -131,7 +132,28 @@ class Iterative(Algorithm):
                                                   self.first)
         if self.kernel is not None and self.c_step is None:
             self.first = 0      # the C pass (_evaluate_c) steps every unit
+        # nothing to iterate (every coupling held: delay lines, sampled and start-of-step
+        # inputs): the step is one Gauss-Seidel pass, so the whole loop runs in C as
+        # Gauss-Seidel's does, on sig2 with its held part refreshed each step (the same bits)
+        self.gs_loop = None
+        if self.c_step is not None and not len(self.x_slots):
+            n_sig = len(ex.layout.signals)
+            self.gs_loop = _kernel.prepare(ex.units, [1] * len(ex.units), self.sig2, "gauss-seidel",
+                                           ex.observer.rows, ex.layout.perm, ex.observer.every, slow=False,
+                                           hold=(n_sig, ex.layout.n_out_region), in_idx=self._input_slots(n_sig))
         self.states = SavedStates(ex.units[self.first:], ex.failures)
+
+    def advance(self, k0: int, k1: int) -> None:
+        if self.gs_loop is None:
+            return super().advance(k0, k1)
+        signals, sig2, n_sig = self.ex.layout.signals, self.sig2, len(self.ex.layout.signals)
+        sig2[:n_sig] = signals
+
+        def back() -> None:
+            signals[:] = sig2[:n_sig]
+        run_in_c(self.gs_loop, self.grid, self.ex, k0, k1, after_chunk=back)
+        self.st["iterations"] += k1 - k0
+        self.st["max_iterations_used"] = max(self.st["max_iterations_used"], 1 if k1 > k0 else 0)
 
     def do_step(self, t: float, h: float) -> float:
         n_o = self.ex.layout.n_out_region
