@@ -235,7 +235,20 @@ def time_unit(fmu, in_vr, in_buf, out_vr, out_buf, series: np.ndarray, n_steps: 
     return dt / n_steps
 
 
-class IterateStep:
+class _KeptStates:
+    """A rollback master's step in C over ``kern``, keeping one FMU state per unit in ``states``
+    between steps."""
+    kern: Kernel
+    states: ctypes.Array
+
+    def free(self, skip=()) -> None:
+        """fmi2FreeFMUstate on the states kept (not on the units whose index is in ``skip``)."""
+        for i in skip:
+            self.states[i] = None
+        self.kern.lib.hl_iterate_free(self.kern.arr, len(self.kern.units), self.states)
+
+
+class IterateStep(_KeptStates):
     """The iterative master's macro step in C (hl_iterate_step) over the units and signals of a
     single-step Gauss-Seidel kernel (prepare_step): ``step(t, h)`` saves the FMU states,
     iterates with the IQN-ILS update to a fixed point (or a stall, or max_iterations) and
@@ -273,11 +286,6 @@ class IterateStep:
         k.lib.hl_iterate_step(k.arr, len(k.units), k.signals, t, h, ctypes.byref(self.it), ctypes.byref(k.fail))
         return self.it, k.fail
 
-    def free(self, skip=()) -> None:
-        """fmi2FreeFMUstate on the states kept (not on the units whose index is in ``skip``)."""
-        for i in skip:
-            self.states[i] = None
-        self.kern.lib.hl_iterate_free(self.kern.arr, len(self.kern.units), self.states)
 
 
 def prepare_iterate(kern: Kernel | None, x_slots, peak, rtol, atol, max_iterations, stall, iqn,
@@ -289,7 +297,7 @@ def prepare_iterate(kern: Kernel | None, x_slots, peak, rtol, atol, max_iteratio
     return IterateStep(kern, x_slots, peak, rtol, atol, max_iterations, stall, iqn, first)
 
 
-class AdaptiveStep:
+class AdaptiveStep(_KeptStates):
     """The adaptive master's communication interval in C (hl_adaptive_step) over the units and
     signals of a single-step Jacobi kernel (prepare_step): ``step(t, t_next)`` makes the
     error-controlled macro steps from t to t_next (step doubling, rollback, the controller,
@@ -329,11 +337,6 @@ class AdaptiveStep:
                                ctypes.byref(k.fail))
         return self.ad, k.fail
 
-    def free(self, skip=()) -> None:
-        """fmi2FreeFMUstate on the states kept (not on the units whose index is in ``skip``)."""
-        for i in skip:
-            self.states[i] = None
-        self.kern.lib.hl_iterate_free(self.kern.arr, len(self.kern.units), self.states)
 
 
 def prepare_adaptive(kern: Kernel | None, err_slots, n_out, peak, rtol, atol, min_step,

@@ -241,11 +241,6 @@ class Adaptive(Algorithm):
         order = sorted((int(f), i) for i, f in enumerate(c.first_seen) if f >= 0)
         self.limiting = {names[self.err_slots[i]]: int(c.limiting[i]) for _, i in order}
 
-    def release(self) -> None:
-        if getattr(self, "c_step", None) is not None:
-            self.c_step.free(skip=[i for i, u in enumerate(self.ex.units) if u.failed_hard])
-            self.c_step = None
-
     def finish(self) -> dict:
         st = self.st
         if self.c_step is not None:

@@ -127,5 +127,10 @@ class Algorithm(ABC):
         return {"accepted": self.grid.n_steps, "rejected": 0}
 
     def release(self) -> None:
-        """Whatever it holds of the FMUs (the iterative master's FMU states in C), before they
-        are reset or freed; after every run, failed or not."""
+        """Whatever it holds of the FMUs, before they are reset or freed; after every run, failed
+        or not: the FMU states a step in C keeps (``c_step``, the iterative and adaptive
+        masters'), not those of units that failed hard (their instance may be gone)."""
+        c_step = getattr(self, "c_step", None)
+        if c_step is not None:
+            c_step.free(skip=[i for i, u in enumerate(self.ex.units) if u.failed_hard])
+            self.c_step = None

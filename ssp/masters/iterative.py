@@ -7,9 +7,9 @@ Held at their value at t, not iterated: the delay lines (org.hydroleg.delay-line
 Real inputs of a sampled component (org.hydroleg.sampled) from a component stepped at or
 after it (a digital controller samples at t), and the inputs an FMU declares as its
 start-of-step values (modelDescription VendorAnnotations, fmus/model_description.py: the
-cylinder's rod position and velocity, which it extrapolates over the step itself).  The unknowns x are the other values from an
-output that enter an FMU stepped before (or as) their source; Integer / Boolean ones are
-iterated plainly.  The first guess of a step extrapolates the values at the last two
+cylinder's rod position and velocity, which it extrapolates over the step itself).  The
+unknowns x are the other values from an output that enter an FMU stepped before (or as)
+their source; Integer / Boolean ones are iterated plainly.  The first guess of a step extrapolates the values at the last two
 communication points linearly.  See docs/masters.md for the stall acceptance and the statistics.
 
 Where the passes run in C (ssp/kernel) and nothing but Real values is iterated, the whole
@@ -78,8 +78,8 @@ class Iterative(Algorithm):
         # inputs the FMU takes as their value at the start of the step (it extrapolates them over
         # the step itself, e.g. the cylinder's rod position with its velocity): held at t too
         start_held = {id(c) for c in conns if c.end_connector in sim._by_name[c.end_element].start_of_step}
-        sampled_held |= start_held
-        it_conns = [c for c in conns if not c.delay_line and _from_output(sim, c) and id(c) not in sampled_held]
+        held = sampled_held | start_held
+        it_conns = [c for c in conns if not c.delay_line and _from_output(sim, c) and id(c) not in held]
         self.x_slots = np.asarray(sorted({slot[(c.start_element, c.start_connector)] for c in it_conns
                                           if _is_real(sim, c) and pos[c.end_element] <= pos[c.start_element]}),
                                   dtype=np.intp)
@@ -89,7 +89,7 @@ class Iterative(Algorithm):
             if c.delay_line and not _is_real(sim, c):
                 raise SSPError(f"connection {c}: a delay line (org.hydroleg.delay-line) must be Real")
         # the Python pass reads feed = [this iteration's values | the outputs at t]
-        self.held_in = {(c.end_element, c.end_connector) for c in conns if c.delay_line or id(c) in sampled_held}
+        self.held_in = {(c.end_element, c.end_connector) for c in conns if c.delay_line or id(c) in held}
         self.feed = np.zeros(2 * max(n_o, 1))
         self.idx_feed = self._input_slots(n_o)
         # the first unit that reads an iterated value (held inputs read from n_o on): the ones
@@ -273,11 +273,6 @@ class Iterative(Algorithm):
                           f"(largest change relative to atol + rtol |y|: "
                           f"{self.ex.layout.slot_names.get(worst, str(worst))}, {float(allc[worst]):.3g})",
                           result=self.ex.failures.result(), time=t)
-
-    def release(self) -> None:
-        if getattr(self, "c_step", None) is not None:
-            self.c_step.free(skip=[i for i, u in enumerate(self.ex.units) if u.failed_hard])
-            self.c_step = None
 
     def finish(self) -> dict:
         st = self.st

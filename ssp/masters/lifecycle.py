@@ -66,7 +66,7 @@ _STATUS_CATEGORIES = ("logStatusWarning", "logStatusDiscard", "logStatusError", 
 class Unit:
     """One FMU instance of the system."""
 
-    def __init__(self, comp: Component, md, fmu_path: Path):
+    def __init__(self, comp: Component, md, fmu_path: Path, start_of_step: frozenset[str] = frozenset()):
         self.comp = comp
         self.name = comp.name
         self.md = md
@@ -74,7 +74,7 @@ class Unit:
         self.vars = {v.name: v for v in md.modelVariables}
         # inputs the FMU takes as their value at the start of the step (it extrapolates them):
         # the iterative master holds them at t (fmus/model_description.py, start_of_step_inputs)
-        self.start_of_step: frozenset[str] = frozenset()
+        self.start_of_step = start_of_step
         self.conn_types: dict[str, str] = {}    # connector -> Real / Integer / Boolean / String
         # during a run
         self.fmu: FMU2Slave | None = None

@@ -65,8 +65,7 @@ class Simulation:
                 raise SSPError(f"component {comp.name!r}: FMI version {md.fmiVersion} is not supported")
             if md.coSimulation is None:
                 raise SSPError(f"component {comp.name!r}: FMU does not support co-simulation")
-            self.units.append(Unit(comp, md, path))
-            self.units[-1].start_of_step = start_of_step
+            self.units.append(Unit(comp, md, path, start_of_step))
         self._by_name = {u.name: u for u in self.units}
         self._resolve_connector_types()
 
