@@ -296,3 +296,81 @@ int hl_ode_advance(hl_ode *o, hl_rhs f, void *m, double t, double dt, double *x)
     o->h = h;
     return all_finite(x, n) ? HL_OK : HL_ERR_SOLVER;
 }
+
+/* ---- exact linear steps (see hl_integrator.h) ---- */
+
+enum { LTI_M = 2 * HL_LTI_MAX };
+
+static void mat_mul(int m, double X[LTI_M][LTI_M], double Y[LTI_M][LTI_M], double Z[LTI_M][LTI_M])
+{
+    for (int i = 0; i < m; ++i)
+        for (int j = 0; j < m; ++j) {
+            double s = 0.0;
+            for (int k = 0; k < m; ++k) s += X[i][k] * Y[k][j];
+            Z[i][j] = s;
+        }
+}
+
+/* E = exp(M) of the m x m matrix M */
+static void mat_exp(int m, double M[LTI_M][LTI_M], double E[LTI_M][LTI_M])
+{
+    double norm = 0.0;
+    for (int j = 0; j < m; ++j) {
+        double s = 0.0;
+        for (int i = 0; i < m; ++i) s += fabs(M[i][j]);
+        if (s > norm) norm = s;
+    }
+    int sq = 0;
+    double scale = 1.0;
+    while (norm * scale > 0.5 && sq < 60) { scale *= 0.5; ++sq; }
+    double X[LTI_M][LTI_M], T[LTI_M][LTI_M], P[LTI_M][LTI_M];
+    for (int i = 0; i < m; ++i)
+        for (int j = 0; j < m; ++j) { X[i][j] = M[i][j] * scale; T[i][j] = (i == j); E[i][j] = (i == j); }
+    for (int k = 1; k <= 18; ++k) {             /* T = X^k / k!, E = sum of them */
+        mat_mul(m, T, X, P);
+        for (int i = 0; i < m; ++i)
+            for (int j = 0; j < m; ++j) { T[i][j] = P[i][j] / k; E[i][j] += T[i][j]; }
+    }
+    for (int s = 0; s < sq; ++s) {
+        mat_mul(m, E, E, P);
+        memcpy(E, P, sizeof P);
+    }
+}
+
+void hl_lti_init(hl_lti *l, int n, double A[HL_LTI_MAX][HL_LTI_MAX])
+{
+    memset(l, 0, sizeof *l);
+    l->n = n;
+    for (int i = 0; i < n; ++i)
+        for (int j = 0; j < n; ++j) l->A[i][j] = A[i][j];
+}
+
+static int lti_slot(hl_lti *l, double dt)
+{
+    for (int k = 0; k < HL_LTI_CACHE; ++k)
+        if (l->c[k].dt == dt) return k;
+    const int n = l->n, m = 2 * n, k = l->next;
+    double M[LTI_M][LTI_M] = {{0}}, E[LTI_M][LTI_M];
+    for (int i = 0; i < n; ++i) {
+        for (int j = 0; j < n; ++j) M[i][j] = l->A[i][j] * dt;
+        M[i][n + i] = dt;
+    }
+    mat_exp(m, M, E);
+    for (int i = 0; i < n; ++i)
+        for (int j = 0; j < n; ++j) { l->c[k].Phi[i][j] = E[i][j]; l->c[k].Gam[i][j] = E[i][n + j]; }
+    l->c[k].dt = dt;
+    l->next = (k + 1) % HL_LTI_CACHE;
+    return k;
+}
+
+void hl_lti_step(hl_lti *l, double dt, const double *b, double *x)
+{
+    const int k = lti_slot(l, dt), n = l->n;
+    double xn[HL_LTI_MAX];
+    for (int i = 0; i < n; ++i) {
+        double s = 0.0;
+        for (int j = 0; j < n; ++j) s += l->c[k].Phi[i][j] * x[j] + l->c[k].Gam[i][j] * b[j];
+        xn[i] = s;
+    }
+    memcpy(x, xn, (size_t)n * sizeof(double));
+}

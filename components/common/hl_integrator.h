@@ -56,4 +56,29 @@ void hl_ode_init(hl_ode *o, int n, double rtol, double h_max);
  * becomes non-finite or the step size falls below h_min. */
 int hl_ode_advance(hl_ode *o, hl_rhs f, void *model, double t, double dt, double *x);
 
+/* ---- Exact steps of a linear time-invariant part x' = A x + b, b held over the step.
+ * x(t + dt) = Phi x(t) + Gam b, Phi = e^(A dt), Gam = int_0^dt e^(A s) ds: the top row of
+ * exp([[A, I], [0, 0]] dt) (Van Loan 1978), by scaling and squaring of its Taylor series
+ * (scaled to 1-norm <= 1/2, 18 terms: truncation below 1e-22 of the norm).  No step-size
+ * control, no stability limit: exact for any dt up to rounding.  For cores with linear
+ * sub-dynamics under a held input (the valve spool); the (Phi, Gam) pairs of the last
+ * HL_LTI_CACHE step sizes are kept, so a fixed communication step computes them once.
+ * The cache is a function of (A, dt) alone: it is not FMU state. */
+#define HL_LTI_MAX 4
+#define HL_LTI_CACHE 4
+
+typedef struct {
+    int n;
+    double A[HL_LTI_MAX][HL_LTI_MAX];
+    int next;                                  /* cache slot to fill next */
+    struct {
+        double dt;                             /* 0: empty */
+        double Phi[HL_LTI_MAX][HL_LTI_MAX], Gam[HL_LTI_MAX][HL_LTI_MAX];
+    } c[HL_LTI_CACHE];
+} hl_lti;
+
+void hl_lti_init(hl_lti *l, int n, double A[HL_LTI_MAX][HL_LTI_MAX]);
+/* x <- Phi(dt) x + Gam(dt) b (dt > 0) */
+void hl_lti_step(hl_lti *l, double dt, const double *b, double *x);
+
 #endif

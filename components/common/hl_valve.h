@@ -40,6 +40,14 @@ typedef struct {
 double hl_sqrt_reg(double dp, double dp_lam);
 int hl_valve_nstates(const hl_valve_params *v);
 void hl_valve_derivs(const hl_valve_params *v, double u, const double *s, double *ds);
+/* The spool dynamics as x' = A x + b (hl_integrator.h's hl_lti), exact while the command
+ * is inside +-xv_max: with T_sol = 0 always (x_cmd = sat(Ka Kxv u) is held over the step,
+ * b carries it); with T_sol > 0 while |Kxv i| <= xv_max (hl_valve_linear_holds: i moves
+ * monotonically from i(t) towards Ka u, so its two ends decide).  A is n x n, n =
+ * hl_valve_nstates (at most 4); b for the held command u. */
+void hl_valve_linear(const hl_valve_params *v, double A[4][4]);
+void hl_valve_linear_input(const hl_valve_params *v, double u, double *b);
+int hl_valve_linear_holds(const hl_valve_params *v, const double *s_start, const double *s_end);
 void hl_valve_flows(const hl_valve_params *v, double xv, double pA, double pB, double *qA, double *qB);
 double hl_valve_limit(const hl_valve_params *v, double xv);
 /* 1 when the spool command (Ka Kxv u, or Kxv i with the solenoid lag) is at or

@@ -63,6 +63,7 @@ static const double HL_PI = 3.14159265358979323846;
 typedef struct {
     double a, b, theta0, L_ret, stroke, q_min, q_max, damp;
     const char *name;  /* "hip" / "knee" */
+    double s_th0, c_th0;   /* sin, cos theta0 (calculated) */
 } joint;
 
 struct hl_core {
@@ -92,6 +93,31 @@ static double cyl_lever(const joint *jt, double q)
     return jt->a * jt->b * sin(phi) / cyl_length(jt, q);
 }
 
+/* The trigonometry of one configuration, from sin and cos of q1 and q2 alone (the sums by
+ * the addition theorems): the angles of q1 + q2 and of each mounting triangle
+ * phi_i = q_i + theta0_i, the cylinder lengths L_i and lever arms r_i = a b sin(phi_i) / L_i */
+typedef struct {
+    double s1, c1, s2, c2, s12, c12;
+    double L[2], r[2];
+} config;
+
+static void configure(const hl_core *c, const double *s, config *k)
+{
+    k->s1 = sin(s[S_Q1]);
+    k->c1 = cos(s[S_Q1]);
+    k->s2 = sin(s[S_Q2]);
+    k->c2 = cos(s[S_Q2]);
+    k->s12 = k->s1 * k->c2 + k->c1 * k->s2;
+    k->c12 = k->c1 * k->c2 - k->s1 * k->s2;
+    const double sq[2] = {k->s1, k->s2}, cq[2] = {k->c1, k->c2};
+    for (int i = 0; i < 2; ++i) {
+        const joint *jt = &c->j[i];
+        const double sp = sq[i] * jt->c_th0 + cq[i] * jt->s_th0, cp = cq[i] * jt->c_th0 - sq[i] * jt->s_th0;
+        k->L[i] = sqrt(jt->a * jt->a + jt->b * jt->b - 2.0 * jt->a * jt->b * cp);
+        k->r[i] = jt->a * jt->b * sp / k->L[i];
+    }
+}
+
 static double limit_torque(const hl_core *c, const joint *jt, double q, double w)
 {
     const double k = c->p[P_k_limit], d = c->p[P_d_limit];
@@ -109,21 +135,21 @@ static double limit_energy(const hl_core *c, const joint *jt, double q)
 }
 
 /* B(q), the Coriolis/centrifugal vector C(q, qd) qd and G(q) */
-static void dynamics(const hl_core *c, const double *s, double B[3], double cq[2], double G[2])
+static void dynamics(const hl_core *c, const double *s, const config *k, double B[3], double cq[2], double G[2])
 {
     const double *p = c->p;
     const double l1 = p[P_l_femur], m1 = p[P_m_femur], m2 = p[P_m_tibia];
     const double d1 = p[P_c_femur] * l1, d2 = p[P_c_tibia] * p[P_l_tibia];
     const double I1 = p[P_I_femur], I2 = p[P_I_tibia], g = p[P_g];
-    const double q1 = s[S_Q1], q2 = s[S_Q2], w1 = s[S_W1], w2 = s[S_W2];
-    const double c2 = cos(q2), h = m2 * l1 * d2 * sin(q2);
+    const double w1 = s[S_W1], w2 = s[S_W2];
+    const double c2 = k->c2, h = m2 * l1 * d2 * k->s2;
     B[0] = I1 + m1 * d1 * d1 + I2 + m2 * (l1 * l1 + d2 * d2 + 2.0 * l1 * d2 * c2);
     B[1] = I2 + m2 * (d2 * d2 + l1 * d2 * c2);
     B[2] = I2 + m2 * d2 * d2;
     cq[0] = -h * (2.0 * w1 * w2 + w2 * w2);
     cq[1] = h * w1 * w1;
-    const double s12 = sin(q1 + q2);
-    G[0] = g * (m1 * d1 + m2 * l1) * sin(q1) + g * m2 * d2 * s12;
+    const double s12 = k->s12;
+    G[0] = g * (m1 * d1 + m2 * l1) * k->s1 + g * m2 * d2 * s12;
     G[1] = g * m2 * d2 * s12;
 }
 
@@ -132,10 +158,12 @@ static void rhs(void *model, double t, const double *s, double *ds)
     (void)t;
     const hl_core *c = model;
     double B[3], cq[2], G[2], tau[2];
-    dynamics(c, s, B, cq, G);
+    config k;
+    configure(c, s, &k);
+    dynamics(c, s, &k, B, cq, G);
     for (int i = 0; i < 2; ++i) {
         const double q = s[S_Q1 + i], w = s[S_W1 + i];
-        tau[i] = c->F[i] * cyl_lever(&c->j[i], q) - c->j[i].damp * w + limit_torque(c, &c->j[i], q, w)
+        tau[i] = c->F[i] * k.r[i] - c->j[i].damp * w + limit_torque(c, &c->j[i], q, w)
                  - cq[i] - G[i];
     }
     const double det = B[0] * B[2] - B[1] * B[1]; /* > 0: B is positive definite */
@@ -153,12 +181,12 @@ typedef struct {
     double F_stop;             /* slider end-stop force on the body */
 } rig_contact;
 
-static void rig_forces(const hl_core *c, const double *s, rig_contact *r)
+static void rig_forces(const hl_core *c, const double *s, const config *cf, rig_contact *r)
 {
     const double *p = c->p;
     const double l1 = p[P_l_femur], l2 = p[P_l_tibia];
-    const double q1 = s[S_Q1], q12 = s[S_Q1] + s[S_Q2], w1 = s[S_W1], w12 = s[S_W1] + s[S_W2];
-    const double s1 = sin(q1), c1 = cos(q1), s12 = sin(q12), c12 = cos(q12);
+    const double w1 = s[S_W1], w12 = s[S_W1] + s[S_W2];
+    const double s1 = cf->s1, c1 = cf->c1, s12 = cf->s12, c12 = cf->c12;
     r->xf = l1 * s1 + l2 * s12;
     r->yf = s[S_YB] - l1 * c1 - l2 * c12;
     r->vxf = l1 * c1 * w1 + l2 * c12 * w12;
@@ -209,15 +237,15 @@ static double rig_spring_energy(const hl_core *c, const double *s, const rig_con
 }
 
 /* body-link coupling of the mass matrix (B01, B02) and the body row's centripetal term c0 */
-static void rig_coupling(const hl_core *c, const double *s, double *B01, double *B02, double *c0)
+static void rig_coupling(const hl_core *c, const double *s, const config *k, double *B01, double *B02, double *c0)
 {
     const double *p = c->p;
     const double l1 = p[P_l_femur], m1 = p[P_m_femur], m2 = p[P_m_tibia];
     const double d1 = p[P_c_femur] * l1, d2 = p[P_c_tibia] * p[P_l_tibia];
-    const double q1 = s[S_Q1], q12 = s[S_Q1] + s[S_Q2], w1 = s[S_W1], w12 = s[S_W1] + s[S_W2];
-    *B01 = (m1 * d1 + m2 * l1) * sin(q1) + m2 * d2 * sin(q12);
-    *B02 = m2 * d2 * sin(q12);
-    *c0 = (m1 * d1 + m2 * l1) * cos(q1) * w1 * w1 + m2 * d2 * cos(q12) * w12 * w12;
+    const double w1 = s[S_W1], w12 = s[S_W1] + s[S_W2];
+    *B01 = (m1 * d1 + m2 * l1) * k->s1 + m2 * d2 * k->s12;
+    *B02 = m2 * d2 * k->s12;
+    *c0 = (m1 * d1 + m2 * l1) * k->c1 * w1 * w1 + m2 * d2 * k->c12 * w12 * w12;
 }
 
 static double rig_total_mass(const double *p)
@@ -232,19 +260,20 @@ static void rhs_rig(void *model, double t, const double *s, double *ds)
     const double *p = c->p;
     const double l1 = p[P_l_femur], l2 = p[P_l_tibia];
     double B[3], cq[2], G[2], B01, B02, c0;
-    dynamics(c, s, B, cq, G);
-    rig_coupling(c, s, &B01, &B02, &c0);
+    config k;
+    configure(c, s, &k);
+    dynamics(c, s, &k, B, cq, G);
+    rig_coupling(c, s, &k, &B01, &B02, &c0);
     rig_contact r;
-    rig_forces(c, s, &r);
-    const double q1 = s[S_Q1], q12 = s[S_Q1] + s[S_Q2];
-    const double jx1 = l1 * cos(q1) + l2 * cos(q12), jx2 = l2 * cos(q12);
-    const double jy1 = l1 * sin(q1) + l2 * sin(q12), jy2 = l2 * sin(q12);
+    rig_forces(c, s, &k, &r);
+    const double jx1 = l1 * k.c1 + l2 * k.c12, jx2 = l2 * k.c12;
+    const double jy1 = l1 * k.s1 + l2 * k.s12, jy2 = l2 * k.s12;
     const double M = rig_total_mass(p);
     double f[3];
     f[0] = r.Fn + c->F_body - p[P_c_slider] * s[S_VB] + r.F_stop - M * p[P_g] - c0;
     for (int i = 0; i < 2; ++i) {
         const double q = s[S_Q1 + i], w = s[S_W1 + i];
-        f[1 + i] = c->F[i] * cyl_lever(&c->j[i], q) - c->j[i].damp * w + limit_torque(c, &c->j[i], q, w)
+        f[1 + i] = c->F[i] * k.r[i] - c->j[i].damp * w + limit_torque(c, &c->j[i], q, w)
                    - cq[i] - G[i];
     }
     f[1] += jy1 * r.Fn + jx1 * r.Ft;
@@ -286,7 +315,9 @@ static void outputs(const hl_core *c, double *y)
 {
     const double *s = c->st.x, *p = c->p;
     double B[3], cq[2], G[2];
-    dynamics(c, s, B, cq, G);
+    config k;
+    configure(c, s, &k);
+    dynamics(c, s, &k, B, cq, G);
     const double q1 = s[S_Q1], q2 = s[S_Q2], w1 = s[S_W1], w2 = s[S_W2];
     const double l1 = p[P_l_femur], l2 = p[P_l_tibia];
     const double d1 = p[P_c_femur] * l1, d2 = p[P_c_tibia] * l2;
@@ -294,26 +325,26 @@ static void outputs(const hl_core *c, double *y)
     y[Y_q_knee] = q2;
     y[Y_dq_hip] = w1;
     y[Y_dq_knee] = w2;
-    const double r1 = cyl_lever(&c->j[0], q1), r2 = cyl_lever(&c->j[1], q2);
-    y[Y_x_hip] = cyl_length(&c->j[0], q1) - c->j[0].L_ret;
-    y[Y_x_knee] = cyl_length(&c->j[1], q2) - c->j[1].L_ret;
+    const double r1 = k.r[0], r2 = k.r[1];
+    y[Y_x_hip] = k.L[0] - c->j[0].L_ret;
+    y[Y_x_knee] = k.L[1] - c->j[1].L_ret;
     y[Y_v_hip] = r1 * w1;
     y[Y_v_knee] = r2 * w2;
     y[Y_lever_hip] = r1;
     y[Y_lever_knee] = r2;
-    y[Y_foot_x] = l1 * sin(q1) + l2 * sin(q1 + q2);
-    y[Y_foot_y] = -l1 * cos(q1) - l2 * cos(q1 + q2);
+    y[Y_foot_x] = l1 * k.s1 + l2 * k.s12;
+    y[Y_foot_y] = -l1 * k.c1 - l2 * k.c12;
     y[Y_tau_gravity_hip] = G[0];
     y[Y_tau_gravity_knee] = G[1];
     const double T = 0.5 * (B[0] * w1 * w1 + 2.0 * B[1] * w1 * w2 + B[2] * w2 * w2);
-    const double V = -p[P_g] * (p[P_m_femur] * d1 * cos(q1) + p[P_m_tibia] * (l1 * cos(q1) + d2 * cos(q1 + q2)));
+    const double V = -p[P_g] * (p[P_m_femur] * d1 * k.c1 + p[P_m_tibia] * (l1 * k.c1 + d2 * k.c12));
     y[Y_E_total] = T + V + limit_energy(c, &c->j[0], q1) + limit_energy(c, &c->j[1], q2);
     y[Y_solver_steps] = c->st.ode.n_steps;
     if (c->rig) {
         double B01, B02, c0;
-        rig_coupling(c, s, &B01, &B02, &c0);
+        rig_coupling(c, s, &k, &B01, &B02, &c0);
         rig_contact r;
-        rig_forces(c, s, &r);
+        rig_forces(c, s, &k, &r);
         const double vb = s[S_VB], M = rig_total_mass(p);
         y[Y_E_total] += 0.5 * M * vb * vb + vb * (B01 * w1 + B02 * w2) + M * p[P_g] * s[S_YB]
                         + rig_spring_energy(c, s, &r);
@@ -391,9 +422,9 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
     const double *p = params;
     joint j[2] = {
         {p[P_a_hip], p[P_b_hip], p[P_theta0_hip], p[P_L_retracted_hip], p[P_stroke_hip],
-         p[P_q_hip_min], p[P_q_hip_max], p[P_damp_hip], "hip"},
+         p[P_q_hip_min], p[P_q_hip_max], p[P_damp_hip], "hip", sin(p[P_theta0_hip]), cos(p[P_theta0_hip])},
         {p[P_a_knee], p[P_b_knee], p[P_theta0_knee], p[P_L_retracted_knee], p[P_stroke_knee],
-         p[P_q_knee_min], p[P_q_knee_max], p[P_damp_knee], "knee"},
+         p[P_q_knee_min], p[P_q_knee_max], p[P_damp_knee], "knee", sin(p[P_theta0_knee]), cos(p[P_theta0_knee])},
     };
     if (check_joint(p, &j[0], P_q_hip_min, P_q_hip_max, P_theta0_hip, P_L_retracted_hip, P_stroke_hip,
                     P_q_hip_start, err, errlen))

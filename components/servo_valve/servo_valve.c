@@ -7,6 +7,9 @@
  * returns HL_WARN, logged once as fmi2Warning.  With T_sol = 0 the integrator sees
  * the same 3 states as before the solenoid lag existed (bit-for-bit the same
  * steps); the overlaps enter only the flow law.
+ * spool_exact (default): the spool dynamics are linear under the held command, so each
+ * communication step is their exact solution (hl_lti: matrix exponential, computed once
+ * per step size); the integrator only while the solenoid current saturates.
  */
 #include "ServoValve_vars.h"
 #include "hl_integrator.h"
@@ -16,10 +19,12 @@
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 
 struct hl_core {
     double p[NP];
     hl_valve_params valve;
+    hl_lti spool;          /* exact steps of the linear spool dynamics (spool_exact) */
     double u;
     struct {
         double x[HL_VALVE_NSTATES_MAX];
@@ -71,9 +76,29 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
     c->st.ode.atol[0] = c->st.ode.atol[1] = sc;
     c->st.ode.atol[2] = sc * params[P_omega_mf];
     c->st.ode.atol[3] = sc / params[P_Kxv]; /* solenoid current (used only when T_sol > 0) */
+    double A[4][4];
+    hl_valve_linear(&c->valve, A);
+    hl_lti_init(&c->spool, hl_valve_nstates(&c->valve), A);
     return c;
 }
 
+
+/* The spool over [t, t + h] with u held: exactly (spool_exact, while the dynamics are linear),
+ * else by the shared adaptive integrator */
+static int spool_advance(hl_core *c, double t, double h)
+{
+    if (c->p[P_spool_exact] != 0.0 && h > 0.0) {
+        double x[HL_VALVE_NSTATES_MAX], b[HL_VALVE_NSTATES_MAX];
+        memcpy(x, c->st.x, sizeof x);
+        hl_valve_linear_input(&c->valve, c->u, b);
+        hl_lti_step(&c->spool, h, b, x);
+        if (hl_valve_linear_holds(&c->valve, c->st.x, x)) {
+            memcpy(c->st.x, x, sizeof x);
+            return HL_OK;
+        }
+    }
+    return hl_ode_advance(&c->st.ode, rhs, c, t, h, c->st.x);
+}
 
 int hl_outputs(hl_core *c, const double *u, double *y)
 {
@@ -123,7 +148,7 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
         }
     }
     c->u = u[U_u];
-    if (hl_ode_advance(&c->st.ode, rhs, c, t, h, c->st.x)) {
+    if (spool_advance(c, t, h)) {
         snprintf(c->err, sizeof c->err, "solver diverged at t = %.9g s (spool state not finite)", t + h);
         return HL_ERR_SOLVER;
     }

@@ -461,17 +461,26 @@ def _scenarios(raw_fmu, extra):
 
 @pytest.mark.parametrize("extra", [{}, {"m_body": 55.0, "k_ground": 1e3, "y_ground": 0.0, "F_body": 1e4}],
                          ids=["defaults", "rig-parameters-set-but-off"])
-def test_fixed_hip_is_unchanged_bit_for_bit(raw_fmu, extra):
+def test_fixed_hip_is_unchanged(raw_fmu, extra):
     """support_rig = false: every old output of two scenarios (a swing under forces into both
-    joint limits, a damped free swing) equals, bit for bit, what the FMU built from main
-    before support_rig (commit da148b6) gave (tests/components/leg_mechanics_fixed_hip.json);
-    the rig's parameters and F_body change nothing; the new outputs are 0 / the old foot."""
+    joint limits, a damped free swing) equals what the FMU built from main before support_rig
+    (commit da148b6) gave (tests/components/leg_mechanics_fixed_hip.json), to the integrator's
+    tolerance (rtol 1e-8; atol 1e-8 rad/s, and 1e-8 in J for E_total): it was bit for bit until
+    2026-12-21, when the trigonometry went to the addition theorems (two sin/cos pairs an
+    evaluation), rounding-level changes that the error control may carry up to its tolerance
+    (largest seen: 4e-9 J, 1e-9 rad/s, in a joint limit).  The rig's parameters and F_body
+    change nothing, bit for bit (the same binary); the new outputs are 0 / the old foot."""
     got = _scenarios(raw_fmu, extra)
     for key, rows in BASELINE["runs"].items():
         assert len(got[key]) == len(rows)
         for g_row, b_row in zip(got[key], rows):
             assert g_row[0] == b_row[0]
-            assert [float(v).hex() for v in g_row[1:]] == b_row[1:], key
+            want = [float.fromhex(v) for v in b_row[1:]]
+            assert g_row[1:] == pytest.approx(want, rel=1e-8, abs=1e-8), key
+    if extra:
+        plain = _scenarios(raw_fmu, {})
+        assert {k: [[float(v).hex() for v in r] for r in rows] for k, rows in got.items()} == \
+            {k: [[float(v).hex() for v in r] for r in rows] for k, rows in plain.items()}
     leg = raw_fmu(M, {"q_hip_start": 0.5, "q_knee_start": -0.8, **extra}, instance="new")
     leg.run({"F_hip": 100.0}, 0.05, 1e-3)
     assert leg.get("y_body", "v_body", "F_ground", "F_ground_t", "contact", "penetration") == [0.0] * 6

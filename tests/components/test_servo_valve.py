@@ -218,3 +218,81 @@ def test_proportional_set_is_a_valid_ssp_parameter_set():
     names = {v.name for v in __import__("hydroleg.fmus.table", fromlist=["load"]).load(
         PS_FILE.parent.parent.parent / "components" / "servo_valve" / "ServoValve.toml").parameters}
     assert set(proportional_set()) <= names
+
+
+# ---- spool_exact: the linear spool dynamics solved exactly over each step ----
+
+def _spool_run(raw_fmu, params, commands, steps, instance):
+    v = raw_fmu("ServoValve", {**params}, instance=instance)
+    v.set("pA", 3e6)
+    v.set("pB", 3e6)
+    xs = []
+    for u, h in zip(commands, steps):
+        v.set("u", u)
+        assert v.step(h) == 0
+        xs.append(v.get("xv"))
+    return xs
+
+
+@pytest.mark.parametrize("T_sol", [0.0, 5e-3])
+def test_exact_spool_step_response_is_the_analytic_one_to_rounding(raw_fmu, T_sol):
+    """The default (spool_exact) is the exact solution: it meets python-control's analytic step
+    response of Kvf/(s+Kvf) w^2/(s^2+2zws+w^2) (and the solenoid lag) to 1e-9 of the command,
+    where the integrator's answer is 1e-4 off (test_first_and_second_order_spool_dynamics)."""
+    import control
+    import numpy as np
+    h = 1e-4
+    v = raw_fmu("ServoValve", {"T_sol": T_sol})
+    rec = v.run({"u": 1.0, "pA": 3e6, "pB": 3e6}, 0.04, h, record=("xv",))
+    w, z, k = P["omega_mf"], P["zeta_mf"], P["Kvf"]
+    den = np.polymul([1, k], [1, 2 * z * w, w * w])
+    if T_sol:
+        den = np.polymul([T_sol, 1], den)
+    t = np.concatenate([[0.0], rec[:, 0]])
+    _, y = control.step_response(control.tf([k * w * w * KU], den), t)
+    assert np.max(np.abs(rec[:, 1] - y[1:])) < 1e-9 * KU
+
+
+def test_exact_spool_agrees_with_a_tight_integrator_under_varying_steps_and_saturation(raw_fmu):
+    """Paper 001's valve (solenoid lag, Kvf = 1e4 rad/s) under a command that reverses and drives
+    the solenoid current beyond the spool limit (there the exact path hands over to the
+    integrator), with seven step sizes in turn (more than the four kept): exact and a tight
+    integrator (rtol 1e-11, 2 us sub-steps, for the hand-over too) agree to 1e-8 of the stroke;
+    the default integrator (spool_exact = false) is 100 times further off."""
+    import numpy as np
+    ps = proportional_set()
+    sizes = [1e-4, 2.5e-4, 3e-5, 5e-4, 1.7e-4, 7e-5, 2.5e-4]
+    steps = [sizes[k % len(sizes)] for k in range(400)]
+    t = np.cumsum(steps)
+    commands = list(14.0 * np.sin(2 * math.pi * 6.0 * t))          # +-14 V: beyond +-10 V full stroke
+    tight_solver = {"solver_rtol": 1e-11, "solver_h_max": 2e-6}   # also the exact path's hand-over
+    exact = _spool_run(raw_fmu, {**ps, **tight_solver}, commands, steps, "exact")
+    tight = _spool_run(raw_fmu, {**ps, "spool_exact": False, **tight_solver}, commands, steps, "tight")
+    default = _spool_run(raw_fmu, {**ps, "spool_exact": False}, commands, steps, "int")
+    assert max(abs(e) for e in exact) > 0.99 * ps["xv_max"]         # it did saturate
+    err_exact = max(abs(a - b) for a, b in zip(exact, tight))
+    err_int = max(abs(a - b) for a, b in zip(default, tight))
+    print(f"xv error against the tight integrator: exact {err_exact:.3g} m, default integrator {err_int:.3g} m")
+    assert err_exact < 1e-8 * ps["xv_max"]
+    assert err_int > 1e2 * err_exact
+
+
+@pytest.mark.parametrize("xv_cmd", [3e-4, -3e-4, 9e-4, -9e-4, 1.2e-4])
+@pytest.mark.parametrize("c", [1.5e6, 8e6, 15.8e6, 17e6, 0.5e5])
+def test_tlm_port_solves_the_line_and_orifice_equations(raw_fmu, xv_cmd, c):
+    """tlm: the port pressure obeys p = c + Zc q (the line) and q is the orifice flow at p
+    (edge_flows, written independently), to rounding, on both ports, for openings on either
+    side and waves below tank, between, and above supply pressure."""
+    ps = proportional_set()
+    Zc = 4e11
+    v = raw_fmu("ServoValve", {**ps, "tlm": True, "Zc_A": Zc, "Zc_B": Zc})
+    ku = ps["Ka"] * ps["Kxv"]
+    v.run({"u": xv_cmd / ku, "pA": c, "pB": c, "qA_line": 0.0, "qB_line": 0.0}, 0.05, 1e-3)
+    xv, qA, qB, pA, pB = v.get("xv", "qA", "qB", "pA_port", "pB_port")
+    assert pA == pytest.approx(c + Zc * qA, rel=1e-13, abs=1e-6)
+    assert pB == pytest.approx(c + Zc * qB, rel=1e-13, abs=1e-6)
+    PA, _, _, AT = edge_flows(xv, pA, pB, ps["overlap_pos"], ps["overlap_neg"], ps)
+    _, BT, PB, _ = edge_flows(xv, pA, pB, ps["overlap_pos"], ps["overlap_neg"], ps)
+    scale = ps["Kd"] * ps["xv_max"] * math.sqrt(ps["ps"])
+    assert qA == pytest.approx(PA - AT, rel=1e-11, abs=1e-13 * scale)
+    assert qB == pytest.approx(PB - BT, rel=1e-11, abs=1e-13 * scale)
