@@ -9,6 +9,7 @@ void hl_ode_init(hl_ode *o, int n, double rtol, double h_max)
 {
     memset(o, 0, sizeof *o);
     o->n = n;
+    o->n_err = n;
     o->rtol = rtol;
     for (int i = 0; i < HL_ODE_MAX; ++i) o->atol[i] = 1e-9;
     o->h_max = h_max;
@@ -196,11 +197,13 @@ static double rosw_step(hl_ode *o, hl_rhs f, void *m, double t, double hs, const
         double a = x[i], e = 0.0;
         for (int s = 0; s < 4; ++s) { a += RW_B[s] * k[s][i]; e += (RW_B[s] - RW_BH[s]) * k[s][i]; }
         xn[i] = a;
+        if (!isfinite(a)) return INFINITY;
+        if (i >= o->n_err) continue;
         const double r = e / (o->atol[i] + o->rtol * fmax(fabs(x[i]), fabs(a)));
-        if (!isfinite(r) || !isfinite(a)) return INFINITY;
+        if (!isfinite(r)) return INFINITY;
         err += r * r;
     }
-    return sqrt(err / n);
+    return sqrt(err / o->n_err);
 }
 
 static int advance_rosw(hl_ode *o, hl_rhs f, void *m, double t, double dt, double *x)
@@ -271,13 +274,15 @@ int hl_ode_advance(hl_ode *o, hl_rhs f, void *m, double t, double dt, double *x)
         double err = 0.0;
         int finite = 1;
         for (int i = 0; i < n; ++i) {
+            if (!isfinite(xn[i])) finite = 0;
+            if (i >= o->n_err) continue;   /* a quadrature: integrated, not controlled */
             const double e = hs * (-5.0 / 72.0 * k1[i] + 1.0 / 12.0 * k2[i] + 1.0 / 9.0 * k3[i] - 1.0 / 8.0 * k4[i]);
             const double sc = o->atol[i] + o->rtol * fmax(fabs(x[i]), fabs(xn[i]));
             const double r = e / sc;
-            if (!isfinite(r) || !isfinite(xn[i])) finite = 0;
+            if (!isfinite(r)) finite = 0;
             err += r * r;
         }
-        err = sqrt(err / n);
+        err = sqrt(err / o->n_err);
 
         if (finite && err <= 1.0) {
             t = last ? t_end : t + hs;

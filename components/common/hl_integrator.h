@@ -44,6 +44,11 @@ typedef struct {
     double h_min;            /* smallest sub-step before giving up [s]    */
     double h_fixed;          /* > 0: fixed-step RK4 with this sub-step    */
     int method;              /* HL_ODE_BS23 (default) or HL_ODE_ROSW      */
+    int n_err;               /* states in the error norm: the first n_err
+                                (hl_ode_init: all n); the ones after them are
+                                quadratures (e.g. work integrals): integrated
+                                with the same stages, not step-controlled, so
+                                they leave the other states' steps unchanged */
     /* memory (saved with the state) */
     double h;                /* next proposed sub-step [s]                */
     double n_steps, n_rejected, n_evals;  /* statistics (doubles: POD state); n_evals

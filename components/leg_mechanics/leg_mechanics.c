@@ -57,6 +57,10 @@
 enum { S_Q1, S_Q2, S_W1, S_W2, NS_FIXED,
        /* support rig only */
        S_YB = NS_FIXED, S_VB, S_ZT, NS };
+/* quadratures after the nx physical states (outside the error norm): the work of the
+ * inputs, its absolute value (the energy throughput, the scale of the balance), the
+ * energy dissipated */
+enum { Q_W_IN, Q_W_ABS, Q_W_DISS, NQ };
 
 static const double HL_PI = 3.14159265358979323846;
 
@@ -72,10 +76,13 @@ struct hl_core {
     double F[2];              /* inputs held over the step */
     double F_body;            /* support rig: external vertical force on the body, held over the step */
     int rig;                  /* support_rig */
+    int nx;                   /* physical states: NS_FIXED or NS; the NQ quadratures follow */
+    unsigned warned;          /* the energy-balance warning given: once per instance, not state */
     double r_min[2], r_max[2]; /* lever-arm range over each joint range (calculated parameters) */
     struct {
         double t;
-        double x[NS];
+        double x[NS + NQ];
+        double E0;            /* E_total at t0: the balance's reference */
         hl_ode ode;
     } st;
     char err[HL_ERRLEN];
@@ -126,6 +133,18 @@ static double limit_torque(const hl_core *c, const joint *jt, double q, double w
     return 0.0;
 }
 
+/* power lost in a joint limit: -(tau_lim + dV_lim/dq) w with V_lim = k pen^2 / 2, so
+ * dV_lim/dq = -k (q_lim - q) while penetrating: the damper's d w^2, or, where the
+ * one-sided law cuts the force to 0 (leaving the limit fast), the spring energy dropped */
+static double limit_loss(const hl_core *c, const joint *jt, double q, double w, double tau_lim)
+{
+    const double k = c->p[P_k_limit];
+    double dV = 0.0;
+    if (q < jt->q_min) dV = -k * (jt->q_min - q);
+    else if (q > jt->q_max) dV = -k * (jt->q_max - q);
+    return -(tau_lim + dV) * w;
+}
+
 static double limit_energy(const hl_core *c, const joint *jt, double q)
 {
     double pen = 0.0;
@@ -157,15 +176,20 @@ static void rhs(void *model, double t, const double *s, double *ds)
 {
     (void)t;
     const hl_core *c = model;
-    double B[3], cq[2], G[2], tau[2];
+    double B[3], cq[2], G[2], tau[2], P_in = 0.0, P_loss = 0.0;
     config k;
     configure(c, s, &k);
     dynamics(c, s, &k, B, cq, G);
     for (int i = 0; i < 2; ++i) {
-        const double q = s[S_Q1 + i], w = s[S_W1 + i];
-        tau[i] = c->F[i] * k.r[i] - c->j[i].damp * w + limit_torque(c, &c->j[i], q, w)
+        const double q = s[S_Q1 + i], w = s[S_W1 + i], tl = limit_torque(c, &c->j[i], q, w);
+        tau[i] = c->F[i] * k.r[i] - c->j[i].damp * w + tl
                  - cq[i] - G[i];
+        P_in += c->F[i] * k.r[i] * w;
+        P_loss += c->j[i].damp * w * w + limit_loss(c, &c->j[i], q, w, tl);
     }
+    ds[NS_FIXED + Q_W_IN] = P_in;
+    ds[NS_FIXED + Q_W_ABS] = fabs(P_in);
+    ds[NS_FIXED + Q_W_DISS] = P_loss;
     const double det = B[0] * B[2] - B[1] * B[1]; /* > 0: B is positive definite */
     ds[S_Q1] = s[S_W1];
     ds[S_Q2] = s[S_W2];
@@ -178,6 +202,7 @@ static void rhs(void *model, double t, const double *s, double *ds)
 typedef struct {
     double xf, yf, vxf, vyf;   /* foot position and velocity, world frame */
     double d, Fn, Ft, z_dot;   /* penetration, normal / tangential force on the foot, spring stretch rate */
+    double Fk;                 /* the normal law's spring part dV_contact/dd (Fn less its damping) */
     double F_stop;             /* slider end-stop force on the body */
 } rig_contact;
 
@@ -194,12 +219,15 @@ static void rig_forces(const hl_core *c, const double *s, const config *cf, rig_
     r->d = p[P_y_ground] - r->yf;
     const double dd = -r->vyf;
     double Fn = 0.0;
+    r->Fk = 0.0;
     if (r->d > 0.0) {
         if (p[P_hunt_crossley] != 0.0) {
             const double dref = p[P_d_ref_ground];
-            Fn = p[P_k_ground] * dref * pow(r->d / dref, p[P_n_ground]) * (1.0 + 1.5 * p[P_alpha_ground] * dd);
+            r->Fk = p[P_k_ground] * dref * pow(r->d / dref, p[P_n_ground]);
+            Fn = r->Fk * (1.0 + 1.5 * p[P_alpha_ground] * dd);
         } else {
-            Fn = p[P_k_ground] * r->d + p[P_c_ground] * dd;
+            r->Fk = p[P_k_ground] * r->d;
+            Fn = r->Fk + p[P_c_ground] * dd;
         }
         if (Fn < 0.0) Fn = 0.0;   /* never pulls */
     }
@@ -253,6 +281,22 @@ static double rig_total_mass(const double *p)
     return p[P_m_body] + p[P_m_femur] + p[P_m_tibia];
 }
 
+/* power lost in the rig's elements: the slider's damping, its end stops (as the joint
+ * limits), the normal contact's damping (Fn - dV_contact/dd) dd/dt, and the tangential
+ * element (damper and Coulomb slider): the foot's power Fc vx_foot less the stick spring's
+ * k_t z dz/dt */
+static double rig_loss(const hl_core *c, const double *s, const rig_contact *r)
+{
+    const double *p = c->p;
+    const double y = s[S_YB], v = s[S_VB], k = p[P_k_slider_stop];
+    double dV = 0.0;
+    if (y < p[P_y_body_min]) dV = -k * (p[P_y_body_min] - y);
+    else if (y > p[P_y_body_max]) dV = -k * (p[P_y_body_max] - y);
+    const double Fc = -r->Ft;
+    return p[P_c_slider] * v * v - (r->F_stop + dV) * v + (r->Fn - r->Fk) * (-r->vyf)
+           + Fc * r->vxf - p[P_k_ground_t] * s[S_ZT] * r->z_dot;
+}
+
 static void rhs_rig(void *model, double t, const double *s, double *ds)
 {
     (void)t;
@@ -271,11 +315,17 @@ static void rhs_rig(void *model, double t, const double *s, double *ds)
     const double M = rig_total_mass(p);
     double f[3];
     f[0] = r.Fn + c->F_body - p[P_c_slider] * s[S_VB] + r.F_stop - M * p[P_g] - c0;
+    double P_in = c->F_body * s[S_VB], P_loss = rig_loss(c, s, &r);
     for (int i = 0; i < 2; ++i) {
-        const double q = s[S_Q1 + i], w = s[S_W1 + i];
-        f[1 + i] = c->F[i] * k.r[i] - c->j[i].damp * w + limit_torque(c, &c->j[i], q, w)
+        const double q = s[S_Q1 + i], w = s[S_W1 + i], tl = limit_torque(c, &c->j[i], q, w);
+        f[1 + i] = c->F[i] * k.r[i] - c->j[i].damp * w + tl
                    - cq[i] - G[i];
+        P_in += c->F[i] * k.r[i] * w;
+        P_loss += c->j[i].damp * w * w + limit_loss(c, &c->j[i], q, w, tl);
     }
+    ds[NS + Q_W_IN] = P_in;
+    ds[NS + Q_W_ABS] = fabs(P_in);
+    ds[NS + Q_W_DISS] = P_loss;
     f[1] += jy1 * r.Fn + jx1 * r.Ft;
     f[2] += jy2 * r.Fn + jx2 * r.Ft;
     /* Cholesky of [M B01 B02; B01 B0 B1; B02 B1 B2] */
@@ -365,6 +415,25 @@ static void outputs(const hl_core *c, double *y)
     y[Y_lever_hip_max] = c->r_max[0];
     y[Y_lever_knee_min] = c->r_min[1];
     y[Y_lever_knee_max] = c->r_max[1];
+    const double *wq = s + c->nx;
+    y[Y_W_in] = wq[Q_W_IN];
+    y[Y_W_diss] = wq[Q_W_DISS];
+    y[Y_E_balance] = y[Y_E_total] - c->st.E0 - wq[Q_W_IN] + wq[Q_W_DISS];
+}
+
+/* plausibility: the energy balance closes to energy_tol of the energy throughput (plus
+ * energy_atol); else a warning, once, naming the residual and the bound */
+static int check_energy(hl_core *c, double t, const double *y)
+{
+    const double *wq = c->st.x + c->nx, *p = c->p;
+    const double bound = p[P_energy_tol] * (wq[Q_W_ABS] + wq[Q_W_DISS]) + p[P_energy_atol];
+    if (!(fabs(y[Y_E_balance]) > bound)) return HL_OK;
+    return hl_warn_once(&c->warned, 1u, c->err, sizeof c->err,
+                        "energy balance does not close at t = %.6g s: E_balance = E_total - E_total(t0) - W_in "
+                        "+ W_diss = %.4g J, beyond energy_tol (|W_in| + W_diss) + energy_atol = %.4g J "
+                        "(energy_tol = %g, throughput %.4g J): the integration is not accurate enough for "
+                        "this motion (solver_rtol = %g)", t, y[Y_E_balance], bound, p[P_energy_tol],
+                        wq[Q_W_ABS] + wq[Q_W_DISS], p[P_solver_rtol]) ? HL_WARN : HL_OK;
 }
 
 HL_STANDARD_API
@@ -451,7 +520,9 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
     memcpy(c->j, j, sizeof c->j);
     c->rig = rig;
     for (int i = 0; i < 2; ++i) lever_range(&c->j[i], &c->r_min[i], &c->r_max[i]); /* once: 2001 samples */
-    hl_ode_init(&c->st.ode, rig ? NS : NS_FIXED, p[P_solver_rtol], p[P_solver_h_max]);
+    c->nx = rig ? NS : NS_FIXED;
+    hl_ode_init(&c->st.ode, c->nx + NQ, p[P_solver_rtol], p[P_solver_h_max]);
+    c->st.ode.n_err = c->nx;   /* the work integrals ride along, outside the error norm */
     c->st.ode.atol[S_Q1] = c->st.ode.atol[S_Q2] = 1e-9;
     c->st.ode.atol[S_W1] = c->st.ode.atol[S_W2] = 1e-8;
     if (rig) {
@@ -465,6 +536,9 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
     c->st.x[S_Q2] = p[P_q_knee_start];
     c->st.x[S_W1] = p[P_dq_hip_start];
     c->st.x[S_W2] = p[P_dq_knee_start];
+    double y[NY];
+    outputs(c, y);
+    c->st.E0 = y[Y_E_total];
     return c;
 }
 
@@ -495,5 +569,6 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     }
     c->st.t = t + h;
     outputs(c, y);
-    return HL_OK;
+    c->err[0] = '\0';
+    return check_energy(c, t + h, y);
 }

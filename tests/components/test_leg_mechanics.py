@@ -214,3 +214,60 @@ def test_non_finite_force_is_fmi2Error(raw_fmu, value):
     assert f.step(1e-3) == FMI_ERROR
     msg = [m for s, m in f.log if s == FMI_ERROR][-1]
     assert "input F_knee" in msg and "not finite" in msg
+
+
+# ---- plausibility: the energy balance E_total - E_total(t0) = W_in - W_diss ----
+
+def _forced_into_the_limits(raw_fmu, extra, instance, h=1e-3):
+    """Cylinder forces that swing both joints into both limits and back (4 s)."""
+    leg = raw_fmu(M, {"q_hip_start": 0.5, "q_knee_start": -0.8, **extra}, instance=instance)
+    rows = []
+    for Fh, Fk in ((3000.0, 0.0), (-3000.0, 0.0), (0.0, 3000.0), (0.0, -3000.0)):
+        leg.set("F_hip", Fh)
+        leg.set("F_knee", Fk)
+        for _ in range(int(round(1.0 / h))):
+            assert leg.step(h) in (0, 1)
+            rows.append([leg.t, Fh, Fk, *leg.get("v_hip", "v_knee", "W_in", "W_diss", "E_balance", "E_total")])
+    return leg, np.array(rows)
+
+
+def test_energy_balance_closes_and_its_work_is_the_input_power_integrated(raw_fmu):
+    """Both joints driven into both limits (the stiff, dissipative part of the model): the
+    residual stays below 1e-4 of the energy that went through (the integrator's error in
+    energy at rtol 1e-8); W_in equals the integral of F_hip v_hip + F_knee v_knee from the
+    outputs (trapezoid at 0.1 ms, written here: to 1e-4); W_diss never decreases; no warning."""
+    leg, r = _forced_into_the_limits(raw_fmu, {}, "bal", h=1e-4)
+    t, Fh, Fk, vh, vk, W_in, W_diss, E_bal = r[:, :8].T
+    # over step k the forces of row k are held: F_k (v_k-1 + v_k) / 2 h
+    dW = (Fh[1:] * (vh[1:] + vh[:-1]) + Fk[1:] * (vk[1:] + vk[:-1])) * 0.5 * np.diff(t)
+    W_trap = np.concatenate([[0.0], np.cumsum(dW)]) + W_in[0]
+    assert np.max(np.abs(W_in - W_trap)) < 1e-4 * np.max(np.abs(W_in))
+    assert np.all(np.diff(W_diss) >= -1e-12) and W_diss[-1] > 100.0   # the limits took hundreds of J
+    throughput = np.sum(np.abs(np.diff(W_in))) + W_diss[-1]
+    assert np.max(np.abs(E_bal)) < 1e-4 * throughput
+    assert not [m for s, m in leg.log if s == 1], leg.log
+
+
+def test_energy_balance_that_does_not_close_is_one_fmi2Warning(raw_fmu):
+    """The same motion with a far too loose integrator (rtol 1e-2, 10 ms sub-steps allowed):
+    the residual exceeds energy_tol of the throughput; one fmi2Warning naming E_balance,
+    the bound and solver_rtol; the run goes on."""
+    leg, r = _forced_into_the_limits(raw_fmu, {"solver_rtol": 1e-2, "solver_h_max": 1e-2}, "loose")
+    warns = [m for s, m in leg.log if s == 1]
+    assert len(warns) == 1, leg.log
+    assert "energy balance does not close" in warns[0] and "E_balance" in warns[0]
+    assert "energy_tol" in warns[0] and "solver_rtol = 0.01" in warns[0]
+    assert r[-1, 0] == pytest.approx(4.0)
+
+
+def test_energy_balance_closes_on_the_support_rig(raw_fmu):
+    """support_rig: the leg dropped onto rigid ground (slider, contact, friction all in the
+    balance): the residual stays below 1e-4 of the energy dissipated; nothing is put in
+    (no cylinder force, no F_body), so W_in = 0 and E_total falls by W_diss."""
+    leg = raw_fmu(M, {"support_rig": True, "q_hip_start": 0.3, "q_knee_start": -0.6}, instance="rig")
+    r = leg.run({}, 1.0, 2.5e-4, record=("W_in", "W_diss", "E_balance", "E_total", "contact"))
+    W_in, W_diss, E_bal, E, contact = r[:, 1:].T
+    assert np.max(contact) == 1.0 and W_diss[-1] > 1.0
+    assert np.all(W_in == 0.0)
+    assert np.max(np.abs(E_bal)) < 1e-4 * W_diss[-1]
+    assert not [m for s, m in leg.log if s == 1], leg.log
