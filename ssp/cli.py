@@ -125,16 +125,18 @@ def _experiment_line(o, found, width: int) -> str:
 
 
 def _master_options(args, master: str | None) -> dict | None:
-    """--rtol/--atol (iterative, adaptive), --min-step/--max-step (adaptive); None after
-    printing the reason when one was given for a master that does not use it."""
-    opts = {"rtol": args.rtol, "atol": args.atol, "min_step": args.min_step, "max_step": args.max_step}
+    """--rtol/--atol (iterative, adaptive), --min-step/--max-step/--coupling (adaptive); None
+    after printing the reason when one was given for a master that does not use it."""
+    opts = {"rtol": args.rtol, "atol": args.atol, "min_step": args.min_step, "max_step": args.max_step,
+            "coupling": args.coupling}
     from .master import options_for
     if master is not None:
         unused = [k for k, v in opts.items() if v is not None and k not in options_for(master, opts)]
         if unused:
             flags = ", ".join("--" + k.replace("_", "-") for k in unused)
             print(f"hydroleg: {flags} do(es) not apply to --master {master} "
-                  "(--rtol/--atol: iterative, adaptive; --min-step/--max-step: adaptive)", file=sys.stderr)
+                  "(--rtol/--atol: iterative, adaptive; --min-step/--max-step: adaptive, ecco; "
+                  "--coupling: adaptive)", file=sys.stderr)
             return None
     return {k: v for k, v in opts.items() if v is not None}
 
@@ -257,7 +259,8 @@ def cmd_simulate(args) -> int:
     if args.master == "adaptive":
         st = result.stats
         print(f"adaptive: {st['accepted']} steps accepted, {st['rejected']} rejected; above tolerance: "
-              f"{st['forced']} at min_step, {st['stalled']} stalled; step {st['h_min']:.3g} .. {st['h_max']:.3g} s"
+              f"{st['forced']} at min_step, {st['stalled']} stalled; step {st['h_min']:.3g} .. {st['h_max']:.3g} s; "
+              f"{st['coupling']} passes"
               + (f"; limited by {', '.join(st['limiting'])}" if st.get("limiting") else ""))
     if args.master == "ecco":
         st = result.stats
@@ -356,6 +359,9 @@ def _add_tolerance_options(p) -> None:
                    help="adaptive: smallest macro step [s] (default: step / 1000)")
     p.add_argument("--max-step", dest="max_step", type=float, default=None,
                    help="adaptive: largest macro step [s], at most --step (default: --step)")
+    p.add_argument("--coupling", choices=("gauss-seidel", "jacobi"), default=None,
+                   help="adaptive: the passes of its step doubling (default gauss-seidel; jacobi: "
+                        "before, and on a system with an algebraic loop)")
 
 
 def _add_trust_options(p) -> None:

@@ -66,6 +66,7 @@ class Iter(ctypes.Structure):
 class Adapt(ctypes.Structure):
     """hl_adapt: the adaptive master's communication interval (hl_master.c)."""
     _fields_ = [("n_err", ctypes.c_long), ("err_slots", ctypes.c_void_p), ("n_out", ctypes.c_long),
+                ("gauss_seidel", ctypes.c_int), ("hold_off", ctypes.c_long), ("n_hold", ctypes.c_long),
                 ("rtol", ctypes.c_double), ("atol", ctypes.c_double), ("hmin", ctypes.c_double),
                 ("hmax", ctypes.c_double), ("peak", ctypes.c_void_p), ("y_t", ctypes.c_void_p),
                 ("y_big", ctypes.c_void_p), ("e", ctypes.c_void_p), ("states", ctypes.c_void_p),
@@ -206,11 +207,12 @@ def prepare(units, mults, signals, mode, rec, perm, every, slow: bool, hold: tup
     return Kernel(lib, units, mults, signals, mode, rec, perm, every, hold, in_idx)
 
 
-def prepare_step(units, signals, mode: str, in_idx=None):
+def prepare_step(units, signals, mode: str, in_idx=None, hold: tuple[int, int] = (0, 0)):
     """A kernel for single unrecorded steps (kern.run(t, h, 0, 1, 0)): the adaptive master's
-    Jacobi attempts and the iterative master's passes; None where prepare would give none."""
+    passes (Gauss-Seidel, ``hold`` its delay lines' copy as prepare's, or Jacobi) and the
+    iterative master's; None where prepare would give none."""
     return prepare(units, [1] * len(units), signals, mode, np.zeros((1, 1)), np.zeros(0, dtype=np.intp),
-                   1 << 62, slow=False, in_idx=in_idx)
+                   1 << 62, slow=False, hold=hold, in_idx=in_idx)
 
 
 def time_unit(fmu, in_vr, in_buf, out_vr, out_buf, series: np.ndarray, n_steps: int, h: float) -> float:
@@ -299,7 +301,8 @@ def prepare_iterate(kern: Kernel | None, x_slots, peak, rtol, atol, max_iteratio
 
 class AdaptiveStep(_KeptStates):
     """The adaptive master's communication interval in C (hl_adaptive_step) over the units and
-    signals of a single-step Jacobi kernel (prepare_step): ``step(t, t_next)`` makes the
+    signals of a single-step kernel (prepare_step; its mode, Gauss-Seidel with its delay lines'
+    copy or Jacobi, is that of the passes): ``step(t, t_next)`` makes the
     error-controlled macro steps from t to t_next (step doubling, rollback, the controller,
     whose proposal H is carried from interval to interval); the states are kept between steps
     (fmi2GetFMUstate overwrites them) until ``free``.  ``peak`` (the largest |y| of each
@@ -309,8 +312,8 @@ class AdaptiveStep(_KeptStates):
 
     def __init__(self, kern: Kernel, err_slots: np.ndarray, n_out: int, peak: np.ndarray, rtol: float,
                  atol: float, min_step: float, max_step: float):
-        if kern.mode != MODES["jacobi"]:
-            raise ValueError("kernel: the adaptive step runs on a Jacobi step kernel")
+        if kern.mode not in (MODES["jacobi"], MODES["gauss-seidel"]):
+            raise ValueError("kernel: the adaptive step runs on a Jacobi or Gauss-Seidel step kernel")
         if not (peak.dtype == np.float64 and peak.flags.c_contiguous and len(peak) == len(err_slots)):
             raise ValueError("kernel: peak must be a C-contiguous float64 array, one per coupling signal")
         n = len(err_slots)
@@ -322,6 +325,8 @@ class AdaptiveStep(_KeptStates):
         self.states = (ctypes.c_void_p * len(kern.units))()
         ad = self.ad = Adapt()
         ad.n_err, ad.err_slots, ad.n_out = n, self.err_slots.ctypes.data, n_out
+        ad.gauss_seidel = int(kern.mode == MODES["gauss-seidel"])
+        ad.hold_off, ad.n_hold = kern.hold_off, kern.n_hold
         ad.rtol, ad.atol, ad.hmin, ad.hmax = rtol, atol, min_step, max_step
         ad.peak, ad.y_t, ad.y_big, ad.e = (a.ctypes.data for a in (peak, self.y_t, self.y_big, self.e))
         ad.states = ctypes.addressof(self.states)
@@ -341,8 +346,8 @@ class AdaptiveStep(_KeptStates):
 
 def prepare_adaptive(kern: Kernel | None, err_slots, n_out, peak, rtol, atol, min_step,
                      max_step) -> AdaptiveStep | None:
-    """The adaptive master's communication interval in C over ``kern`` (prepare_step's, Jacobi),
-    or None without one; ``n_out``: the length of the out region (signals[:n_out])."""
+    """The adaptive master's communication interval in C over ``kern`` (prepare_step's, Gauss-Seidel
+    or Jacobi), or None without one; ``n_out``: the length of the out region (signals[:n_out])."""
     if kern is None:
         return None
     return AdaptiveStep(kern, err_slots, n_out, peak, rtol, atol, min_step, max_step)

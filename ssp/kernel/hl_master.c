@@ -13,7 +13,7 @@
  * (hl_fail); the Python side turns that into the same CosimError.
  * Pure C, no globals, no Python: one call runs steps [k0, k1).  Also the iterative master's
  * macro step (hl_iterate_step) and the adaptive master's communication interval
- * (hl_adaptive_step), over the same Gauss-Seidel / Jacobi pass code.
+ * (hl_adaptive_step, Gauss-Seidel or Jacobi passes), over the same Gauss-Seidel / Jacobi pass code.
  */
 #include <math.h>
 #include <stddef.h>
@@ -385,6 +385,10 @@ typedef struct {
     long n_err;              /* the coupling signals (connected Real outputs)              */
     const long *err_slots;   /* their slots in signals                                     */
     long n_out;              /* the out region: signals[0 .. n_out)                        */
+    int gauss_seidel;        /* the passes: 1 Gauss-Seidel (the units in their order, each with
+                                its predecessors' new outputs), 0 Jacobi                     */
+    long hold_off, n_hold;   /* Gauss-Seidel: the delay lines' copy of the outputs at the start
+                                of each pass, signals[hold_off ..] (n_hold 0: none)          */
     double rtol, atol, hmin, hmax;
     double *peak;            /* n_err: largest |y| at accepted points so far, updated       */
     double *y_t;             /* n_out: the out region at the start of a macro step (work)  */
@@ -443,13 +447,22 @@ static void ctl_accept(hl_adapt *ad, double err, double hh, int land)
     ad->H = H_new;
 }
 
-/* One Jacobi pass of the estimate: 0 (*ok: all outputs finite), or 1 with *fail filled. */
+/* One pass of the estimate from t over h, Gauss-Seidel (as the Gauss-Seidel master's step: the
+ * delay lines' copy of the outputs at t, then the units in turn; it stops after the first unit
+ * with a non-finite output) or Jacobi: 0 (*ok: all outputs finite), or 1 with *fail filled. */
 static int ad_pass(hl_unit *units, long n_units, double *signals, double t, double h, hl_adapt *ad,
                    int *ok, hl_fail *fail)
 {
     ad->do_steps += n_units;
     *ok = 1;
-    if (!jacobi_pass(units, n_units, signals, t, h, 0, 0, fail)) return 0;
+    int failed;
+    if (ad->gauss_seidel) {
+        if (ad->n_hold) memcpy(signals + ad->hold_off, signals, (size_t)ad->n_hold * sizeof(double));
+        failed = gauss_seidel_pass(units, 0, n_units, signals, t, h, 0, fail);
+    } else {
+        failed = jacobi_pass(units, n_units, signals, t, h, 0, 0, fail);
+    }
+    if (!failed) return 0;
     if (fail->function == FAIL_NON_FINITE) { fail->unit = -1; *ok = 0; return 0; }
     ad->fail_t = t; ad->fail_h = h; ad->status = AD_FAIL_FMI;
     return 1;

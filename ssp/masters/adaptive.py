@@ -1,16 +1,20 @@
-"""Adaptive: error-controlled Jacobi macro steps with rejection and rollback
-(fmi2GetFMUstate / fmi2SetFMUstate) between the communication points.
+"""Adaptive: error-controlled macro steps with rejection and rollback (fmi2GetFMUstate /
+fmi2SetFMUstate) between the communication points.
 
-Step doubling: from the states saved at t, one Jacobi step of H (outputs y_H), roll back,
-two Jacobi steps of H/2 (outputs y_H/2, kept if accepted).  Error over the connected Real
-outputs (the coupling signals):
+Step doubling: from the states saved at t, one pass of H (outputs y_H), roll back, two passes
+of H/2 (outputs y_H/2, kept if accepted).  A pass is a Gauss-Seidel step (``coupling``
+"gauss-seidel", the default: the FMUs in the Gauss-Seidel master's order, each with its
+predecessors' new outputs, the delay lines read at the start of the pass, as that master's
+step) or a Jacobi step (``coupling`` "jacobi"; the default too on a system with an algebraic
+loop, which no order can step).  Error over the connected Real outputs (the coupling signals):
     err = max_i |y_H,i - y_H/2,i| / (atol + rtol max(|y_H/2,i|, peak_i)),
 peak_i the largest |y_i| at accepted points so far.  err <= 1 accepts; else the FMUs are
 rolled back to t and H shrinks (step_control.py).  No macro step crosses a communication
 point.  See docs/masters.md for the forced and stalled steps and the transmission lines.
 
 A non-finite output in any of the three passes makes the estimate non-finite (rejected; at
-min_step a CosimError) and skips the passes after it.
+min_step a CosimError) and skips the passes after it (a Gauss-Seidel pass stops after the unit
+that gave it).
 
 Where the passes run in C (ssp/kernel) the whole communication interval does (hl_master.c,
 hl_adaptive_step: the states, the three passes, the error, the controller's arithmetic, the
@@ -28,6 +32,7 @@ import numpy as np
 from .. import kernel as _kernel
 from .base import Algorithm, Execution
 from .errors import CosimError
+from .gauss_seidel import algebraic_loop_error
 from .io import SavedStates
 from .layout import REAL
 from .step_control import StepController
@@ -35,6 +40,8 @@ from .step_control import StepController
 # communication points a fixed-delay transmission line keeps (HL_LINE_HIST, components/common/hl_line.h)
 LINE_HISTORY = 128
 LINE_MIN_STEP_DIV = 32   # the smallest step on line systems: T_line / 32
+COUPLINGS = ("gauss-seidel", "jacobi")   # the passes (option ``coupling``)
+_COUPLING_ALIASES = {"gs": "gauss-seidel", "gaussseidel": "gauss-seidel"}
 
 
 def line_delays(sim, max_step: float) -> dict[str, float]:
@@ -56,12 +63,23 @@ def line_delays(sim, max_step: float) -> dict[str, float]:
 
 class Adaptive(Algorithm):
     name = "adaptive"
-    OPTIONS = ("rtol", "atol", "min_step", "max_step")
+    OPTIONS = ("rtol", "atol", "min_step", "max_step", "coupling")
     TOLERANCES = (1e-3, 1e-6)
     NEEDS_STATES = True
     ROWS_ARE_STEPS = False   # macro steps between the rows
     C_STEP = True            # the whole interval in C where the passes run in C (False: the
                              # passes only, the control in Python; for measurements)
+    DEFAULT_COUPLING = "gauss-seidel"
+
+    # Gauss-Seidel passes: the units in Simulation.topological_order (or ``order``), the
+    # delay lines reading the layout's held copy of the outputs at the start of the pass
+    @property
+    def TOPOLOGICAL_ORDER(self) -> bool:   # noqa: N802 -- Algorithm's flag, per run here
+        return self.coupling == "gauss-seidel"
+
+    @property
+    def HOLDS_DELAY_LINES(self) -> bool:   # noqa: N802
+        return self.coupling == "gauss-seidel"
 
     def check(self) -> None:
         o, step_size = self.options, self.grid.h
@@ -88,6 +106,23 @@ class Adaptive(Algorithm):
                              f"{LINE_HISTORY - 1} FMU steps (half steps of the adaptive master) within its delay")
         self.min_step, self.max_step = min_step, max_step
         super().check()
+        self.coupling = self._coupling()
+
+    def _coupling(self) -> str:
+        """The passes, from the option ``coupling`` (default DEFAULT_COUPLING; Jacobi where an
+        algebraic loop leaves no Gauss-Seidel order, which an explicit "gauss-seidel" refuses)."""
+        c = self.options.coupling
+        if c is None:
+            return "jacobi" if self.DEFAULT_COUPLING == "jacobi" or self.sim.algebraic_loops() else "gauss-seidel"
+        name = str(c).lower().replace("_", "-")
+        name = _COUPLING_ALIASES.get(name, name)
+        if name not in COUPLINGS:
+            raise ValueError(f"{self.name} master: coupling must be one of {', '.join(COUPLINGS)}, got {c!r}")
+        err = name == "gauss-seidel" and algebraic_loop_error(self.sim, f"{self.name} master, coupling gauss-seidel",
+                                                              "coupling 'jacobi' (or --master iterative)")
+        if err:
+            raise err
+        return name
 
     def parameter_overrides(self) -> dict[str, dict[str, object]]:
         return {name: {"T_line": T} for name, T in self.line_delay.items()}
@@ -107,7 +142,7 @@ class Adaptive(Algorithm):
         o = self.options
         self.st = {"accepted": 0, "rejected": 0, "forced": 0, "stalled": 0, "do_steps": 0,
                    "h_min": math.inf, "h_max": 0.0, "rtol": o.rtol, "atol": o.atol,
-                   "min_step": self.min_step, "max_step": self.max_step,
+                   "min_step": self.min_step, "max_step": self.max_step, "coupling": self.coupling,
                    "line_delay": min(self.line_delay.values()) if self.line_delay else None}
 
     def initialize(self, t0: float) -> None:
@@ -116,9 +151,11 @@ class Adaptive(Algorithm):
         self.y_t = self.out_region.copy()
         self.states = SavedStates(ex.units, ex.failures)
         self.control = StepController(self.min_step, self.max_step)
-        # the Jacobi step in C (ssp/kernel: the same calls, order and arithmetic) when it can
+        # the pass in C (ssp/kernel: the same calls, order and arithmetic) when it can
+        layout = ex.layout
         self.kernel = (None if any(u.ports.slow for u in ex.units)
-                       else _kernel.prepare_step(ex.units, ex.layout.signals, "jacobi"))
+                       else _kernel.prepare_step(ex.units, layout.signals, self.coupling,
+                                                 hold=(layout.hold_off, layout.n_hold)))
         o = self.options
         self.c_step = (_kernel.prepare_adaptive(self.kernel, self.err_idx, len(self.out_region), self.peak,
                                                 o.rtol, o.atol, self.min_step, self.max_step)
@@ -206,23 +243,49 @@ class Adaptive(Algorithm):
         return err, e, math.isfinite(err), y_half
 
     def _pass(self, t: float, hh: float) -> bool:
-        """One Jacobi pass of an estimate, counted; whether all its Real outputs are finite."""
+        """One pass of an estimate (Gauss-Seidel or Jacobi), counted; whether all its Real
+        outputs are finite."""
         self.st["do_steps"] += len(self.ex.units)
+        if self.coupling == "gauss-seidel":
+            return self._gauss_seidel(t, hh)
         return self._jacobi(t, hh) and (self.kernel is not None
                                         or bool(np.isfinite(self.out_region[self.real_out]).all()))
+
+    def _c_pass(self, t: float, hh: float) -> bool:
+        """One step of the C kernel (its mode); False when it stopped at a non-finite output."""
+        ex = self.ex
+        _, fail = self.kernel.run(t, hh, 0, 1, 0)
+        if fail.unit >= 0:
+            err = ex.failures.kernel(fail, ex.units, t, hh, nonfinite=False)
+            if err is not None:
+                raise err
+            return False
+        return True
+
+    def _gauss_seidel(self, t: float, hh: float) -> bool:
+        """One Gauss-Seidel step, the Gauss-Seidel master's: the delay lines' copy of the outputs
+        at t, then each unit in turn gets its inputs, steps and publishes its outputs; False
+        when a unit's Real output is not finite (the units after it are not stepped, as in C)."""
+        if self.kernel is not None:
+            return self._c_pass(t, hh)
+        io, layout = self.ex.io, self.ex.layout
+        if layout.n_hold:
+            layout.signals[layout.hold_off:] = layout.out_region
+        for u in self.ex.units:
+            io.set_inputs(u, t)
+            io.do_step(u, t, hh)
+            io.get_outputs(u, t + hh, check_finite=False)
+            p = u.ports
+            if p.n_real_out and p.out_view.dot(p.out_zero) != 0.0:   # nan: an output is not finite
+                return False
+        return True
 
     def _jacobi(self, t: float, hh: float) -> bool:
         """One Jacobi step; False when the C pass stopped at a non-finite output, True otherwise
         (the Python pass reads every output: the caller judges their finiteness)."""
         ex = self.ex
         if self.kernel is not None:
-            _, fail = self.kernel.run(t, hh, 0, 1, 0)
-            if fail.unit >= 0:
-                err = ex.failures.kernel(fail, ex.units, t, hh, nonfinite=False)
-                if err is not None:
-                    raise err
-                return False
-            return True
+            return self._c_pass(t, hh)
         for u in ex.units:
             ex.io.set_inputs(u, t)
         for u in ex.units:

@@ -63,6 +63,7 @@ class Options:
     min_step: float | None = None
     max_step: float | None = None
     multipliers: dict[str, int] = field(default_factory=dict)   # every component's
+    coupling: str | None = None     # the adaptive master's passes: "gauss-seidel" | "jacobi"
 
 
 @dataclass
@@ -79,7 +80,8 @@ class Execution:
 
 class Algorithm(ABC):
     name = ""                        # its name in the registry (masters/__init__.py)
-    OPTIONS: tuple[str, ...] = ()    # the options of run() it reads among rtol, atol, min_step, max_step
+    OPTIONS: tuple[str, ...] = ()    # the options of run() it reads among rtol, atol, min_step, max_step,
+                                     # coupling
     TOLERANCES = (1e-8, 1e-10)       # defaults of rtol, atol
     NEEDS_STATES = False             # rolls back: fmi2GetFMUstate / fmi2SetFMUstate
     TOPOLOGICAL_ORDER = False        # steps the FMUs in Simulation.topological_order (else SSD order)
@@ -96,6 +98,8 @@ class Algorithm(ABC):
         o = self.options
         if "min_step" not in self.OPTIONS and (o.min_step is not None or o.max_step is not None):
             raise ValueError(f"min_step / max_step apply to the adaptive master, not to {self.name!r}")
+        if "coupling" not in self.OPTIONS and o.coupling is not None:
+            raise ValueError(f"coupling applies to the adaptive master, not to {self.name!r}")
         if self.NEEDS_STATES:
             lacking = [u.name for u in self.sim.units if not u.md.coSimulation.canGetAndSetFMUstate]
             if lacking:

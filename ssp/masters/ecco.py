@@ -32,6 +32,8 @@ class Ecco(Adaptive):
     TOLERANCES = (1e-2, 1e-6)   # rtol of the energy level per step, atol [J]
     NEEDS_STATES = False
     C_STEP = False              # its own macro step (below), over the Jacobi passes in C
+    OPTIONS = ("rtol", "atol", "min_step", "max_step")   # no ``coupling``: Jacobi steps, as libcosim's
+    DEFAULT_COUPLING = "jacobi"
 
     def check(self) -> None:
         super().check()

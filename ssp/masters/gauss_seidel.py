@@ -13,6 +13,19 @@ from .errors import AlgebraicLoopError
 from .fixed_step import FixedStep
 
 
+def algebraic_loop_error(sim, who: str = "gauss-seidel", instead: str = "--master iterative (fixed point) "
+                         "or jacobi") -> AlgebraicLoopError | None:
+    """The error for a system with an algebraic loop, which no sequential order can step
+    (``who``: the master, ``instead``: what to use); None without one."""
+    loops = sim.algebraic_loops()
+    if not loops:
+        return None
+    desc = "; ".join(" -> ".join(f"'{c}'" for c in lp + lp[:1]) for lp in loops)
+    return AlgebraicLoopError(
+        f"{who}: algebraic loop (direct feedthrough declared in every FMU of the "
+        f"cycle) through components {desc}: a sequential master cannot order it; use {instead}", loops)
+
+
 class GaussSeidel(FixedStep):
     name = "gauss-seidel"
     TOPOLOGICAL_ORDER = True
@@ -20,13 +33,9 @@ class GaussSeidel(FixedStep):
 
     def check(self) -> None:
         super().check()
-        loops = self.sim.algebraic_loops()
-        if loops:
-            desc = "; ".join(" -> ".join(f"'{c}'" for c in lp + lp[:1]) for lp in loops)
-            raise AlgebraicLoopError(
-                f"gauss-seidel: algebraic loop (direct feedthrough declared in every FMU of the "
-                f"cycle) through components {desc}: a sequential master cannot order it; use "
-                f"--master iterative (fixed point) or jacobi", loops)
+        err = algebraic_loop_error(self.sim)
+        if err is not None:
+            raise err
 
     def do_step(self, t: float, h: float) -> float:
         io, layout = self.ex.io, self.ex.layout

@@ -155,13 +155,15 @@ class Simulation:
             multipliers: dict[str, int] | None = None, rtol: float | None = None,
             atol: float | None = None, max_iterations: int = 30, min_step: float | None = None,
             max_step: float | None = None, keep: bool = False,
-            energy_tol: float = energy.DEFAULT_TOL, strict: bool = False) -> Result:
+            energy_tol: float = energy.DEFAULT_TOL, strict: bool = False,
+            coupling: str | None = None) -> Result:
         """Co-simulation from ``start_time`` to ``stop_time``, recorded every ``step_size`` (the
         communication step; the adaptive master's output interval and grid), by ``master``, one
         of MASTERS.  ``order``: the order of the FMUs (Gauss-Seidel, iterative: default
         topological_order); ``multipliers``: multirate's per-component factors (default their
         org.hydroleg.multirate annotation); rtol, atol (iterative, adaptive), max_iterations
-        (iterative), min_step, max_step (adaptive).  What each master does, its options, its
+        (iterative), min_step, max_step, coupling (adaptive: its passes, "gauss-seidel", the
+        default, or "jacobi").  What each master does, its options, its
         defaults and its statistics (Result.stats): docs/masters.md.  ``keep``: after a run that
         succeeded, reset the instances (fmi2Reset) and keep them, libraries loaded, for the next
         run of this Simulation (same results, bit for bit; a failed run frees them; ``close``
@@ -170,7 +172,7 @@ class Simulation:
         Result.plausibility (ssp/masters/plausibility.py); ``strict``: a plausibility warning
         stops the run (CosimError at the next recorded row)."""
         alg = self._algorithm(master, start_time, stop_time, step_size, multipliers,
-                              Options(rtol, atol, max_iterations, min_step, max_step))
+                              Options(rtol, atol, max_iterations, min_step, max_step, coupling=coupling))
         grid = alg.grid
         units = self._run_units(alg, order)
         layout = SignalLayout.build(self, held_delay_lines=alg.HOLDS_DELAY_LINES)
@@ -246,9 +248,9 @@ def simulate_ssp(path, stop_time: float | None = None, step_size: float | None =
                  multipliers: dict[str, int] | None = None, rtol: float | None = None,
                  atol: float | None = None, min_step: float | None = None,
                  max_step: float | None = None, energy_tol: float = energy.DEFAULT_TOL,
-                 strict: bool = False) -> Result:
+                 strict: bool = False, coupling: str | None = None) -> Result:
     """Extract ``path`` (.ssp), read the SSD, run the co-simulation, optionally write CSV.
-    rtol, atol (iterative, adaptive), min_step, max_step (adaptive): see Simulation.run."""
+    rtol, atol (iterative, adaptive), min_step, max_step, coupling (adaptive): see Simulation.run."""
     with open_ssp(path) as folder:
         system = read_ssd(folder)
         de = system.default_experiment
@@ -265,7 +267,7 @@ def simulate_ssp(path, stop_time: float | None = None, step_size: float | None =
         sim = Simulation(system, parameters=parameters, logger=logger)
         result = sim.run(stop_time, step_size, master=master, start_time=start_time, multipliers=multipliers,
                          rtol=rtol, atol=atol, min_step=min_step, max_step=max_step,
-                         energy_tol=energy_tol, strict=strict)
+                         energy_tol=energy_tol, strict=strict, coupling=coupling)
     if out_csv is not None:
         result.to_csv(out_csv)
     return result

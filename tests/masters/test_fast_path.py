@@ -86,17 +86,20 @@ def python_master():
 
 
 @pytest.mark.filterwarnings("ignore:adaptive master:RuntimeWarning")
-@pytest.mark.parametrize("master", ["jacobi", "gauss-seidel", "multirate", "adaptive", "iterative"])
+@pytest.mark.parametrize("master", ["jacobi", "gauss-seidel", "multirate", "adaptive", "adaptive/jacobi",
+                                    "iterative"])
 @pytest.mark.parametrize("name,stop,step", [("hdu-compensation", 0.05, 1e-3), ("leg-position", 0.12, 2.5e-4)])
 def test_c_hot_loop_is_bit_identical_to_the_python_loop(request, master, name, stop, step):
-    """(adaptive: its whole communication interval in C, hl_adaptive_step; iterative: its
-    whole macro step in C, hl_iterate_step)"""
+    """(adaptive: its whole communication interval in C, hl_adaptive_step, with Gauss-Seidel
+    passes, its default, or Jacobi passes; iterative: its whole macro step in C, hl_iterate_step)"""
     from hydroleg.ssp import kernel
+    master, _, coupling = master.partition("/")
+    kw = {"coupling": coupling} if coupling else {}
     assert kernel.library() is not None      # a C compiler is part of the build environment
-    fast = simulate_ssp(str(packing.ssp_path(name)), stop, step, master=master)
+    fast = simulate_ssp(str(packing.ssp_path(name)), stop, step, master=master, **kw)
     request.getfixturevalue("python_master")
     assert kernel.library() is None
-    slow = simulate_ssp(str(packing.ssp_path(name)), stop, step, master=master)
+    slow = simulate_ssp(str(packing.ssp_path(name)), stop, step, master=master, **kw)
     assert fast.columns == slow.columns
     assert np.array_equal(np.asarray(fast.data), np.asarray(slow.data))
     assert np.array_equal(fast.time, slow.time)
@@ -161,13 +164,16 @@ def test_iterative_steps_the_units_before_the_first_iterated_input_once(monkeypa
 
 
 @pytest.mark.filterwarnings("ignore:adaptive master:RuntimeWarning")
+@pytest.mark.parametrize("coupling", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize("name,stop,step", [("leg-position", 0.1, 2.5e-4), ("leg-support-imc", 0.1, 2.5e-4),
                                             ("hdu-step", 0.3, 1e-3)])
-def test_adaptive_step_in_c_is_bit_identical_to_python_with_the_same_stats(monkeypatch, name, stop, step):
+def test_adaptive_step_in_c_is_bit_identical_to_python_with_the_same_stats(monkeypatch, name, stop, step, coupling):
     """The adaptive master's communication interval in C (hl_adaptive_step: step doubling,
     rollback, the step controller, the statistics) against the passes alone in C
     (Adaptive.C_STEP off, the control in Python) and against all of it in Python: the same
-    rows, times and statistics (accepted, rejected, forced, do_steps, h_min, limiting ...)."""
+    rows, times and statistics (accepted, rejected, forced, do_steps, h_min, limiting ...),
+    with Gauss-Seidel passes and with Jacobi passes.  (hdu-step with Gauss-Seidel passes meets
+    the default rtol 1e-3 at every 1 ms step: rtol 1e-6 there, for rejections.)"""
     from hydroleg.ssp import kernel
     from hydroleg.ssp.archive import open_ssp
     from hydroleg.ssp.master import Simulation
@@ -176,7 +182,8 @@ def test_adaptive_step_in_c_is_bit_identical_to_python_with_the_same_stats(monke
 
     def run():
         with open_ssp(packing.ssp_path(name)) as folder:
-            return Simulation(read_ssd(folder)).run(stop, step, master="adaptive")
+            return Simulation(read_ssd(folder)).run(stop, step, master="adaptive", coupling=coupling, **tol)
+    tol = {"rtol": 1e-6} if (name, coupling) == ("hdu-step", "gauss-seidel") else {}
     assert kernel.library() is not None
     fast = run()
     monkeypatch.setattr(adaptive.Adaptive, "C_STEP", False)
@@ -191,6 +198,7 @@ def test_adaptive_step_in_c_is_bit_identical_to_python_with_the_same_stats(monke
         assert list(fast.stats["limiting"]) == list(other.stats["limiting"])
     n = round(stop / step)
     assert fast.stats["accepted"] > n and fast.stats["rejected"] > 0, fast.stats
+    assert fast.stats["coupling"] == coupling
 
 
 @pytest.mark.parametrize("name", ["leg-position", "leg-support-pid"])
