@@ -135,6 +135,35 @@ def test_adaptive_options_are_checked(coupled):
         coupled.run(T, T / 4, master="jacobi", min_step=1e-3)
 
 
+def test_adaptive_coupling_option_is_checked(coupled):
+    """coupling: the adaptive master's passes, "gauss-seidel" (default) or "jacobi"; refused
+    for any other master, ECCO included (its steps are Jacobi's, as libcosim's)."""
+    assert coupled.run(T, T / 4, master="adaptive").stats["coupling"] == "gauss-seidel"
+    assert coupled.run(T, T / 4, master="adaptive", coupling="jacobi").stats["coupling"] == "jacobi"
+    assert coupled.run(T, T / 4, master="adaptive", coupling="gs").stats["coupling"] == "gauss-seidel"
+    with pytest.raises(ValueError, match="coupling must be one of"):
+        coupled.run(T, T / 4, master="adaptive", coupling="newton")
+    for master in ("jacobi", "gauss-seidel", "iterative", "ecco"):
+        with pytest.raises(ValueError, match="coupling applies to the adaptive master"):
+            coupled.run(T, T / 4, master=master, coupling="jacobi")
+
+
+@pytest.mark.parametrize("coupling,fixed", [("gauss-seidel", "gauss-seidel"), ("jacobi", "jacobi")])
+def test_adaptive_at_a_fixed_step_is_its_coupling_at_half_the_step(coupled, coupling, fixed):
+    """min_step = max_step = H: every macro step accepted at H, its two half passes kept: the
+    fixed-step master of the same coupling at H / 2 (Gauss-Seidel: in the same order, s1 first),
+    to the last bits of the half-step times."""
+    h = T / 40
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        ad = coupled.run(T, h, master="adaptive", coupling=coupling, min_step=h, max_step=h)
+    ref = coupled.run(T, h / 2, master=fixed)
+    assert ad.stats["accepted"] == 40 and ad.stats["rejected"] == 0
+    np.testing.assert_allclose(ad.data, ref.data[::2], rtol=1e-12, atol=1e-15)
+    other = coupled.run(T, h / 2, master="jacobi" if fixed == "gauss-seidel" else "gauss-seidel")
+    assert np.max(np.abs(other.data[::2] - ad.data)) > 1e-4
+
+
 def test_adaptive_at_min_step_accepts_and_counts(coupled):
     """A tolerance no step >= min_step can meet: every step accepted at min_step, counted, warned."""
     with pytest.warns(RuntimeWarning, match="accepted at min_step"):
@@ -180,19 +209,25 @@ def _adaptive_error_three_ways(coupled, monkeypatch, parameters=None, fail_do_st
     return out
 
 
-def test_adaptive_non_finite_output_at_min_step_raises_the_same_error_each_way(coupled, monkeypatch):
-    """s1 unstable (x' = 2000 x): its output overflows to inf; rejected down to min_step, where
-    the run stops naming the output, in C as in Python."""
-    errs = _adaptive_error_three_ways(coupled, monkeypatch, {"s1.a": -2000.0, "s1.y0": 1e100}, min_step=0.05)
+@pytest.mark.parametrize("coupling,what", [("jacobi", "inf at t=0.25"), ("gauss-seidel", "nan at t=0.25")])
+def test_adaptive_non_finite_output_at_min_step_raises_the_same_error_each_way(coupled, monkeypatch, coupling,
+                                                                                 what):
+    """s1 unstable (x' = 2000 x): its output overflows; rejected down to min_step, where the
+    run stops naming the output, in C as in Python (the first interval's steps are finite,
+    forced at min_step).  With Gauss-Seidel passes s1's input (s2's output of this pass, which
+    saw s1's) has the opposite sign of its state: their terms overflow to inf - inf, nan."""
+    errs = _adaptive_error_three_ways(coupled, monkeypatch, {"s1.a": -2000.0, "s1.y0": 1e100}, min_step=0.05,
+                                      coupling=coupling)
     assert errs[0] == errs[1] == errs[2], errs
-    assert "output s1.y is inf" in errs[0][0] and errs[0][1] == "s1", errs[0]
+    assert f"output s1.y is {what}" in errs[0][0] and errs[0][1] == "s1", errs[0]
 
 
+@pytest.mark.parametrize("coupling", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize("call", [1, 2, 3, 8])
-def test_adaptive_failing_fmi_call_raises_the_same_error_each_way(coupled, monkeypatch, call):
+def test_adaptive_failing_fmi_call_raises_the_same_error_each_way(coupled, monkeypatch, call, coupling):
     """s1's fmi2DoStep returns fmi2Error in the big step, the first or the second half step of
     the first interval, or later: the same CosimError (and time) each way."""
-    errs = _adaptive_error_three_ways(coupled, monkeypatch, fail_do_step=call)
+    errs = _adaptive_error_three_ways(coupled, monkeypatch, fail_do_step=call, coupling=coupling)
     assert errs[0] == errs[1] == errs[2], errs
     assert errs[0][1:4] == ("s1", "fmi2DoStep", 3), errs[0]
 
@@ -224,6 +259,18 @@ def test_gauss_seidel_refuses_the_algebraic_loop_by_name(algebraic):
         algebraic.run(1.0, 0.1, master="gauss-seidel")
     assert e.value.loops == [["ft1", "ft2"]]
     assert "lag" not in str(e.value)
+
+
+def test_adaptive_on_an_algebraic_loop_takes_jacobi_passes_and_refuses_gauss_seidel(algebraic):
+    """No Gauss-Seidel order exists: the default coupling is then Jacobi (as before the
+    Gauss-Seidel passes), an explicit coupling="gauss-seidel" is refused naming the loop."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        res = algebraic.run(0.3, 0.1, master="adaptive")
+        jac = algebraic.run(0.3, 0.1, master="adaptive", coupling="jacobi")
+    assert res.stats["coupling"] == "jacobi" and np.array_equal(res.data, jac.data)
+    with pytest.raises(AlgebraicLoopError, match=r"coupling gauss-seidel.*'ft1' -> 'ft2' -> 'ft1'"):
+        algebraic.run(0.3, 0.1, master="adaptive", coupling="gauss-seidel")
 
 
 def test_iterative_finds_the_algebraic_fixed_point(algebraic):

@@ -19,9 +19,10 @@ The adaptive master therefore gives every line the fixed delay T_line = max_step
 (ssp.master.Simulation._line_delays; the components keep the waves they received,
 components/common/hl_line.h) and adapts the step in [T_line / 16, T_line].  Checked
 here: it adapts on every leg system and stays within the same tolerance of Jacobi;
-and with min_step = max_step = step it is, on the ten-FMU systems, Jacobi at
-step / 2 with the same fixed-delay lines to the last bits of the step times (a check
-of the rollback over all their FMUs, line histories included).
+and with min_step = max_step = step it is, on the ten-FMU systems, the master of its
+coupling (Gauss-Seidel, the default, or Jacobi) at step / 2 with the same fixed-delay
+lines to the last bits of the step times (a check of the rollback over all their FMUs,
+line histories included).
 
 The iterative master runs them too: the SSDs mark the valve <-> cylinder line
 connections as delay lines (annotation org.hydroleg.delay-line), which it feeds
@@ -115,17 +116,19 @@ def test_all_masters_run_every_system(built, name):
                 # the lines got the fixed delay max_step = STEP, and the step adapted below it
                 assert res.stats["line_delay"] == STEP and res.stats["min_step"] == STEP / 16, res.stats
                 assert res.stats["accepted"] > round(STOP / STEP) and res.stats["h_min"] < STEP, res.stats
-                # at a fixed step: the same arithmetic as Jacobi at STEP / 2 with lines of delay STEP
-                # but for the times (t + H/2 against (2k + 1) STEP / 2: last-bit differences, which
-                # enter the lines' interpolation weights; largest 1.4e-7, the ground force of
-                # leg-support-pid on its 2e7 N/m ground)
-                fixed = sim.run(STOP, STEP, master="adaptive", min_step=STEP, max_step=STEP)
+                # at a fixed step: the same arithmetic as its coupling's master (Gauss-Seidel, the
+                # default, or Jacobi) at STEP / 2 with lines of delay STEP but for the times (t + H/2
+                # against (2k + 1) STEP / 2: last-bit differences, which enter the lines'
+                # interpolation weights; largest 1.4e-7, the ground force of leg-support-pid on its
+                # 2e7 N/m ground, with Jacobi)
                 lines = {f"{c.name}.T_line": STEP for c in sim.system.components if c.parameter_values.get("tlm")}
-                half = Simulation(sim.system, parameters={**MOVE.get(name, {}), **lines}).run(
-                    STOP, STEP / 2, master="jacobi")
-                for c in moving:
-                    dev = np.max(np.abs(fixed[c] - half[c][::2])) / max(np.ptp(half[c][::2]), 1e-300)
-                    assert dev < 1e-6, (name, c, dev)
+                with_lines = Simulation(sim.system, parameters={**MOVE.get(name, {}), **lines})
+                for coupling in ("gauss-seidel", "jacobi"):
+                    fixed = sim.run(STOP, STEP, master="adaptive", min_step=STEP, max_step=STEP, coupling=coupling)
+                    half = with_lines.run(STOP, STEP / 2, master=coupling)
+                    for c in moving:
+                        dev = np.max(np.abs(fixed[c] - half[c][::2])) / max(np.ptp(half[c][::2]), 1e-300)
+                        assert dev < 1e-6, (name, coupling, c, dev)
             elif master == "adaptive":
                 assert res.stats["accepted"] >= round(STOP / STEP)
                 # no crawl at min_step: the jumps of the sampled controller's output that the
@@ -166,13 +169,15 @@ def test_cli_adaptive_writes_the_output_grid(built, tmp_path):
     assert "adaptive" in p.stdout and "--max-step" in p.stdout
 
 
-def test_adaptive_samples_the_controller_at_grid_points_with_fresh_inputs(built):
+@pytest.mark.parametrize("coupling,rtol", [("gauss-seidel", 1e-6), ("jacobi", None)])
+def test_adaptive_samples_the_controller_at_grid_points_with_fresh_inputs(built, coupling, rtol):
     """The grid (multiples of --step = the controller's Ts) is always a communication
     point: the error the controller samples at t_k is K_F (F_ref - F_out) of the outputs
-    at t_k exactly, although the steps in between adapt (down to tens of us here)."""
+    at t_k exactly, although the steps in between adapt (down to tens of us here; with
+    Gauss-Seidel passes at rtol 1e-6: at the default 1e-3 every 1 ms step is accepted)."""
     with open_ssp(packing.ssp_path("hdu-step")) as folder:
         sim = Simulation(read_ssd(folder))
-        res = sim.run(0.1, 1e-3, master="adaptive")
+        res = sim.run(0.1, 1e-3, master="adaptive", coupling=coupling, rtol=rtol)
     k_f = 7.7e-4   # ForceController.toml default, not overridden by hdu-step's controller.ssv
     sampled = res["controller.e_V"][1:]
     expect = k_f * (res["reference.y"][:-1] - res["hdu.F_out"][:-1])

@@ -14,7 +14,10 @@ import pytest
 from helpers import ROOT
 
 EXE = str(Path(sys.executable).parent / "hydroleg")
-RUNS = (["hdu-step"], ["leg-step"], ["hdu-compensation", "--master", "adaptive"])   # the last one warns
+# the last one warns: the adaptive master with Jacobi passes accepts steps as stalled where the
+# compensator passes the controller's jumps on within a step (with its default Gauss-Seidel passes
+# it does not)
+RUNS = (["hdu-step"], ["leg-step"], ["hdu-compensation", "--master", "adaptive", "--coupling", "jacobi"])
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
 
