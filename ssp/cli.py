@@ -135,7 +135,7 @@ def _master_options(args, master: str | None) -> dict | None:
         if unused:
             flags = ", ".join("--" + k.replace("_", "-") for k in unused)
             print(f"hydroleg: {flags} do(es) not apply to --master {master} "
-                  "(--rtol/--atol: iterative, adaptive; --min-step/--max-step: adaptive, ecco; "
+                  "(--rtol/--atol: iterative, adaptive, ecco; --min-step/--max-step: adaptive, ecco; "
                   "--coupling: adaptive)", file=sys.stderr)
             return None
     return {k: v for k, v in opts.items() if v is not None}

@@ -159,8 +159,8 @@ class Simulation:
             coupling: str | None = None) -> Result:
         """Co-simulation from ``start_time`` to ``stop_time``, recorded every ``step_size`` (the
         communication step; the adaptive master's output interval and grid), by ``master``, one
-        of MASTERS.  ``order``: the order of the FMUs (Gauss-Seidel, iterative: default
-        topological_order); ``multipliers``: multirate's per-component factors (default their
+        of MASTERS.  ``order``: the order of the FMUs (Gauss-Seidel, iterative, adaptive with
+        Gauss-Seidel passes: default topological_order); ``multipliers``: multirate's per-component factors (default their
         org.hydroleg.multirate annotation); rtol, atol (iterative, adaptive), max_iterations
         (iterative), min_step, max_step, coupling (adaptive: its passes, "gauss-seidel", the
         default, or "jacobi").  What each master does, its options, its

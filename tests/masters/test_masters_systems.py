@@ -166,7 +166,18 @@ def test_cli_adaptive_writes_the_output_grid(built, tmp_path):
              "--master", "adaptive", "--max-step", "2e-3")
     assert p.returncode == 2 and "max_step" in p.stderr
     p = _cli("run", "--help")
-    assert "adaptive" in p.stdout and "--max-step" in p.stdout
+    assert "adaptive" in p.stdout and "--max-step" in p.stdout and "--coupling" in p.stdout
+    # the passes: Gauss-Seidel by default, Jacobi on request; --coupling is the adaptive master's only
+    p = _cli("simulate", str(packing.ssp_path("hdu-step")), "--stop", "0.01", "--step", "1e-3",
+             "--master", "adaptive")
+    assert p.returncode == 0 and "gauss-seidel passes" in p.stdout, p.stdout + p.stderr
+    p = _cli("simulate", str(packing.ssp_path("hdu-step")), "--stop", "0.01", "--step", "1e-3",
+             "--master", "adaptive", "--coupling", "jacobi")
+    assert p.returncode == 0 and "jacobi passes" in p.stdout, p.stdout + p.stderr
+    for master in ("jacobi", "ecco"):
+        p = _cli("simulate", str(packing.ssp_path("hdu-step")), "--stop", "0.01", "--step", "1e-3",
+                 "--master", master, "--coupling", "jacobi")
+        assert p.returncode == 2 and "--coupling" in p.stderr, (master, p.stderr)
 
 
 @pytest.mark.parametrize("coupling,rtol", [("gauss-seidel", 1e-6), ("jacobi", None)])
