@@ -277,9 +277,20 @@ def host_jobs(platform: str, folder: Path, models: list[str]) -> tuple[Path, dic
     return jobs, outs
 
 
-def rel_diff(a: np.ndarray, b: np.ndarray) -> float:
-    """Largest difference relative to each output column's magnitude over the run."""
-    scale = np.maximum(np.max(np.abs(a), axis=0), np.max(np.abs(b), axis=0))
+# outputs that are residuals of a balance (zero up to integration error): their own magnitude
+# is that error, so rounding of the terms they balance is judged on the terms' scale
+RESIDUAL_SCALE = {("LegMechanics", "E_balance"): "E_total"}
+
+
+def rel_diff(a: np.ndarray, b: np.ndarray, model: str | None = None) -> float:
+    """Largest difference relative to each output column's magnitude over the run (a residual
+    output of RESIDUAL_SCALE: relative to the magnitude of the column it balances)."""
+    scale = np.maximum(np.max(np.abs(a), axis=0), np.max(np.abs(b), axis=0)) if a.size else np.zeros(0)
+    if model is not None and a.size:
+        names = [v.name for v in table(model).outputs]
+        for (m, out), ref in RESIDUAL_SCALE.items():
+            if m == model:
+                scale[names.index(out)] = scale[names.index(ref)]
     scale[scale == 0] = 1.0
     return float(np.max(np.abs(a - b) / scale)) if a.size else 0.0
 

@@ -3,7 +3,8 @@
 The host is cross-compiled (mingw / aarch64-linux-gnu-gcc) and runs every
 FMU's binary of that platform in one process: under wine for win64, under
 qemu-user for aarch64.  Agreement: 1e-9 of each output's magnitude over the
-run (other C math libraries, so not bit for bit in general).
+run (other C math libraries, so not bit for bit in general); a balance residual
+(LegMechanics' E_balance) of the magnitude of the energy it balances.
 """
 import numpy as np
 import pytest
@@ -32,7 +33,7 @@ def _run(platform):
 def test_cross_platform_binaries_agree_with_linux(platform):
     outs = _run(platform)
     linux = nh.host_run_all(LINUX)[1]
-    worst = {m: nh.rel_diff(outs[m], linux[m]) for m in nh.MODELS}
+    worst = {m: nh.rel_diff(outs[m], linux[m], m) for m in nh.MODELS}
     print(f"\n{platform} vs x86_64-linux, largest relative difference per model: "
           + ", ".join(f"{m} {d:.1e}" for m, d in worst.items()))
     for m in nh.MODELS:
