@@ -304,41 +304,63 @@ int hl_ode_advance(hl_ode *o, hl_rhs f, void *m, double t, double dt, double *x)
 
 /* ---- exact linear steps (see hl_integrator.h) ---- */
 
-enum { LTI_M = 2 * HL_LTI_MAX };
+typedef double lti_mat[HL_LTI_MAX][HL_LTI_MAX];
 
-static void mat_mul(int m, double X[LTI_M][LTI_M], double Y[LTI_M][LTI_M], double Z[LTI_M][LTI_M])
+/* Z = X Y over the full HL_LTI_MAX size (a fixed size the compiler unrolls; a smaller
+ * system's padding is zero outside the identity, a block of its own that never mixes in) */
+static void lti_mul(lti_mat X, lti_mat Y, lti_mat Z)
 {
-    for (int i = 0; i < m; ++i)
-        for (int j = 0; j < m; ++j) {
-            double s = 0.0;
-            for (int k = 0; k < m; ++k) s += X[i][k] * Y[k][j];
-            Z[i][j] = s;
-        }
+    for (int i = 0; i < HL_LTI_MAX; ++i) {
+        double z[HL_LTI_MAX] = {0.0};   /* a row at a time: independent sums, each in k order */
+        for (int k = 0; k < HL_LTI_MAX; ++k)
+            for (int j = 0; j < HL_LTI_MAX; ++j) z[j] += X[i][k] * Y[k][j];
+        for (int j = 0; j < HL_LTI_MAX; ++j) Z[i][j] = z[j];
+    }
 }
 
-/* E = exp(M) of the m x m matrix M */
-static void mat_exp(int m, double M[LTI_M][LTI_M], double E[LTI_M][LTI_M])
+/* Phi = e^(A dt), Gam = int_0^dt e^(A s) ds: for dt / 2^q with |A dt / 2^q|_1 <= 1/2 the
+ * Taylor sums Phi = sum X^k / k!, Gam = dt / 2^q sum X^k / (k+1)! (X = A dt / 2^q; 15 terms,
+ * truncation below 3e-17), then q doublings Gam(2h) = Gam(h) + Phi(h) Gam(h), Phi(2h) = Phi(h)^2
+ * (the top row of Van Loan's exp([[A, I], [0, 0]] dt), at 4 x 4 cost) */
+static void lti_pair(lti_mat A, double dt, lti_mat Phi, lti_mat Gam, lti_mat Phi_half, lti_mat Gam_half,
+                     int *have_half)
 {
+    const int n = HL_LTI_MAX;
     double norm = 0.0;
-    for (int j = 0; j < m; ++j) {
+    for (int j = 0; j < n; ++j) {
         double s = 0.0;
-        for (int i = 0; i < m; ++i) s += fabs(M[i][j]);
+        for (int i = 0; i < n; ++i) s += fabs(A[i][j]) * dt;
         if (s > norm) norm = s;
     }
-    int sq = 0;
-    double scale = 1.0;
-    while (norm * scale > 0.5 && sq < 60) { scale *= 0.5; ++sq; }
-    double X[LTI_M][LTI_M], T[LTI_M][LTI_M], P[LTI_M][LTI_M];
-    for (int i = 0; i < m; ++i)
-        for (int j = 0; j < m; ++j) { X[i][j] = M[i][j] * scale; T[i][j] = (i == j); E[i][j] = (i == j); }
-    for (int k = 1; k <= 18; ++k) {             /* T = X^k / k!, E = sum of them */
-        mat_mul(m, T, X, P);
-        for (int i = 0; i < m; ++i)
-            for (int j = 0; j < m; ++j) { T[i][j] = P[i][j] / k; E[i][j] += T[i][j]; }
+    int q = 0;
+    double hs = dt;
+    while (norm > 0.5 && q < 60) { norm *= 0.5; hs *= 0.5; ++q; }
+    lti_mat X, T, P;
+    for (int i = 0; i < n; ++i)
+        for (int j = 0; j < n; ++j) { X[i][j] = A[i][j] * hs; T[i][j] = Phi[i][j] = Gam[i][j] = (i == j); }
+    static const double INV_FACT[17] = {   /* 1 / k! */
+        1.0, 1.0, 1.0 / 2, 1.0 / 6, 1.0 / 24, 1.0 / 120, 1.0 / 720, 1.0 / 5040, 1.0 / 40320,
+        1.0 / 362880, 1.0 / 3628800, 1.0 / 39916800, 1.0 / 479001600, 1.0 / 6227020800.0,
+        1.0 / 87178291200.0, 1.0 / 1307674368000.0, 1.0 / 20922789888000.0};
+    for (int k = 1; k <= 15; ++k) {            /* T = X^k */
+        lti_mul(T, X, P);
+        memcpy(T, P, sizeof(lti_mat));
+        for (int i = 0; i < n; ++i)
+            for (int j = 0; j < n; ++j) { Phi[i][j] += INV_FACT[k] * T[i][j]; Gam[i][j] += INV_FACT[k + 1] * T[i][j]; }
     }
-    for (int s = 0; s < sq; ++s) {
-        mat_mul(m, E, E, P);
-        memcpy(E, P, sizeof P);
+    for (int i = 0; i < n; ++i)
+        for (int j = 0; j < n; ++j) Gam[i][j] *= hs;
+    *have_half = q >= 1;
+    for (int r = 0; r < q; ++r) {
+        if (r == q - 1) {   /* the pair of dt / 2, bit for bit as computed afresh (below) */
+            memcpy(Phi_half, Phi, sizeof(lti_mat));
+            memcpy(Gam_half, Gam, sizeof(lti_mat));
+        }
+        lti_mul(Phi, Gam, P);
+        for (int i = 0; i < n; ++i)
+            for (int j = 0; j < n; ++j) Gam[i][j] += P[i][j];
+        lti_mul(Phi, Phi, P);
+        memcpy(Phi, P, sizeof(lti_mat));
     }
 }
 
@@ -350,21 +372,34 @@ void hl_lti_init(hl_lti *l, int n, double A[HL_LTI_MAX][HL_LTI_MAX])
         for (int j = 0; j < n; ++j) l->A[i][j] = A[i][j];
 }
 
-static int lti_slot(hl_lti *l, double dt)
+static int lti_find(const hl_lti *l, double dt)
 {
     for (int k = 0; k < HL_LTI_CACHE; ++k)
         if (l->c[k].dt == dt) return k;
-    const int n = l->n, m = 2 * n, k = l->next;
-    double M[LTI_M][LTI_M] = {{0}}, E[LTI_M][LTI_M];
-    for (int i = 0; i < n; ++i) {
-        for (int j = 0; j < n; ++j) M[i][j] = l->A[i][j] * dt;
-        M[i][n + i] = dt;
-    }
-    mat_exp(m, M, E);
-    for (int i = 0; i < n; ++i)
-        for (int j = 0; j < n; ++j) { l->c[k].Phi[i][j] = E[i][j]; l->c[k].Gam[i][j] = E[i][n + j]; }
+    return -1;
+}
+
+/* The pair of dt, from the cache or computed.  Computing it passes through the pair of
+ * dt / 2 when it needs q >= 1 doublings: the 1-norm of A dt / 2 is exactly half that of
+ * A dt (scaling by 2 is exact), so dt / 2 scales to the same base step with q - 1 doublings,
+ * the same operations.  That pair is kept too: the adaptive master's half steps find it. */
+static int lti_slot(hl_lti *l, double dt)
+{
+    int k = lti_find(l, dt);
+    if (k >= 0) return k;
+    lti_mat Ph, Gh;
+    int half = 0;
+    k = l->next;
+    lti_pair(l->A, dt, l->c[k].Phi, l->c[k].Gam, Ph, Gh, &half);
     l->c[k].dt = dt;
     l->next = (k + 1) % HL_LTI_CACHE;
+    if (half && lti_find(l, 0.5 * dt) < 0) {
+        const int j = l->next;
+        memcpy(l->c[j].Phi, Ph, sizeof Ph);
+        memcpy(l->c[j].Gam, Gh, sizeof Gh);
+        l->c[j].dt = 0.5 * dt;
+        l->next = (j + 1) % HL_LTI_CACHE;
+    }
     return k;
 }
 

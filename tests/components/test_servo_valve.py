@@ -296,3 +296,24 @@ def test_tlm_port_solves_the_line_and_orifice_equations(raw_fmu, xv_cmd, c):
     scale = ps["Kd"] * ps["xv_max"] * math.sqrt(ps["ps"])
     assert qA == pytest.approx(PA - AT, rel=1e-11, abs=1e-13 * scale)
     assert qB == pytest.approx(PB - BT, rel=1e-11, abs=1e-13 * scale)
+
+
+def test_exact_spool_half_step_from_the_cache_is_the_one_computed_afresh(raw_fmu):
+    """A step of H keeps the pair of H/2 it passed through (for the adaptive master's half
+    steps): rolled back and stepped H/2, the valve gives the bits of a fresh valve stepping
+    H/2 from the same state (same binary, same inputs)."""
+    import ctypes
+    ps = proportional_set()
+    a = raw_fmu("ServoValve", ps, instance="a")
+    b = raw_fmu("ServoValve", ps, instance="b")
+    for v in (a, b):
+        v.run({"u": 3.0, "pA": 5e6, "pB": 4e6}, 0.01, 1e-3)   # same history: same state
+    H = 3.7e-4
+    st = ctypes.c_void_p()
+    assert a.f["fmi2GetFMUstate"](a.c, ctypes.byref(st)) == 0
+    assert a.step(H) == 0
+    assert a.f["fmi2SetFMUstate"](a.c, st) == 0
+    a.t -= H
+    assert a.step(H / 2) == 0 and b.step(H / 2) == 0
+    assert [float(x).hex() for x in a.get("xv", "qA", "qB")] == [float(x).hex() for x in b.get("xv", "qA", "qB")]
+    assert a.f["fmi2FreeFMUstate"](a.c, ctypes.byref(st)) == 0
