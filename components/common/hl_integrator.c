@@ -206,100 +206,134 @@ static double rosw_step(hl_ode *o, hl_rhs f, void *m, double t, double hs, const
     return sqrt(err / o->n_err);
 }
 
-static int advance_rosw(hl_ode *o, hl_rhs f, void *m, double t, double dt, double *x)
+/* The step-size loop both adaptive schemes share: sub-steps from t to t + dt with the
+ * proposal o->h carried over; trial() tries one of hs from x (xn and the error norm; *finite
+ * 0 when a state or the estimate is not finite), accepted() is told of the start and of each
+ * accepted sub-step (x already updated; more: whether another sub-step follows). */
+typedef double (*hl_trial)(hl_ode *o, void *w, double t, double hs, const double *x, double *xn,
+                           int *finite);
+typedef void (*hl_accepted)(hl_ode *o, void *w, double t, const double *x, int more);
+
+static int drive(hl_ode *o, void *w, hl_trial trial, hl_accepted accepted, double t, double dt, double *x)
 {
-    const int n = o->n;
-    rosw_work w;
-    double f0[HL_ODE_MAX], xn[HL_ODE_MAX];
+    double xn[HL_ODE_MAX];
     const double t_end = t + dt;
     double h = o->h;
     if (!(h > 0.0) || h > o->h_max) h = o->h_max;
-    f(m, t, x, f0);
-    o->n_evals += 1;
-    fd_jacobian(o, f, m, t, x, f0, w.J);   /* once per communication step: a W-method */
-    w.h_lu = 0.0;
+    accepted(o, w, t, x, 1);   /* inputs may have changed since the last call: no FSAL across calls */
     while (t < t_end) {
         const double remaining = t_end - t;
         int last = 0;
         double hs = h;
         if (hs >= remaining * (1.0 - 1e-12)) { hs = remaining; last = 1; }
-        const double err = rosw_step(o, f, m, t, hs, x, f0, &w, xn);
-        if (err <= 1.0) {
-            t = last ? t_end : t + hs;
-            memcpy(x, xn, (size_t)n * sizeof(double));
-            o->n_steps += 1;
-            if (!last || hs >= h) h = next_step(o, hs, err);
-            if (h > o->h_max) h = o->h_max;
-            if (t < t_end) { f(m, t, x, f0); o->n_evals += 1; }
-        } else {
-            h = after_rejection(o, hs, err, isfinite(err));
-            if (h < o->h_min) return HL_ERR_SOLVER;
-        }
-    }
-    o->h = h;
-    return all_finite(x, n) ? HL_OK : HL_ERR_SOLVER;
-}
-
-int hl_ode_advance(hl_ode *o, hl_rhs f, void *m, double t, double dt, double *x)
-{
-    if (dt <= 0.0) return HL_OK;
-    if (o->h_fixed > 0.0) return advance_rk4(o, f, m, t, dt, x);
-    if (o->method == HL_ODE_ROSW) return advance_rosw(o, f, m, t, dt, x);
-
-    const int n = o->n;
-    double k1[HL_ODE_MAX], k2[HL_ODE_MAX], k3[HL_ODE_MAX], k4[HL_ODE_MAX], xn[HL_ODE_MAX];
-    const double t_end = t + dt;
-    double h = o->h;
-    if (!(h > 0.0) || h > o->h_max) h = o->h_max;
-
-    /* inputs may have changed since the last call: no FSAL across calls */
-    f(m, t, x, k1);
-    o->n_evals += 1;
-
-    while (t < t_end) {
-        double remaining = t_end - t;
-        int last = 0;
-        double hs = h;
-        if (hs >= remaining * (1.0 - 1e-12)) { hs = remaining; last = 1; }
-
-        for (int i = 0; i < n; ++i) xn[i] = x[i] + 0.5 * hs * k1[i];
-        f(m, t + 0.5 * hs, xn, k2);
-        for (int i = 0; i < n; ++i) xn[i] = x[i] + 0.75 * hs * k2[i];
-        f(m, t + 0.75 * hs, xn, k3);
-        for (int i = 0; i < n; ++i)
-            xn[i] = x[i] + hs * (2.0 / 9.0 * k1[i] + 1.0 / 3.0 * k2[i] + 4.0 / 9.0 * k3[i]);
-        f(m, t + hs, xn, k4);
-        o->n_evals += 3;
-
-        double err = 0.0;
         int finite = 1;
-        for (int i = 0; i < n; ++i) {
-            if (!isfinite(xn[i])) finite = 0;
-            if (i >= o->n_err) continue;   /* a quadrature: integrated, not controlled */
-            const double e = hs * (-5.0 / 72.0 * k1[i] + 1.0 / 12.0 * k2[i] + 1.0 / 9.0 * k3[i] - 1.0 / 8.0 * k4[i]);
-            const double sc = o->atol[i] + o->rtol * fmax(fabs(x[i]), fabs(xn[i]));
-            const double r = e / sc;
-            if (!isfinite(r)) finite = 0;
-            err += r * r;
-        }
-        err = sqrt(err / o->n_err);
-
+        const double err = trial(o, w, t, hs, x, xn, &finite);
         if (finite && err <= 1.0) {
             t = last ? t_end : t + hs;
-            memcpy(x, xn, (size_t)n * sizeof(double));
-            memcpy(k1, k4, (size_t)n * sizeof(double));
+            memcpy(x, xn, (size_t)o->n * sizeof(double));
             o->n_steps += 1;
             /* a truncated final step says nothing about the step the
              * dynamics allow: keep the previous proposal then */
             if (!last || hs >= h) h = next_step(o, hs, err);
             if (h > o->h_max) h = o->h_max;
+            accepted(o, w, t, x, t < t_end);
         } else {
             h = after_rejection(o, hs, err, finite);
             if (h < o->h_min) return HL_ERR_SOLVER;
         }
     }
     o->h = h;
-    return all_finite(x, n) ? HL_OK : HL_ERR_SOLVER;
+    return all_finite(x, o->n) ? HL_OK : HL_ERR_SOLVER;
+}
+
+typedef struct {
+    hl_rhs f;
+    void *m;
+    double f0[HL_ODE_MAX];   /* f at the current point */
+    int jacobian;            /* J taken (once per communication step, at its start) */
+    rosw_work rw;
+} rosw_ctx;
+
+static double rosw_trial(hl_ode *o, void *w, double t, double hs, const double *x, double *xn, int *finite)
+{
+    rosw_ctx *r = w;
+    const double err = rosw_step(o, r->f, r->m, t, hs, x, r->f0, &r->rw, xn);
+    *finite = isfinite(err);
+    return err;
+}
+
+static void rosw_accepted(hl_ode *o, void *w, double t, const double *x, int more)
+{
+    rosw_ctx *r = w;
+    if (!more) return;
+    r->f(r->m, t, x, r->f0);
+    o->n_evals += 1;
+    if (!r->jacobian) {   /* a W-method: J once per communication step */
+        fd_jacobian(o, r->f, r->m, t, x, r->f0, r->rw.J);
+        r->rw.h_lu = 0.0;
+        r->jacobian = 1;
+    }
+}
+
+typedef struct {
+    hl_rhs f;
+    void *m;
+    double k1[HL_ODE_MAX], k4[HL_ODE_MAX];   /* f at the current point; at the trial's end */
+    int first;
+} bs23_ctx;
+
+/* one Bogacki-Shampine 3(2) trial of hs from x (k1 = f(x)): xn and the RMS error norm over
+ * the first n_err states */
+static double bs23_trial(hl_ode *o, void *w, double t, double hs, const double *x, double *xn, int *finite)
+{
+    bs23_ctx *b = w;
+    const int n = o->n;
+    const double *k1 = b->k1;
+    double k2[HL_ODE_MAX], k3[HL_ODE_MAX];
+    for (int i = 0; i < n; ++i) xn[i] = x[i] + 0.5 * hs * k1[i];
+    b->f(b->m, t + 0.5 * hs, xn, k2);
+    for (int i = 0; i < n; ++i) xn[i] = x[i] + 0.75 * hs * k2[i];
+    b->f(b->m, t + 0.75 * hs, xn, k3);
+    for (int i = 0; i < n; ++i)
+        xn[i] = x[i] + hs * (2.0 / 9.0 * k1[i] + 1.0 / 3.0 * k2[i] + 4.0 / 9.0 * k3[i]);
+    b->f(b->m, t + hs, xn, b->k4);
+    o->n_evals += 3;
+    double err = 0.0;
+    for (int i = 0; i < n; ++i) {
+        if (!isfinite(xn[i])) *finite = 0;
+        if (i >= o->n_err) continue;   /* a quadrature: integrated, not controlled */
+        const double e = hs * (-5.0 / 72.0 * k1[i] + 1.0 / 12.0 * k2[i] + 1.0 / 9.0 * k3[i] - 1.0 / 8.0 * b->k4[i]);
+        const double sc = o->atol[i] + o->rtol * fmax(fabs(x[i]), fabs(xn[i]));
+        const double r = e / sc;
+        if (!isfinite(r)) *finite = 0;
+        err += r * r;
+    }
+    return sqrt(err / o->n_err);
+}
+
+static void bs23_accepted(hl_ode *o, void *w, double t, const double *x, int more)
+{
+    bs23_ctx *b = w;
+    (void)more;
+    if (b->first) {          /* the start of the communication step: k1 afresh */
+        b->f(b->m, t, x, b->k1);
+        o->n_evals += 1;
+        b->first = 0;
+    } else {
+        memcpy(b->k1, b->k4, (size_t)o->n * sizeof(double));   /* first same as last */
+    }
+}
+
+int hl_ode_advance(hl_ode *o, hl_rhs f, void *m, double t, double dt, double *x)
+{
+    if (dt <= 0.0) return HL_OK;
+    if (o->h_fixed > 0.0) return advance_rk4(o, f, m, t, dt, x);
+    if (o->method == HL_ODE_ROSW) {
+        rosw_ctx r = {.f = f, .m = m};
+        return drive(o, &r, rosw_trial, rosw_accepted, t, dt, x);
+    }
+    bs23_ctx b = {.f = f, .m = m, .first = 1};
+    return drive(o, &b, bs23_trial, bs23_accepted, t, dt, x);
 }
 
 /* ---- exact linear steps (see hl_integrator.h) ---- */
