@@ -133,6 +133,11 @@ def library():
             lib.hl_adaptive_step.argtypes = [ctypes.POINTER(Unit), ctypes.c_long, _c_double_p, ctypes.c_double,
                                              ctypes.c_double, ctypes.POINTER(Adapt), ctypes.POINTER(Fail)]
             lib.hl_adaptive_step.restype = ctypes.c_int
+            lib.hl_adaptive_run.argtypes = [ctypes.POINTER(Unit), ctypes.c_long, _c_double_p, ctypes.c_double,
+                                            ctypes.c_double, ctypes.c_long, ctypes.c_long, ctypes.POINTER(Adapt),
+                                            ctypes.POINTER(Fail), _c_double_p, ctypes.c_long, _c_long_p,
+                                            ctypes.c_long, _c_long_p, _c_long_p]
+            lib.hl_adaptive_run.restype = ctypes.c_int
             _lib = lib
         except (RuntimeError, OSError):
             _lib = None
@@ -341,6 +346,27 @@ class AdaptiveStep(_KeptStates):
         k.lib.hl_adaptive_step(k.arr, len(k.units), k.signals, t, t_next, ctypes.byref(self.ad),
                                ctypes.byref(k.fail))
         return self.ad, k.fail
+
+    def record_into(self, rec: np.ndarray, perm: np.ndarray, every: int) -> None:
+        """The buffer ``run`` records its rows in (the observer's: row j = point j * every)."""
+        if not (rec.flags.c_contiguous and rec.dtype == np.float64):
+            raise ValueError("kernel needs a C-contiguous float64 row buffer")
+        self.rec, self.n_cols, self.every = rec, rec.shape[1] - 1, every
+        self.rec_p = rec.ctypes.data_as(_c_double_p)
+        self.perm = np.ascontiguousarray(perm, dtype=np.int64)
+        self.perm_p = self.perm.ctypes.data_as(_c_long_p)
+        self.rows, self.k_done = ctypes.c_long(0), ctypes.c_long(0)
+
+    def run(self, t0: float, h: float, k0: int, k1: int, rows_done: int) -> tuple[Adapt, Fail, int, int]:
+        """``step`` over the communication intervals k0 .. k1 - 1 of the grid t0 + k h, the rows
+        recorded into record_into's buffer: (the outcome of the last interval, Fail, the rows
+        recorded so far, the points reached)."""
+        k = self.kern
+        self.rows.value = rows_done
+        k.lib.hl_adaptive_run(k.arr, len(k.units), k.signals, t0, h, k0, k1, ctypes.byref(self.ad),
+                              ctypes.byref(k.fail), self.rec_p, self.n_cols, self.perm_p, self.every,
+                              ctypes.byref(self.rows), ctypes.byref(self.k_done))
+        return self.ad, k.fail, self.rows.value, self.k_done.value
 
 
 

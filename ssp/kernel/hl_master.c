@@ -130,6 +130,17 @@ static int jacobi_pass(hl_unit *units, long n_units, double *signals, double t, 
     return 0;
 }
 
+/* Communication point k + 1 reached: its row, when it is one (every every-th point). */
+static void record_row(const double *signals, double t0, double h, long k, double *rec, long n_cols,
+                       const long *perm, long every, long *rows_done)
+{
+    if ((k + 1) % every) return;
+    double *row = rec + ((k + 1) / every) * (n_cols + 1);
+    row[0] = t0 + (k + 1) * h;
+    for (long j = 0; j < n_cols; ++j) row[1 + j] = signals[perm[j]];
+    *rows_done = (k + 1) / every + 1;
+}
+
 /* Runs steps k0 <= k < k1 from t0 + k h.  Returns 0, or 1 with *fail filled.
  * *rows_done = number of recorded rows after the call. */
 int hl_master_run(hl_unit *units, long n_units, double *signals, int mode,
@@ -147,12 +158,7 @@ int hl_master_run(hl_unit *units, long n_units, double *signals, int mode,
         } else if (jacobi_pass(units, n_units, signals, t, h, k, mode == MODE_MULTIRATE, fail)) {
             return 1;
         }
-        if ((k + 1) % every == 0) {
-            double *row = rec + ((k + 1) / every) * (n_cols + 1);
-            row[0] = t0 + (k + 1) * h;
-            for (long j = 0; j < n_cols; ++j) row[1 + j] = signals[perm[j]];
-            *rows_done = (k + 1) / every + 1;
-        }
+        record_row(signals, t0, h, k, rec, n_cols, perm, every, rows_done);
     }
     return 0;
 }
@@ -575,6 +581,22 @@ int hl_adaptive_step(hl_unit *units, long n_units, double *signals, double t, do
     ad->status = AD_OK;
     while (!landed)
         if (ad_macro_step(units, n_units, signals, &t, t_next, ad, &landed, fail)) return 1;
+    return 0;
+}
+
+/* Adaptive.advance: communication points k0 + 1 .. k1, each interval [t0 + k h, t0 + (k + 1) h]
+ * by hl_adaptive_step and its row recorded as hl_master_run records it.  Returns 0, or 1 with
+ * ad->status and *fail as hl_adaptive_step's; *k_done: the points reached. */
+int hl_adaptive_run(hl_unit *units, long n_units, double *signals, double t0, double h, long k0, long k1,
+                    hl_adapt *ad, hl_fail *fail, double *rec, long n_cols, const long *perm, long every,
+                    long *rows_done, long *k_done)
+{
+    for (long k = k0; k < k1; ++k) {
+        *k_done = k;
+        if (hl_adaptive_step(units, n_units, signals, t0 + k * h, t0 + (k + 1) * h, ad, fail)) return 1;
+        record_row(signals, t0, h, k, rec, n_cols, perm, every, rows_done);
+    }
+    *k_done = k1;
     return 0;
 }
 

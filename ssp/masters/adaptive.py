@@ -18,7 +18,7 @@ that gave it).
 
 Where the passes run in C (ssp/kernel) the whole communication interval does (hl_master.c,
 hl_adaptive_step: the states, the three passes, the error, the controller's arithmetic, the
-statistics), with the same operations in the same order as ``_macro_step`` here and
+statistics), and so does the run loop over the intervals with their rows (hl_adaptive_run), with the same operations in the same order as ``_macro_step`` here and
 StepController, the reference (HYDROLEG_PY_MASTER=1, or Integer / Boolean connections): the
 same results and statistics bit for bit.
 """
@@ -31,6 +31,7 @@ import numpy as np
 
 from .. import kernel as _kernel
 from .base import Algorithm, Execution
+from .fixed_step import CHUNK
 from .errors import CosimError
 from .gauss_seidel import algebraic_loop_error
 from .io import SavedStates
@@ -161,6 +162,24 @@ class Adaptive(Algorithm):
                                                 o.rtol, o.atol, self.min_step, self.max_step)
                        if self.C_STEP else None)
 
+    def advance(self, k0: int, k1: int) -> None:
+        """Communication points k0 + 1 .. k1: in C (hl_adaptive_run: each interval and its row)
+        where the interval runs in C, in chunks as the fixed-step masters' (one per row when
+        someone waits for the rows); else do_step at each point."""
+        if self.c_step is None:
+            return super().advance(k0, k1)
+        grid, observer = self.grid, self.ex.observer
+        self.c_step.record_into(observer.rows, self.ex.layout.perm, observer.every)
+        chunk = observer.every if observer.on_row is not None else CHUNK
+        k = k0
+        while k < k1:
+            k_end = min(k1, k + chunk)
+            res, fail, n_rows, _ = self.c_step.run(grid.t0, grid.h, k, k_end, observer.n_rows)
+            observer.n_rows = n_rows
+            self._raise_c(res, fail)
+            observer.rows_written(n_rows, k_end)
+            k = k_end
+
     def do_step(self, t: float, h: float) -> float:
         """Macro steps from communication point t until the next one."""
         t_next = self.grid.point(self.grid.index(t) + 1)
@@ -175,7 +194,10 @@ class Adaptive(Algorithm):
     def _step_c(self, t: float, t_next: float) -> None:
         """The interval in C (hl_adaptive_step, the states kept between steps); its errors raised
         as ``_macro_step`` raises them."""
-        res, fail = self.c_step.step(t, t_next)
+        self._raise_c(*self.c_step.step(t, t_next))
+
+    def _raise_c(self, res, fail) -> None:
+        """A C interval's failure raised as ``_macro_step`` raises it (nothing when it went well)."""
         if res.status == _kernel.AD_FAIL_FMI:
             raise self.ex.failures.kernel(fail, self.ex.units, res.fail_t, res.fail_h)
         if res.status == _kernel.AD_NONFINITE_AT_MIN:

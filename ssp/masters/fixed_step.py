@@ -8,7 +8,7 @@ from __future__ import annotations
 from .. import kernel as _kernel
 from .base import Algorithm
 
-_CHUNK = 2048   # steps per call into C when no one waits for the rows
+CHUNK = 2048   # steps per call into C when no one waits for the rows
 
 
 class FixedStep(Algorithm):
@@ -35,7 +35,7 @@ def run_in_c(kernel, grid, ex, k0: int, k1: int, after_chunk=None) -> None:
     in chunks (one per row when someone waits for the rows), each reported to the observer;
     ``after_chunk()`` runs after each chunk, before a failure is raised."""
     observer, failures = ex.observer, ex.failures
-    chunk = observer.every if observer.on_row is not None else _CHUNK
+    chunk = observer.every if observer.on_row is not None else CHUNK
     k = k0
     while k < k1:
         k_end = min(k1, k + chunk)

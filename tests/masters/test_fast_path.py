@@ -219,6 +219,33 @@ def test_iterative_with_nothing_left_to_iterate_is_gauss_seidel_bit_for_bit(name
     assert np.array_equal(np.asarray(it.data), np.asarray(gs.data))
 
 
+@pytest.mark.filterwarnings("ignore:adaptive master:RuntimeWarning")
+def test_adaptive_run_loop_in_c_records_every_nth_row_and_calls_on_row(monkeypatch):
+    """The adaptive master's run loop in C (hl_adaptive_run: the intervals and their rows,
+    in chunks; one chunk per row when someone waits for the rows): every 4th row, each handed
+    to on_row as it comes, with the bits of the plain run's rows and of the loop in Python
+    over the C intervals (Adaptive.advance of the base class)."""
+    from hydroleg.ssp.archive import open_ssp
+    from hydroleg.ssp.master import Simulation
+    from hydroleg.ssp.masters import adaptive, base
+    from hydroleg.ssp.reader import read_ssd
+    from hydroleg.ssp.recorder import Recorder
+
+    def run(recorder=None):
+        with open_ssp(packing.ssp_path("leg-position")) as folder:
+            return Simulation(read_ssd(folder)).run(0.05, 2.5e-4, master="adaptive", recorder=recorder)
+    seen = []
+    every = run(Recorder(every=4, on_row=lambda t, row: seen.append((t, row.copy()))))
+    plain = run()
+    monkeypatch.setattr(adaptive.Adaptive, "advance", base.Algorithm.advance)
+    per_point = run()
+    assert np.array_equal(np.asarray(plain.data), np.asarray(per_point.data)) and plain.stats == per_point.stats
+    assert np.allclose(every.time, np.arange(51) * 1e-3)
+    assert np.array_equal(np.asarray(every.data), np.asarray(plain.data)[::4])
+    assert [t for t, _ in seen] == list(every.time)
+    assert all(np.array_equal(row[1:], np.asarray(every.data)[i]) for i, (_, row) in enumerate(seen))
+
+
 def test_c_hot_loop_records_every_nth_row_and_calls_on_row():
     from hydroleg.ssp.archive import open_ssp
     from hydroleg.ssp.master import Simulation
