@@ -66,7 +66,7 @@ int hl_ode_advance(hl_ode *o, hl_rhs f, void *model, double t, double dt, double
  * Van Loan's exp([[A, I], [0, 0]] dt)), by scaling and squaring: Taylor sums of both at
  * dt / 2^q (1-norm of A dt / 2^q <= 1/2, 15 terms: truncation below 3e-17), then q doublings
  * Gam(2h) = Gam(h) + Phi(h) Gam(h), Phi(2h) = Phi(h)^2.  A step size not cached costs
- * about 25 n x n products (0.5 us at n = 4); a cached one an n x 2n product.  No step-size
+ * about 25 n x n products (1.2 us at n = 4); a cached one an n x 2n product.  No step-size
  * control, no stability limit: exact for any dt up to rounding.  For cores with linear
  * sub-dynamics under a held input (the valve spool); the (Phi, Gam) pairs of the last
  * HL_LTI_CACHE step sizes are kept, so a fixed communication step computes them once.

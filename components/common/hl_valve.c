@@ -93,15 +93,22 @@ static double edge(double x, double d2, double *slope)
     return x / r4;
 }
 
-/* flow into one port at pressure pr, and its derivative d(flow)/d(pr) <= 0; a closed edge
- * (opening 0) adds exactly nothing, so it is not evaluated */
-static double port_flow(const hl_valve_params *v, double xv, int port, double pr, double *dq)
+/* the openings of one port's two edges: *in from supply into it, *out from it to tank */
+static void port_openings(const hl_valve_params *v, double xv, int port, double *in, double *out)
 {
     const double x = hl_valve_limit(v, xv);
     const double ap = x - v->overlap_pos > 0.0 ? x - v->overlap_pos : 0.0;  /* P->A, B->T */
     const double an = -x - v->overlap_neg > 0.0 ? -x - v->overlap_neg : 0.0; /* P->B, A->T */
-    const double in = port == 0 ? ap : an;   /* edge from supply into this port */
-    const double out = port == 0 ? an : ap;  /* edge from this port to tank    */
+    *in = port == 0 ? ap : an;
+    *out = port == 0 ? an : ap;
+}
+
+/* flow into one port at pressure pr, and its derivative d(flow)/d(pr) <= 0; a closed edge
+ * (opening 0) adds exactly nothing, so it is not evaluated */
+static double port_flow(const hl_valve_params *v, double xv, int port, double pr, double *dq)
+{
+    double in, out;
+    port_openings(v, xv, port, &in, &out);
     const double d2 = v->dp_lam * v->dp_lam;
     double q = 0.0, slope = 0.0, s;
     if (in > 0.0) { q += in * edge(v->ps - pr, d2, &s); slope += in * s; }
@@ -115,10 +122,8 @@ static double port_flow(const hl_valve_params *v, double xv, int port, double pr
  * is open at a time (a+ and a- never both positive). */
 static double tlm_turbulent_guess(const hl_valve_params *v, double xv, int port, double c, double Zc)
 {
-    const double x = hl_valve_limit(v, xv);
-    const double ap = x - v->overlap_pos > 0.0 ? x - v->overlap_pos : 0.0;
-    const double an = -x - v->overlap_neg > 0.0 ? -x - v->overlap_neg : 0.0;
-    const double in = port == 0 ? ap : an, out = port == 0 ? an : ap;
+    double in, out;
+    port_openings(v, xv, port, &in, &out);
     const double k = v->Kd * (in > 0.0 ? in : out);
     const double R = in > 0.0 ? v->ps - c : c - v->p0;   /* the drop across the open edge at q = 0 */
     if (!(k > 0.0)) return 0.0;

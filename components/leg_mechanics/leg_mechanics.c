@@ -133,23 +133,26 @@ static double limit_torque(const hl_core *c, const joint *jt, double q, double w
     return 0.0;
 }
 
-/* power lost in a joint limit: -(tau_lim + dV_lim/dq) w with V_lim = k pen^2 / 2, so
- * dV_lim/dq = -k (q_lim - q) while penetrating: the damper's d w^2, or, where the
- * one-sided law cuts the force to 0 (leaving the limit fast), the spring energy dropped */
-static double limit_loss(const hl_core *c, const joint *jt, double q, double w, double tau_lim)
+/* how far x is beyond [lo, hi] (x - lo below, x - hi above, 0 inside): a one-sided stop of
+ * stiffness k stores k e^2 / 2 and pushes back with -k e (its spring part) */
+static double beyond(double x, double lo, double hi)
 {
-    const double k = c->p[P_k_limit];
-    double dV = 0.0;
-    if (q < jt->q_min) dV = -k * (jt->q_min - q);
-    else if (q > jt->q_max) dV = -k * (jt->q_max - q);
-    return -(tau_lim + dV) * w;
+    if (x < lo) return x - lo;
+    if (x > hi) return x - hi;
+    return 0.0;
+}
+
+/* power lost in a one-sided stop of stiffness k at position x, velocity w, force F:
+ * -(F + dV/dx) w with dV/dx = k beyond(x): the damper's d w^2, or, where the one-sided law
+ * cuts the force to 0 (leaving the stop fast), the spring energy dropped */
+static double stop_loss(double k, double x, double lo, double hi, double w, double F)
+{
+    return -(F + k * beyond(x, lo, hi)) * w;
 }
 
 static double limit_energy(const hl_core *c, const joint *jt, double q)
 {
-    double pen = 0.0;
-    if (q < jt->q_min) pen = jt->q_min - q;
-    else if (q > jt->q_max) pen = q - jt->q_max;
+    const double pen = beyond(q, jt->q_min, jt->q_max);
     return 0.5 * c->p[P_k_limit] * pen * pen;
 }
 
@@ -185,7 +188,7 @@ static void rhs(void *model, double t, const double *s, double *ds)
         tau[i] = c->F[i] * k.r[i] - c->j[i].damp * w + tl
                  - cq[i] - G[i];
         P_in += c->F[i] * k.r[i] * w;
-        P_loss += c->j[i].damp * w * w + limit_loss(c, &c->j[i], q, w, tl);
+        P_loss += c->j[i].damp * w * w + stop_loss(c->p[P_k_limit], q, c->j[i].q_min, c->j[i].q_max, w, tl);
     }
     ds[NS_FIXED + Q_W_IN] = P_in;
     ds[NS_FIXED + Q_W_ABS] = fabs(P_in);
@@ -257,10 +260,7 @@ static double rig_spring_energy(const hl_core *c, const double *s, const rig_con
             E += 0.5 * p[P_k_ground] * r->d * r->d;
         }
     }
-    const double y = s[S_YB];
-    double pen = 0.0;
-    if (y < p[P_y_body_min]) pen = p[P_y_body_min] - y;
-    else if (y > p[P_y_body_max]) pen = y - p[P_y_body_max];
+    const double pen = beyond(s[S_YB], p[P_y_body_min], p[P_y_body_max]);
     return E + 0.5 * p[P_k_slider_stop] * pen * pen;
 }
 
@@ -288,13 +288,10 @@ static double rig_total_mass(const double *p)
 static double rig_loss(const hl_core *c, const double *s, const rig_contact *r)
 {
     const double *p = c->p;
-    const double y = s[S_YB], v = s[S_VB], k = p[P_k_slider_stop];
-    double dV = 0.0;
-    if (y < p[P_y_body_min]) dV = -k * (p[P_y_body_min] - y);
-    else if (y > p[P_y_body_max]) dV = -k * (p[P_y_body_max] - y);
-    const double Fc = -r->Ft;
-    return p[P_c_slider] * v * v - (r->F_stop + dV) * v + (r->Fn - r->Fk) * (-r->vyf)
-           + Fc * r->vxf - p[P_k_ground_t] * s[S_ZT] * r->z_dot;
+    const double v = s[S_VB], Fc = -r->Ft;
+    return p[P_c_slider] * v * v
+           + stop_loss(p[P_k_slider_stop], s[S_YB], p[P_y_body_min], p[P_y_body_max], v, r->F_stop)
+           + (r->Fn - r->Fk) * (-r->vyf) + Fc * r->vxf - p[P_k_ground_t] * s[S_ZT] * r->z_dot;
 }
 
 static void rhs_rig(void *model, double t, const double *s, double *ds)
@@ -321,7 +318,7 @@ static void rhs_rig(void *model, double t, const double *s, double *ds)
         f[1 + i] = c->F[i] * k.r[i] - c->j[i].damp * w + tl
                    - cq[i] - G[i];
         P_in += c->F[i] * k.r[i] * w;
-        P_loss += c->j[i].damp * w * w + limit_loss(c, &c->j[i], q, w, tl);
+        P_loss += c->j[i].damp * w * w + stop_loss(c->p[P_k_limit], q, c->j[i].q_min, c->j[i].q_max, w, tl);
     }
     ds[NS + Q_W_IN] = P_in;
     ds[NS + Q_W_ABS] = fabs(P_in);

@@ -25,11 +25,16 @@ MASTERS = tuple(n for n in _REGISTRY if n not in MODES)
 _ALIASES = {"gs": "gauss-seidel", "gaussseidel": "gauss-seidel"}
 
 
+def normalise(name: str) -> str:
+    """``name`` in lower case with "-" for "_" and the aliases gs / gaussseidel resolved (master
+    names, and the adaptive master's couplings, which are master names too)."""
+    name = str(name).lower().replace("_", "-")
+    return _ALIASES.get(name, name)
+
+
 def canonical(master: str) -> str:
-    """The registry name of ``master`` (case, "_" for "-" and the aliases gs / gaussseidel
-    accepted); ValueError for an unknown one."""
-    name = master.lower().replace("_", "-")
-    name = _ALIASES.get(name, name)
+    """The registry name of ``master`` (normalise); ValueError for an unknown one."""
+    name = normalise(master)
     if name not in _REGISTRY:
         raise ValueError(f"unknown master algorithm {name!r} (use one of {', '.join(MASTERS + MODES)})")
     return name

@@ -18,9 +18,10 @@ that gave it).
 
 Where the passes run in C (ssp/kernel) the whole communication interval does (hl_master.c,
 hl_adaptive_step: the states, the three passes, the error, the controller's arithmetic, the
-statistics), and so does the run loop over the intervals with their rows (hl_adaptive_run), with the same operations in the same order as ``_macro_step`` here and
-StepController, the reference (HYDROLEG_PY_MASTER=1, or Integer / Boolean connections): the
-same results and statistics bit for bit.
+statistics), and so does the run loop over the intervals with their rows (hl_adaptive_run),
+with the same operations in the same order as ``_macro_step`` here and StepController, the
+reference (HYDROLEG_PY_MASTER=1, or Integer / Boolean connections): the same results and
+statistics bit for bit.
 """
 from __future__ import annotations
 
@@ -30,6 +31,7 @@ import warnings
 import numpy as np
 
 from .. import kernel as _kernel
+from . import normalise
 from .base import Algorithm, Execution
 from .fixed_step import CHUNK
 from .errors import CosimError
@@ -42,7 +44,6 @@ from .step_control import StepController
 LINE_HISTORY = 128
 LINE_MIN_STEP_DIV = 32   # the smallest step on line systems: T_line / 32
 COUPLINGS = ("gauss-seidel", "jacobi")   # the passes (option ``coupling``)
-_COUPLING_ALIASES = {"gs": "gauss-seidel", "gaussseidel": "gauss-seidel"}
 
 
 def line_delays(sim, max_step: float) -> dict[str, float]:
@@ -115,8 +116,7 @@ class Adaptive(Algorithm):
         c = self.options.coupling
         if c is None:
             return "jacobi" if self.DEFAULT_COUPLING == "jacobi" or self.sim.algebraic_loops() else "gauss-seidel"
-        name = str(c).lower().replace("_", "-")
-        name = _COUPLING_ALIASES.get(name, name)
+        name = normalise(c)
         if name not in COUPLINGS:
             raise ValueError(f"{self.name} master: coupling must be one of {', '.join(COUPLINGS)}, got {c!r}")
         err = name == "gauss-seidel" and algebraic_loop_error(self.sim, f"{self.name} master, coupling gauss-seidel",
