@@ -8,7 +8,8 @@ from . import paths, table as tbl
 
 ROOT = paths.ROOT
 COMMON = paths.COMMON
-COMMON_SOURCES = ("hl_common.c", "hl_integrator.c", "hl_valve.c", "hl_pid.c", "hl_imc.c", "hl_line.c")
+COMMON_SOURCES = ("hl_common.c", "hl_integrator.c", "hl_valve.c", "hl_pid.c", "hl_imc.c", "hl_line.c",
+                  "hl_load.c")
 from .toolchain import CFLAGS, compiler  # noqa: F401  (re-exported: the builders use ccompile.*)
 
 

@@ -20,9 +20,9 @@ LEG_SYSTEMS = ("leg-position", "leg-position-fl", "leg-position-lqr")
 # throws the joints as for the other leg systems, and the contact makes that transient chaotic)
 SUPPORT_SYSTEMS = ("leg-support", "leg-support-pid", "leg-support-imc", "leg-support-improved-imc",
                    "leg-support-phases")
-STOP = {"hdu-step": 0.3, "hdu-compensation": 0.3, "hdu-variable-load": 2.0,
+STOP = {"hdu-step": 0.3, "hdu-compensation": 0.3, "hdu-variable-load": 2.0, "hdu-step-split": 0.3,
         **{n: 0.3 for n in LEG_SYSTEMS + SUPPORT_SYSTEMS}}
-STEP: dict[str, float] = {n: 2.5e-4 for n in LEG_SYSTEMS + SUPPORT_SYSTEMS}
+STEP: dict[str, float] = {n: 2.5e-4 for n in LEG_SYSTEMS + SUPPORT_SYSTEMS + ("hdu-step-split",)}
 # fmpy.ssp: the HDU systems (it starts every connector at 0 instead of the connected outputs)
 FMPY_SYSTEMS = sorted(set(STOP) - set(LEG_SYSTEMS) - set(SUPPORT_SYSTEMS))
 

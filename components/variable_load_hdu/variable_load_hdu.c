@@ -10,6 +10,8 @@
  *   piston:     m_t dv/dt = Ap (p1 - p2) - F - Ff(v) + F_stop
  *               Ff = F_coulomb tanh(v / v_coulomb) + b_viscous v
  *               F_stop = stiff spring-damper beyond both stroke ends
+ *               (the load, friction and end-stop laws: ../common/hl_load.h,
+ *               shared with the VariableLoad core)
  * Load F, emulated_load = false (ideal impedance, eq. 3-5):
  *               F = K(x) x + B(x) v,  K = K0 + M|x|^3, B = Bp0 + N x^2
  *               (|x| keeps K >= K0 when the load is pulled; constant K0, Bp0
@@ -36,6 +38,7 @@
  */
 #include "VariableLoadHDU_vars.h"
 #include "hl_integrator.h"
+#include "hl_load.h"
 #include "hl_valve.h"
 
 #include <math.h>
@@ -49,6 +52,7 @@ enum { S_Y1, S_XV, S_VV, S_P1, S_P2, S_X, S_V, NS_IDEAL,
 struct hl_core {
     double p[NP];
     hl_valve_params valve, valve_sim;
+    hl_load_params load;      /* the load law, seal friction and end stops (hl_load.h) */
     int emulated;
     double ff_gain;           /* V s/m: velocity feedforward of the load simulation HDU */
     double u;                 /* input held over the step */
@@ -63,31 +67,6 @@ struct hl_core {
 };
 
 enum { W_P1 = 1u, W_P2 = 2u, W_ENDSTOP = 4u, W_SAT = 8u };
-
-static void load_law(const hl_core *c, double x, double *K, double *B)
-{
-    if (c->p[P_variable_load] != 0.0) {
-        const double ax = fabs(x);
-        *K = c->p[P_K0] + c->p[P_M] * ax * ax * ax;
-        *B = c->p[P_Bp0] + c->p[P_N] * x * x;
-    } else {
-        *K = c->p[P_K0];
-        *B = c->p[P_Bp0];
-    }
-}
-
-static double friction(const double *p, double v)
-{
-    return p[P_F_coulomb] * tanh(v / p[P_v_coulomb]) + p[P_b_viscous] * v;
-}
-
-/* end-stop force along the cylinder's extension for position pos, speed v */
-static double end_stop(const double *p, double pos, double v)
-{
-    if (pos < 0.0) return -p[P_k_endstop] * pos - p[P_d_endstop] * v;
-    if (pos > p[P_L]) return -p[P_k_endstop] * (pos - p[P_L]) - p[P_d_endstop] * v;
-    return 0.0;
-}
 
 /* chamber pressure derivatives of a cylinder at extension pos moving at vext */
 static void chambers(const double *p, double pos, double vext, double p1, double p2,
@@ -111,7 +90,7 @@ static double sim_command(const hl_core *c, const double *s, int *integrate)
     const double *p = c->p;
     const double e = s[S_XF] - s[S_XS];
     double K, B;
-    load_law(c, s[S_XF], &K, &B);
+    hl_load_law(&c->load, s[S_XF], &K, &B);
     const double dxF = (sensor_force(c, s) - K * s[S_XF]) / B;
     const double u = -p[P_K_xs] * (p[P_Kp_sim] * e + p[P_Ki_sim] * s[S_EI]) - c->ff_gain * dxF;
     const double lim = p[P_u_sim_max];
@@ -150,26 +129,27 @@ static void rhs(void *model, double t, const double *s, double *ds)
         const double pos_s = p[P_L0_sim] - xs;
         chambers(p, pos_s, -vs, s[S_P1S], s[S_P2S], qAs, qBs, &ds[S_P1S], &ds[S_P2S]);
         ds[S_XS] = vs;
-        ds[S_VS] = (F_load - p[P_Ap] * (s[S_P1S] - s[S_P2S]) - friction(p, vs)
-                    - end_stop(p, pos_s, -vs)) / p[P_m_t];
+        ds[S_VS] = (F_load - p[P_Ap] * (s[S_P1S] - s[S_P2S]) - hl_load_friction(&c->load, vs)
+                    - hl_load_end_stop(&c->load, pos_s, -vs)) / p[P_m_t];
         double K, B;
-        load_law(c, s[S_XF], &K, &B);
+        hl_load_law(&c->load, s[S_XF], &K, &B);
         ds[S_XF] = (F_load - K * s[S_XF]) / B;
         ds[S_EI] = integrate ? s[S_XF] - xs : 0.0;
     } else {
         double K, B;
-        load_law(c, x, &K, &B);
+        hl_load_law(&c->load, x, &K, &B);
         F_load = K * x + B * v;
     }
     ds[S_X] = v;
-    ds[S_V] = (p[P_Ap] * (s[S_P1] - s[S_P2]) - F_load - friction(p, v) + end_stop(p, pos, v)) / p[P_m_t];
+    ds[S_V] = (p[P_Ap] * (s[S_P1] - s[S_P2]) - F_load - hl_load_friction(&c->load, v)
+               + hl_load_end_stop(&c->load, pos, v)) / p[P_m_t];
 }
 
 static void outputs(const hl_core *c, double *y)
 {
     const double *s = c->st.x, *p = c->p;
     double K, B, qA, qB;
-    load_law(c, c->emulated ? s[S_XF] : s[S_X], &K, &B);
+    hl_load_law(&c->load, c->emulated ? s[S_XF] : s[S_X], &K, &B);
     hl_valve_flows(&c->valve, s[S_XV], s[S_P1], s[S_P2], &qA, &qB);
     y[Y_F_out] = c->emulated ? sensor_force(c, s) : K * s[S_X] + B * s[S_V];
     y[Y_x_piston] = s[S_X];
@@ -228,6 +208,9 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
                                  params[P_p0], params[P_dp_lam],
                                  0.0, 0.0, 0.0 /* no solenoid lag, no overlap */};
     c->valve_sim = c->valve;
+    c->load = (hl_load_params){params[P_K0], params[P_M], params[P_Bp0], params[P_N],
+                               params[P_variable_load] != 0.0, params[P_F_coulomb], params[P_v_coulomb],
+                               params[P_b_viscous], params[P_k_endstop], params[P_d_endstop], params[P_L]};
     c->valve_sim.ps = params[P_ps_sim];
     c->ff_gain = params[P_ff_sim] * params[P_Ap]
                / (params[P_Ka] * params[P_Kxv] * params[P_Kd] * sqrt(0.5 * (params[P_ps_sim] - params[P_p0])));

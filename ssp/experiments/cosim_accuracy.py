@@ -93,6 +93,9 @@ CHECKS = {
                                _no_overrides, "hdu-variable-load: output force"),
     "hdu_compensation": Study("hdu-compensation", 0.3, (), ("hdu.F_out",), "hdu-compensation",
                               _no_overrides, "hdu-compensation: output force"),
+    # the HDU split at its power bonds; its reference is hdu-step's equations (hdu_system.split_as_hdu)
+    "hdu_step_split": Study("hdu-step-split", 0.3, (), ("load.F_out",), "hdu-step-split",
+                            _no_overrides, "hdu-step-split (valve, cylinder, load as three FMUs): output force"),
     "leg_position_lqr": Study("leg-position-lqr", 1.0, (), ("leg.q_hip", "leg.q_knee"), "leg-step",
                               tlm_overrides, "leg-position-lqr (leg-step references): joint angles"),
     "leg_position_fl": Study("leg-position-fl", 1.0, (), ("leg.q_hip", "leg.q_knee"), "leg-step",
@@ -347,9 +350,10 @@ def cosim_accuracy(out: Path, master: str | None = PER_SYSTEM, step: float | Non
     _write_timeseries(out, sw.refs, sw.records, sw.defaults)
     _plot_error_vs_step(out / "cosim_accuracy.png", sw.records, sw.defaults)
     _plot_timeseries(out, sw.refs, sw.records, sw.defaults)
-    ecco, ecco_tol, ecco_notes = ecco_compare.compare(sw.refs["leg"])   # ours against libcosim's ECCO
+    # ours against libcosim's ECCO, on the leg and on the split HDU
+    ecco, ecco_tol, ecco_notes = ecco_compare.compare({"leg": sw.refs["leg"], "hdu": reference("hdu_step_split")})
     (out / "table.md").write_text(markdown_tables(sw.records, sw.defaults) + "\n" + checks_table(sw.checks, sw.defaults)
-                                  + "\n" + ecco_table(ecco, ecco_notes.get("ecco_wall_s", {})))
+                                  + "\n" + ecco_table(ecco, ecco_notes))
     tolerance = {f"{n}_default_nrmse_pct": (0.0, TARGET_NRMSE_PCT) for n in (*STUDIES, *CHECKS)}
     metrics = {**sw.metrics, **ecco}
     return Outcome("cosim-accuracy", metrics, {k: None for k in metrics}, {**tolerance, **ecco_tol},
@@ -487,17 +491,20 @@ def checks_table(checks: dict, defaults: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def ecco_table(m: dict, wall: dict) -> str:
-    """Our ECCO mode against libcosim's (ecco_compare), as a markdown table."""
+def ecco_table(m: dict, notes: dict) -> str:
+    """Our ECCO mode against libcosim's (ecco_compare), one markdown table per case."""
     rows = [("ours, --master ecco (rtol 1e-2, atol 1e-6 J)", "ours"),
-            ("libcosim ECCO, our tolerances", "libcosim"), ("libcosim ECCO, EccoParams defaults", "libcosim_defaults")]
-    out = ["ECCO on leg-position (1 s, largest step 1 ms, T_line 1 ms), worse joint:", "",
-           "| run | steps | NRMSE [%] | wall [s] |", "|---|---|---|---|"]
-    for label, tag in rows:
-        if f"leg_ecco_{tag}_steps" in m:
-            out.append(f"| {label} | {m[f'leg_ecco_{tag}_steps']} | {m[f'leg_ecco_{tag}_nrmse_pct']:.3f} | "
-                       f"{wall.get(tag, float('nan')):.2f} |")
-    return "\n".join(out) + "\n"
+            ("libcosim ECCO, our settings", "libcosim"), ("libcosim ECCO, EccoParams defaults", "libcosim_defaults")]
+    out = []
+    for case in ecco_compare.CASES:
+        k, wall = case.key, notes.get(f"{case.key}_ecco_wall_s", {})
+        out += [f"ECCO on {case.label}:", "", "| run | steps | NRMSE [%] | wall [s] |", "|---|---|---|---|"]
+        for label, tag in rows:
+            if f"{k}_ecco_{tag}_steps" in m:
+                out.append(f"| {label} | {m[f'{k}_ecco_{tag}_steps']} | {m[f'{k}_ecco_{tag}_nrmse_pct']:.3f} | "
+                           f"{wall.get(tag, float('nan')):.2f} |")
+        out.append("")
+    return "\n".join(out)
 
 
 EXPERIMENTS = {"cosim-accuracy": cosim_accuracy}

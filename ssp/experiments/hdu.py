@@ -23,27 +23,57 @@ def _reference(kind_freq):
     return ref
 
 
-def hdu_step(out: Path, master: str = "gauss-seidel", step: float = 1e-3) -> Outcome:
-    """1000 N force step against the desired load (paper: rise 9.63 ms, overshoot 4.4 %)."""
+HDU_STEP_PAPER = {"rise_time_ms": 9.63, "overshoot_pct": 4.4, "steady_state_error_pct": None}
+HDU_STEP_TOLERANCE = {"rise_time_ms": (9.63 * 0.85, 9.63 * 1.15), "overshoot_pct": (2.4, 6.4),
+                      "steady_state_error_pct": (-1.0, 1.0)}
+HDU_STEP_CONTROLLER = "Kp = 0.8 V/V, Ki = 1.2 1/s, T_out = 0.05 s (see components/force_controller/README.md)"
+
+
+def _force_step(out: Path, system: str, names: dict, master: str, step: float):
+    """The 1000 N step of hdu-step on ``system``; ``names``: F_out, xv, p1, p2 -> its connectors.
+    Returns (run, step metrics) and writes results.csv and force_step.png."""
     stop = 0.3
-    run = simulate("hdu-step", {}, stop, step, master)
+    run = simulate(system, {}, stop, step, master)
     r = run.result
-    t, F, ref = r.time, r["hdu.F_out"], r["reference.y"]
-    m = step_metrics(t, F, STEP_TIME, 1000.0)
+    t, F, ref = r.time, r[names["F_out"]], r["reference.y"]
     out.mkdir(parents=True, exist_ok=True)
     r.to_csv(out / "results.csv")
     plot(out / "force_step.png", t, [
         ("force [N]", {"F_ref": ref, "F_out": F}, ""),
-        ("spool [mm]", {"xv": r["hdu.xv"] * 1e3}, ""),
-        ("pressure [MPa]", {"p1": r["hdu.p1"] / 1e6, "p2": r["hdu.p2"] / 1e6}, ""),
-    ], "hdu-step: 1000 N step, desired load K = 1e6 N/m, Bp = 5e4 N s/m")
-    return Outcome(
-        "hdu-step", m,
-        paper={"rise_time_ms": 9.63, "overshoot_pct": 4.4, "steady_state_error_pct": None},
-        tolerance={"rise_time_ms": (9.63 * 0.85, 9.63 * 1.15), "overshoot_pct": (2.4, 6.4),
-                   "steady_state_error_pct": (-1.0, 1.0)},
-        master=master, step_s=step, wall_time_s=run.wall_time_s, simulated_time_s=stop,
-        notes={"controller": "Kp = 0.8 V/V, Ki = 1.2 1/s, T_out = 0.05 s (see components/force_controller/README.md)"})
+        ("spool [mm]", {"xv": r[names["xv"]] * 1e3}, ""),
+        ("pressure [MPa]", {"p1": r[names["p1"]] / 1e6, "p2": r[names["p2"]] / 1e6}, ""),
+    ], f"{system}: 1000 N step, desired load K = 1e6 N/m, Bp = 5e4 N s/m")
+    return run, step_metrics(t, F, STEP_TIME, 1000.0)
+
+
+def hdu_step(out: Path, master: str = "gauss-seidel", step: float = 1e-3) -> Outcome:
+    """1000 N force step against the desired load (paper: rise 9.63 ms, overshoot 4.4 %)."""
+    names = {k: f"hdu.{k}" for k in ("F_out", "xv", "p1", "p2")}
+    run, m = _force_step(out, "hdu-step", names, master, step)
+    return Outcome("hdu-step", m, paper=dict(HDU_STEP_PAPER), tolerance=dict(HDU_STEP_TOLERANCE),
+                   master=master, step_s=step, wall_time_s=run.wall_time_s, simulated_time_s=run.stop,
+                   notes={"controller": HDU_STEP_CONTROLLER})
+
+
+def hdu_step_split(out: Path, master: str = "gauss-seidel", step: float = 2.5e-4) -> Outcome:
+    """hdu-step with the HDU split at its power bonds (ServoValve, AsymmetricCylinder,
+    VariableLoad; components/variable_load/README.md): the same paper figures, and the output
+    force against the monolithic reference of the unsplit equations (within 1 %: the split
+    adds the coupling's first-order error, 0.35 % at the default 0.25 ms, 1.35 % at 1 ms).
+    Its three power bonds (port A, port B: p q; rod: F v) are judged as every system's."""
+    from hydroleg.ssp.references.hdu_system import simulate_monolithic
+    names = {"F_out": "load.F_out", "xv": "valve.xv", "p1": "cyl.pA", "p2": "cyl.pB"}
+    run, m = _force_step(out, "hdu-step-split", names, master, step)
+    ref = simulate_monolithic(run.stop, system="hdu-step-split")
+    r = run.result
+    m["nrmse_vs_monolithic_pct"] = nrmse_pct(np.interp(ref["time"], r.time, r["load.F_out"]), ref["load.F_out"])
+    return Outcome("hdu-step-split", m, paper={**HDU_STEP_PAPER, "nrmse_vs_monolithic_pct": None},
+                   tolerance={**HDU_STEP_TOLERANCE, "nrmse_vs_monolithic_pct": (0.0, 1.0)},
+                   master=master, step_s=step, wall_time_s=run.wall_time_s, simulated_time_s=run.stop,
+                   notes={"controller": HDU_STEP_CONTROLLER,
+                          "split": "ServoValve -> AsymmetricCylinder (symmetric: d_rod = 0, Table 1's Ap) -> "
+                                   "VariableLoad (m_t, seal friction, end stops, load); bonds port A, port B "
+                                   "(p q) and rod (F v); reference: the monolithic hdu-step equations"})
 
 
 def hdu_compensation(out: Path, master: str = "gauss-seidel", step: float = 1e-3) -> Outcome:
@@ -300,6 +330,9 @@ def hdu_variable_load(out: Path, master: str = "gauss-seidel", step: float = 1e-
                           "sine_convention": SINE_CONVENTION_NOTE, "settling": SETTLING_NOTE})
 
 
-DEFAULT_MASTER = {"hdu-step": "gauss-seidel", "hdu-compensation": "gauss-seidel", "hdu-variable-load": "gauss-seidel"}
+DEFAULT_MASTER = {"hdu-step": "gauss-seidel", "hdu-compensation": "gauss-seidel", "hdu-variable-load": "gauss-seidel",
+                  "hdu-step-split": "gauss-seidel"}
+DEFAULT_STEP = {"hdu-step-split": 2.5e-4}
 
-EXPERIMENTS = {"hdu-step": hdu_step, "hdu-compensation": hdu_compensation, "hdu-variable-load": hdu_variable_load}
+EXPERIMENTS = {"hdu-step": hdu_step, "hdu-compensation": hdu_compensation, "hdu-variable-load": hdu_variable_load,
+               "hdu-step-split": hdu_step_split}

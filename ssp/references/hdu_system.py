@@ -1,4 +1,5 @@
-"""Monolithic reference of the SSP systems hdu-step / hdu-variable-load (one ODE, stiff solver).
+"""Monolithic reference of the SSP systems hdu-step / hdu-variable-load / hdu-compensation /
+hdu-step-split (one ODE, stiff solver).
 
 The SSP couples three FMUs: reference (SignalSource) -> controller
 (ForceController, sampled PID) -> hdu (VariableLoadHDU, the stiff plant),
@@ -18,6 +19,11 @@ without co-simulation:
               F_ref = y(t_k) -- no communication delay -- and its output u_k
               held over [t_k, t_k + Ts) (zero-order hold);
   reference   components/signal_source/signal_source.c, ported below.
+
+hdu-step-split couples ServoValve -> AsymmetricCylinder -> VariableLoad in place of the one
+VariableLoadHDU: coupled exactly they are its equations (split_as_hdu maps their parameters,
+and refuses what has no counterpart), so its reference is this one under its connector names
+(load.F_out, cyl.pA, ...).
 
 No FMU and no C core is called: the reference is independent of what the
 co-simulation runs (tests/test_hdu_reference.py checks it against the C cores
@@ -41,27 +47,88 @@ from scipy.optimize import brentq
 
 from hydroleg.fmus import paths
 from hydroleg.ssp.references.hdu import PythonHDU
-from hydroleg.ssp.references.leg_system import system_components, system_parameters
+from hydroleg.ssp.references.leg_system import component_table, system_components, system_parameters
 
 SYSTEMS_DIR = paths.SYSTEMS
 I_Y1, I_XV, I_VV, I_P1, I_P2, I_X, I_V = range(7)
 
 
+HDU_MODELS = {"SignalSource", "ForceController", "VariableLoadHDU"}
+# hdu-step-split: the HDU as three FMUs at its power bonds (components/variable_load/README.md)
+SPLIT_MODELS = {"SignalSource", "ForceController", "ServoValve", "AsymmetricCylinder", "VariableLoad"}
+SPLIT_HDU = "hdu"   # the role name the split's plant takes in parameters() and roles()
+# the reference's plant outputs under the split's connector names (pL and Q2 have none)
+SPLIT_OUTPUTS = {"F_out": ("VariableLoad", "F_out"), "x_piston": ("VariableLoad", "x_F"),
+                 "v_piston": ("VariableLoad", "v_piston"), "p1": ("AsymmetricCylinder", "pA"),
+                 "p2": ("AsymmetricCylinder", "pB"), "xv": ("ServoValve", "xv"), "Q1": ("ServoValve", "qA")}
+
+
+def _models(system: str) -> set:
+    return set(system_components(SYSTEMS_DIR / system).values())
+
+
+def is_split(system: str) -> bool:
+    """True for a system whose HDU is ServoValve + AsymmetricCylinder + VariableLoad."""
+    return _models(system) == SPLIT_MODELS
+
+
 def parameters(overrides: dict | None = None, system: str = "hdu-step") -> dict[str, dict]:
-    """component -> {parameter: value}: TOML defaults, then the system's .ssv, then overrides."""
+    """component -> {parameter: value}: TOML defaults, then the system's .ssv, then overrides.
+    A split system's valve, cylinder and load become one VariableLoadHDU parameter set under
+    the role name SPLIT_HDU (split_as_hdu)."""
     system_dir = SYSTEMS_DIR / system
     comps = system_components(system_dir)
-    want = {"SignalSource", "ForceController", "VariableLoadHDU"}
-    if set(comps.values()) not in (want, want | {"LoadCompensator"}):
-        raise ValueError(f"{system}: the reference models {sorted(want)} (and a LoadCompensator), "
-                         f"the system has {sorted(comps.values())}")
+    models = set(comps.values())
+    if models == SPLIT_MODELS:
+        prm = system_parameters(system_dir, overrides)
+        by_model = {m: prm[n] for n, m in comps.items()}
+        return {**{n: prm[n] for n, m in comps.items() if m in ("SignalSource", "ForceController")},
+                SPLIT_HDU: split_as_hdu(by_model["ServoValve"], by_model["AsymmetricCylinder"],
+                                        by_model["VariableLoad"])}
+    if models not in (HDU_MODELS, HDU_MODELS | {"LoadCompensator"}):
+        raise ValueError(f"{system}: the reference models {sorted(HDU_MODELS)} (and a LoadCompensator), "
+                         f"or {sorted(SPLIT_MODELS)}; the system has {sorted(models)}")
     return system_parameters(system_dir, overrides)
 
 
-def roles(system: str = "hdu-step") -> tuple[str, str, str]:
-    """Names of the (SignalSource, ForceController, VariableLoadHDU) components of the system."""
+def split_as_hdu(valve: dict, cyl: dict, load: dict) -> dict:
+    """VariableLoadHDU's parameters for ServoValve + AsymmetricCylinder + VariableLoad coupled
+    exactly (what hdu-step-split's co-simulation converges to).  Refused (ValueError naming
+    each) where the parts have no VariableLoadHDU counterpart: a solenoid lag or an overlap,
+    a rod (the HDU's cylinder is symmetric), friction or end stops in the cylinder (they are
+    the load's), start pressures other than (ps + p0)/2, a load stroke other than the
+    cylinder's."""
+    ps, p0 = valve["ps"], valve["p0"]
+    need = {"valve.T_sol": (valve["T_sol"], 0.0), "valve.overlap_pos": (valve["overlap_pos"], 0.0),
+            "valve.overlap_neg": (valve["overlap_neg"], 0.0), "cyl.d_rod": (cyl["d_rod"], 0.0),
+            **{f"cyl.{k}": (cyl[k], 0.0) for k in ("F_s", "F_c", "b_v", "k_endstop", "d_endstop")},
+            "cyl.pA_start": (cyl["pA_start"], 0.5 * (ps + p0)), "cyl.pB_start": (cyl["pB_start"], 0.5 * (ps + p0)),
+            "load.L": (load["L"], cyl["stroke"])}
+    bad = [f"{k} = {v!r} (needs {want!r})" for k, (v, want) in need.items() if v != want]
+    if bad:
+        raise ValueError("the split HDU has no VariableLoadHDU counterpart: " + "; ".join(bad))
+    p = {v.name: float(v.start) for v in component_table("VariableLoadHDU").parameters}
+    p.update({k: valve[k] for k in ("Ka", "Kxv", "Kvf", "omega_mf", "zeta_mf", "xv_max", "Kd", "ps", "p0",
+                                    "dp_lam", "t_sat_max")})
+    p.update({"Ap": 0.25 * math.pi * cyl["D_bore"] ** 2, "L": cyl["stroke"], "Vg1": cyl["V_hoseA"] + cyl["V_deadA"],
+              "Vg2": cyl["V_hoseB"] + cyl["V_deadB"], "Cip": cyl["C_leak"], "Cep": 0.0, "beta_e": cyl["beta_eff"],
+              "k_p_max": cyl["k_p_max"], "emulated_load": 0.0})
+    p.update({k: load[k] for k in ("m_t", "L0", "K0", "M", "Bp0", "N", "variable_load", "F_coulomb", "v_coulomb",
+                                   "b_viscous", "k_endstop", "d_endstop")})
+    return p
+
+
+def split_names(system: str) -> dict[str, str]:
+    """'hdu.<key>' of the reference -> the split system's connector ('load.F_out', ...)."""
     by_model = {m: n for n, m in system_components(SYSTEMS_DIR / system).items()}
-    return by_model["SignalSource"], by_model["ForceController"], by_model["VariableLoadHDU"]
+    return {f"{SPLIT_HDU}.{k}": f"{by_model[m]}.{v}" for k, (m, v) in SPLIT_OUTPUTS.items()}
+
+
+def roles(system: str = "hdu-step") -> tuple[str, str, str]:
+    """Names of the (SignalSource, ForceController, VariableLoadHDU) components of the system
+    (for a split system the plant's role name SPLIT_HDU)."""
+    by_model = {m: n for n, m in system_components(SYSTEMS_DIR / system).items()}
+    return by_model["SignalSource"], by_model["ForceController"], by_model.get("VariableLoadHDU", SPLIT_HDU)
 
 
 def compensator(system: str = "hdu-step") -> str | None:
@@ -212,6 +279,9 @@ def simulate_monolithic(stop_time: float, overrides: dict | None = None, system:
         for i in range(substeps - 1):
             put(k * substeps + 1 + i, sol.y[:, i], signal_value(prm[rname], t_eval[i]))
         s = sol.y[:, -1].copy()
+    if is_split(system):   # the plant's outputs under the split's connector names
+        names = split_names(system)
+        rec = {names.get(k, k): v for k, v in rec.items() if not k.startswith(f"{SPLIT_HDU}.") or k in names}
     return rec
 
 

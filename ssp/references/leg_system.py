@@ -57,7 +57,7 @@ from .leg_model import JOINTS, LegModel
 SYSTEM_DIR = paths.SYSTEMS / "leg-position"
 
 
-def _table(model: str) -> tbl.Table:
+def component_table(model: str) -> tbl.Table:
     return tbl.load(component_dir(model) / f"{model}.toml")
 
 
@@ -78,7 +78,7 @@ def system_parameters(system_dir: Path, overrides: dict | None = None) -> dict[s
     comps = {c.name: Path(c.source).stem for c in system.components}
     out = {}
     for c in system.components:
-        p = {v.name: float(v.start) for v in _table(comps[c.name]).parameters}
+        p = {v.name: float(v.start) for v in component_table(comps[c.name]).parameters}
         p.update({k: float(v) for k, v in c.parameter_values.items()})
         out[c.name] = p
     for key, value in (overrides or {}).items():

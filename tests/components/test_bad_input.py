@@ -18,6 +18,8 @@ BAD_PARAMETERS = [
     ("VariableLoadHDU", "beta_e", -8e8, "(0, inf)"),
     ("VariableLoadHDU", "K0", -1e6, "[0, inf)"),
     ("VariableLoadHDU", "M", -1.0, "[0, inf)"),
+    ("VariableLoad", "m_t", 0.0, "(0, inf)"),
+    ("VariableLoad", "Bp0", -5e4, "[0, inf)"),
     ("VariableLoadHDU", "ps", math.nan, "(0, inf)"),
     ("ServoValve", "Kd", -1.0, "(0, inf)"),
     ("ForceController", "Ts", 0.0, "(0, 1]"),
@@ -41,6 +43,7 @@ def test_out_of_range_parameter_is_fmi2Error_naming_variable_and_range(raw_fmu, 
     ("VariableLoadHDU", {"ps": 0.4e6, "p0": 0.5e6}, "ps"),
     ("ServoValve", {"ps": 1e6, "p0": 1e6}, "ps"),
     ("VariableLoadHDU", {"L0": 0.06}, "L0"),
+    ("VariableLoad", {"L0": 0.06}, "L0"),
     ("VariableLoadHDU", {"ps_sim": 0.5e6, "emulated_load": True}, "ps_sim"),
     ("VariableLoadHDU", {"L0_sim": 0.06}, "L0_sim"),
     ("ForceController", {"u_min": 0.0, "u_max": 0.0}, "u_max"),
@@ -53,7 +56,8 @@ def test_inconsistent_parameters_fail_at_initialisation(raw_fmu, model, params, 
 
 @pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
 @pytest.mark.parametrize("model,inp", [("VariableLoadHDU", "u"), ("ForceController", "F_meas"),
-                                       ("LoadCompensator", "F_meas"), ("ServoValve", "pA")])
+                                       ("LoadCompensator", "F_meas"), ("ServoValve", "pA"),
+                                       ("VariableLoad", "F_piston")])
 def test_non_finite_input_is_fmi2Error_naming_the_input(raw_fmu, model, inp, value):
     f = raw_fmu(model)
     assert f.step(1e-3) == 0

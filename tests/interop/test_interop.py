@@ -209,8 +209,8 @@ def test_our_ecco_is_at_least_as_accurate_as_libcosims_in_no_more_steps():
     both within 1 % of the monolithic reference."""
     pytest.importorskip("libcosimpy")
     from hydroleg.ssp.experiments import cosim_accuracy as ca, ecco_compare
-    m, tol, notes = ecco_compare.compare(ca.reference("leg"))
-    assert "ecco_libcosim" not in notes, notes
+    m, tol, notes = ecco_compare.compare({"leg": ca.reference("leg"), "hdu": ca.reference("hdu_step_split")})
+    assert "leg_ecco_libcosim" not in notes and "hdu_ecco_libcosim" not in notes, notes
     for k, (lo, hi) in tol.items():
         assert lo <= m[k] <= hi, (k, m[k])
     assert m["leg_ecco_ours_nrmse_pct"] <= 1.0 and m["leg_ecco_libcosim_nrmse_pct"] <= 1.0

@@ -1,0 +1,117 @@
+/*
+ * variable_load.c -- the mechanical half of paper 002's HDU: the piston mass with its seal
+ * friction and end stops, pushing the load of eq. 3-5, driven by the rod force of a cylinder.
+ *
+ * States (2): x (= x_F, displacement from the contact position, positive in compression),
+ * v = dx/dt.  Input F_piston (the cylinder's rod force, positive extending), held over the
+ * communication step.
+ *   m_t dv/dt = F_piston - F(x, v) - Ff(v) + F_stop(L0 + x, v)
+ *   F = K(x) x + B(x) v, K = K0 + M|x|^3, B = Bp0 + N x^2 (variable_load; else K0, Bp0)
+ *   Ff = F_coulomb tanh(v / v_coulomb) + b_viscous v
+ *   F_stop: spring-damper beyond extension 0 and L
+ * (the laws: ../common/hl_load.h, the same code as VariableLoadHDU's piston, so that
+ * AsymmetricCylinder + VariableLoad coupled exactly are VariableLoadHDU's equations).
+ * Solver: the shared integrator, Rosenbrock-W by default (the damper B/m_t = 4.4e4 1/s).
+ * Plausibility (HL_WARN once): the piston at an end stop (L0 + x outside [0, L]).
+ * At t0: x = v = 0 (the load just touched).
+ */
+#include "VariableLoad_vars.h"
+#include "hl_integrator.h"
+#include "hl_load.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+
+enum { S_X, S_V, NS };
+
+struct hl_core {
+    double p[NP];
+    hl_load_params load;
+    double F_in;    /* input held over the step */
+    struct {
+        double t;
+        double x[NS];
+        hl_ode ode;
+    } st;
+    unsigned warned;   /* plausibility warnings given: once per instance, not state */
+    char err[HL_ERRLEN];
+};
+
+enum { W_ENDSTOP = 1u };
+
+static void rhs(void *model, double t, const double *s, double *ds)
+{
+    (void)t;
+    const hl_core *c = model;
+    const double x = s[S_X], v = s[S_V];
+    double K, B;
+    hl_load_law(&c->load, x, &K, &B);
+    const double F_load = K * x + B * v;
+    ds[S_X] = v;
+    ds[S_V] = (c->F_in - F_load - hl_load_friction(&c->load, v)
+               + hl_load_end_stop(&c->load, c->p[P_L0] + x, v)) / c->p[P_m_t];
+}
+
+static void outputs(const hl_core *c, double *y)
+{
+    const double x = c->st.x[S_X], v = c->st.x[S_V];
+    double K, B;
+    hl_load_law(&c->load, x, &K, &B);
+    y[Y_x_piston] = c->p[P_L0] + x;
+    y[Y_v_piston] = v;
+    y[Y_x_F] = x;
+    y[Y_F_out] = K * x + B * v;
+    y[Y_K_load] = K;
+    y[Y_B_load] = B;
+    y[Y_F_friction] = hl_load_friction(&c->load, v);
+    y[Y_F_endstop] = hl_load_end_stop(&c->load, c->p[P_L0] + x, v);
+    y[Y_solver_steps] = c->st.ode.n_steps;
+}
+
+HL_STANDARD_API
+
+hl_core *hl_create(const double *params, char *err, size_t errlen)
+{
+    if (hl_check_all(PARAM_INFO, NP, params, err, errlen)) return NULL;
+    if (params[P_L0] > params[P_L]) {
+        snprintf(err, errlen, "parameter L0 = %g m must lie in [0, L] = [0, %g] m", params[P_L0], params[P_L]);
+        return NULL;
+    }
+    hl_core *c = calloc(1, sizeof *c);
+    if (!c) { snprintf(err, errlen, "out of memory"); return NULL; }
+    memcpy(c->p, params, sizeof c->p);
+    c->load = (hl_load_params){params[P_K0], params[P_M], params[P_Bp0], params[P_N],
+                               params[P_variable_load] != 0.0, params[P_F_coulomb], params[P_v_coulomb],
+                               params[P_b_viscous], params[P_k_endstop], params[P_d_endstop], params[P_L]};
+    hl_ode_init(&c->st.ode, NS, params[P_solver_rtol], params[P_solver_h_max]);
+    c->st.ode.method = params[P_solver_stiff] != 0.0 ? HL_ODE_ROSW : HL_ODE_BS23;
+    c->st.ode.atol[S_X] = 1e-9;   /* as VariableLoadHDU's piston states */
+    c->st.ode.atol[S_V] = 1e-7;
+    return c;
+}
+
+HL_OUTPUTS_FROM_STATE
+
+int hl_step(hl_core *c, double t, double h, const double *u, double *y)
+{
+    int rc = hl_inputs_finite(INPUT_INFO, NU, u, c->err, sizeof c->err);
+    if (rc) return rc;
+    c->F_in = u[U_F_piston];
+    rc = hl_ode_advance(&c->st.ode, rhs, c, t, h, c->st.x);
+    if (rc) {
+        snprintf(c->err, sizeof c->err, "solver diverged at t = %.9g s: x_F = %g m, v_piston = %g m/s "
+                 "(F_piston = %g N)", t + h, c->st.x[S_X], c->st.x[S_V], c->F_in);
+        return HL_ERR_SOLVER;
+    }
+    c->st.t = t + h;
+    outputs(c, y);
+    const double pos = c->p[P_L0] + c->st.x[S_X];
+    c->err[0] = '\0';
+    if ((pos < 0.0 || pos > c->p[P_L])
+        && hl_warn_once(&c->warned, W_ENDSTOP, c->err, sizeof c->err,
+                        "piston at its end stop at t = %.6g s: L0 + x_F = %.4g m outside the stroke [0, %.4g] m",
+                        t + h, pos, c->p[P_L]))
+        return HL_WARN;
+    return HL_OK;
+}
