@@ -494,7 +494,9 @@ def checks_table(checks: dict, defaults: dict) -> str:
 def ecco_table(m: dict, notes: dict) -> str:
     """Our ECCO mode against libcosim's (ecco_compare), one markdown table per case."""
     rows = [("ours, --master ecco (rtol 1e-2, atol 1e-6 J)", "ours"),
-            ("libcosim ECCO, our settings", "libcosim"), ("libcosim ECCO, EccoParams defaults", "libcosim_defaults")]
+            ("libcosim ECCO, our settings", "libcosim"),
+            ("ours, libcosim's default tolerances (rtol 1e-4, atol 1e-4 J)", "ours_libcosim_tolerances"),
+            ("libcosim ECCO, EccoParams defaults", "libcosim_defaults")]
     out = []
     for case in ecco_compare.CASES:
         k, wall = case.key, notes.get(f"{case.key}_ecco_wall_s", {})

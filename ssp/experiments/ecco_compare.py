@@ -7,12 +7,14 @@ Accuracy: NRMSE of the worse output against the monolithic reference at its 1 ms
 co-simulations interpolated linearly); number of steps and wall time (the master's loop /
 libcosim's simulate_until; in the notes).
 
-libcosim runs twice: with libcosimpy's EccoParams defaults (rel / abs tolerance 1e-4, first
+Ours runs twice (its defaults rtol 1e-2, atol 1e-6 J; libcosimpy's default tolerances, rel / abs
+1e-4), libcosim twice: with libcosimpy's EccoParams defaults (rel / abs tolerance 1e-4, first
 step STEP / 10, as ssp/interop_ecco.py sets it) and with our mode's settings (rel 1e-2, abs
 1e-6 J, our smallest step, change of the step per step 0.2 .. 1.5, first step STEP x
 ECCO_FIRST = STEP / 10 as ours).  Checked: with our settings
 ours is at least as accurate as libcosim's in no more steps (the issue's "at least as accurate
-at the same number of steps"), on each system."""
+at the same number of steps"), on each system; and ours at libcosim's default tolerances
+against libcosim at its defaults, likewise."""
 from __future__ import annotations
 
 import json
@@ -61,6 +63,9 @@ CASES = (
          "hdu-step-split (0.3 s, largest step 1 ms), output force"),
 )
 STOP = sum(c.stop for c in CASES)   # simulated per comparison run
+# libcosimpy's EccoParams defaults: tolerances rel / abs 1e-4; also min_step_size 1e-4 s and the
+# change of the step per step clamped to [0.01, 0.2], so that its step only shrinks, to 0.1 ms
+LIBCOSIM_TOLERANCES = {"rtol": 1e-4, "atol": 1e-4}
 
 
 def our_settings(case: Case) -> dict:
@@ -73,9 +78,9 @@ def _nrmse(case: Case, t, cols: dict, ref: dict) -> float:
     return max(common.nrmse_pct(np.interp(ref["time"], t, cols[o]), ref[o]) for o in case.outputs)
 
 
-def _ours(case: Case, ref: dict) -> dict:
+def _ours(case: Case, ref: dict, **tolerances) -> dict:
     with open_ssp(packing.ssp_path(case.system, common.FMU_BUILD["build"])) as folder:
-        r = Simulation(read_ssd(folder), parameters=case.overrides()).run(case.stop, STEP, master="ecco")
+        r = Simulation(read_ssd(folder), parameters=case.overrides()).run(case.stop, STEP, master="ecco", **tolerances)
     return {"nrmse_pct": _nrmse(case, r.time, {o: r[o] for o in case.outputs}, ref),
             "steps": len(r.stats["step_sizes"]), "wall_s": r.loop_time_s}
 
@@ -105,7 +110,7 @@ def compare_case(case: Case, ref: dict) -> tuple[dict, dict, dict]:
     """(metrics, tolerances, notes) of one case; ``ref``: its monolithic reference.  A missing
     libcosimpy or a failing libcosim run is a note, not an error of cosim-accuracy."""
     k = case.key
-    runs = {"ours": _ours(case, ref)}
+    runs = {"ours": _ours(case, ref), "ours_libcosim_tolerances": _ours(case, ref, **LIBCOSIM_TOLERANCES)}
     notes = {f"{k}_ecco": f"{case.label}: our ECCO mode (rtol 1e-2, atol 1e-6 J) and libcosim's (libcosimpy "
                           f"EccoParams defaults; and our settings: rel 1e-2, abs 1e-6, smallest step "
                           f"{case.min_step * 1e6:g} us, change 0.2 .. 1.5, first step {STEP * ECCO_FIRST * 1e3:g} ms)"}
@@ -119,9 +124,14 @@ def compare_case(case: Case, ref: dict) -> tuple[dict, dict, dict]:
     m = {f"{k}_ecco_{tag}_{q}": v for tag, r in runs.items() for q, v in r.items()}
     if "libcosim" not in runs:
         return m, {}, notes
-    m[f"{k}_ecco_ours_over_libcosim_nrmse"] = m[f"{k}_ecco_ours_nrmse_pct"] / m[f"{k}_ecco_libcosim_nrmse_pct"]
-    m[f"{k}_ecco_ours_over_libcosim_steps"] = m[f"{k}_ecco_ours_steps"] / m[f"{k}_ecco_libcosim_steps"]
-    tol = {f"{k}_ecco_ours_over_libcosim_nrmse": (0.0, 1.0), f"{k}_ecco_ours_over_libcosim_steps": (0.0, 1.0)}
+    tol = {}
+    # ours against libcosim with the same settings; ours at libcosim's default tolerances against
+    # libcosim at its defaults (0.1 ms steps in effect)
+    for ours, theirs in (("ours", "libcosim"), ("ours_libcosim_tolerances", "libcosim_defaults")):
+        for q, col in (("nrmse", "nrmse_pct"), ("steps", "steps")):
+            key = f"{k}_ecco_{ours}_over_{theirs}_{q}"
+            m[key] = m[f"{k}_ecco_{ours}_{col}"] / m[f"{k}_ecco_{theirs}_{col}"]
+            tol[key] = (0.0, 1.0)
     return m, tol, notes
 
 

@@ -83,3 +83,31 @@ def test_same_mechanics_as_the_hdu_piston(raw_fmu):
     assert np.ptp(a[:, 0]) > 2e-4                                # it really moved
     assert np.max(np.abs(a[:, 0] - a[:, 1])) < 1e-4 * np.ptp(a[:, 0])
     assert np.max(np.abs(a[:, 2] - a[:, 3])) < 1e-3 * np.ptp(a[:, 2])
+
+
+def _sine_drive(load, h=1e-4, n=3000):
+    for k in range(n):
+        load.set("F_piston", 1000.0 + 1000.0 * math.sin(2 * math.pi * 20 * k * h))
+        assert load.step(h) in (0, 1)
+
+
+def test_energy_balance_closes_and_its_terms_are_the_physical_ones(raw_fmu):
+    load = raw_fmu("VariableLoad", {"variable_load": True})
+    _sine_drive(load)
+    E, W_in, W_diss, bal, x, v = load.get("E_total", "W_in", "W_diss", "E_balance", "x_F", "v_piston")
+    assert E == pytest.approx(0.5 * P["m_t"] * v * v + 0.5 * P["K0"] * x * x + 0.2 * P["M"] * abs(x) ** 5,
+                              rel=1e-12)
+    assert bal == pytest.approx(E - W_in + W_diss, abs=1e-15)
+    assert W_diss > 0.5 * W_in > 0.0                      # the load damper takes most of the work
+    assert abs(bal) < 1e-6 * (abs(W_in) + W_diss)         # 2.8e-7 J of 5 J measured
+    assert [m for s, m in load.log if s == 1] == []
+
+
+def test_energy_balance_that_does_not_close_is_one_fmi2Warning(raw_fmu):
+    """The explicit scheme at rtol 0.1 with 10 ms sub-steps on the stiff load: 0.046 J of 5 J."""
+    load = raw_fmu("VariableLoad", {"variable_load": True, "solver_rtol": 0.1, "solver_h_max": 0.01,
+                                    "solver_stiff": False})
+    _sine_drive(load)
+    warnings = [m for s, m in load.log if s == 1]
+    assert len(warnings) == 1 and "energy balance does not close" in warnings[0] and "solver_rtol = 0.1" in warnings[0]
+    assert abs(load.get("E_balance")) > 1e-3 * load.get("W_in")

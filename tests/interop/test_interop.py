@@ -204,14 +204,18 @@ def test_libcosim_ecco_runs_leg_position_with_its_rod_bonds(tmp_path):
 
 
 def test_our_ecco_is_at_least_as_accurate_as_libcosims_in_no_more_steps():
-    """cosim-accuracy's ECCO comparison (ssp/experiments/ecco_compare.py): on leg-position at
-    the same tolerances ours needs no more steps than libcosim's and is no less accurate;
-    both within 1 % of the monolithic reference."""
+    """cosim-accuracy's ECCO comparison (ssp/experiments/ecco_compare.py): on leg-position and on
+    hdu-step-split, at the same settings ours needs no more steps than libcosim's and is no less
+    accurate, and at libcosim's default tolerances likewise against libcosim at its defaults;
+    all within 1 % of the monolithic reference."""
     pytest.importorskip("libcosimpy")
     from hydroleg.ssp.experiments import cosim_accuracy as ca, ecco_compare
     m, tol, notes = ecco_compare.compare({"leg": ca.reference("leg"), "hdu": ca.reference("hdu_step_split")})
     assert "leg_ecco_libcosim" not in notes and "hdu_ecco_libcosim" not in notes, notes
+    assert len(tol) == 8
     for k, (lo, hi) in tol.items():
         assert lo <= m[k] <= hi, (k, m[k])
-    assert m["leg_ecco_ours_nrmse_pct"] <= 1.0 and m["leg_ecco_libcosim_nrmse_pct"] <= 1.0
+    for case in ("leg", "hdu"):
+        for run in ("ours", "libcosim", "ours_libcosim_tolerances", "libcosim_defaults"):
+            assert m[f"{case}_ecco_{run}_nrmse_pct"] <= 1.0, (case, run)
     assert m["leg_ecco_libcosim_defaults_steps"] > m["leg_ecco_libcosim_steps"]   # tighter defaults: more steps

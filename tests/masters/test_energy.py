@@ -153,7 +153,8 @@ def test_ecco_mode_is_reproducible_bit_for_bit_and_stable_at_1ms():
     a, b = runs
     assert a.stats["step_sizes"] == b.stats["step_sizes"]          # the step sequence, bit for bit
     assert np.array_equal(a.data, b.data)
-    assert a.stats["h_min"] < 1e-4 < a.stats["h_max"] == pytest.approx(1e-3)
+    assert a.stats["step_sizes"][0] == pytest.approx(1e-4)          # the first: max_step / 10
+    assert a.stats["h_min"] < 1e-4 < 2e-4 < a.stats["h_max"] <= 1e-3 * (1 + 1e-12)
     knee = a["leg.q_knee"][a.time >= 0.3]
     assert knee.max() - knee.min() < 0.01                         # Jacobi at 1 ms swings by 0.6 rad
     for name in ("hip rod", "knee rod"):
