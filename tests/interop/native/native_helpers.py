@@ -279,7 +279,7 @@ def host_jobs(platform: str, folder: Path, models: list[str]) -> tuple[Path, dic
 
 # outputs that are residuals of a balance (zero up to integration error): their own magnitude
 # is that error, so rounding of the terms they balance is judged on the terms' scale
-RESIDUAL_SCALE = {("LegMechanics", "E_balance"): "E_total"}
+RESIDUAL_SCALE = {("LegMechanics", "E_balance"): "E_total", ("VariableLoad", "E_balance"): "W_in"}
 
 
 def rel_diff(a: np.ndarray, b: np.ndarray, model: str | None = None) -> float:
