@@ -175,7 +175,8 @@ static void outputs(const hl_core *c, double x, double v, double *y)
     y[Y_alpha] = c->alpha;
 }
 
-HL_STANDARD_API
+HL_STANDARD_API_BUT_STATE
+HL_LINE_STATE_COPY(line)
 
 hl_core *hl_create(const double *params, char *err, size_t errlen)
 {

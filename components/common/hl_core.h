@@ -77,11 +77,18 @@ int hl_warn_once(unsigned *warned, unsigned bit, char *buf, size_t n, const char
  * The part of the API that is the same for every core, written once.  A core
  * defines `struct hl_core` with a POD member `st` (its full state: ODE
  * states, integrator memory, sample-and-hold values) and `char err[HL_ERRLEN]`,
- * includes its generated <Model>_vars.h, then says HL_STANDARD_API.
+ * includes its generated <Model>_vars.h, then says HL_STANDARD_API.  (A core
+ * whose state holds a transmission-line history says HL_STANDARD_API_BUT_STATE
+ * and HL_LINE_STATE_COPY(member) instead, hl_line.h: the same, with a state copy
+ * that leaves out the history's unused entries.)
  */
 #include <stdlib.h>
 #include <string.h>
 #define HL_STANDARD_API                                                        \
+    HL_STANDARD_API_BUT_STATE                                                  \
+    void hl_get_state(const hl_core *c, void *buf) { memcpy(buf, &c->st, sizeof c->st); } \
+    void hl_set_state(hl_core *c, const void *buf) { memcpy(&c->st, buf, sizeof c->st); }
+#define HL_STANDARD_API_BUT_STATE                                              \
     void hl_free(hl_core *c) { free(c); }                                      \
     int hl_num_params(void) { return NP; }                                     \
     int hl_num_inputs(void) { return NU; }                                     \
@@ -93,8 +100,6 @@ int hl_warn_once(unsigned *warned, unsigned bit, char *buf, size_t n, const char
     }                                                                          \
     const char *hl_last_error(const hl_core *c) { return c->err; }             \
     size_t hl_state_size(void) { return sizeof(((hl_core *)0)->st); }          \
-    void hl_get_state(const hl_core *c, void *buf) { memcpy(buf, &c->st, sizeof c->st); } \
-    void hl_set_state(hl_core *c, const void *buf) { memcpy(&c->st, buf, sizeof c->st); } \
     int hl_step_series(hl_core *c, double t0, double h, int n, const double *u, double *y) \
     {                                                                          \
         int warn = HL_OK;                                                      \

@@ -40,3 +40,20 @@ int hl_line_at(const hl_line *l, double T, double s, double c[2])
     c[1] = l->c[1][i] + (l->c[1][i + 1] - l->c[1][i]) * w;
     return 0;
 }
+
+void hl_line_state_copy(void *dst, const void *src, size_t size, size_t off)
+{
+    unsigned char *d = dst;
+    const unsigned char *s = src;
+    int n;
+    memcpy(&n, s + off + offsetof(hl_line, n), sizeof n);
+    if (n < 0 || n > HL_LINE_HIST) n = HL_LINE_HIST;
+    const size_t head = off + offsetof(hl_line, t), row = HL_LINE_HIST * sizeof(double);
+    const size_t used = (size_t)n * sizeof(double), end = off + sizeof(hl_line);
+    memcpy(d, s, head);                                   /* the state before the line, n */
+    memcpy(d + head, s + head, used);                      /* t */
+    const size_t c0 = off + offsetof(hl_line, c);
+    memcpy(d + c0, s + c0, used);                          /* c[0] */
+    memcpy(d + c0 + row, s + c0 + row, used);              /* c[1] */
+    memcpy(d + end, s + end, size - end);                  /* the state after the line */
+}

@@ -18,6 +18,8 @@
 #ifndef HL_LINE_H
 #define HL_LINE_H
 
+#include <stddef.h>
+
 #define HL_LINE_HIST 128   /* communication points kept: steps down to about T / 127 */
 
 typedef struct {
@@ -36,5 +38,29 @@ int hl_line_push(hl_line *l, double T, double t, double cA, double cB);
  * unset when nothing sent that early is known (the line still at rest),
  * 0 otherwise; a time past the last entry holds the last one. */
 int hl_line_at(const hl_line *l, double T, double s, double c[2]);
+
+/* Copies a core's state struct (size bytes) holding an hl_line at byte offset off
+ * from src to dst, all of it but the line's entries past its count n: those are
+ * never read (hl_line_push writes an entry before it counts it), so a restored
+ * state steps as the whole copy would, bit for bit, and copying the ~3 KB
+ * history costs what its few used entries cost (fmi2GetFMUstate / SetFMUstate
+ * of the adaptive master, every macro step).  A count outside [0, HL_LINE_HIST]
+ * (a corrupt state) copies them all.  In dst the entries past n keep what they
+ * held.  Byte offsets only: src and dst need no alignment. */
+void hl_line_state_copy(void *dst, const void *src, size_t size, size_t off);
+
+/* hl_get_state / hl_set_state (hl_core.h) for a core whose st holds an hl_line
+ * `member`, after HL_STANDARD_API_BUT_STATE */
+#define HL_LINE_STATE_COPY(member)                                             \
+    void hl_get_state(const hl_core *c, void *buf)                             \
+    {                                                                          \
+        hl_line_state_copy(buf, &c->st, sizeof c->st,                          \
+                           offsetof(hl_core, st.member) - offsetof(hl_core, st)); \
+    }                                                                          \
+    void hl_set_state(hl_core *c, const void *buf)                             \
+    {                                                                          \
+        hl_line_state_copy(&c->st, buf, sizeof c->st,                          \
+                           offsetof(hl_core, st.member) - offsetof(hl_core, st)); \
+    }
 
 #endif

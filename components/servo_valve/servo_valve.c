@@ -37,7 +37,8 @@ struct hl_core {
     char err[HL_ERRLEN];
 };
 
-HL_STANDARD_API
+HL_STANDARD_API_BUT_STATE
+HL_LINE_STATE_COPY(line)
 
 static void rhs(void *model, double t, const double *s, double *ds)
 {

@@ -329,7 +329,7 @@ hl_fmi_state *hl_fmi_state_get(hl_fmi_instance *x, hl_fmi_state *reuse)
     }
     hl_fmi_state *st = reuse;
     if (!(st && same_shape(x, st))) {
-        st = malloc(sizeof *st + state_bytes(m->np, m->nu, m->ny, x->ns));
+        st = calloc(1, sizeof *st + state_bytes(m->np, m->nu, m->ny, x->ns));   /* zeros: parts a core does not copy */
         if (!st) { hl_fmi_log(x, HL_FMI_ERROR, "%s: out of memory", x->fn); return NULL; }
         hl_fmi_state_free(reuse);
         st->magic = HL_FMI_STATE_MAGIC;
