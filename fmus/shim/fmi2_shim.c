@@ -348,7 +348,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     if (!c) return fmi2Error;
     Shim *s = c;
     if (s->fast.on && hl_fmi_covers(&s->inst, vr, n, 'u')) {   /* inputs only: into the core's input buffer */
-        hl_fmi_set_reals(&s->inst, vr, n, v);
+        hl_fmi_put_inputs(&s->inst, vr, n, v);
         return s->error ? fmi2Error : fmi2OK;
     }
     fmi2SetRealTYPE *f = INNER(fmi2SetReal);
@@ -360,6 +360,8 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
 {
     if (!c) return fmi2Error;
     Shim *s = c;
+    if (s->fast.on && hl_fmi_get_reals_step(&s->inst, vr, n, v))   /* step mode: one pass */
+        return s->error ? fmi2Error : fmi2OK;
     if (s->fast.on && hl_fmi_covers(&s->inst, vr, n, 0)) {
         hl_fmi_get_reals(&s->inst, vr, n, v);
         return s->error ? fmi2Error : fmi2OK;
