@@ -66,7 +66,7 @@ class Iter(ctypes.Structure):
 class Adapt(ctypes.Structure):
     """hl_adapt: the adaptive master's communication interval (hl_master.c)."""
     _fields_ = [("n_err", ctypes.c_long), ("err_slots", ctypes.c_void_p), ("n_out", ctypes.c_long),
-                ("gauss_seidel", ctypes.c_int), ("hold_off", ctypes.c_long), ("n_hold", ctypes.c_long),
+                ("gauss_seidel", ctypes.c_int), ("grid", ctypes.c_int), ("hold_off", ctypes.c_long), ("n_hold", ctypes.c_long),
                 ("rtol", ctypes.c_double), ("atol", ctypes.c_double), ("hmin", ctypes.c_double),
                 ("hmax", ctypes.c_double), ("peak", ctypes.c_void_p), ("y_t", ctypes.c_void_p),
                 ("y_big", ctypes.c_void_p), ("e", ctypes.c_void_p), ("states", ctypes.c_void_p),
@@ -316,7 +316,7 @@ class AdaptiveStep(_KeptStates):
     step, and in which order each was first counted)."""
 
     def __init__(self, kern: Kernel, err_slots: np.ndarray, n_out: int, peak: np.ndarray, rtol: float,
-                 atol: float, min_step: float, max_step: float):
+                 atol: float, min_step: float, max_step: float, grid: bool = True):
         if kern.mode not in (MODES["jacobi"], MODES["gauss-seidel"]):
             raise ValueError("kernel: the adaptive step runs on a Jacobi or Gauss-Seidel step kernel")
         if not (peak.dtype == np.float64 and peak.flags.c_contiguous and len(peak) == len(err_slots)):
@@ -331,6 +331,7 @@ class AdaptiveStep(_KeptStates):
         ad = self.ad = Adapt()
         ad.n_err, ad.err_slots, ad.n_out = n, self.err_slots.ctypes.data, n_out
         ad.gauss_seidel = int(kern.mode == MODES["gauss-seidel"])
+        ad.grid = int(grid)                   # StepController.GRID: the steps quantised
         ad.hold_off, ad.n_hold = kern.hold_off, kern.n_hold
         ad.rtol, ad.atol, ad.hmin, ad.hmax = rtol, atol, min_step, max_step
         ad.peak, ad.y_t, ad.y_big, ad.e = (a.ctypes.data for a in (peak, self.y_t, self.y_big, self.e))
@@ -371,9 +372,10 @@ class AdaptiveStep(_KeptStates):
 
 
 def prepare_adaptive(kern: Kernel | None, err_slots, n_out, peak, rtol, atol, min_step,
-                     max_step) -> AdaptiveStep | None:
+                     max_step, grid: bool = True) -> AdaptiveStep | None:
     """The adaptive master's communication interval in C over ``kern`` (prepare_step's, Gauss-Seidel
-    or Jacobi), or None without one; ``n_out``: the length of the out region (signals[:n_out])."""
+    or Jacobi), or None without one; ``n_out``: the length of the out region (signals[:n_out]);
+    ``grid``: the steps quantised (StepController.GRID)."""
     if kern is None:
         return None
-    return AdaptiveStep(kern, err_slots, n_out, peak, rtol, atol, min_step, max_step)
+    return AdaptiveStep(kern, err_slots, n_out, peak, rtol, atol, min_step, max_step, grid)

@@ -384,6 +384,10 @@ long hl_iterate_free(hl_unit *units, long n_units, void **states)
 #define AD_SAFETY 0.9        /* step_control.SAFETY, FMIN, FMAX */
 #define AD_FMIN 0.2
 #define AD_FMAX 2.0
+#define AD_GRID_K_MAX 256    /* step_control.GRID_K_MAX, SNAP */
+#define AD_SNAP 1e-9
+/* step_control.GRID_ROOTS: the step-size grid hmax 2^(-k/4) is hmax AD_ROOTS[k % 4] 2^-(k / 4) */
+static const double AD_ROOTS[4] = {1.0, 0.8408964152537145, 0.7071067811865476, 0.5946035575013605};
 
 enum { AD_OK = 0, AD_FAIL_FMI = 1, AD_NONFINITE_AT_MIN = 2 };
 
@@ -393,6 +397,7 @@ typedef struct {
     long n_out;              /* the out region: signals[0 .. n_out)                        */
     int gauss_seidel;        /* the passes: 1 Gauss-Seidel (the units in their order, each with
                                 its predecessors' new outputs), 0 Jacobi                     */
+    int grid;                /* StepController.GRID: the steps quantised (1) or not (0)       */
     long hold_off, n_hold;   /* Gauss-Seidel: the delay lines' copy of the outputs at the start
                                 of each pass, signals[hold_off ..] (n_hold 0: none)          */
     double rtol, atol, hmin, hmax;
@@ -416,13 +421,39 @@ typedef struct {
 static double py_min(double a, double b) { return b < a ? b : a; }
 static double py_max(double a, double b) { return b > a ? b : a; }
 
+/* StepController.grid_floor: the largest hmax 2^(-k/4) <= h */
+static double ctl_grid_floor(const hl_adapt *ad, double h)
+{
+    long k = 0;
+    double g = ad->hmax;
+    while (g > h && k < AD_GRID_K_MAX) {
+        ++k;
+        g = ad->hmax * AD_ROOTS[k % 4] * ldexp(1.0, -(int)(k / 4));
+    }
+    return g;
+}
+
+/* StepController.quantise: the free step for the proposal H (the grid, at least hmin) */
+static double ctl_quantise(const hl_adapt *ad, double H)
+{
+    return ad->grid ? py_max(ad->hmin, ctl_grid_floor(ad, H)) : H;
+}
+
+/* StepController.snap: a step to a communication point (or half of what is left) */
+static double ctl_snap(const hl_adapt *ad, double h)
+{
+    if (!ad->grid) return h;
+    const double g = ctl_grid_floor(ad, h * (1 + AD_SNAP));
+    return g >= h * (1 - AD_SNAP) ? g : h;
+}
+
 /* StepController.first: the first H to try with rem left to the next point; *land. */
 static double ctl_first(hl_adapt *ad, double rem, int *land)
 {
     double hh;
-    if (ad->H >= rem - 1e-9 * ad->hmin) { hh = rem; *land = 1; }
-    else if (ad->H > 0.5 * rem) { hh = 0.5 * rem; *land = 0; }
-    else { hh = ad->H; *land = 0; }
+    if (ad->H >= rem - 1e-9 * ad->hmin) { hh = ctl_snap(ad, rem); *land = 1; }
+    else if (ad->H > 0.5 * rem) { hh = ctl_snap(ad, 0.5 * rem); *land = 0; }
+    else { hh = ctl_quantise(ad, ad->H); *land = 0; }
     ad->prev_err = INFINITY; ad->prev_hh = hh; ad->stalls = 0; ad->h_first = hh;
     return hh;
 }
@@ -440,7 +471,7 @@ static double ctl_reject(hl_adapt *ad, double err, double hh, int finite)
     ad->prev_err = err; ad->prev_hh = hh;
     const double f = !finite ? AD_FMIN : py_min(1.0, py_max(AD_FMIN, AD_SAFETY * pow(err, -0.5)));
     ad->H = py_max(ad->hmin, hh * f);
-    return ad->H;
+    return ctl_quantise(ad, ad->H);
 }
 
 /* StepController.accept: the proposal after hh was accepted with err */

@@ -9,8 +9,10 @@ step) or a Jacobi step (``coupling`` "jacobi"; the default too on a system with 
 loop, which no order can step).  Error over the connected Real outputs (the coupling signals):
     err = max_i |y_H,i - y_H/2,i| / (atol + rtol max(|y_H/2,i|, peak_i)),
 peak_i the largest |y_i| at accepted points so far.  err <= 1 accepts; else the FMUs are
-rolled back to t and H shrinks (step_control.py).  No macro step crosses a communication
-point.  See docs/masters.md for the forced and stalled steps and the transmission lines.
+rolled back to t and H shrinks (step_control.py; the steps taken lie on its grid of sizes,
+so that what the FMUs compute per step size stays cached).  No macro step crosses a
+communication point.  See docs/masters.md for the forced and stalled steps and the
+transmission lines.
 
 A non-finite output in any of the three passes makes the estimate non-finite (rejected; at
 min_step a CosimError) and skips the passes after it (a Gauss-Seidel pass stops after the unit
@@ -159,7 +161,8 @@ class Adaptive(Algorithm):
                                                  hold=(layout.hold_off, layout.n_hold)))
         o = self.options
         self.c_step = (_kernel.prepare_adaptive(self.kernel, self.err_idx, len(self.out_region), self.peak,
-                                                o.rtol, o.atol, self.min_step, self.max_step)
+                                                o.rtol, o.atol, self.min_step, self.max_step,
+                                                self.control.GRID)
                        if self.C_STEP else None)
 
     def advance(self, k0: int, k1: int) -> None:

@@ -6,28 +6,65 @@ O(H^2) (the input error O(H) integrated over H), the global one O(H); step doubl
 estimates the O(H^2) term, hence the exponent -1/(1+1).  Outputs with direct feedthrough
 carry an O(H) error, for which the exponent under-corrects: one more rejection, never an
 oscillation.
+
+The steps taken are quantised (``GRID``): a free step is the controller's proposal rounded
+down to the geometric grid max_step 2^(-k/4) (k = 0, 1, ...; never below min_step), and a
+step to the next communication point (or half of what is left, the split) is snapped to the
+grid size within a relative SNAP of it, which only t's rounding tells apart.  The FMUs then
+see few distinct step sizes, so what they compute once per step size stays cached (the
+valve spool's exact step, hl_lti: 1.2 us per new size and valve): step-size freezing, as
+implicit solvers keep a factorisation.  Rounding down never asks for more accuracy than the
+controller's proposal; it costs at most a factor 2^(1/4) in step size (on leg-position the
+steps are the communication step or its half nearly always, already on the grid).
 """
 from __future__ import annotations
 
 import math
 
 SAFETY, FMIN, FMAX = 0.9, 0.2, 2.0
+# the step-size grid max_step 2^(-k/4): 2^(-i/4), i = 0..3, and the octave k // 4 (hl_master.c AD_ROOTS)
+GRID_ROOTS = (1.0, 0.8408964152537145, 0.7071067811865476, 0.5946035575013605)
+GRID_K_MAX = 256   # 2^-64 max_step: below any step
+SNAP = 1e-9        # relative: a landing step within this of a grid size is that size
 
 
 class StepController:
+    GRID = True    # quantise the steps (module docstring); ECCO's controller does not
+
     def __init__(self, min_step: float, max_step: float):
         self.hmin, self.hmax = min_step, max_step
         self.H = max_step          # the proposal, carried across communication points
+
+    def grid_floor(self, h: float) -> float:
+        """The largest max_step 2^(-k/4) <= h (the smallest of the grid for a tinier h)."""
+        k = 0
+        g = self.hmax
+        while g > h and k < GRID_K_MAX:
+            k += 1
+            g = self.hmax * GRID_ROOTS[k % 4] * 0.5 ** (k // 4)
+        return g
+
+    def quantise(self, H: float) -> float:
+        """The free step for the proposal H: rounded down to the grid, at least min_step."""
+        return max(self.hmin, self.grid_floor(H)) if self.GRID else H
+
+    def snap(self, h: float) -> float:
+        """A step to a communication point (or half of what is left): the grid size within
+        SNAP of h, else h."""
+        if not self.GRID:
+            return h
+        g = self.grid_floor(h * (1 + SNAP))
+        return g if g >= h * (1 - SNAP) else h
 
     def first(self, rem: float) -> tuple[float, bool]:
         """The first step to try with ``rem`` left to the next communication point, and
         whether it lands there; a step that would leave a sliver is split into two equal ones."""
         if self.H >= rem - 1e-9 * self.hmin:
-            hh, land = rem, True
+            hh, land = self.snap(rem), True
         elif self.H > 0.5 * rem:
-            hh, land = 0.5 * rem, False
+            hh, land = self.snap(0.5 * rem), False
         else:
-            hh, land = self.H, False
+            hh, land = self.quantise(self.H), False
         self.prev_err, self.prev_hh, self.stalls, self.h_first = math.inf, hh, 0, hh
         return hh, land
 
@@ -47,7 +84,7 @@ class StepController:
         self.prev_err, self.prev_hh = err, hh
         f = FMIN if not finite else min(1.0, max(FMIN, SAFETY * err ** -0.5))
         self.H = max(self.hmin, hh * f)
-        return self.H
+        return self.quantise(self.H)
 
     def accept(self, err: float, hh: float, land: bool) -> None:
         """The proposal after ``hh`` was accepted with ``err``."""
@@ -69,7 +106,8 @@ ECCO_SAFETY, ECCO_P, ECCO_I, ECCO_FMIN, ECCO_FMAX = 0.8, 0.2, 0.15, 0.2, 1.5
 class EccoController(StepController):
     """H_new = H clamp(SAFETY err^-I (err_prev / err)^P, FMIN, FMAX) within [min_step,
     max_step] from the energy residual's error norm err (energy residual over atol + rtol x
-    the energy level); no step is rejected."""
+    the energy level); no step is rejected.  Its steps are not quantised."""
+    GRID = False
 
     def __init__(self, min_step: float, max_step: float):
         super().__init__(min_step, max_step)
