@@ -271,18 +271,21 @@ int hl_fmi_get_value(hl_fmi_instance *x, uint32_t vr, double *value, char type)
 }
 
 /* the hot path: inputs in, outputs out, no conversion */
-void hl_fmi_put_inputs(hl_fmi_instance *x, const uint32_t vr[], size_t n, const double v[])
+int hl_fmi_put_inputs(hl_fmi_instance *x, const uint32_t vr[], size_t n, const double v[])
 {
-    const hl_fmi_var *vars = x->model->vars;
-    for (size_t i = 0; i < n; ++i) x->u[vars[vr[i]].index] = v[i];
+    const hl_fmi_model *m = x->model;
+    for (size_t i = 0; i < n; ++i) {
+        if (vr[i] >= m->nvr) return 0;
+        const hl_fmi_var *var = &m->vars[vr[i]];
+        if (var->buf != 'u' || var->type != 'R') return 0;
+        x->u[var->index] = v[i];
+    }
+    return 1;
 }
 
 int hl_fmi_set_reals(hl_fmi_instance *x, const uint32_t vr[], size_t n, const double v[])
 {
-    if (x->mode == HL_MODE_STEP && hl_fmi_covers(x, vr, n, 'u')) {
-        hl_fmi_put_inputs(x, vr, n, v);
-        return HL_FMI_OK;
-    }
+    if (x->mode == HL_MODE_STEP && hl_fmi_put_inputs(x, vr, n, v)) return HL_FMI_OK;
     for (size_t i = 0; i < n; ++i)
         if (hl_fmi_set_value(x, vr[i], v[i], 'R') != HL_FMI_OK) return HL_FMI_ERROR;
     return HL_FMI_OK;

@@ -140,10 +140,12 @@ int hl_fmi_set_value(hl_fmi_instance *x, uint32_t vr, double v, char type);
 int hl_fmi_get_value(hl_fmi_instance *x, uint32_t vr, double *v, char type);
 int hl_fmi_set_reals(hl_fmi_instance *x, const uint32_t vr[], size_t n, const double v[]);
 int hl_fmi_get_reals(hl_fmi_instance *x, const uint32_t vr[], size_t n, double v[]);
-/* the hot path, one pass over vr each: the inputs of a vr that hl_fmi_covers as 'u' into
- * the input buffer; in step mode every vr a Real this layer serves read into v (1), else 0,
- * nothing reported and v partly written (hl_fmi_get_reals then reads or reports each) */
-void hl_fmi_put_inputs(hl_fmi_instance *x, const uint32_t vr[], size_t n, const double v[]);
+/* the hot path, one pass over vr each: every vr a Real input of this layer, its value into
+ * the input buffer (1), else 0 at the first that is not, nothing reported and the inputs
+ * before it written (what a per-value set writes too); in step mode every vr a Real this
+ * layer serves read into v (1), else 0, nothing reported and v partly written
+ * (hl_fmi_get_reals then reads or reports each) */
+int hl_fmi_put_inputs(hl_fmi_instance *x, const uint32_t vr[], size_t n, const double v[]);
 int hl_fmi_get_reals_step(const hl_fmi_instance *x, const uint32_t vr[], size_t n, double v[]);
 
 /* FMU state */

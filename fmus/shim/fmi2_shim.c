@@ -347,10 +347,8 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
 {
     if (!c) return fmi2Error;
     Shim *s = c;
-    if (s->fast.on && hl_fmi_covers(&s->inst, vr, n, 'u')) {   /* inputs only: into the core's input buffer */
-        hl_fmi_put_inputs(&s->inst, vr, n, v);
+    if (s->fast.on && hl_fmi_put_inputs(&s->inst, vr, n, v))   /* inputs only: into the core's input buffer */
         return s->error ? fmi2Error : fmi2OK;
-    }
     fmi2SetRealTYPE *f = INNER(fmi2SetReal);
     if (!f) return fmi2Error;
     return result(s, f(s->inner, vr, n, v));
