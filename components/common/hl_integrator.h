@@ -72,7 +72,7 @@ int hl_ode_advance(hl_ode *o, hl_rhs f, void *model, double t, double dt, double
  * HL_LTI_CACHE step sizes are kept, so a fixed communication step computes them once.
  * The cache is a function of (A, dt) alone: it is not FMU state. */
 #define HL_LTI_MAX 4
-#define HL_LTI_CACHE 4
+#define HL_LTI_CACHE 8
 
 typedef struct {
     int n;
