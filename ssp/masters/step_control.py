@@ -106,8 +106,7 @@ ECCO_SAFETY, ECCO_P, ECCO_I, ECCO_FMIN, ECCO_FMAX = 0.8, 0.2, 0.15, 0.2, 1.5
 class EccoController(StepController):
     """H_new = H clamp(SAFETY err^-I (err_prev / err)^P, FMIN, FMAX) within [min_step,
     max_step] from the energy residual's error norm err (energy residual over atol + rtol x
-    the energy level); no step is rejected.  Its steps are not quantised."""
-    GRID = False
+    the energy level); no step is rejected."""
 
     def __init__(self, min_step: float, max_step: float):
         super().__init__(min_step, max_step)
@@ -124,3 +123,5 @@ class EccoController(StepController):
         if land and hh < self.H:
             H_new = max(H_new, min(self.H, self.hmax))   # cut short by the grid, not by the error
         self.H = H_new
+
+    GRID = False   # its steps are not quantised (StepController.GRID): ECCO was not studied with the grid
