@@ -23,6 +23,7 @@ import numpy as np
 
 from .archive import extract_archive
 from .masters import energy
+from .masters.step_control import ECCO_FIRST
 from .reader import component_path, read_ssd
 from .recorder import Result, write_csv
 
@@ -77,7 +78,7 @@ def run_libcosim_ecco(path, stop_time: float, step_size: float, columns: list[st
                       overrides: dict | None = None, params: dict | None = None) -> Result:
     """libcosim's ECCO on the archive; ``columns`` ('<component>.<output>') sampled at every
     step libcosim takes.  ``params``: EccoParams fields (default: libcosimpy's, with
-    max_step_size = step_size)."""
+    max_step_size = step_size and the first step our ECCO mode takes, step_size x ECCO_FIRST)."""
     from libcosimpy.CosimAlgorithm import CosimAlgorithm, EccoParams
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
@@ -85,7 +86,7 @@ def run_libcosim_ecco(path, stop_time: float, step_size: float, columns: list[st
     from libcosimpy.CosimObserver import CosimObserver
     log_output_level(CosimLogLevel.WARNING)
     p = EccoParams()
-    for k, v in {"step_size": step_size / 10, "max_step_size": step_size, **(params or {})}.items():
+    for k, v in {"step_size": step_size * ECCO_FIRST, "max_step_size": step_size, **(params or {})}.items():
         setattr(p, k, v)
     with tempfile.TemporaryDirectory(prefix="hydroleg_ecco_") as td:
         (Path(td) / "ssp").mkdir()

@@ -52,7 +52,8 @@ class Case:
     stop: float                        # s
     outputs: tuple                     # compared connectors
     overrides: Callable[[], dict]
-    min_step: float                    # our mode's smallest step there (its default), for libcosim too
+    min_step: float                    # libcosim's smallest step with our settings: hdu, ours by default
+                                       # (1e-3 step_size); leg, T_line / 32, the smallest ours allows
     label: str
 
 

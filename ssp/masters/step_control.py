@@ -101,7 +101,7 @@ class StepController:
 # defaults (libcosimpy EccoParams: 0.8, p_gain 0.2, i_gain 0.15); the change of H per step is
 # limited to [0.2, 1.5] (ours)
 ECCO_SAFETY, ECCO_P, ECCO_I, ECCO_FMIN, ECCO_FMAX = 0.8, 0.2, 0.15, 0.2, 1.5
-ECCO_FIRST = 0.1   # the first step, a fraction of max_step (ssp/interop_ecco.py gives libcosim the same)
+ECCO_FIRST = 0.1   # the first step, a fraction of max_step (ssp/interop_ecco.py gives libcosim this one too)
 
 
 class EccoController(StepController):
