@@ -96,19 +96,33 @@ def _warning_lines(caught) -> list[str]:
 
 def _run_experiment(exp, out: Path, args):
     """One experiment with its warnings recorded into its notes (summary.json, the report)
-    instead of printed with their source lines."""
+    instead of printed with their source lines; into a fresh temporary folder that replaces
+    OUT/NAME only when it succeeded (a failed run leaves the earlier results)."""
+    import shutil
     import warnings
     from .experiments import common
     common.TRUST.clear()
     common.STUDIED.clear()
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        o = exp.run(out / exp.name, master=args.master or exp.master, step=args.step or exp.step)
-    o.energy, o.plausibility = common.trust_summary()
-    found = _warning_lines(caught)
-    if found:
-        o.notes["warnings"] = found
-    o.write(out / exp.name)
+    master, step = args.master or exp.master, args.step or exp.step
+    own = "" if args.master or args.step else " (the experiment's defaults: its system's)"
+    print(f"{exp.name}: master {master}, step {step if step is not None else 'per system'}"
+          f"{'' if step is None else ' s'}, {args.fmus} FMUs{own}", flush=True)
+    tmp = out / f".{exp.name}.running-{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            o = exp.run(tmp, master=master, step=step)
+        o.energy, o.plausibility = common.trust_summary()
+        o.fmus = args.fmus
+        found = _warning_lines(caught)
+        if found:
+            o.notes["warnings"] = found
+        o.write(tmp)
+        shutil.rmtree(out / exp.name, ignore_errors=True)
+        os.replace(tmp, out / exp.name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
     return o, found
 
 
@@ -203,72 +217,121 @@ def cmd_report(args) -> int:
 
 def _system_archive(text: str, build: str) -> str:
     """SYSTEM.ssp as given, or a system's name (`hydroleg simulate hdu-step ...`): its built
-    archive of the build --fmus names."""
+    archive of the build --fmus names; ValueError naming the closest systems otherwise."""
     from . import packing
-    if Path(text).exists() or text.endswith(".ssp") or text not in packing.names():
+    from .names import unknown
+    if Path(text).is_file():
         return text
+    if text.endswith(".ssp") or os.sep in text:
+        raise ValueError(f"no such SSP archive: {text}")
+    if text not in packing.names():
+        raise ValueError(unknown("system", text, packing.names(), "(neither one of ours nor an .ssp file)")
+                         + "; `hydroleg list` shows the experiments")
     _ensure_built()
     return str(packing.ssp_path(text, build))
 
 
-def cmd_simulate(args) -> int:
-    from .master import CosimError, simulate_ssp
-    args.system = _system_archive(args.system, args.fmus)
+def _parse_params(items) -> dict:
+    """--param component.variable=value ... as a dict; ValueError with the reason."""
     params = {}
-    for item in args.param or []:
+    for item in items or []:
         if "=" not in item:
-            print(f"hydroleg: --param wants component.variable=value, got {item!r}", file=sys.stderr)
-            return 2
+            raise ValueError(f"--param wants component.variable=value, got {item!r}")
         k, v = item.split("=", 1)
         try:
             params[k.strip()] = _parse_value(v)
         except ValueError:
-            print(f"hydroleg: --param {k}: {v!r} is not a number or true/false", file=sys.stderr)
-            return 2
+            raise ValueError(f"--param {k}: {v!r} is not a number or true/false") from None
+    return params
+
+
+def _parse_multipliers(items) -> dict:
+    mults = {}
+    for item in items or []:
+        k, _, v = item.partition("=")
+        if not v.strip().isdigit():
+            raise ValueError(f"--multiplier wants component=N, got {item!r}")
+        mults[k.strip()] = int(v)
+    return mults
+
+
+def _announce(label: str):
+    """The first line of a run: what it runs with (RunSettings.describe)."""
+    def on_start(settings, fmus):
+        print(f"{label}: {settings.describe(fmus)}", flush=True)
+    return on_start
+
+
+def cmd_simulate(args) -> int:
+    from .master import CosimError, simulate_ssp
+    try:
+        label = args.system
+        args.system = _system_archive(args.system, args.fmus)
+        params, mults = _parse_params(args.param), _parse_multipliers(args.multiplier)
+    except ValueError as e:
+        print(f"hydroleg: {e}", file=sys.stderr)
+        return 2
     opts = _master_options(args, args.master)
     if opts is None:
         return 2
-    mults = {}
-    for item in args.multiplier or []:
-        k, _, v = item.partition("=")
-        if not v.strip().isdigit():
-            print(f"hydroleg: --multiplier wants component=N, got {item!r}", file=sys.stderr)
-            return 2
-        mults[k.strip()] = int(v)
     import warnings
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             result = simulate_ssp(args.system, stop_time=args.stop, step_size=args.step, master=args.master,
-                                  parameters=params, out_csv=args.out, multipliers=mults or None,
-                                  energy_tol=args.energy_tol, strict=args.strict, **opts)
+                                  parameters=params, multipliers=mults or None, energy_tol=args.energy_tol,
+                                  strict=args.strict, on_start=_announce(label), **opts)
+        if args.out:
+            result.to_csv(args.out)
+            _write_run_summary(Path(args.out), label, result, params)
     except CosimError as e:
         print(f"hydroleg: {e}", file=sys.stderr)
         for line in _warning_lines(caught):
             print(f"warning: {line.split(': ', 1)[-1]}", file=sys.stderr)
-        partial = getattr(e, "result", None)
-        if partial is not None and args.out:
-            partial.to_csv(args.out)
-            print(f"hydroleg: wrote the {len(partial.time)} rows recorded before the error to {args.out}", file=sys.stderr)
+        _write_partial(getattr(e, "result", None), args.out)
         return 3 if args.strict and str(e).startswith("--strict") else 1
     except (ValueError, FileNotFoundError, OSError) as e:
         print(f"hydroleg: {e}", file=sys.stderr)
         return 2
     print(f"simulated {result.time[-1] - result.time[0]:g} s in {result.wall_time_s:.3f} s wall; "
           f"{len(result.columns)} connectors{' -> ' + args.out if args.out else ''}")
-    if args.master == "adaptive":
-        st = result.stats
+    _print_master_stats(result)
+    return _report_trust(result, _warning_lines(caught), args)
+
+
+def _write_partial(partial, out) -> None:
+    """The rows recorded before an error, next to --out (which keeps an earlier run's CSV)."""
+    if partial is None or not out:
+        return
+    path = Path(out).with_suffix(".partial.csv")
+    partial.to_csv(path)
+    print(f"hydroleg: wrote the {len(partial.time)} rows recorded before the error to {path}", file=sys.stderr)
+
+
+def _write_run_summary(csv_path: Path, label: str, result, params: dict) -> None:
+    """--out X.csv: X.json with what the run used and its verdict (docs/cli.md)."""
+    import json
+    v = result.verdict
+    doc = {"system": label, **result.meta, "parameters": params, "wall_time_s": result.wall_time_s,
+           "status": v.status if v else "ok", "reasons": list(v.reasons) if v else []}
+    path = csv_path.with_suffix(".json")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(doc, indent=1, default=str) + "\n")
+    os.replace(tmp, path)
+
+
+def _print_master_stats(result) -> None:
+    st, master = result.stats, result.meta.get("master")
+    if master == "adaptive":
         print(f"adaptive: {st['accepted']} steps accepted, {st['rejected']} rejected; above tolerance: "
               f"{st['forced']} at min_step, {st['stalled']} stalled; step {st['h_min']:.3g} .. {st['h_max']:.3g} s; "
               f"{st['coupling']} passes"
               + (f"; limited by {', '.join(st['limiting'])}" if st.get("limiting") else ""))
-    if args.master == "ecco":
-        st = result.stats
+    if master == "ecco":
         res = ", ".join(f"'{b}' {st['bond_residual_J'][b]:.3g} J of {st['bond_transferred_J'][b]:.3g} J"
                         for b in st["bonds"])
         print(f"ecco: {st['accepted']} steps, step {st['h_min']:.3g} .. {st['h_max']:.3g} s; "
               f"energy residual per bond (sub-steps): {res}")
-    return _report_trust(result, _warning_lines(caught), args)
 
 
 def _report_trust(result, found: list[str], args) -> int:
@@ -283,6 +346,10 @@ def _report_trust(result, found: list[str], args) -> int:
               f"{100 * worst['residual_rel']:.3g} % of its own; tolerance {100 * args.energy_tol:g} %)")
     for line in found:
         print(f"warning: {line.split(': ', 1)[-1]}", file=sys.stderr)
+    v = result.verdict
+    if v is not None and v.status == "diverged":
+        print(f"hydroleg: the result DIVERGED: {v.message}", file=sys.stderr)
+        return 4 if args.strict else 0
     untrusted = bool(result.energy.get("above_tolerance")) or bool(result.plausibility)
     if args.strict and untrusted:
         print("hydroleg: --strict: the result did not pass its energy / plausibility checks", file=sys.stderr)
@@ -307,23 +374,24 @@ def cmd_sweep(args) -> int:
     if args.workers is not None and args.scheduler:
         print("hydroleg: --workers and --scheduler exclude each other", file=sys.stderr)
         return 2
-    if not Path(args.system).exists():
-        args.system = _system_archive(args.system, args.fmus)
     import warnings
     try:
+        label = args.system
+        args.system = _system_archive(args.system, args.fmus)
         with warnings.catch_warnings(record=True):     # counted in summary.json, one line below
             warnings.simplefilter("always")
             r = sweep(args.system, args.stop, args.step, master=args.master, vary=vary, sample=sample,
                       samples=args.samples, seed=args.seed, outputs=args.output, workers=args.workers,
                       scheduler=args.scheduler, out=Path(args.out), resume=args.resume, options=opts, oat=oat,
-                      reference=reference, chunk=args.chunk)
+                      reference=reference, chunk=args.chunk, on_start=_announce(f"sweep {label}"))
     except (ValueError, FileNotFoundError, OSError) as e:
         print(f"hydroleg: {e}", file=sys.stderr)
         return 2
     s = r.summary
     cost = (f"; first case {s['first_case_s'] * 1e3:.1f} ms, then {s['per_case_after_first_s'] * 1e3:.1f} ms per case"
             if s.get("first_case_s") is not None and s.get("per_case_after_first_s") is not None else "")
-    print(f"sweep: {s['cases']} cases ({s['ok']} ok, {s['failed']} failed, {s['resumed']} resumed) in "
+    print(f"sweep: {s['cases']} cases ({s['ok']} ok, {s['warning']} warning, {s['diverged']} diverged, "
+          f"{s['failed']} failed, {s['resumed']} resumed) in "
           f"{s['wall_time_s']:.2f} s wall on {s['cluster']}{cost} -> {args.out}/cases.parquet")
     if s.get("cases_with_warnings"):
         print(f"sweep: {s['cases_with_warnings']} case(s) raised warnings (summary.json); the first: "
@@ -396,9 +464,10 @@ def main(argv=None) -> int:
     r.set_defaults(fn=cmd_run)
     s = sub.add_parser("simulate", help="run any SSP archive")
     s.add_argument("system", help="an SSP archive, or the name of one of our systems (its built archive)")
-    s.add_argument("--stop", type=float, required=True)
-    s.add_argument("--step", type=float, required=True)
-    s.add_argument("--master", choices=MASTERS + MODES, default="jacobi")
+    s.add_argument("--stop", type=float, default=None, help="stop time [s] (default: the system's)")
+    s.add_argument("--step", type=float, default=None, help="communication step [s] (default: the system's)")
+    s.add_argument("--master", choices=MASTERS + MODES, default=None,
+                   help="co-simulation master (default: the system's, printed in the first line)")
     s.add_argument("--out", default=None, help="CSV file for the recorded connectors")
     s.add_argument("--param", action="append", help="component.variable=value (after the SSP's bindings)")
     s.add_argument("--fmus", choices=("pythonfmu", "native"), default="pythonfmu",
@@ -410,9 +479,10 @@ def main(argv=None) -> int:
     s.set_defaults(fn=cmd_simulate)
     w = sub.add_parser("sweep", help="parameter sweep / Monte Carlo of an SSP archive on dask (docs/sweeps.md)")
     w.add_argument("system", help="an SSP archive, or the name of one of our systems (its built archive)")
-    w.add_argument("--stop", type=float, required=True)
-    w.add_argument("--step", type=float, required=True)
-    w.add_argument("--master", choices=MASTERS + MODES, default="jacobi")
+    w.add_argument("--stop", type=float, default=None, help="stop time [s] (default: the system's)")
+    w.add_argument("--step", type=float, default=None, help="communication step [s] (default: the system's)")
+    w.add_argument("--master", choices=MASTERS + MODES, default=None,
+                   help="co-simulation master (default: the system's, printed in the first line)")
     w.add_argument("--vary", action="append", help="component.variable=v1,v2,... (repeatable: the grid is the product)")
     w.add_argument("--sample", action="append", help="component.variable=lo:hi (Latin hypercube; with --samples)")
     w.add_argument("--samples", type=int, default=0, help="number of Latin hypercube points")

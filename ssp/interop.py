@@ -123,7 +123,7 @@ def compare(path, stop_time: float, step_size: float) -> dict[str, dict[str, flo
     import subprocess
     from .master import simulate_ssp
     from .recorder import read_csv
-    ours = simulate_ssp(str(path), stop_time, step_size)
+    ours = simulate_ssp(str(path), stop_time, step_size, master="jacobi")
     cols = output_columns(path)
     res = {"fmpy": nrmse_by_column(run_fmpy_ssp(path, stop_time, step_size), ours, cols)}
     with tempfile.TemporaryDirectory() as td:

@@ -31,6 +31,13 @@ def names() -> list[str]:
     return sorted(p.name for p in SOURCES.iterdir() if (p / "SystemStructure.ssd").exists())
 
 
+def defaults(name: str):
+    """The run defaults of our system ``name`` (reader.RunDefaults: master, step, stop, options)
+    from its source SSD: the one place a shipped system's defaults are written."""
+    from .reader import read_ssd
+    return read_ssd(SOURCES / name, source_tree=True).defaults
+
+
 def fmu_dir(build: str = "pythonfmu") -> Path:
     return _FMU_DIRS[_check(build)]
 

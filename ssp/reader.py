@@ -92,6 +92,27 @@ class PowerBond:
         return self.name
 
 
+# A system's default run (docs/cli.md, "Default experiment"): <ssd:DefaultExperiment startTime
+# stopTime><ssd:Annotations><ssc:Annotation type="org.hydroleg.default-experiment"><hl:Run
+# xmlns:hl="urn:hydroleg:default-experiment" master="gauss-seidel" stepSize="0.001"><hl:Option
+# name="rtol" value="1e-3"/>...</hl:Run>.  An archive without it (someone else's SSP) runs with
+# FALLBACK_MASTER and the DefaultExperiment's stepSize attribute, if any.
+DEFAULT_EXPERIMENT_ANNOTATION = "org.hydroleg.default-experiment"
+FALLBACK_MASTER = "gauss-seidel"
+
+
+@dataclass(frozen=True)
+class RunDefaults:
+    """What a run of the system uses unless told otherwise: start, stop, step [s], master and
+    the master's options; ``annotated``: they come from our annotation (else the fallback)."""
+    start: float = 0.0
+    stop: float | None = None
+    step: float | None = None
+    master: str = FALLBACK_MASTER
+    options: dict = field(default_factory=dict)
+    annotated: bool = False
+
+
 @dataclass
 class System:
     name: str
@@ -100,6 +121,7 @@ class System:
     default_experiment: dict[str, float]
     root: Path
     power_bonds: list[PowerBond] = field(default_factory=list)
+    defaults: RunDefaults = field(default_factory=RunDefaults)
 
     def component(self, name: str) -> Component:
         for c in self.components:
@@ -288,7 +310,8 @@ def read_ssd(folder, source_tree: bool = False) -> System:
     by_name = {c.name: c for c in components}
     connections = _read_connections(sys_el, by_name)
     bonds = _read_power_bonds(sys_el, by_name, connections)
-    return System(sys_name, components, connections, _default_experiment(doc), root, bonds)
+    de = _default_experiment(doc)
+    return System(sys_name, components, connections, de, root, bonds, _run_defaults(doc, de))
 
 
 def _read_components(sys_el, root: Path, source_tree: bool) -> list[Component]:
@@ -392,6 +415,35 @@ def _default_experiment(doc) -> dict[str, float]:
                 except ValueError:
                     raise SSPError(f"ssd:DefaultExperiment: invalid {attr} {v!r}") from None
     return default_experiment
+
+
+def _run_defaults(doc, de: dict[str, float]) -> RunDefaults:
+    """The system's RunDefaults: the DefaultExperiment's times and our annotation's master,
+    step and options (see DEFAULT_EXPERIMENT_ANNOTATION)."""
+    run = None
+    for ann in doc.iterfind("ssd:DefaultExperiment/ssd:Annotations/ssc:Annotation", NS):
+        if ann.get("type") == DEFAULT_EXPERIMENT_ANNOTATION:
+            run = next((el for el in ann.iter() if isinstance(el.tag, str) and el.tag.endswith("}Run")), None)
+    step, master, options = de.get("stepSize"), FALLBACK_MASTER, {}
+    if run is not None:
+        master = run.get("master") or FALLBACK_MASTER
+        step = _annotated_float(run.get("stepSize"), "stepSize") if run.get("stepSize") else step
+        for opt in run:
+            if isinstance(opt.tag, str) and opt.tag.endswith("}Option"):
+                name, value = opt.get("name") or "", opt.get("value") or ""
+                if not name:
+                    raise SSPError(f"{DEFAULT_EXPERIMENT_ANNOTATION}: an Option without a name")
+                options[name] = value if name == "coupling" else _annotated_float(value, name)
+    if step is not None and not (step > 0 and step < float("inf")):
+        raise SSPError(f"{DEFAULT_EXPERIMENT_ANNOTATION}: stepSize must be finite and > 0, got {step!r}")
+    return RunDefaults(de.get("startTime", 0.0), de.get("stopTime"), step, master, options, run is not None)
+
+
+def _annotated_float(text, name: str) -> float:
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        raise SSPError(f"{DEFAULT_EXPERIMENT_ANNOTATION}: {name} {text!r} is not a number") from None
 
 
 POWER_BONDS_ANNOTATION = "org.hydroleg.power-bonds"

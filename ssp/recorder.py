@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import os
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,7 @@ class Result:
     loop_time_s: float = 0.0
     energy: dict = field(default_factory=dict)     # power bonds' residuals (ssp/masters/energy.py)
     plausibility: list = field(default_factory=list)   # the components' plausibility warnings
+    verdict: object = None     # masters.verdict.Verdict: ok / warning / diverged and why
 
     def __post_init__(self):
         self._index = {c: i for i, c in enumerate(self.columns)}
@@ -54,17 +56,25 @@ class Result:
 
 
 def write_csv(path, time: np.ndarray, columns: list[str], data: np.ndarray) -> Path:
-    """Write ``time,<columns>`` CSV with shortest round-trip (repr) float formatting."""
+    """Write ``time,<columns>`` CSV with shortest round-trip (repr) float formatting, to a
+    temporary file next to ``path`` renamed onto it when complete (an earlier file survives a
+    failure)."""
     path = Path(path)
     for c in columns:
         if "," in c or "\n" in c or '"' in c:
             raise ValueError(f"column name {c!r} cannot be written to CSV")
     table = np.column_stack([np.asarray(time, dtype=np.float64),
                              np.asarray(data, dtype=np.float64).reshape(len(time), len(columns))])
-    with open(path, "w", newline="\n", encoding="utf-8") as f:
-        f.write(",".join(["time", *columns]) + "\n")
-        for row in table.tolist():
-            f.write(",".join(map(repr, row)) + "\n")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "w", newline="\n", encoding="utf-8") as f:
+            f.write(",".join(["time", *columns]) + "\n")
+            for row in table.tolist():
+                f.write(",".join(map(repr, row)) + "\n")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path
 
 

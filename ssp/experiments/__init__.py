@@ -1,13 +1,17 @@
 """The one registry of experiments: name -> Experiment(run, default master, default step).
 
 Each experiment module declares its own (EXPERIMENTS: name -> function(out_dir, master=...,
-step=...) -> Outcome; DEFAULT_MASTER, DEFAULT_STEP); this collects them once. EXPERIMENTS,
-DEFAULT_MASTER and DEFAULT_STEP are views of REGISTRY."""
+step=...) -> Outcome) and, per experiment, either the system whose defaults it runs at
+(DEFAULTS_FROM: name -> one of ssp/systems/; its master and step are that system's, written once in
+its SSD's org.hydroleg.default-experiment annotation) or its own (DEFAULT_MASTER,
+DEFAULT_STEP: the studies that run several systems or masters on purpose); this collects
+them once. EXPERIMENTS, DEFAULT_MASTER and DEFAULT_STEP are views of REGISTRY."""
 from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Callable
 
+from .. import packing
 from . import cosim_accuracy, hdu, leg, leg_accuracy, support, sweep_compensation, sweep_cosim_step, sweep_studies
 
 _MODULES = (hdu, leg, leg_accuracy, cosim_accuracy, support, sweep_studies, sweep_compensation, sweep_cosim_step)
@@ -19,6 +23,7 @@ class Experiment:
     run: Callable          # run(out_dir, master=..., step=...) -> common.Outcome
     master: str            # its default master
     step: float            # its default communication step [s]
+    system: str | None = None   # the system whose defaults these are (None: the study's own)
 
     @property
     def summary(self) -> str:
@@ -26,10 +31,15 @@ class Experiment:
         return doc[0] if doc else ""
 
 
-REGISTRY: dict[str, Experiment] = {
-    name: Experiment(name, fn, getattr(m, "DEFAULT_MASTER", {}).get(name, "jacobi"),
-                     getattr(m, "DEFAULT_STEP", {}).get(name, 1e-3))
-    for m in _MODULES for name, fn in m.EXPERIMENTS.items()}
+def _experiment(m, name: str, fn) -> Experiment:
+    system = getattr(m, "DEFAULTS_FROM", {}).get(name)
+    if system is not None:
+        d = packing.defaults(system)
+        return Experiment(name, fn, d.master, d.step, system)
+    return Experiment(name, fn, m.DEFAULT_MASTER[name], m.DEFAULT_STEP[name])
+
+
+REGISTRY: dict[str, Experiment] = {name: _experiment(m, name, fn) for m in _MODULES for name, fn in m.EXPERIMENTS.items()}
 EXPERIMENTS = {n: e.run for n, e in REGISTRY.items()}
 DEFAULT_MASTER = {n: e.master for n, e in REGISTRY.items()}
 DEFAULT_STEP = {n: e.step for n, e in REGISTRY.items()}

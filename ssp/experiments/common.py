@@ -180,6 +180,7 @@ class Outcome:
     notes: dict = field(default_factory=dict)
     energy: dict = field(default_factory=dict)        # trust_summary(): the power bonds' residuals
     plausibility: list = field(default_factory=list)  # trust_summary(): the components' warnings
+    fmus: str = "pythonfmu"                           # the FMU build the systems ran with
 
     def failures(self) -> list[str]:
         bad = []
@@ -198,6 +199,7 @@ class Outcome:
         metrics = {k: (v if v is None or math.isfinite(v) else None) for k, v in self.metrics.items()}
         summary = {"experiment": self.name, "metrics": metrics, "paper": self.paper,
                    "tolerance": self.tolerance, "master": self.master, "step_s": self.step_s,
+                   "fmus": self.fmus,
                    "wall_time_s": self.wall_time_s, "simulated_time_s": self.simulated_time_s,
                    "notes": self.notes, "energy": self.energy, "plausibility": self.plausibility}
         path = out_dir / "summary.json"

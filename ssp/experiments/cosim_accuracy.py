@@ -133,9 +133,10 @@ def masters() -> tuple:
 
 
 def system_defaults(name: str) -> tuple[str, float]:
-    from . import DEFAULT_MASTER, DEFAULT_STEP
-    exp = study(name).defaults_of
-    return DEFAULT_MASTER[exp], DEFAULT_STEP[exp]
+    """The master and step of the study's system: its SSD's default experiment (packing.defaults)."""
+    from .. import packing
+    d = packing.defaults(study(name).system)
+    return d.master, d.step
 
 
 def mkey(master: str) -> str:

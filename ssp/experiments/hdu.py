@@ -330,9 +330,8 @@ def hdu_variable_load(out: Path, master: str = "gauss-seidel", step: float = 1e-
                           "sine_convention": SINE_CONVENTION_NOTE, "settling": SETTLING_NOTE})
 
 
-DEFAULT_MASTER = {"hdu-step": "gauss-seidel", "hdu-compensation": "gauss-seidel", "hdu-variable-load": "gauss-seidel",
-                  "hdu-step-split": "gauss-seidel"}
-DEFAULT_STEP = {"hdu-step-split": 2.5e-4}
+DEFAULTS_FROM = {"hdu-step": "hdu-step", "hdu-compensation": "hdu-compensation", "hdu-variable-load": "hdu-variable-load",
+          "hdu-step-split": "hdu-step-split"}   # each runs at its system's defaults
 
 EXPERIMENTS = {"hdu-step": hdu_step, "hdu-compensation": hdu_compensation, "hdu-variable-load": hdu_variable_load,
                "hdu-step-split": hdu_step_split}

@@ -335,5 +335,4 @@ EXPERIMENTS = {"leg-step": leg_step, "leg-sine": leg_sine, "leg-phase": leg_phas
 # Gauss-Seidel: its power bonds close (energy residuals ~1e-5 of the energy transferred, and
 # 0.05 % NRMSE against the monolithic reference); Jacobi at 0.25 ms creates 1-3 % of the energy
 # at the cylinder rods, above the 1 % energy tolerance (docs/energy.md)
-DEFAULT_MASTER = {n: "gauss-seidel" for n in EXPERIMENTS}
-DEFAULT_STEP = {n: 2.5e-4 for n in EXPERIMENTS}
+DEFAULTS_FROM = {n: "leg-position" for n in EXPERIMENTS}   # run at leg-position's defaults (its -lqr, -fl twins: the same)

@@ -451,5 +451,4 @@ def _phases_output(out: Path, runs: dict) -> None:
 
 EXPERIMENTS = {"imc-identify": imc_identify, "imc-force": imc_force, "imc-epsilon": imc_epsilon,
                "support-phases": support_phases}
-DEFAULT_MASTER = {n: "gauss-seidel" for n in EXPERIMENTS}
-DEFAULT_STEP = {**{n: STEP for n in EXPERIMENTS}, "support-phases": PHASES_STEP}
+DEFAULTS_FROM = {**{n: "leg-support-imc" for n in EXPERIMENTS}, "support-phases": "leg-support-phases"}

@@ -54,7 +54,7 @@ def _run(client, out: Path, master: str, step: float, vary: dict, fixed: dict, r
     r = sweep(packing.ssp_path(SYSTEM, common.FMU_BUILD["build"]), STOP, step, master=master,
               vary={"compensator.enabled": [False, True], **vary}, fixed=fixed, outputs=[OUTPUT],
               reference=reference, client=client, out=out, progress=False, plots=False)
-    bad = [row for row in r.rows if row["status"] != "ok"]
+    bad = [row for row in r.rows if row["status"] == "failed"]   # diverged / warning: recorded, counted
     if bad:
         raise CosimError(f"sweep-hdu-compensation: case {bad[0]['case']}: {bad[0]['error']}")
     half = len(r.rows) // 2                      # enabled is the slowest name: off, then on
@@ -74,7 +74,9 @@ def _grid_study(client, out: Path, master: str, step: float) -> tuple[list[dict]
     off, on, summary = _run(client, out / "load_grid", master, step, {k: list(v) for k, v in grid.items()},
                             _fixed(GRID_FREQ), _desired(GRID_FREQ, master, step))
     points = [{**{k: a[k] for k in grid}, "uncompensated_nrmse_pct": a[COL], "compensated_nrmse_pct": b[COL],
-               "ratio": _ratio(b[COL], a[COL]), "benefit_pct": a[COL] - b[COL]} for a, b in zip(off, on)]
+               "ratio": _ratio(b[COL], a[COL]), "benefit_pct": a[COL] - b[COL],
+               "compensated_diverged": float(b["status"] == "diverged"),
+               "uncompensated_diverged": float(a["status"] == "diverged")} for a, b in zip(off, on)]
     return points, summary
 
 
@@ -108,10 +110,16 @@ def _grid_metrics(points: list[dict]) -> tuple[dict, dict]:
          "grid_benefit_max_pct": best["benefit_pct"], "grid_benefit_min_pct": worst["benefit_pct"]}
     if linear:
         m["grid_stiff_linear_ratio"] = linear[0]["ratio"]
+    unstable = [p for p in points if p["compensated_diverged"]]
+    m["grid_compensated_diverged"] = len(unstable)
+    m["grid_uncompensated_diverged"] = int(sum(p["uncompensated_diverged"] for p in points))
     notes = {"grid_benefit_max_pct": f"the largest benefit (uncompensated - compensated NRMSE): {_where(best)}",
              "grid_benefit_min_pct": f"the smallest benefit: {_where(worst)}",
              "grid_undefined": f"{len(points) - len(ok)} load point(s) are the desired load itself "
-                               f"(uncompensated NRMSE < {NOTHING_TO_COMPENSATE_PCT} %): no ratio"}
+                               f"(uncompensated NRMSE < {NOTHING_TO_COMPENSATE_PCT} %): no ratio",
+             "grid_compensated_diverged": "load points where the compensated loop oscillates with a growing "
+                                          "amplitude (masters/verdict.py; their NRMSE is that of the unstable run): "
+                                          + ("; ".join(_where(p) for p in unstable[:5]) or "none")}
     return m, notes
 
 
@@ -213,5 +221,4 @@ def _plot_freq(path: Path, lines: dict) -> None:
 
 
 EXPERIMENTS = {"sweep-hdu-compensation": sweep_hdu_compensation}
-DEFAULT_MASTER = {n: "gauss-seidel" for n in EXPERIMENTS}
-DEFAULT_STEP = {n: 1e-3 for n in EXPERIMENTS}
+DEFAULTS_FROM = {n: "hdu-compensation" for n in EXPERIMENTS}

@@ -48,7 +48,7 @@ def _system_rows(client, out: Path, name: str, masters: tuple) -> list[dict]:
                   progress=False, plots=False, options=common.MASTER_OPTIONS)
         for row in r.rows:
             per = {o: row.get(f"{o}.nrmse_pct", math.nan) for o in st.outputs}
-            worst = max(per.values()) if row["status"] == "ok" else math.nan
+            worst = max(per.values()) if row["status"] in ("ok", "warning") else math.nan
             rows.append({"system": name, "master": row["master"], "step_s": h, "status": row["status"],
                          "nrmse_pct": worst if math.isfinite(worst) else math.nan, "per_output": per,
                          "error": row["error"]})
@@ -59,7 +59,7 @@ def max_step_within(rows: list[dict], target: float = TARGET_NRMSE_PCT):
     """The largest step such that it and every smaller step are within ``target`` (None if the smallest is not)."""
     best = None
     for r in sorted(rows, key=lambda r: r["step_s"]):
-        if not (r["status"] == "ok" and math.isfinite(r["nrmse_pct"]) and r["nrmse_pct"] <= target):
+        if not (r["status"] in ("ok", "warning") and math.isfinite(r["nrmse_pct"]) and r["nrmse_pct"] <= target):
             break
         best = r["step_s"]
     return best

@@ -51,7 +51,7 @@ def _fl_errors(out: Path, master: str, step: float, client) -> tuple[dict, dict,
                   master=master, sample=sample, samples=_fl_samples(), seed=FL_SEED, outputs=outputs,
                   fixed={**_sine_reference(), **fixed}, client=client, out=out / law, progress=False,
                   window=FL_WINDOW, options=options_for(master, common.MASTER_OPTIONS))
-        bad = [row for row in r.rows if row["status"] != "ok"]
+        bad = [row for row in r.rows if row["status"] == "failed"]   # diverged / warning: recorded
         if bad:
             raise CosimError(f"sweep-fl-robustness: {law} case {bad[0]['case']}: {bad[0]['error']}")
         errors[law] = np.array([max(row[f"{o}.rms"] for o in outputs) / DEG for row in r.rows])
@@ -120,5 +120,4 @@ EXPERIMENTS = {"sweep-fl-robustness": sweep_fl_robustness}
 # Gauss-Seidel: its power bonds close (energy residuals ~1e-5 of the energy transferred, and
 # 0.05 % NRMSE against the monolithic reference); Jacobi at 0.25 ms creates 1-3 % of the energy
 # at the cylinder rods, above the 1 % energy tolerance (docs/energy.md)
-DEFAULT_MASTER = {n: "gauss-seidel" for n in EXPERIMENTS}
-DEFAULT_STEP = {n: 2.5e-4 for n in EXPERIMENTS}
+DEFAULTS_FROM = {n: "leg-position-fl" for n in EXPERIMENTS}

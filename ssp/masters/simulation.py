@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -14,9 +15,10 @@ from fmpy import read_model_description
 from hydroleg.fmus.model_description import start_of_step_inputs
 
 from ..archive import open_ssp
+from ..names import closest, listing, unknown
 from ..reader import SSPError, System, component_path, read_ssd
 from ..recorder import Recorder, Result
-from . import algorithm_class, canonical, energy, graph, lifecycle, plausibility
+from . import algorithm_class, canonical, energy, graph, lifecycle, plausibility, verdict
 from .adaptive import line_delays
 from .base import Algorithm, Execution, Grid, Options
 from .failures import Failures
@@ -34,8 +36,62 @@ def _split_override(key: str, names: list[str]) -> tuple[str, str]:
         if key.startswith(n + ".") and (best is None or len(n) > len(best)):
             best = n
     if best is None:
-        raise SSPError(f"parameter override {key!r}: expected '<component>.<variable>' with a known component")
+        form = "" if "." in key else " (expected '<component>.<variable>')"
+        raise SSPError(f"parameter {key!r}{form}: " + unknown("component", key.split(".", 1)[0], names))
     return best, key[len(best) + 1:]
+
+
+def _settable(u: Unit) -> list[str]:
+    return [n for n, v in u.vars.items() if v.causality == "parameter" and v.variability != "constant"]
+
+
+def _not_a_parameter(u: Unit, vname: str, origin: str, feeds: dict) -> str:
+    """Why ``u.vname`` cannot be set, and what to set instead."""
+    v, full = u.vars.get(vname), f"{u.name}.{vname}"
+    model = u.md.coSimulation.modelIdentifier
+    if v is None:
+        near = [f"{u.name}.{n}" for n in closest(vname, _settable(u))]
+        hint = f"; did you mean {' or '.join(near)}?" if near else ""
+        return (f"{origin} {full}: component {u.name!r} ({model}) has no parameter {vname!r}{hint} "
+                f"Its parameters: {listing(_settable(u))}")
+    desc = f" ({v.description})" if v.description else ""
+    if v.causality == "calculatedParameter":
+        return (f"{origin} {full}: a calculated parameter{desc}; set the parameters it is "
+                f"calculated from instead")
+    if v.causality == "output":
+        return f"{origin} {full}: an output of {u.name!r}{desc}, computed by the FMU; it cannot be set"
+    if v.causality == "input":
+        src = feeds.get((u.name, vname))
+        fed = f"; it is fed by {src[0]}.{src[1]}: set what computes that" if src else ""
+        return f"{origin} {full}: an input of {u.name!r}{desc}, not a parameter{fed}"
+    return f"{origin} {full}: a {v.causality} variable of {u.name!r}, not a parameter"
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """What a run uses (Simulation.settings): the times [s], the master and its options, whether
+    the defaults are the system's own (our annotation) and which settings were given."""
+    start: float
+    stop: float
+    step: float
+    master: str
+    options: dict
+    annotated: bool
+    given: frozenset
+
+    def meta(self, fmus: str) -> dict:
+        """Result.meta / summary.json: master, step_s, start_s, stop_s, options, fmus, defaults."""
+        return {"master": self.master, "step_s": self.step, "start_s": self.start, "stop_s": self.stop,
+                "master_options": dict(self.options), "fmus": fmus,
+                "defaults": "system" if self.annotated else "fallback"}
+
+    def describe(self, fmus: str) -> str:
+        """One line: master, step, times, FMU build, where each came from."""
+        opts = "".join(f", {k} {v:g}" if isinstance(v, float) else f", {k} {v}" for k, v in self.options.items())
+        source = "the system's defaults" if self.annotated else "hydroleg's defaults for an archive without ours"
+        own = [k for k in ("master", "step", "stop") if k not in self.given]
+        return (f"master {self.master}{opts}, step {self.step:g} s, {self.start:g} .. {self.stop:g} s, "
+                f"{fmus} FMUs" + (f" ({', '.join(own)}: {source})" if own else ""))
 
 
 class Simulation:
@@ -78,13 +134,32 @@ class Simulation:
         ('<component>.<variable>' -> value), each checked against the model description."""
         names = [u.name for u in self.units]
         values: dict[str, dict[str, object]] = {u.name: dict(u.comp.parameter_values) for u in self.units}
-        for key, value in (parameters or {}).items():
-            cname, vname = _split_override(key, names)
-            values[cname][vname] = value
         for u in self.units:
             for vname, value in values[u.name].items():
-                self._check_parameter(u, vname, value)
+                self._check_parameter(u, vname, value, "parameter binding of the SSD:")
+        for key, value in (parameters or {}).items():
+            cname, vname = _split_override(key, names)
+            self._check_parameter(self._by_name[cname], vname, value, "parameter")
+            values[cname][vname] = value
         self.parameter_values = values
+
+    def check_outputs(self, names) -> None:
+        """SSPError unless each name is a recorded connector ('component.connector'), or 'A-B'
+        of two of them (a difference), with the closest names and the list."""
+        recorded = self.recorded()
+        for name in names:
+            a, sep, b = name.partition("-")
+            if name in recorded or (sep and a in recorded and b in recorded):
+                continue
+            bad = a if sep and a not in recorded else (b if sep else name)
+            raise SSPError(unknown("output", bad, recorded, f"(in {name!r}: a recorded connector of "
+                                   f"system {self.system.name!r}, or A-B of two)"))
+
+    def recorded(self, kinds=("input", "output")) -> list[str]:
+        """The names of the recorded signals ('component.connector', as Result.columns) of the
+        connector ``kinds``."""
+        return [f"{u.name}.{c.name}" for u in self.units for c in u.comp.connectors
+                if c.kind in kinds and u.conn_types.get(c.name) != "String"]
 
     def close(self) -> None:
         """Free the instances a run with ``keep=True`` left loaded (a no-op otherwise)."""
@@ -112,10 +187,12 @@ class Simulation:
             if a == "String":
                 raise SSPError(f"connection {conn}: String connections are not supported")
 
-    def _check_parameter(self, u: Unit, vname: str, value):
+    def _check_parameter(self, u: Unit, vname: str, value, origin: str):
         v = u.vars.get(vname)
-        if v is None:
-            raise SSPError(f"component {u.name!r}: unknown variable {vname!r} in parameter binding")
+        if v is None or v.causality != "parameter":
+            feeds = {(c.end_element, c.end_connector): (c.start_element, c.start_connector)
+                     for c in self.system.connections}
+            raise SSPError(_not_a_parameter(u, vname, origin, feeds))
         if v.variability == "constant":
             raise SSPError(f"component {u.name!r}: variable {vname!r} is a constant and cannot be set")
         if v.type == "Real":
@@ -150,7 +227,8 @@ class Simulation:
         return line_delays(self, max_step)
 
     # ---------------------------------------------------------------------- run
-    def run(self, stop_time: float, step_size: float, master: str = "jacobi", start_time: float = 0.0,
+    def run(self, stop_time: float | None = None, step_size: float | None = None, master: str | None = None,
+            start_time: float | None = None,
             recorder: Recorder | None = None, order: list[str] | None = None,
             multipliers: dict[str, int] | None = None, rtol: float | None = None,
             atol: float | None = None, max_iterations: int = 30, min_step: float | None = None,
@@ -159,7 +237,8 @@ class Simulation:
             coupling: str | None = None) -> Result:
         """Co-simulation from ``start_time`` to ``stop_time``, recorded every ``step_size`` (the
         communication step; the adaptive master's output interval and grid), by ``master``, one
-        of MASTERS.  ``order``: the order of the FMUs (Gauss-Seidel, iterative, adaptive with
+        of MASTERS; each None: the system's default (``settings``; its master's options too,
+        unless another master is asked for).  ``order``: the order of the FMUs (Gauss-Seidel, iterative, adaptive with
         Gauss-Seidel passes: default topological_order); ``multipliers``: multirate's per-component factors (default their
         org.hydroleg.multirate annotation); rtol, atol (iterative, adaptive), max_iterations
         (iterative), min_step, max_step, coupling (adaptive: its passes, "gauss-seidel", the
@@ -171,8 +250,13 @@ class Simulation:
         (Result.energy, ssp/masters/energy.py); the components' plausibility warnings are in
         Result.plausibility (ssp/masters/plausibility.py); ``strict``: a plausibility warning
         stops the run (CosimError at the next recorded row)."""
-        alg = self._algorithm(master, start_time, stop_time, step_size, multipliers,
-                              Options(rtol, atol, max_iterations, min_step, max_step, coupling=coupling))
+        run = self.settings(stop_time, step_size, master, start_time,
+                            {"rtol": rtol, "atol": atol, "min_step": min_step, "max_step": max_step,
+                             "coupling": coupling})
+        o = run.options
+        alg = self._algorithm(run.master, run.start, run.stop, run.step, multipliers,
+                              Options(o.get("rtol"), o.get("atol"), max_iterations, o.get("min_step"),
+                                      o.get("max_step"), coupling=o.get("coupling")))
         grid = alg.grid
         units = self._run_units(alg, order)
         layout = SignalLayout.build(self, held_delay_lines=alg.HOLDS_DELAY_LINES)
@@ -196,10 +280,14 @@ class Simulation:
             res = observer.result()
             res.loop_time_s = t_loop
             res.stats = dict(stats, master=alg.name)
+            res.meta.update(run.meta(self.fmu_build))
             res.plausibility = plausibility.collect(units)
             plausibility.warn(res.plausibility)
             if observer.every == 1 and self.system.power_bonds and alg.ROWS_ARE_STEPS:
                 res.energy = energy.assess(self.system, res, energy_tol, self.parameter_values)
+            outs = [n for n in self.recorded(kinds=("output",)) if n in res]
+            free = {u.name for u in self.units if not any(c.kind == "input" for c in u.comp.connectors)}
+            res.verdict = verdict.assess(res, outs, [n for n in outs if n.split(".", 1)[0] in free])
             done = True
             return res
         finally:
@@ -207,6 +295,39 @@ class Simulation:
             alg.release()
             if not (keep and done and lifecycle.reset_all(self.units)):
                 lifecycle.free_all(self.units)
+
+    def settings(self, stop: float | None = None, step: float | None = None, master: str | None = None,
+                 start: float | None = None, options: dict | None = None) -> RunSettings:
+        """The run's start, stop, step, master and options: those given, else the system's
+        defaults (reader.RunDefaults: our SSD annotation, else the documented fallback); the
+        system's master options only when its master runs.  ValueError for an unknown master,
+        an option that master does not take, or a stop / step given nowhere."""
+        d = self.system.defaults
+        name = canonical(master if master is not None else d.master)
+        cls = algorithm_class(name)
+        opts = dict(d.options) if name == canonical(d.master) else {}
+        opts.update({k: v for k, v in (options or {}).items() if v is not None})
+        unused = sorted(k for k in opts if k not in cls.OPTIONS)
+        if unused:
+            raise ValueError(f"option(s) {', '.join(unused)} do not apply to master {name!r} "
+                             f"(it takes {', '.join(cls.OPTIONS) or 'none'})")
+        given = frozenset(k for k, v in (("stop", stop), ("step", step), ("master", master)) if v is not None)
+        stop = d.stop if stop is None else stop
+        step = d.step if step is None else step
+        if stop is None or step is None:
+            what = " and ".join(w for w, v in (("stop time", stop), ("step", step)) if v is None)
+            raise ValueError(f"system {self.system.name!r} has no default {what}: give "
+                             f"{'/'.join(f for f, v in (('--stop', stop), ('--step', step)) if v is None)}")
+        return RunSettings(float(d.start if start is None else start), float(stop), float(step), name, opts,
+                           d.annotated, given)
+
+    @property
+    def fmu_build(self) -> str:
+        """Which build the system's FMUs are: 'pythonfmu', 'native', or 'mixed' / 'other'."""
+        kinds = {"pythonfmu" if (u.md.generationTool or "").startswith("PythonFMU") else
+                 "native" if (u.md.generationTool or "") == "hydroleg.fmus.native" else "other"
+                 for u in self.units}
+        return kinds.pop() if len(kinds) == 1 else "mixed"
 
     def _algorithm(self, master: str, start_time, stop_time, step_size, multipliers,
                    options: Options) -> Algorithm:
@@ -243,28 +364,23 @@ class Simulation:
 
 
 def simulate_ssp(path, stop_time: float | None = None, step_size: float | None = None,
-                 master: str = "jacobi", parameters: dict[str, float] | None = None,
+                 master: str | None = None, parameters: dict[str, float] | None = None,
                  out_csv=None, start_time: float | None = None, logger=None,
                  multipliers: dict[str, int] | None = None, rtol: float | None = None,
                  atol: float | None = None, min_step: float | None = None,
                  max_step: float | None = None, energy_tol: float = energy.DEFAULT_TOL,
-                 strict: bool = False, coupling: str | None = None) -> Result:
+                 strict: bool = False, coupling: str | None = None, on_start=None) -> Result:
     """Extract ``path`` (.ssp), read the SSD, run the co-simulation, optionally write CSV.
-    rtol, atol (iterative, adaptive), min_step, max_step, coupling (adaptive): see Simulation.run."""
+    stop_time, step_size, master, start_time: None is the system's default (Simulation.settings);
+    rtol, atol (iterative, adaptive), min_step, max_step, coupling (adaptive): see Simulation.run.
+    ``on_start(settings, fmus)``: called with the RunSettings and the FMU build before the run.
+    The CSV is written to a temporary file and renamed: a failed run leaves an earlier one."""
     with open_ssp(path) as folder:
-        system = read_ssd(folder)
-        de = system.default_experiment
-        if start_time is None:
-            start_time = de.get("startTime", 0.0)
-        if stop_time is None:
-            if "stopTime" not in de:
-                raise ValueError("stop_time not given and no ssd:DefaultExperiment stopTime")
-            stop_time = de["stopTime"]
-        if step_size is None:
-            if "stepSize" not in de:
-                raise ValueError("step_size not given and no stepSize in ssd:DefaultExperiment")
-            step_size = de["stepSize"]
-        sim = Simulation(system, parameters=parameters, logger=logger)
+        sim = Simulation(read_ssd(folder), parameters=parameters, logger=logger)
+        if on_start is not None:
+            on_start(sim.settings(stop_time, step_size, master, start_time,
+                                  {"rtol": rtol, "atol": atol, "min_step": min_step, "max_step": max_step,
+                                   "coupling": coupling}), sim.fmu_build)
         result = sim.run(stop_time, step_size, master=master, start_time=start_time, multipliers=multipliers,
                          rtol=rtol, atol=atol, min_step=min_step, max_step=max_step,
                          energy_tol=energy_tol, strict=strict, coupling=coupling)

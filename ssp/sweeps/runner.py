@@ -17,6 +17,7 @@ from .store import Store, columns
 from .worker import run_cases
 
 WARNINGS_KEPT = 10     # distinct warning messages in summary.json
+STATUSES = ("ok", "warning", "diverged", "failed")   # a case's status (docs/sweeps.md)
 
 
 @dataclass
@@ -101,7 +102,7 @@ def _run_cases(client, todo: list[Case], task: tuple, store: Store, outputs, pro
     from tqdm import tqdm
     futures = _submit(client, todo, task, outputs, chunk)
     referenced = tuple(o for o in outputs if task[-1] is not None and o in task[-1])
-    timings, failed = [], sum(r["status"] != "ok" for r in store.rows.values())
+    timings, failed = [], sum(r["status"] == "failed" for r in store.rows.values())
     bar = tqdm(total=len(store.rows) + len(todo), initial=len(store.rows), unit="case", desc="sweep",
                disable=not progress, dynamic_ncols=True)
     try:
@@ -117,7 +118,7 @@ def _run_cases(client, todo: list[Case], task: tuple, store: Store, outputs, pro
                 timings.append({"case": case.index,
                                 **{k: r.get(k) for k in ("wall_s", "first", "pid", "done", "rss_mb", "warnings")},
                                 "trust": len(r.get("trust") or ())})
-                failed += row["status"] != "ok"
+                failed += row["status"] == "failed"
                 if on_row is not None:
                     on_row(row)
             bar.update(len(part))
@@ -191,13 +192,36 @@ def resolve_system(system: str, fmus: str = "pythonfmu") -> str:
     return str(path)
 
 
-def sweep(system: str, stop: float, step: float, *, master: str = "jacobi", vary: dict | None = None,
+def checked_run(path: str, stop: float | None, step: float | None, master: str | None, options: dict,
+                cases: list[Case], outputs: list[str]):
+    """Before any case runs: every parameter name of the cases and every output checked against
+    the system (SSPError with the closest names), and the run's stop, step, master and options
+    resolved from the system's defaults where None: (Simulation.settings' RunSettings, the FMU build)."""
+    from ..archive import open_ssp
+    from ..masters.simulation import Simulation
+    from ..reader import read_ssd
+    from .design import SETTINGS
+    from .worker import linked
+    with open_ssp(path) as folder:
+        sim = Simulation(read_ssd(folder))
+        seen: dict = {}
+        for c in cases:
+            for k, v in linked(c.params).items():
+                if k not in SETTINGS and k not in seen:
+                    seen[k] = v
+        sim.set_parameters(seen)
+        sim.check_outputs(outputs)
+        run = sim.settings(stop, step, master, options=options)
+    return run, sim.fmu_build
+
+
+def sweep(system: str, stop: float | None = None, step: float | None = None, *, master: str | None = None, vary: dict | None = None,
           sample: dict | None = None, samples: int = 0, seed: int | None = 0, outputs=(),
           fixed: dict | None = None, workers: int | None = None, scheduler: str | None = None,
           client=None, out=None, resume: bool = False, progress: bool = True, on_row=None,
           options: dict | None = None, fmus: str = "pythonfmu", plots: bool = True,
           window: float | None = None, chunk: int | None = None, oat: dict | None = None,
-          reference: dict | None = None) -> SweepResult:
+          reference: dict | None = None, on_start=None) -> SweepResult:
     """Run ``system`` (an .ssp path or one of our systems' names) once per case of the grid
     ``vary`` (name -> values; their product) times the Latin hypercube ``sample`` (name ->
     (lo, hi); ``samples`` points, ``seed``), each with ``fixed`` too, from 0 to ``stop`` by
@@ -211,7 +235,9 @@ def sweep(system: str, stop: float, step: float, *, master: str = "jacobi", vary
     ``oat``: name -> (lo, base, hi), one at a time instead of a grid (a tornado chart).
     ``reference``: {'time': t, output: y, ...}, e.g. a monolithic reference; each output it
     holds gets ``<output>.nrmse_pct`` against it.  Design names ``step`` and ``master`` vary
-    the communication step and the master."""
+    the communication step and the master.  ``stop``, ``step``, ``master``: None is the
+    system's default; every name is checked before the first case (checked_run);
+    ``on_start(settings, fmus)`` is called with them before the cases run."""
     t0 = time.perf_counter()
     path = resolve_system(system, fmus)
     if not Path(path).exists():
@@ -219,6 +245,11 @@ def sweep(system: str, stop: float, step: float, *, master: str = "jacobi", vary
     design = Design(dict(vary or {}), dict(sample or {}), samples, seed, dict(fixed or {}), dict(oat or {}))
     cases, outputs = design.cases(), list(outputs)
     reference = _checked_reference(reference, outputs)
+    run, built = checked_run(path, stop, step, master, dict(options or {}), [Case(-1, design.fixed)] + cases,
+                             outputs)
+    stop, step, master, options = run.stop, run.step, run.master, run.options
+    if on_start is not None:
+        on_start(run, built)
     spec = {"system": os.path.abspath(path), "stop": stop, "step": step, "master": master,
             "design": design.to_json(), "outputs": outputs, "options": dict(options or {}), "window": window,
             **({"reference": _digest(reference)} if reference is not None else {})}
@@ -240,8 +271,8 @@ def sweep(system: str, stop: float, step: float, *, master: str = "jacobi", vary
         if cleanup is not None:
             cleanup()
     rows = store.ordered()
-    summary = {"cases": len(cases), "ok": sum(r["status"] == "ok" for r in rows),
-               "failed": sum(r["status"] != "ok" for r in rows), "resumed": resumed,
+    summary = {"cases": len(cases), **{k: sum(r["status"] == k for r in rows) for k in STATUSES},
+               "resumed": resumed, "fmus": built,
                "run": len(timings), "wall_time_s": time.perf_counter() - t0, "cluster": cluster,
                **_timing_summary(timings), **spec}
     store.finish(summary)

@@ -114,13 +114,13 @@ def run_cases(path: str, cases: list[tuple[int, dict]], stop: float, step: float
 
 def run_case(path: str, params: dict, stop: float, step: float, master: str, outputs: list[str],
              options: dict | None = None, window: float | None = None, reference: dict | None = None) -> dict:
-    """One case: {'status': 'ok'|'failed', 'error', 'metrics', 'wall_s', 'first', 'pid', 'done',
+    """One case: {'status': 'ok'|'warning'|'diverged'|'failed', 'error', 'metrics', 'wall_s', 'first', 'pid', 'done',
     'rss_mb', 'warnings', 'trust'} ('done': the cases this worker process has run, this one
     included; 'warnings': the distinct warnings the case raised, e.g. the adaptive master's;
     'trust': its energy / plausibility warnings, docs/energy.md).
     A failure (a CosimError: fmi2Error, a non-finite output; a bad parameter; a missing
     output) is the row's status and message (as `hydroleg simulate` prints it), not an
-    exception."""
+    exception.  'warning' / 'diverged': the run's verdict (masters/verdict.py), its reasons in 'error'."""
     t0 = time.perf_counter()
     row = {"status": "ok", "error": "", "metrics": {}, "pid": os.getpid()}
     with warnings.catch_warnings(record=True) as caught:   # the master's RuntimeWarnings: into the row
@@ -141,13 +141,15 @@ def _run_into(row: dict, path: str, params: dict, stop: float, step: float, mast
     first = False
     try:
         params = linked(params)
-        step, master = float(params.pop("step", step)), str(params.pop("master", master))
+        step, master = float(params.pop("step", step)), params.pop("master", master)
         sim, first = _simulation(path)
         sim.set_parameters(params)
         t_start = sim.system.default_experiment.get("startTime", 0.0)   # as simulate_ssp
         result = sim.run(stop, step, master=master, start_time=t_start, keep=True,
                          **options_for(master, options or {}))
         row["metrics"] = metrics(result, outputs, window, reference)
+        if result.verdict is not None and result.verdict.status != "ok":   # diverged / warning, and why
+            row.update(status=result.verdict.status, error=result.verdict.message)
     except Exception as e:    # noqa: BLE001  recorded, the sweep goes on
         row.update(status="failed", error=e.args[0] if isinstance(e, KeyError) and e.args else str(e))
     return first

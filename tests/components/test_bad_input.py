@@ -103,16 +103,19 @@ def test_the_log_line_is_the_failing_fmus_own(tmp_path):
 
 
 def test_master_reports_an_infinite_value_on_a_connection(tmp_path):
-    """Finite parameters whose sum overflows: the reference output becomes inf at t = 0.02 s."""
+    """Finite parameters whose sum overflows: the reference output becomes inf at t = 0.02 s.
+    The rows recorded before the stop go to r.partial.csv; an earlier r.csv is left as it was."""
     out = tmp_path / "r.csv"
+    out.write_text("earlier run\n")
     p = _cli("simulate", str(packing.ssp_path("hdu-step")), "--stop", "0.1", "--step", "1e-3",
              "--param", "reference.step_height=1e308", "--param", "reference.ramp_height=1e308",
              "--param", "reference.ramp_start=0", "--param", "reference.ramp_duration=0.01",
              "--param", "reference.step_time=0.02", "--out", str(out))
     assert p.returncode != 0
     assert "reference.y" in p.stderr and "0.02" in p.stderr, p.stderr
-    rows = out.read_text().splitlines()
+    rows = (tmp_path / "r.partial.csv").read_text().splitlines()
     assert rows[0].startswith("time,") and 5 < len(rows) < 30   # what was recorded before the stop
+    assert out.read_text() == "earlier run\n"
 
 
 def test_solver_divergence_is_fmi2Error(raw_fmu):
@@ -137,7 +140,7 @@ def test_master_stops_when_a_solver_diverges(tmp_path):
              "--param", "reference.step_height=-1000", "--out", str(out))
     assert p.returncode == 1
     assert "hdu" in p.stderr and "fmi2DoStep" in p.stderr and "diverged" in p.stderr, p.stderr
-    assert len(out.read_text().splitlines()) > 2
+    assert len((tmp_path / "r.partial.csv").read_text().splitlines()) > 2 and not out.exists()
 
 
 def test_hostile_fmu_inside_an_archive_is_refused_before_extraction(tmp_path):

@@ -120,7 +120,7 @@ def _nrmse_by_column(other, ours, columns):
 @pytest.mark.parametrize("name", FMPY_SYSTEMS)
 def test_fmpy_ssp_runs_our_archives_with_bindings_passed(name):
     h = STEP.get(name, 1e-3)
-    ours = simulate_ssp(str(packing.ssp_path(name)), STOP[name], h)
+    ours = simulate_ssp(str(packing.ssp_path(name)), STOP[name], h, master="jacobi")
     theirs = run_fmpy_ssp(packing.ssp_path(name), STOP[name], h)
     err = _nrmse_by_column(theirs, ours, _outputs(name))
     assert max(err.values()) <= 1.0, err
@@ -135,7 +135,7 @@ def test_fmpy_ssp_runs_the_leg_archives_from_its_zero_start(name):
     reference step) the joints follow our run to within 1.5 deg (measured
     0.1-1.1 deg; the bound references are 50 / -80 deg, the FMUs' own 0)."""
     h = STEP[name]
-    ours = simulate_ssp(str(packing.ssp_path(name)), STOP[name], h)
+    ours = simulate_ssp(str(packing.ssp_path(name)), STOP[name], h, master="jacobi")
     theirs = run_fmpy_ssp(packing.ssp_path(name), STOP[name], h)
     t = theirs.time
     late = t > 0.2
@@ -156,7 +156,7 @@ def test_libcosim_runs_our_archives_unchanged(tmp_path, name):
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr[-2000:]
     theirs = read_csv(out)
-    ours = simulate_ssp(str(packing.ssp_path(name)), STOP[name], STEP.get(name, 1e-3))
+    ours = simulate_ssp(str(packing.ssp_path(name)), STOP[name], STEP.get(name, 1e-3), master="jacobi")
     err = _nrmse_by_column(theirs, ours, _outputs(name))
     assert len(err) >= 10 and max(err.values()) <= 1.0, err
     ref = next(c for c in ("ref_hip.y", "ref_force.y", "reference.y") if c in theirs.columns)
@@ -171,7 +171,7 @@ def test_fmpy_logs_after_our_master_ran_in_the_same_process(tmp_path):
         "import fmpy\n"
         "from hydroleg.ssp import packing\n"
         "from hydroleg.ssp.master import simulate_ssp\n"
-        "simulate_ssp(str(packing.ssp_path('hdu-step')), 0.01, 1e-3)\n"
+        "simulate_ssp(str(packing.ssp_path('hdu-step')), 0.01, 1e-3, master='jacobi')\n"
         "for build in packing.BUILDS:\n"
         "    try:\n"
         "        fmpy.simulate_fmu(str(packing.fmu_dir(build) / 'ServoValve.fmu'), stop_time=0.01,\n"

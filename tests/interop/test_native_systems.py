@@ -73,7 +73,7 @@ def test_libcosim_runs_the_native_archives(tmp_path, name):
     (tests/test_interop.py), and the same as our master on the native archive."""
     pytest.importorskip("libcosimpy")
     theirs = _libcosim(_native(name), name, tmp_path / "lc.csv")
-    ours = simulate_ssp(str(packing.ssp_path(name)), STOP[name], STEP.get(name, 1e-3))
+    ours = simulate_ssp(str(packing.ssp_path(name)), STOP[name], STEP.get(name, 1e-3), master="jacobi")
     err = nrmse_by_column(theirs, ours, output_columns(_native(name)))
     assert len(err) >= 10 and max(err.values()) <= 1.0, err
 
@@ -108,7 +108,7 @@ def test_ecos_a_cpp_engine_runs_the_native_archives(tmp_path, name):
     rows = list(csv.reader(open(tmp_path / f"{name}.csv")))
     head = [c.strip().replace("::", ".").removesuffix("[REAL]") for c in rows[0]]
     data = np.array([[float(x) for x in r] for r in rows[1:]])
-    ours = simulate_ssp(str(packing.ssp_path(name)), STOP[name], h)
+    ours = simulate_ssp(str(packing.ssp_path(name)), STOP[name], h, master="jacobi")
     for c in output_columns(_native(name)):
         theirs = data[:, head.index(c)]
         o = np.interp(data[:, head.index("time")], ours.time, ours[c])

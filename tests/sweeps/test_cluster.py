@@ -122,7 +122,7 @@ def test_a_sweep_on_an_external_dask_scheduler_equals_the_local_one(external_clu
             "--vary", "controller.Ki=0.6,1.2", "--output", "hdu.F_out"]
     assert cli.main([*args, "--scheduler", external_cluster, "--out", str(tmp_path / "ext")]) == 0
     printed = capsys.readouterr().out
-    assert "4 cases (4 ok, 0 failed" in printed and external_cluster in printed
+    assert "4 cases (4 ok, 0 warning, 0 diverged, 0 failed" in printed and external_cluster in printed
     assert cli.main([*args, "--workers", "1", "--out", str(tmp_path / "loc")]) == 0
     assert (tmp_path / "ext" / "cases.csv").read_text() == (tmp_path / "loc" / "cases.csv").read_text()
     import json

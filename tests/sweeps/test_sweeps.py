@@ -79,7 +79,7 @@ def test_independent_of_worker_count_and_order(reference, tmp_path):
     # in this process, one cached Simulation, the cases in reverse order
     path = str(packing.ssp_path(SYSTEM, "pythonfmu"))
     for row in reversed(reference.rows):
-        r = run_case(path, {k: row[k] for k in VARY}, STOP, STEP, "jacobi", OUTPUTS)
+        r = run_case(path, {k: row[k] for k in VARY}, STOP, STEP, reference.summary["master"], OUTPUTS)
         assert r["status"] == row["status"] and r["error"] == row["error"]
         assert all(r["metrics"][k] == row[k] for k in r["metrics"])
 
