@@ -13,6 +13,7 @@ NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "ssm": "http://ssp-standard.org/SSP1/SystemStructureParameterMapping",
 }
 _SSD = "{%s}" % NS["ssd"]
 _SSC = "{%s}" % NS["ssc"]
@@ -44,6 +45,9 @@ class Component:
     parameter_values: dict[str, Value] = field(default_factory=dict)
     step_multiplier: int = 1   # multirate master: steps every N communication steps
     sampled: bool = False      # a digital controller / filter that samples its inputs at the step's start
+    # parameter -> the system parameter bound to it (a binding of the system's parameter set
+    # through an ssm:ParameterMapping; its value is in parameter_values too)
+    system_bound: dict[str, str] = field(default_factory=dict)
 
     def connector(self, name: str) -> Connector | None:
         for c in self.connectors:
@@ -122,6 +126,14 @@ class System:
     root: Path
     power_bonds: list[PowerBond] = field(default_factory=list)
     defaults: RunDefaults = field(default_factory=RunDefaults)
+    # the system's own parameters (ssd:System's parameter connectors, bound to a parameter set
+    # of the system): name -> value, and their connectors (unit, description)
+    parameters: dict[str, Value] = field(default_factory=dict)
+    parameter_connectors: list[Connector] = field(default_factory=list)
+
+    def bound_to(self, name: str) -> list[tuple[str, str]]:
+        """The (component, parameter) pairs the system parameter ``name`` sets."""
+        return [(c.name, var) for c in self.components for var, sp in c.system_bound.items() if sp == name]
 
     def component(self, name: str) -> Component:
         for c in self.components:
@@ -205,30 +217,66 @@ def read_ssv(path) -> dict[str, Value]:
     return _parse_parameter_set(_parse(path).getroot(), path.name, "")
 
 
-def _parse_bindings(comp_el, comp_name: str, root: Path, source_tree: bool = False) -> dict[str, Value]:
+def _binding_set(b, where: str, root: Path, source_tree: bool):
+    """The parameter set element a ssd:ParameterBinding binds, and its description."""
+    src = b.get("source")
+    if src:
+        src = src.split("#", 1)[0]
+        if source_tree and src.startswith("resources/"):
+            src = src[len("resources/"):]      # packing.pack puts the folder's files under resources/
+        p = _resolve_in_root(root, src, where)
+        return _parse(p).getroot(), f"{where} ({src})"
+    pv = b.find("ssd:ParameterValues", NS)
+    if pv is None:
+        raise SSPError(f"{where}: neither source nor ssd:ParameterValues given")
+    psets = [c for c in pv if isinstance(c.tag, str)]
+    if len(psets) != 1:
+        raise SSPError(f"{where}: ssd:ParameterValues must contain exactly one ssv:ParameterSet")
+    return psets[0], where
+
+
+def _mapping(b, where: str) -> dict[str, str] | None:
+    """An inline ssd:ParameterMapping's entries: the set's name -> the element's parameter (None:
+    no mapping; only inline ssm:ParameterMapping is read)."""
+    pm = b.find("ssd:ParameterMapping", NS)
+    if pm is None:
+        return None
+    if pm.get("source"):
+        raise SSPError(f"{where}: an external ssm parameter mapping is not supported (give it inline)")
+    entries = {}
+    for e in pm.iterfind("ssm:ParameterMapping/ssm:MappingEntry", NS):
+        if not e.get("source") or not e.get("target"):
+            raise SSPError(f"{where}: ssm:MappingEntry needs source and target")
+        entries[e.get("source")] = e.get("target")
+    return entries
+
+
+def _parse_bindings(comp_el, comp_name: str, root: Path, source_tree: bool = False,
+                    own: bool = False) -> tuple[dict[str, Value], dict[str, str]]:
+    """The values of an element's ParameterBindings, later bindings overriding earlier ones, and
+    the parameters bound through a mapping to the system's parameters (parameter -> system
+    parameter; the binding of the system's own set, SSP 1.0 ssm:ParameterMapping: only the
+    mapped names are applied, under their target names).  A mapped value that contradicts the
+    element's own value for the same parameter is refused, naming both."""
     values: dict[str, Value] = {}
+    bound: dict[str, str] = {}
     for b in comp_el.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", NS):
-        prefix = b.get("prefix", "") or ""
-        src = b.get("source")
-        where = f"component {comp_name!r} parameter binding"
-        if src:
-            src = src.split("#", 1)[0]
-            if source_tree and src.startswith("resources/"):
-                src = src[len("resources/"):]      # packing.pack puts the folder's files under resources/
-            p = _resolve_in_root(root, src, where)
-            pset = _parse(p).getroot()
-            where = f"{where} ({src})"
-        else:
-            pv = b.find("ssd:ParameterValues", NS)
-            if pv is None:
-                raise SSPError(f"{where}: neither source nor ssd:ParameterValues given")
-            psets = [c for c in pv if isinstance(c.tag, str)]
-            if len(psets) != 1:
-                raise SSPError(f"{where}: ssd:ParameterValues must contain exactly one ssv:ParameterSet")
-            pset = psets[0]
-        # later bindings override earlier ones
-        values.update(_parse_parameter_set(pset, where, prefix))
-    return values
+        where = f"{comp_name if own else f'component {comp_name!r}'} parameter binding"
+        pset, where = _binding_set(b, where, root, source_tree)
+        got = _parse_parameter_set(pset, where, b.get("prefix", "") or "")
+        mapping = _mapping(b, where)
+        if mapping is None:
+            values.update(got)
+            continue
+        for src, target in mapping.items():
+            if src not in got:
+                raise SSPError(f"{where}: mapped parameter {src!r} is not in the set")
+            if target in values and values[target] != got[src]:
+                raise SSPError(f"{comp_name}.{target} = {values[target]!r} contradicts the system parameter "
+                               f"{src} = {got[src]!r} bound to it; set {src} (the system's) instead")
+            values[target] = got[src]
+            bound[target] = src
+    return values, bound
 
 
 def _connector_type(conn_el) -> str | None:
@@ -307,11 +355,12 @@ def read_ssd(folder, source_tree: bool = False) -> System:
         raise SSPError("SystemStructure.ssd: no ssd:System element")
     sys_name = sys_el.get("name") or doc.get("name") or "system"
     components = _read_components(sys_el, root, source_tree)
+    params, pconns = _system_parameters(sys_el, root, source_tree, components)
     by_name = {c.name: c for c in components}
     connections = _read_connections(sys_el, by_name)
     bonds = _read_power_bonds(sys_el, by_name, connections)
     de = _default_experiment(doc)
-    return System(sys_name, components, connections, de, root, bonds, _run_defaults(doc, de))
+    return System(sys_name, components, connections, de, root, bonds, _run_defaults(doc, de), params, pconns)
 
 
 def _read_components(sys_el, root: Path, source_tree: bool) -> list[Component]:
@@ -339,10 +388,28 @@ def _read_components(sys_el, root: Path, source_tree: bool) -> list[Component]:
         source = el.get("source") or ""
         if not source_tree:
             _resolve_in_root(root, source, f"component {name!r}")
-        components.append(Component(name, source, _read_connectors(el, name),
-                                    _parse_bindings(el, name, root, source_tree),
-                                    _step_multiplier(el, name), _sampled(el)))
+        values, bound = _parse_bindings(el, name, root, source_tree)
+        components.append(Component(name, source, _read_connectors(el, name), values,
+                                    _step_multiplier(el, name), _sampled(el), bound))
     return components
+
+
+def _system_parameters(sys_el, root: Path, source_tree: bool, components: list[Component]):
+    """The system's parameter connectors and their values (its own ParameterBindings); each
+    component's system-bound parameter checked: a system parameter that exists, and the same
+    value as the system's where the component's own set gives one too."""
+    conns = [c for c in _read_connectors(sys_el, "system") if c.kind == "parameter"]
+    values, _ = _parse_bindings(sys_el, f"system {sys_el.get('name')!r}", root, source_tree, own=True)
+    names = {c.name for c in conns}
+    for name in values:
+        if name not in names:
+            raise SSPError(f"system parameter binding: {name!r} is not a parameter connector of the system")
+    for comp in components:
+        for var, sp in comp.system_bound.items():
+            if sp not in names:
+                raise SSPError(f"component {comp.name!r}: {var} is mapped to {sp!r}, not a parameter of the system "
+                               f"(its parameters: {', '.join(sorted(names)) or 'none'})")
+    return values, conns
 
 
 def _read_connectors(el, name: str) -> list[Connector]:

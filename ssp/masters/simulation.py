@@ -30,14 +30,19 @@ from .observer import RecordingObserver
 _INT_TYPES = ("Integer", "Enumeration")
 
 
-def _split_override(key: str, names: list[str]) -> tuple[str, str]:
+def _split_override(key: str, names: list[str], system: list[str] = ()) -> tuple[str, str]:
     best = None
     for n in names:
         if key.startswith(n + ".") and (best is None or len(n) > len(best)):
             best = n
     if best is None:
-        form = "" if "." in key else " (expected '<component>.<variable>')"
-        raise SSPError(f"parameter {key!r}{form}: " + unknown("component", key.split(".", 1)[0], names))
+        if "." not in key:
+            known = f"The system's parameters: {', '.join(system)}" if system else "The system has no parameters of its own"
+            near = closest(key, system)
+            hint = f"; did you mean {' or '.join(near)}?" if near else "."
+            raise SSPError(f"parameter {key!r}: neither a system parameter nor '<component>.<variable>'{hint} {known}; "
+                           f"its components: {listing(names)}")
+        raise SSPError(f"parameter {key!r}: " + unknown("component", key.split(".", 1)[0], names))
     return best, key[len(best) + 1:]
 
 
@@ -130,18 +135,37 @@ class Simulation:
         self.order: list[str] = self.topological_order()
 
     def set_parameters(self, parameters: dict[str, float] | None) -> None:
-        """The parameter values of the next runs: the SSD's bindings, then ``parameters``
-        ('<component>.<variable>' -> value), each checked against the model description."""
+        """The parameter values of the next runs: the SSD's bindings, then ``parameters``: a
+        system parameter by its name ('ps': every component parameter bound to it, the
+        system's ParameterMapping) or '<component>.<variable>', each checked against the model
+        description.  A component parameter bound to a system parameter may only be given the
+        system's value (SSPError naming both otherwise)."""
         names = [u.name for u in self.units]
         values: dict[str, dict[str, object]] = {u.name: dict(u.comp.parameter_values) for u in self.units}
         for u in self.units:
             for vname, value in values[u.name].items():
                 self._check_parameter(u, vname, value, "parameter binding of the SSD:")
+        system = dict(self.system.parameters)
+        own = {}
         for key, value in (parameters or {}).items():
-            cname, vname = _split_override(key, names)
+            if key in system:
+                system[key] = value
+                for cname, vname in self.system.bound_to(key):
+                    self._check_parameter(self._by_name[cname], vname, value, f"system parameter {key}:")
+                    values[cname][vname] = value
+                continue
+            cname, vname = _split_override(key, names, list(system))
             self._check_parameter(self._by_name[cname], vname, value, "parameter")
+            own[(cname, vname)] = value
+        for (cname, vname), value in own.items():
+            sp = self._by_name[cname].comp.system_bound.get(vname)
+            if sp is not None and value != system[sp]:
+                raise SSPError(f"parameter {cname}.{vname} = {value!r} contradicts the system parameter {sp} = "
+                               f"{system[sp]!r} bound to it (it sets {', '.join(f'{c}.{v}' for c, v in self.system.bound_to(sp))}); "
+                               f"set {sp}={value!r} instead")
             values[cname][vname] = value
         self.parameter_values = values
+        self.system_values = system
 
     def check_outputs(self, names) -> None:
         """SSPError unless each name is a recorded connector ('component.connector'), or 'A-B'

@@ -9,8 +9,14 @@ reasons (docs/energy.md, "Verdict").
   started from rest grows by at most 1/0.6 between the first and the last of those windows),
   the signal crosses its window mean at least CROSSINGS times in each window (it turns back: an
   accumulator such as an energy integral, or a ramp, crosses once), and the last window's
-  peak-to-peak is at least GROWTH_SHARE of the output's whole range;
-- warning: a component's plausibility warning (a state beyond its physically plausible bound,
+  oscillation (each window less its straight-line fit: a trend such as a falling body's is
+  not an oscillation) is at least GROWTH_SHARE of the output's largest magnitude;
+- diverged too: a power bond's energy residual above ENERGY_DIVERGED of the energy it transfers
+  (ten times the default tolerance: the coupling creates or destroys that much, the result is
+  the coupling's, not the physics');
+- warning: such a growth at the period of two communication steps (it reverses at CHATTER of
+  the samples or more: the coupling's artefact, bounded by it, not a physical mode the step
+  resolves), a component's plausibility warning (a state beyond its physically plausible bound,
   hl_core.h HL_WARN) or a power bond's energy residual above the tolerance (energy.py);
 - ok: none of these.
 """
@@ -25,7 +31,9 @@ GROWTH_WINDOWS = 5     # the last half
 GROWTH_SLACK = 0.005   # a window's peak-to-peak may fall by this fraction of the one before
 GROWTH_MIN = 0.05      # and must grow by this fraction over the last half (constant excitation)
 FORCED_GROWTH = 1.0    # or by this fraction (2x) while the excitation changes
-GROWTH_SHARE = 0.1     # of the output's whole range, in the last window
+GROWTH_SHARE = 0.1     # of the output's largest magnitude, in the last window
+ENERGY_DIVERGED = 0.1  # a bond's residual, of the energy transferred (energy.py: residual_rel_system)
+CHATTER = 0.5         # reversals per sample from which an oscillation is the step's own (period 2 h)
 CROSSINGS = 2          # mean crossings per window: it turns back (an accumulator or a ramp crosses once)
 
 
@@ -39,21 +47,33 @@ class Verdict:
         return "; ".join(self.reasons)
 
 
-def growing_oscillation(y: np.ndarray, growth: float = GROWTH_MIN) -> str:
-    """The reason ``y`` is a growing oscillation by at least ``growth`` (see the module), or ''."""
+def _detrended(p: np.ndarray) -> np.ndarray:
+    """``p`` less its straight-line fit (a trend, such as a falling body's, is not an oscillation)."""
+    x = np.arange(len(p), dtype=float)
+    return p - np.polyval(np.polyfit(x, p, 1), x)
+
+
+def growing_oscillation(y: np.ndarray, growth: float = GROWTH_MIN) -> tuple[str, str]:
+    """(kind, reason) when ``y`` oscillates with an amplitude growing by at least ``growth``
+    (see the module): kind 'diverged', or 'chatter' when it reverses at nearly every sample (a
+    period of two communication steps: a coupling artefact, not a physical mode); ('', '')."""
     y = np.asarray(y, dtype=float)
     if len(y) < WINDOWS * 8:
-        return ""
-    parts = np.array_split(y, WINDOWS)[-GROWTH_WINDOWS:]
+        return "", ""
+    parts = [_detrended(p) for p in np.array_split(y, WINDOWS)[-GROWTH_WINDOWS:]]
     ptp = np.array([np.ptp(p) for p in parts])
-    whole = float(np.ptp(y))
-    if whole <= 0 or ptp[-1] < GROWTH_SHARE * whole or ptp[0] <= 0:
-        return ""
+    scale = float(np.max(np.abs(y)))
+    if scale <= 0 or ptp[-1] < GROWTH_SHARE * scale or ptp[0] <= 0:
+        return "", ""
     if np.any(ptp[1:] < ptp[:-1] * (1 - GROWTH_SLACK)) or ptp[-1] < ptp[0] * (1 + growth):
-        return ""
-    if any(np.count_nonzero(np.diff(np.signbit(p - p.mean()))) < CROSSINGS for p in parts):
-        return ""
-    return f"oscillates with a growing amplitude (peak-to-peak {ptp[0]:.4g} -> {ptp[-1]:.4g} over the last half)"
+        return "", ""
+    crossings = [np.count_nonzero(np.diff(np.signbit(p))) for p in parts]
+    if min(crossings) < CROSSINGS:
+        return "", ""
+    amp = f"peak-to-peak {ptp[0]:.4g} -> {ptp[-1]:.4g} over the last half"
+    if min(c / (len(p) - 1) for c, p in zip(crossings, parts)) >= CHATTER:
+        return "chatter", f"chatters at the communication step with a growing amplitude ({amp}): a coupling artefact"
+    return "diverged", f"oscillates with a growing amplitude ({amp})"
 
 
 def _changing(result, sources) -> bool:
@@ -71,19 +91,28 @@ def assess(result, outputs, sources=()) -> Verdict:
     ``outputs``: the recorded columns that are the components' outputs; ``sources``: those of
     the components without inputs (the excitation)."""
     growth = FORCED_GROWTH if _changing(result, sources) else GROWTH_MIN
-    diverged = []
+    found = {"diverged": [], "chatter": []}
     for name in outputs:
         y = result[name]
         if not np.all(np.isfinite(y)):
-            diverged.append(f"{name} is not finite")
+            found["diverged"].append(f"{name} is not finite")
             continue
-        why = growing_oscillation(y, growth)
-        if why:
-            diverged.append(f"{name} {why}")
-    if diverged:
-        return Verdict("diverged", diverged[:3] + ([f"and {len(diverged) - 3} more outputs"] if len(diverged) > 3 else []))
-    warned = [f"plausibility: component '{p['component']}': {p['message']}" for p in result.plausibility]
+        kind, why = growing_oscillation(y, growth)
+        if kind:
+            found[kind].append(f"{name} {why}")
+    worst = float((result.energy or {}).get("worst_rel_system") or 0.0)
+    if worst > ENERGY_DIVERGED:
+        found["diverged"].append(f"a power bond's energy residual is {100 * worst:.3g} % of the energy it "
+                                 f"transfers (above {100 * ENERGY_DIVERGED:g} %): the coupling sets this result")
+    if found["diverged"]:
+        return Verdict("diverged", _first(found["diverged"]))
+    warned = _first(found["chatter"])
+    warned += [f"plausibility: component '{p['component']}': {p['message']}" for p in result.plausibility]
     above = (result.energy or {}).get("above_tolerance") or []
     if above:
         warned.append(f"energy residual above tolerance on the power bond(s) {', '.join(map(str, above))}")
     return Verdict("warning", warned) if warned else Verdict("ok")
+
+
+def _first(reasons: list, n: int = 3) -> list:
+    return reasons[:n] + ([f"and {len(reasons) - n} more outputs"] if len(reasons) > n else [])

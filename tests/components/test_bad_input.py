@@ -79,9 +79,10 @@ def _cli(*args):
 
 
 def test_master_stops_and_prints_the_fmu_line(tmp_path):
+    """A system parameter out of range: the FMU it is bound to (hdu.beta_e) refuses it, the master prints its line."""
     out = tmp_path / "r.csv"
     p = _cli("simulate", str(packing.ssp_path("hdu-step")), "--stop", "0.05", "--step", "1e-3",
-             "--param", "hdu.beta_e=-8e8", "--out", str(out))
+             "--param", "beta_eff=-8e8", "--out", str(out))
     assert p.returncode != 0
     assert "beta_e" in p.stderr and "(0, inf)" in p.stderr and "hdu" in p.stderr, p.stderr
 

@@ -120,15 +120,25 @@ def test_leg_strict_stops_the_run_at_the_first_plausibility_warning():
     assert e.value.result is not None and e.value.result.time[-1] < 0.2
 
 
-def test_cli_simulate_warns_and_strict_exits_3(capsys):
+def test_cli_simulate_warns_and_strict_exits_3_or_4(capsys):
+    """Jacobi at 1 ms on the leg: the coupling is unstable (the pressures oscillate with a growing
+    amplitude, the energy residual and the chamber pressures warn): diverged, exit 4 under
+    --strict; 3 when only the trust checks fail (a plausibility warning stops the run)."""
     from hydroleg.ssp.cli import main
     ssp = str(packing.ssp_path("leg-position"))
     assert main(["simulate", ssp, "--stop", "1", "--step", "0.001", "--master", "jacobi"]) == 0
     err = capsys.readouterr().err
-    assert "power bond 'knee rod'" in err and "k_p_max ps" in err
+    assert "power bond 'knee rod'" in err and "k_p_max ps" in err and "DIVERGED" in err
     assert main(["simulate", ssp, "--stop", "1", "--step", "0.001", "--master", "jacobi", "--strict"]) == 3
-    assert main(["simulate", ssp, "--stop", "1", "--step", "0.001", "--master", "gauss-seidel",
-                 "--strict"]) == 0
+    assert "--strict: stopped at" in capsys.readouterr().err
+    assert main(["simulate", ssp, "--stop", "0.6", "--step", "0.001", "--master", "jacobi", "--strict",
+                 "--energy-tol", "1"]) in (3, 4)
+    capsys.readouterr()
+    # Gauss-Seidel at 1 ms: the hip limit-cycles after its step (1 deg, 3.7 MPa peak to peak, still
+    # growing by 5 % over the last half): diverged; at the system's own step (0.25 ms) it settles
+    assert main(["simulate", ssp, "--stop", "1", "--step", "0.001", "--master", "gauss-seidel", "--strict"]) == 4
+    assert "DIVERGED" in capsys.readouterr().err
+    assert main(["simulate", ssp, "--stop", "1", "--strict"]) == 0
     out = capsys.readouterr().out
     assert "energy: 6 power bond(s)" in out
 
