@@ -46,14 +46,14 @@ def ssp_path(name: str, build: str = "pythonfmu") -> Path:
     return _SSP_DIRS[_check(build)] / f"{name}.ssp"
 
 
-def _own_sets_with_system_values(name: str) -> dict[str, str]:
+def _own_sets_with_system_values(src: Path) -> dict[str, str]:
     """A component's own parameter set (its first binding) with the values of the system
     parameters bound to it appended, per .ssv file: the archive then carries each value where
     an engine that applies only a component's first binding (libcosim) finds it too, equal to
     the system's (the reader refuses the two when they differ)."""
     from .reader import read_ssd
-    system = read_ssd(SOURCES / name, source_tree=True)
-    text = (SOURCES / name / "SystemStructure.ssd").read_text()
+    system = read_ssd(src, source_tree=True)
+    text = (src / "SystemStructure.ssd").read_text()
     out = {}
     for comp in system.components:
         if not comp.system_bound:
@@ -61,10 +61,10 @@ def _own_sets_with_system_values(name: str) -> dict[str, str]:
         own = re.search(rf'<ssd:Component name="{re.escape(comp.name)}".*?<ssd:ParameterBinding source="resources/([^"]+)"',
                         text, re.S)
         if own is None or own.group(1) == "system.ssv":
-            raise ValueError(f"{name}: component {comp.name!r} binds system parameters but has no own .ssv first")
+            raise ValueError(f"{src.name}: component {comp.name!r} binds system parameters but has no own .ssv first")
         extra = "".join(f'    <ssv:Parameter name="{var}"><ssv:Real value="{float(system.parameters[sp])!r}"/></ssv:Parameter>\n'
                         for var, sp in comp.system_bound.items())
-        ssv = (SOURCES / name / own.group(1)).read_text()
+        ssv = (src / own.group(1)).read_text()
         out[own.group(1)] = ssv.replace("  </ssv:Parameters>", extra + "  </ssv:Parameters>", 1)
     return out
 
@@ -73,10 +73,11 @@ def is_built(build: str = "pythonfmu") -> bool:
     return all(ssp_path(n, build).exists() for n in names())
 
 
-def pack(name: str, fmu_dir: Path = FMU_DIR, out_dir: Path = SSP_DIR) -> Path:
-    src = SOURCES / name
+def pack(name: str, fmu_dir: Path = FMU_DIR, out_dir: Path = SSP_DIR, sources: Path = SOURCES) -> Path:
+    """The archive of the system ``sources/name`` (default: ours) with the FMUs of ``fmu_dir``."""
+    src = sources / name
     ssd = (src / "SystemStructure.ssd").read_text()
-    merged = _own_sets_with_system_values(name)
+    merged = _own_sets_with_system_values(src)
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{name}.ssp"
     tmp = target.with_suffix(".ssp.part")
