@@ -104,9 +104,6 @@ def _run_experiment(exp, out: Path, args):
     common.TRUST.clear()
     common.STUDIED.clear()
     master, step = args.master or exp.master, args.step or exp.step
-    own = "" if args.master or args.step else " (the experiment's defaults: its system's)"
-    print(f"{exp.name}: master {master}, step {step if step is not None else 'per system'}"
-          f"{'' if step is None else ' s'}, {args.fmus} FMUs{own}", flush=True)
     tmp = out / f".{exp.name}.running-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     try:
@@ -127,10 +124,13 @@ def _run_experiment(exp, out: Path, args):
 
 
 def _experiment_line(o, found, width: int) -> str:
+    """NAME, checks passed / checked, wall time, and what it ran with (master, step, FMU build)."""
     checked = [k for k, t in o.tolerance.items() if t is not None]
     bad = len(o.failures())
+    step = "" if not isinstance(o.step_s, (int, float)) else f", step {o.step_s:g} s"
     line = (f"{o.name:<{width}}  {f'{len(checked) - bad}/{len(checked)}':>5} checks ok"
-            f"{f'  ({bad} FAIL)' if bad else ''}  {o.wall_time_s:7.2f} s wall")
+            f"{f'  ({bad} FAIL)' if bad else ''}  {o.wall_time_s:7.2f} s wall  "
+            f"(master {o.master}{step or ', each system its own step'}, {o.fmus} FMUs)")
     if found:   # one line at most; all of them are in summary.json's notes and the report
         first = found[0].split(": ", 1)[-1]
         first = first if len(first) <= 80 else first[:77] + "..."
@@ -138,39 +138,58 @@ def _experiment_line(o, found, width: int) -> str:
     return line
 
 
+def _check_options(opts: dict, master: str) -> None:
+    """ValueError naming the flags among ``opts`` (not None) that ``master`` does not use."""
+    from .master import options_for
+    unused = [k for k, v in opts.items() if v is not None and k not in options_for(master, opts)]
+    if unused:
+        flags = ", ".join("--" + k.replace("_", "-") for k in unused)
+        raise ValueError(f"{flags} do(es) not apply to --master {master} "
+                         "(--rtol/--atol: iterative, adaptive, ecco; --min-step/--max-step: adaptive, ecco; "
+                         "--coupling: adaptive)")
+
+
 def _master_options(args, master: str | None) -> dict | None:
     """--rtol/--atol (iterative, adaptive), --min-step/--max-step/--coupling (adaptive); None
-    after printing the reason when one was given for a master that does not use it."""
+    after printing the reason when one was given for a master that does not use it (without
+    --master: checked against the system's master when the run starts, _announce)."""
     opts = {"rtol": args.rtol, "atol": args.atol, "min_step": args.min_step, "max_step": args.max_step,
             "coupling": args.coupling}
-    from .master import options_for
     if master is not None:
-        unused = [k for k, v in opts.items() if v is not None and k not in options_for(master, opts)]
-        if unused:
-            flags = ", ".join("--" + k.replace("_", "-") for k in unused)
-            print(f"hydroleg: {flags} do(es) not apply to --master {master} "
-                  "(--rtol/--atol: iterative, adaptive, ecco; --min-step/--max-step: adaptive, ecco; "
-                  "--coupling: adaptive)", file=sys.stderr)
+        try:
+            _check_options(opts, master)
+        except ValueError as e:
+            print(f"hydroleg: {e}", file=sys.stderr)
             return None
     return {k: v for k, v in opts.items() if v is not None}
 
 
 def cmd_run(args) -> int:
-    from .master import CosimError
     from .experiments import common
     opts = _master_options(args, args.master)
     if opts is None:
         return 2
-    common.MASTER_OPTIONS.clear()
-    common.MASTER_OPTIONS.update(opts)
-    common.FMU_BUILD["build"] = args.fmus
-    common.SWEEPS.update(full=args.full, scheduler=args.scheduler)
     exps = _experiments()
     names = list(exps) if args.name == "all" else [args.name]
     for n in names:
         if n not in exps:
-            print(f"hydroleg: unknown experiment {n!r}; `hydroleg list` shows them", file=sys.stderr)
+            from .names import unknown
+            print(f"hydroleg: {unknown('experiment', n, exps)}; `hydroleg list` shows them", file=sys.stderr)
             return 2
+    common.MASTER_OPTIONS.clear()
+    common.MASTER_OPTIONS.update(opts)
+    common.FMU_BUILD["build"] = args.fmus
+    common.SWEEPS.update(full=args.full, scheduler=args.scheduler)
+    try:
+        return _run_named(exps, names, args)
+    finally:      # the run's settings do not outlive it (a later run in this process starts clean)
+        common.MASTER_OPTIONS.clear()
+        common.FMU_BUILD["build"] = "pythonfmu"
+        common.SWEEPS.update(full=False, scheduler=None)
+
+
+def _run_named(exps, names: list[str], args) -> int:
+    from .master import CosimError
     _ensure_built()
     out = Path(args.out)
     outcomes = []
@@ -255,9 +274,13 @@ def _parse_multipliers(items) -> dict:
     return mults
 
 
-def _announce(label: str):
-    """The first line of a run: what it runs with (RunSettings.describe)."""
+def _announce(label: str, args=None):
+    """The first line of a run: what it runs with (RunSettings.describe); with the command's
+    arguments, their tolerance options checked against the master that runs (ValueError)."""
     def on_start(settings, fmus):
+        if args is not None and args.master is None:
+            opts = {k: getattr(args, k) for k in ("rtol", "atol", "min_step", "max_step", "coupling")}
+            _check_options(opts, settings.master)
         print(f"{label}: {settings.describe(fmus)}", flush=True)
     return on_start
 
@@ -280,7 +303,7 @@ def cmd_simulate(args) -> int:
             warnings.simplefilter("always")
             result = simulate_ssp(args.system, stop_time=args.stop, step_size=args.step, master=args.master,
                                   parameters=params, multipliers=mults or None, energy_tol=args.energy_tol,
-                                  strict=args.strict, on_start=_announce(label), **opts)
+                                  strict=args.strict, on_start=_announce(label, args), **opts)
         if args.out:
             result.to_csv(args.out)
             _write_run_summary(Path(args.out), label, result, params)
@@ -383,7 +406,7 @@ def cmd_sweep(args) -> int:
             r = sweep(args.system, args.stop, args.step, master=args.master, vary=vary, sample=sample,
                       samples=args.samples, seed=args.seed, outputs=args.output, workers=args.workers,
                       scheduler=args.scheduler, out=Path(args.out), resume=args.resume, options=opts, oat=oat,
-                      reference=reference, chunk=args.chunk, on_start=_announce(f"sweep {label}"))
+                      reference=reference, chunk=args.chunk, on_start=_announce(f"sweep {label}", args))
     except (ValueError, FileNotFoundError, OSError) as e:
         print(f"hydroleg: {e}", file=sys.stderr)
         return 2

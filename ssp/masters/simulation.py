@@ -324,17 +324,18 @@ class Simulation:
                  start: float | None = None, options: dict | None = None) -> RunSettings:
         """The run's start, stop, step, master and options: those given, else the system's
         defaults (reader.RunDefaults: our SSD annotation, else the documented fallback); the
-        system's master options only when its master runs.  ValueError for an unknown master,
-        an option that master does not take, or a stop / step given nowhere."""
+        system's master options only when its master runs (options given for a master that
+        does not take them are the master's to refuse, base.Algorithm).  ValueError for an
+        unknown master or a stop / step given nowhere."""
         d = self.system.defaults
         name = canonical(master if master is not None else d.master)
         cls = algorithm_class(name)
         opts = dict(d.options) if name == canonical(d.master) else {}
-        opts.update({k: v for k, v in (options or {}).items() if v is not None})
         unused = sorted(k for k in opts if k not in cls.OPTIONS)
         if unused:
-            raise ValueError(f"option(s) {', '.join(unused)} do not apply to master {name!r} "
-                             f"(it takes {', '.join(cls.OPTIONS) or 'none'})")
+            raise SSPError(f"the system's default experiment gives master {name!r} the option(s) "
+                           f"{', '.join(unused)}, which it does not take (it takes {', '.join(cls.OPTIONS) or 'none'})")
+        opts.update({k: v for k, v in (options or {}).items() if v is not None})
         given = frozenset(k for k, v in (("stop", stop), ("step", step), ("master", master)) if v is not None)
         stop = d.stop if stop is None else stop
         step = d.step if step is None else step

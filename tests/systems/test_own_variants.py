@@ -35,7 +35,7 @@ def test_simulate_and_run_use_the_systems_one_default(tmp_path, capsys):
     first = capsys.readouterr().out.splitlines()[0]
     assert first.startswith("hdu-step: master gauss-seidel, step 0.001 s, 0 .. 0.3 s, pythonfmu FMUs"), first
     assert main(["run", "hdu-step", "--out", str(tmp_path / "run")]) == 0
-    assert capsys.readouterr().out.splitlines()[0].startswith("hdu-step: master gauss-seidel, step 0.001 s")
+    assert "(master gauss-seidel, step 0.001 s, pythonfmu FMUs)" in capsys.readouterr().out.splitlines()[0]
     summary = json.loads((tmp_path / "run" / "hdu-step" / "summary.json").read_text())
     side = json.loads((tmp_path / "s.json").read_text())
     assert (summary["master"], summary["step_s"], summary["fmus"]) == ("gauss-seidel", 1e-3, "pythonfmu")

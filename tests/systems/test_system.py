@@ -77,6 +77,6 @@ def test_decimated_recording_keeps_the_same_values():
     seen = []
     rec = Recorder(every=10, on_row=lambda t, row: seen.append(t))
     with open_ssp(packing.ssp_path("hdu-step")) as folder:
-        dec = Simulation(read_ssd(folder)).run(0.1, 1e-3, recorder=rec)
+        dec = Simulation(read_ssd(folder)).run(0.1, 1e-3, master="jacobi", recorder=rec)
     assert len(dec.time) == 11 and seen == list(dec.time)
     assert np.array_equal(dec.data, full.data[::10])
