@@ -258,7 +258,8 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     memcpy(c->u, u, sizeof c->u);
     c->t0 = t;
     c->h = h;
-    rc = hl_ode_advance(&c->st.ode, rhs, c, t, h, c->st.x);
+    rc = hl_ode_advance_err(&c->st.ode, rhs, c, t, h, c->st.x, c->err, sizeof c->err);
+    if (rc == HL_ERR_LIMIT) return rc;   /* refused at a bound: the message is the integrator's */
     c->st.tlm_live = 1.0;
     c->st.cA_prev = u[U_pA_port] + c->p[P_Zc_A] * u[U_qA];
     c->st.cB_prev = u[U_pB_port] + c->p[P_Zc_B] * u[U_qB];

@@ -56,6 +56,13 @@ int hl_inputs_finite(const hl_var_info *info, int n, const double *u, char *err,
                      info[i].name, u[i], info[i].unit, range);
             return HL_ERR_INPUT;
         }
+        if (hl_range_check(&info[i], u[i], NULL, 0)) {   /* a range the table declares (issue 32) */
+            char range[80];
+            hl_format_range(&info[i], range, sizeof range);
+            snprintf(err, errlen, "input %s = %g %s is outside its valid range %s", info[i].name, u[i],
+                     info[i].unit, range);
+            return HL_ERR_INPUT;
+        }
     }
     return HL_OK;
 }

@@ -30,6 +30,9 @@
 #define HL_ERR_SOLVER 2   /* non-finite or non-physical state                */
 #define HL_ERR_PARAM 3    /* parameter out of its valid range                */
 #define HL_WARN 4         /* step done; a plausibility warning in the message */
+#define HL_ERR_LIMIT 5    /* a bound of one step exceeded (sub-steps, sample
+                             instants, time resolution: hl_integrator.h,
+                             hl_pid.h); nothing advanced past it             */
 
 #define HL_ERRLEN 320
 
@@ -62,6 +65,7 @@ void hl_set_state(hl_core *c, const void *buf);
 /* shared helpers (hl_common.c) */
 int hl_range_check(const hl_var_info *info, double value, char *err, size_t errlen);
 int hl_check_all(const hl_var_info *info, int n, const double *values, char *err, size_t errlen);
+/* every input finite and inside the range its table line declares (default (-inf, inf)) */
 int hl_inputs_finite(const hl_var_info *info, int n, const double *u, char *err, size_t errlen);
 void hl_format_range(const hl_var_info *info, char *buf, size_t n);
 /* a plausibility warning, once per instance: when bit `bit` of *warned is not

@@ -60,6 +60,8 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
 {
     int rc = hl_inputs_finite(INPUT_INFO, NU, u, c->err, sizeof c->err);
     if (rc) return rc;
+    rc = hl_sampler_limit(&c->st.clk, t, h, c->imc.Ts, c->err, sizeof c->err);
+    if (rc) return rc;
     while (hl_sampler_due(&c->st.clk, t, h, c->imc.Ts))
         hl_imc_sample(&c->imc, &c->st.imc, u[U_F_ref], u[U_F_meas]);
     outputs(c, y);

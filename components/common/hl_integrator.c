@@ -3,6 +3,7 @@
 #include "hl_core.h"
 
 #include <math.h>
+#include <stdio.h>
 #include <string.h>
 
 void hl_ode_init(hl_ode *o, int n, double rtol, double h_max)
@@ -28,7 +29,7 @@ static int advance_rk4(hl_ode *o, hl_rhs f, void *m, double t, double dt, double
 {
     const int n = o->n;
     double k1[HL_ODE_MAX], k2[HL_ODE_MAX], k3[HL_ODE_MAX], k4[HL_ODE_MAX], xs[HL_ODE_MAX];
-    int steps = (int)ceil(dt / o->h_fixed - 1e-9);
+    int steps = (int)ceil(dt / o->h_fixed - 1e-9);   /* <= HL_ODE_MAX_SUBSTEPS: hl_ode_advance_err */
     if (steps < 1) steps = 1;
     const double h = dt / steps;
     for (int s = 0; s < steps; ++s) {
@@ -214,11 +215,13 @@ typedef double (*hl_trial)(hl_ode *o, void *w, double t, double hs, const double
                            int *finite);
 typedef void (*hl_accepted)(hl_ode *o, void *w, double t, const double *x, int more);
 
-static int drive(hl_ode *o, void *w, hl_trial trial, hl_accepted accepted, double t, double dt, double *x)
+/* why a drive stopped at a bound: *lim 1 (sub-step cap), 2 (sub-step below the resolution of t) */
+static int drive(hl_ode *o, void *w, hl_trial trial, hl_accepted accepted, double t, double dt, double *x,
+                 int *lim)
 {
     double xn[HL_ODE_MAX];
     const double t_end = t + dt;
-    double h = o->h;
+    double h = o->h, trials = 0.0;
     if (!(h > 0.0) || h > o->h_max) h = o->h_max;
     accepted(o, w, t, x, 1);   /* inputs may have changed since the last call: no FSAL across calls */
     while (t < t_end) {
@@ -226,6 +229,8 @@ static int drive(hl_ode *o, void *w, hl_trial trial, hl_accepted accepted, doubl
         int last = 0;
         double hs = h;
         if (hs >= remaining * (1.0 - 1e-12)) { hs = remaining; last = 1; }
+        if (++trials > HL_ODE_MAX_SUBSTEPS) { *lim = 1; o->h = h; return HL_ERR_LIMIT; }
+        if (!last && !(t + hs > t)) { *lim = 2; o->h = h; return HL_ERR_LIMIT; }
         int finite = 1;
         const double err = trial(o, w, t, hs, x, xn, &finite);
         if (finite && err <= 1.0) {
@@ -324,16 +329,43 @@ static void bs23_accepted(hl_ode *o, void *w, double t, const double *x, int mor
     }
 }
 
-int hl_ode_advance(hl_ode *o, hl_rhs f, void *m, double t, double dt, double *x)
+/* the interval's own bounds (HL_ODE_MAX_SUBSTEPS, the resolution of t): 0 or HL_ERR_LIMIT + err */
+static int interval_ok(const hl_ode *o, double t, double dt, char *err, size_t errlen)
+{
+    const double h_top = o->h_fixed > 0.0 ? o->h_fixed : o->h_max;
+    const char *why = NULL;
+    if (!(t + dt > t)) why = "the step is below the resolution of t (t + h == t)";
+    else if (!(dt / h_top <= HL_ODE_MAX_SUBSTEPS)) why = "it needs more sub-steps than HL_ODE_MAX_SUBSTEPS";
+    if (!why) return HL_OK;
+    if (err)
+        snprintf(err, errlen, "communication step h = %.9g s at t = %.9g s refused: %s (sub-steps of at most "
+                 "%.3g s, at most %.0f per step)", dt, t, why, h_top, HL_ODE_MAX_SUBSTEPS);
+    return HL_ERR_LIMIT;
+}
+
+int hl_ode_advance_err(hl_ode *o, hl_rhs f, void *m, double t, double dt, double *x, char *err, size_t errlen)
 {
     if (dt <= 0.0) return HL_OK;
+    int rc = interval_ok(o, t, dt, err, errlen), lim = 0;
+    if (rc) return rc;
     if (o->h_fixed > 0.0) return advance_rk4(o, f, m, t, dt, x);
     if (o->method == HL_ODE_ROSW) {
         rosw_ctx r = {.f = f, .m = m};
-        return drive(o, &r, rosw_trial, rosw_accepted, t, dt, x);
+        rc = drive(o, &r, rosw_trial, rosw_accepted, t, dt, x, &lim);
+    } else {
+        bs23_ctx b = {.f = f, .m = m, .first = 1};
+        rc = drive(o, &b, bs23_trial, bs23_accepted, t, dt, x, &lim);
     }
-    bs23_ctx b = {.f = f, .m = m, .first = 1};
-    return drive(o, &b, bs23_trial, bs23_accepted, t, dt, x);
+    if (rc == HL_ERR_LIMIT && err)
+        snprintf(err, errlen, "communication step h = %.9g s at t = %.9g s refused: %s (sub-step %.3g s)", dt, t,
+                 lim == 1 ? "the error control needed more than HL_ODE_MAX_SUBSTEPS = 1e7 sub-steps"
+                          : "a sub-step fell below the resolution of t", o->h);
+    return rc;
+}
+
+int hl_ode_advance(hl_ode *o, hl_rhs f, void *m, double t, double dt, double *x)
+{
+    return hl_ode_advance_err(o, f, m, t, dt, x, NULL, 0);
 }
 
 /* ---- exact linear steps (see hl_integrator.h) ---- */

@@ -29,6 +29,8 @@
 #ifndef HL_INTEGRATOR_H
 #define HL_INTEGRATOR_H
 
+#include <stddef.h>
+
 #define HL_ODE_MAX 24
 
 enum { HL_ODE_BS23 = 0, HL_ODE_ROSW = 1 };
@@ -57,9 +59,25 @@ typedef struct {
 
 void hl_ode_init(hl_ode *o, int n, double rtol, double h_max);
 
-/* Advance x from t to t+dt. Returns 0, or HL_ERR_SOLVER when the state
- * becomes non-finite or the step size falls below h_min. */
+/* Bounds of one communication step, so that every call returns (issue 32):
+ *   HL_ODE_MAX_SUBSTEPS  sub-step trials (accepted and rejected) per call.  The sub-step
+ *                        is at most h_max (RK4: h_fixed), so an interval dt needs at least
+ *                        dt / h_max of them: an interval that needs more is refused before
+ *                        the first, and a call that reaches the cap while the error control
+ *                        shrinks the sub-step stops there.  10^7 is 20x the most a doStep
+ *                        of the shipped systems takes (a 1 s doStep of the leg at
+ *                        solver_h_max = 1e-3 s, rtol 1e-8: ~1e5) and ~1-10 s of CPU.
+ *   resolution           an interval or a sub-step that does not move t (t + dt == t,
+ *                        t + hs == t: below the resolution of t) is refused.
+ * Both return HL_ERR_LIMIT (hl_core.h) with the reason in err. */
+#define HL_ODE_MAX_SUBSTEPS 1.0e7
+
+/* Advance x from t to t+dt. Returns 0, HL_ERR_SOLVER when the state becomes non-finite or
+ * the step size falls below h_min, or HL_ERR_LIMIT (above; err, when not NULL, says why:
+ * a message naming t, dt and the bound). */
 int hl_ode_advance(hl_ode *o, hl_rhs f, void *model, double t, double dt, double *x);
+int hl_ode_advance_err(hl_ode *o, hl_rhs f, void *model, double t, double dt, double *x,
+                       char *err, size_t errlen);
 
 /* ---- Exact steps of a linear time-invariant part x' = A x + b, b held over the step.
  * x(t + dt) = Phi x(t) + Gam b, Phi = e^(A dt), Gam = int_0^dt e^(A s) ds (the top row of

@@ -2,8 +2,10 @@
  * hl_pid.c -- the sampled PID shared by ForceController and PID; equations in hl_pid.h.
  */
 #include "hl_pid.h"
+#include "hl_core.h"
 
 #include <math.h>
+#include <stdio.h>
 #include <string.h>
 
 void hl_pid_init(hl_pid *p, hl_pid_state *s)
@@ -39,6 +41,28 @@ int hl_sampler_due(hl_sampler *c, double t, double h, double Ts)
         return 1;
     }
     return 0;
+}
+
+int hl_sample_clock_limit(double t0, double k, int started, double t, double h, double Ts, char *err,
+                          size_t errlen)
+{
+    if (!started) { t0 = t; k = 0.0; }
+    /* the instants t0 + k' Ts, k' >= k, below t + h - 1e-6 Ts (hl_sampler_due's test) */
+    const double due = ceil((t + h - 1e-6 * Ts - t0) / Ts) - k;
+    const char *why = NULL;
+    if (!(isfinite(t) && isfinite(h) && isfinite(Ts) && Ts > 0.0)) why = "t, h and Ts must be finite";
+    else if (!(due <= HL_SAMPLER_MAX_PER_STEP)) why = "more sample instants than HL_SAMPLER_MAX_PER_STEP = 1e7";
+    else if (!(k + (due > 0.0 ? due : 0.0) < HL_SAMPLER_MAX_INDEX)) why = "the sample index would reach 2^52";
+    if (!why) return HL_OK;
+    if (err)
+        snprintf(err, errlen, "communication step h = %.9g s at t = %.9g s refused: %s (Ts = %.9g s, "
+                 "%.6g instants due)", h, t, why, Ts, due);
+    return HL_ERR_LIMIT;
+}
+
+int hl_sampler_limit(const hl_sampler *c, double t, double h, double Ts, char *err, size_t errlen)
+{
+    return hl_sample_clock_limit(c->t0, c->k, c->started, t, h, Ts, err, errlen);
 }
 
 double hl_deadband_inverse(double v, double db_pos, double db_neg, double eps, double u_min, double u_max)

@@ -33,6 +33,8 @@
 #ifndef HL_PID_H
 #define HL_PID_H
 
+#include <stddef.h>
+
 #define HL_PID_D_ERROR 0     /* derivative of e through the filter Td_f           */
 #define HL_PID_D_EXTERNAL 1  /* derivative term Kd r from a rate r given per sample */
 
@@ -73,6 +75,18 @@ double hl_pid_sample(const hl_pid *p, hl_pid_state *s, double e, double r);
  * to take every sample instant t0 + k Ts in [t, t+h) (tolerance 1e-6 Ts); t0
  * is the t of the first call.  Returns 1 (and counts the sample) or 0. */
 int hl_sampler_due(hl_sampler *c, double t, double h, double Ts);
+
+/* Bounds of the sample instants of one communication step, so that every doStep returns
+ * (issue 32): at most HL_SAMPLER_MAX_PER_STEP instants in [t, t+h) (10^7: ~0.1-1 s of CPU;
+ * the shipped systems take 1 per 0.25 ms step), the sample index below 2^52 (above it
+ * k + 1 == k in double arithmetic and the clock stops), t, h, Ts finite.  Call before the
+ * loop of hl_sampler_due (or of a core's own clock: t0, k, started of its state): 0, or
+ * HL_ERR_LIMIT (hl_core.h) with a message naming h, t, Ts and the bound in err. */
+#define HL_SAMPLER_MAX_PER_STEP 1.0e7
+#define HL_SAMPLER_MAX_INDEX 4503599627370496.0   /* 2^52 */
+int hl_sampler_limit(const hl_sampler *c, double t, double h, double Ts, char *err, size_t errlen);
+int hl_sample_clock_limit(double t0, double k, int started, double t, double h, double Ts, char *err,
+                          size_t errlen);
 
 /* The valve dead-band (overlap) inverse, continuous: v + db_pos for v > eps,
  * v - db_neg for v < -eps, straight lines through zero inside |v| <= eps; then

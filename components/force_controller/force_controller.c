@@ -78,6 +78,8 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
 {
     int rc = hl_inputs_finite(INPUT_INFO, NU, u, c->err, sizeof c->err);
     if (rc) return rc;
+    rc = hl_sampler_limit(&c->st.clk, t, h, c->pid.Ts, c->err, sizeof c->err);
+    if (rc) return rc;
     /* every sample instant t0 + k Ts in [t, t+h) */
     while (hl_sampler_due(&c->st.clk, t, h, c->pid.Ts)) {
         const double e = c->p[P_K_F] * (u[U_F_ref] - u[U_F_meas]);

@@ -92,6 +92,8 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
 {
     int rc = hl_inputs_finite(INPUT_INFO, NU, u, c->err, sizeof c->err);
     if (rc) return rc;
+    rc = hl_sampler_limit(&c->st.clk, t, h, c->pid.Ts, c->err, sizeof c->err);
+    if (rc) return rc;
     while (hl_sampler_due(&c->st.clk, t, h, c->pid.Ts)) {
         const double e = u[U_q_ref] - u[U_q_meas];
         const double v = hl_pid_sample(&c->pid, &c->st.pid, e, -u[U_dq_meas]);

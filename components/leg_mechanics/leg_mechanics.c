@@ -549,7 +549,8 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     c->F[0] = u[U_F_hip];
     c->F[1] = u[U_F_knee];
     c->F_body = u[U_F_body];
-    rc = hl_ode_advance(&c->st.ode, c->rig ? rhs_rig : rhs, c, t, h, c->st.x);
+    rc = hl_ode_advance_err(&c->st.ode, c->rig ? rhs_rig : rhs, c, t, h, c->st.x, c->err, sizeof c->err);
+    if (rc == HL_ERR_LIMIT) return rc;   /* refused at a bound: the message is the integrator's */
     if (rc && c->rig) {
         snprintf(c->err, sizeof c->err,
                  "solver diverged at t = %.9g s: q_hip = %g rad, q_knee = %g rad, y_body = %g m, v_body = %g m/s "

@@ -19,6 +19,7 @@
  * rigid_load: G3 = 0, q_c = -Ap s F / (B_pD s + K_D) (dynamic pressure feedback).
  */
 #include "LoadCompensator_vars.h"
+#include "hl_pid.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -163,6 +164,8 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     int rc = hl_inputs_finite(INPUT_INFO, NU, u, c->err, sizeof c->err);
     if (rc) return rc;
     const double Ts = c->p[P_Ts];
+    rc = hl_sample_clock_limit(c->st.t0, c->st.k, c->st.started, t, h, Ts, c->err, sizeof c->err);
+    if (rc) return rc;
     if (!c->st.started) { c->st.t0 = t; c->st.k = 0.0; c->st.started = 1; }
     while (c->st.t0 + c->st.k * Ts < t + h - 1e-6 * Ts) {
         sample(c, u[U_F_meas], u[U_u_in]);

@@ -91,6 +91,8 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     int rc = hl_inputs_finite(INPUT_INFO, NU, u, c->err, sizeof c->err);
     if (rc) return rc;
     const double Ts = c->p[P_Ts];
+    rc = hl_sample_clock_limit(c->st.t0, c->st.k, c->st.started, t, h, Ts, c->err, sizeof c->err);
+    if (rc) return rc;
     if (!c->st.started) { c->st.t0 = t; c->st.k = 0.0; c->st.started = 1; }
     /* every sample instant t0 + k Ts in [t, t+h) (tolerance: 1e-6 Ts) */
     while (c->st.t0 + c->st.k * Ts < t + h - 1e-6 * Ts) {

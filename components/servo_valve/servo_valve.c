@@ -98,7 +98,7 @@ static int spool_advance(hl_core *c, double t, double h)
             return HL_OK;
         }
     }
-    return hl_ode_advance(&c->st.ode, rhs, c, t, h, c->st.x);
+    return hl_ode_advance_err(&c->st.ode, rhs, c, t, h, c->st.x, c->err, sizeof c->err);
 }
 
 int hl_outputs(hl_core *c, const double *u, double *y)
@@ -149,7 +149,9 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
         }
     }
     c->u = u[U_u];
-    if (spool_advance(c, t, h)) {
+    rc = spool_advance(c, t, h);
+    if (rc == HL_ERR_LIMIT) return rc;   /* refused at a bound: the message is the integrator's */
+    if (rc) {
         snprintf(c->err, sizeof c->err, "solver diverged at t = %.9g s (spool state not finite)", t + h);
         return HL_ERR_SOLVER;
     }

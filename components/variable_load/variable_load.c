@@ -129,7 +129,8 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     int rc = hl_inputs_finite(INPUT_INFO, NU, u, c->err, sizeof c->err);
     if (rc) return rc;
     c->F_in = u[U_F_piston];
-    rc = hl_ode_advance(&c->st.ode, rhs, c, t, h, c->st.x);
+    rc = hl_ode_advance_err(&c->st.ode, rhs, c, t, h, c->st.x, c->err, sizeof c->err);
+    if (rc == HL_ERR_LIMIT) return rc;   /* refused at a bound: the message is the integrator's */
     if (rc) {
         snprintf(c->err, sizeof c->err, "solver diverged at t = %.9g s: x_F = %g m, v_piston = %g m/s "
                  "(F_piston = %g N)", t + h, c->st.x[S_X], c->st.x[S_V], c->F_in);

@@ -271,7 +271,8 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     int rc = hl_inputs_finite(INPUT_INFO, NU, u, c->err, sizeof c->err);
     if (rc) return rc;
     c->u = u[U_u];
-    rc = hl_ode_advance(&c->st.ode, rhs, c, t, h, c->st.x);
+    rc = hl_ode_advance_err(&c->st.ode, rhs, c, t, h, c->st.x, c->err, sizeof c->err);
+    if (rc == HL_ERR_LIMIT) return rc;   /* refused at a bound: the message is the integrator's */
     const double ps = c->p[P_ps];
     if (!rc) {
         for (int i = S_P1; i <= S_P2; ++i)

@@ -118,9 +118,8 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd, fmi2Real t1)
 {
     BEGIN("fmi2SetupExperiment", S_SETUP);
-    (void)td; (void)tol; (void)sd; (void)t1;
-    x->time = t0;
-    return fmi2OK;
+    (void)td; (void)tol;
+    return (fmi2Status)hl_fmi_setup(x, t0, sd != fmi2False, t1);
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c)

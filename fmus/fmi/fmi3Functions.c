@@ -147,7 +147,9 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean td, fm
                                        fmi3Boolean sd, fmi3Float64 t1)
 {
     BEGIN("fmi3EnterInitializationMode", HL_IN_INSTANTIATED);
-    (void)td; (void)tol; (void)sd; (void)t1;
+    (void)td; (void)tol;
+    const int rc = hl_fmi_setup(x, t0, sd != fmi3False, t1);
+    if (rc != HL_FMI_OK) return (fmi3Status)rc;
     return (fmi3Status)hl_fmi_enter_init(x, t0);
 }
 

@@ -107,6 +107,16 @@ typedef struct {
 #define HL_FMI_STATE_MAGIC 0x53464c48u   /* "HLFS" */
 #define HL_FMI_SER_HEADER (4 + 4 * 8)    /* "HLFS", np, nu, ny, ns as uint64       */
 
+/* Bounds of the time arguments (issue 32), so that no call hangs or loses time:
+ * start and stop times finite, within +-HL_FMI_TIME_MAX, stop >= start; doStep's
+ * currentCommunicationPoint t and step h finite, h >= 0, |t| and t + h within
+ * HL_FMI_TIME_MAX, and h = 0 or h >= HL_FMI_STEP_RESOLUTION |t| (2^-40 |t|, ~4096 ulp(t):
+ * a step below it would not move t, or move it by a few rounding units).
+ * HL_FMI_TIME_MAX = 1e12 s (~31700 years): no simulation's time; at 1e12 s ulp(t) is
+ * 1.2e-4 s, the size of the communication steps these models are made for. */
+#define HL_FMI_TIME_MAX 1.0e12
+#define HL_FMI_STEP_RESOLUTION 9.094947017729282e-13
+
 /* life cycle */
 int hl_fmi_init(hl_fmi_instance *x, const hl_fmi_model *m, const hl_fmi_core_api *api,
                 hl_fmi_logger log, void *env, int logging_on);
@@ -114,6 +124,7 @@ void hl_fmi_borrow(hl_fmi_instance *x, const hl_fmi_model *m, const hl_fmi_core_
                    struct hl_core *core, double *p, double *u, double *y);
 void hl_fmi_release(hl_fmi_instance *x);
 void hl_fmi_reset(hl_fmi_instance *x);
+int hl_fmi_setup(hl_fmi_instance *x, double start_time, int stop_defined, double stop_time);
 int hl_fmi_enter_init(hl_fmi_instance *x, double start_time);
 int hl_fmi_exit_init(hl_fmi_instance *x);
 int hl_fmi_do_step(hl_fmi_instance *x, double t, double h);
