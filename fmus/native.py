@@ -153,7 +153,7 @@ def model_c(table: tbl.Table, tok: str) -> str:
                   "{", "    return hl_inputs_finite(INPUT_INFO, NU, u, err, errlen);", "}"]
     lines += ["", "const hl_fmi_core_api HL_FMI_CORE = {",
               "    hl_create, hl_free, hl_step, hl_outputs, hl_last_error, hl_check_param,",
-              f"    hl_state_size, hl_get_state, hl_set_state, {check}", "};",
+              f"    hl_state_size, hl_get_state, hl_set_state, {check}, hl_check_state", "};",
               f'const hl_fmi_model HL_FMI_MODEL = {{"{table.model}", "{tok}", NP, NU, NY, {len(table.variables)},',
               "                                   VARS, P_START, U_START};", ""]
     return "\n".join(lines)

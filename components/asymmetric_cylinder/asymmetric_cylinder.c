@@ -276,3 +276,12 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     outputs(c, u[U_x_piston] + u[U_v_piston] * h, u[U_v_piston], y);
     return plausibility(c, t + h, u[U_x_piston] + u[U_v_piston] * h);
 }
+
+/* the restored state's invariants (hl_core.h) */
+int hl_check_state(const hl_core *c, const void *buf, char *err, size_t errlen)
+{
+    int rc = hl_ode_check_saved(&c->st.ode, HL_SAVED(buf, ode), HL_SAVED(buf, x), err, errlen);
+    if (!rc) rc = hl_line_check_saved(HL_SAVED(buf, line), err, errlen);
+    if (!rc) rc = hl_saved_finite(HL_SAVED(buf, t), 1, "t", err, errlen);
+    return rc;
+}

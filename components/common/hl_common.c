@@ -67,6 +67,19 @@ int hl_inputs_finite(const hl_var_info *info, int n, const double *u, char *err,
     return HL_OK;
 }
 
+int hl_saved_finite(const void *p, int n, const char *what, char *err, size_t errlen)
+{
+    for (int i = 0; i < n; ++i) {
+        double v;
+        memcpy(&v, (const char *)p + (size_t)i * sizeof v, sizeof v);
+        if (!isfinite(v)) {
+            if (err) snprintf(err, errlen, "the restored state is invalid: %s[%d] = %g is not finite", what, i, v);
+            return HL_ERR_SOLVER;
+        }
+    }
+    return HL_OK;
+}
+
 int hl_warn_once(unsigned *warned, unsigned bit, char *buf, size_t n, const char *fmt, ...)
 {
     if (*warned & bit) return 0;

@@ -61,6 +61,15 @@ size_t hl_state_size(void);
 int hl_step_series(hl_core *c, double t0, double h, int n, const double *u, double *y);
 void hl_get_state(const hl_core *c, void *buf);
 void hl_set_state(hl_core *c, const void *buf);
+/* Is buf (the bytes hl_get_state writes) a state this instance can run?  The
+ * invariants that index arrays or bound loops (the integrator's dimension and
+ * method, counters, sample clocks, a line history's count) and the finiteness of
+ * the states and step sizes.  0, or HL_ERR_SOLVER with the reason in err.  The
+ * FMI layer calls it before every hl_set_state of a state from outside the core
+ * (fmi2SetFMUstate, a deserialized state); buf need not be aligned. */
+int hl_check_state(const hl_core *c, const void *buf, char *err, size_t errlen);
+/* the address in a state buffer (hl_get_state's bytes) of member m of the core's st */
+#define HL_SAVED(buf, m) ((const char *)(buf) + (offsetof(hl_core, st.m) - offsetof(hl_core, st)))
 
 /* shared helpers (hl_common.c) */
 int hl_range_check(const hl_var_info *info, double value, char *err, size_t errlen);
@@ -68,6 +77,9 @@ int hl_check_all(const hl_var_info *info, int n, const double *values, char *err
 /* every input finite and inside the range its table line declares (default (-inf, inf)) */
 int hl_inputs_finite(const hl_var_info *info, int n, const double *u, char *err, size_t errlen);
 void hl_format_range(const hl_var_info *info, char *buf, size_t n);
+/* n doubles at p (any alignment) all finite?  0, or HL_ERR_SOLVER and "the restored
+ * state is invalid: <what> is not finite" in err */
+int hl_saved_finite(const void *p, int n, const char *what, char *err, size_t errlen);
 /* a plausibility warning, once per instance: when bit `bit` of *warned is not
  * set yet, set it and append the message to buf ("; " between two of one step);
  * returns 1 when it warned.  Start a step with buf[0] = 0. */

@@ -368,6 +368,31 @@ int hl_ode_advance(hl_ode *o, hl_rhs f, void *m, double t, double dt, double *x)
     return hl_ode_advance_err(o, f, m, t, dt, x, NULL, 0);
 }
 
+static int finite_pos(double v) { return isfinite(v) && v > 0.0; }
+static int finite_nonneg(double v) { return isfinite(v) && v >= 0.0; }
+
+int hl_ode_check_saved(const hl_ode *live, const void *saved, const void *saved_x, char *err, size_t errlen)
+{
+    hl_ode o;
+    memcpy(&o, saved, sizeof o);
+    const char *why = NULL;
+    if (o.n != live->n) why = "its dimension is not the model's";
+    else if (o.n_err < 1 || o.n_err > o.n) why = "n_err is out of range";
+    else if (o.method != HL_ODE_BS23 && o.method != HL_ODE_ROSW) why = "the method index is out of range";
+    else if (!finite_pos(o.rtol) || !finite_pos(o.h_max) || !finite_pos(o.h_min)) why = "rtol, h_max or h_min is not finite and > 0";
+    else if (!finite_nonneg(o.h) || !finite_nonneg(o.h_fixed)) why = "h or h_fixed is not finite and >= 0";
+    else if (!finite_nonneg(o.n_steps) || !finite_nonneg(o.n_rejected) || !finite_nonneg(o.n_evals)) why = "a statistic is not finite";
+    for (int i = 0; !why && i < o.n; ++i) {
+        double xi;
+        memcpy(&xi, (const char *)saved_x + (size_t)i * sizeof xi, sizeof xi);
+        if (!finite_pos(o.atol[i])) why = "an absolute tolerance is not finite and > 0";
+        else if (!isfinite(xi)) why = "a state is not finite";
+    }
+    if (!why) return HL_OK;
+    if (err) snprintf(err, errlen, "the restored integrator state is invalid: %s (n = %d, model n = %d)", why, o.n, live->n);
+    return HL_ERR_SOLVER;
+}
+
 /* ---- exact linear steps (see hl_integrator.h) ---- */
 
 typedef double lti_mat[HL_LTI_MAX][HL_LTI_MAX];

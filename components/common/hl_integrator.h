@@ -79,6 +79,14 @@ int hl_ode_advance(hl_ode *o, hl_rhs f, void *model, double t, double dt, double
 int hl_ode_advance_err(hl_ode *o, hl_rhs f, void *model, double t, double dt, double *x,
                        char *err, size_t errlen);
 
+/* Is a restored integrator memory (bytes `saved` of an hl_ode, states `saved_x`, n doubles)
+ * one this live integrator `live` can run?  Its dimension equals live->n, n_err in [1, n],
+ * the method one of HL_ODE_*, tolerances, h_max, h_min finite and > 0, h and h_fixed finite
+ * and >= 0, statistics finite, every state finite.  0, or HL_ERR_SOLVER with the reason in
+ * err.  (The settings may differ from live's: a state of another instance of the model.) */
+int hl_ode_check_saved(const hl_ode *live, const void *saved, const void *saved_x, char *err,
+                       size_t errlen);
+
 /* ---- Exact steps of a linear time-invariant part x' = A x + b, b held over the step.
  * x(t + dt) = Phi x(t) + Gam b, Phi = e^(A dt), Gam = int_0^dt e^(A s) ds (the top row of
  * Van Loan's exp([[A, I], [0, 0]] dt)), by scaling and squaring: Taylor sums of both at

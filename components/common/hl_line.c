@@ -1,6 +1,9 @@
 /* hl_line.c -- fixed-delay transmission-line history (see hl_line.h). */
 #include "hl_line.h"
+#include "hl_core.h"
 
+#include <stddef.h>
+#include <stdio.h>
 #include <string.h>
 
 int hl_line_push(hl_line *l, double T, double t, double cA, double cB)
@@ -56,4 +59,20 @@ void hl_line_state_copy(void *dst, const void *src, size_t size, size_t off)
     memcpy(d + c0, s + c0, used);                          /* c[0] */
     memcpy(d + c0 + row, s + c0 + row, used);              /* c[1] */
     memcpy(d + end, s + end, size - end);                  /* the state after the line */
+}
+
+int hl_line_check_saved(const void *p, char *err, size_t errlen)
+{
+    int n;
+    memcpy(&n, (const char *)p + offsetof(hl_line, n), sizeof n);
+    if (n < 0 || n > HL_LINE_HIST) {
+        if (err) snprintf(err, errlen, "the restored state is invalid: line history count %d outside [0, %d]", n,
+                          HL_LINE_HIST);
+        return HL_ERR_SOLVER;
+    }
+    int rc = hl_saved_finite((const char *)p + offsetof(hl_line, t), n, "line time", err, errlen);
+    for (int k = 0; k < 2 && !rc; ++k)
+        rc = hl_saved_finite((const char *)p + offsetof(hl_line, c) + (size_t)k * HL_LINE_HIST * sizeof(double), n,
+                             "line wave", err, errlen);
+    return rc;
 }

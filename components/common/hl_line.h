@@ -49,6 +49,11 @@ int hl_line_at(const hl_line *l, double T, double s, double c[2]);
  * held.  Byte offsets only: src and dst need no alignment. */
 void hl_line_state_copy(void *dst, const void *src, size_t size, size_t off);
 
+/* Is a restored line history (the bytes of an hl_line at p, any alignment) one
+ * hl_line_at can read: count in [0, HL_LINE_HIST], its entries' times and waves
+ * finite?  0, or HL_ERR_SOLVER (hl_core.h) with the reason in err. */
+int hl_line_check_saved(const void *p, char *err, size_t errlen);
+
 /* hl_get_state / hl_set_state (hl_core.h) for a core whose st holds an hl_line
  * `member`, after HL_STANDARD_API_BUT_STATE */
 #define HL_LINE_STATE_COPY(member)                                             \

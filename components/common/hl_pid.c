@@ -65,6 +65,21 @@ int hl_sampler_limit(const hl_sampler *c, double t, double h, double Ts, char *e
     return hl_sample_clock_limit(c->t0, c->k, c->started, t, h, Ts, err, errlen);
 }
 
+int hl_sampler_check_saved(double t0, double k, int started, char *err, size_t errlen)
+{
+    if (isfinite(t0) && k >= 0.0 && k < HL_SAMPLER_MAX_INDEX && k == floor(k) && (started == 0 || started == 1))
+        return HL_OK;
+    if (err) snprintf(err, errlen, "the restored sample clock is invalid (t0 = %g s, k = %g, started = %d)", t0, k, started);
+    return HL_ERR_SOLVER;
+}
+
+int hl_sampler_check_bytes(const void *p, char *err, size_t errlen)
+{
+    hl_sampler c;
+    memcpy(&c, p, sizeof c);
+    return hl_sampler_check_saved(c.t0, c.k, c.started, err, errlen);
+}
+
 double hl_deadband_inverse(double v, double db_pos, double db_neg, double eps, double u_min, double u_max)
 {
     double u;

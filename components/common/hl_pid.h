@@ -88,6 +88,12 @@ int hl_sampler_limit(const hl_sampler *c, double t, double h, double Ts, char *e
 int hl_sample_clock_limit(double t0, double k, int started, double t, double h, double Ts, char *err,
                           size_t errlen);
 
+/* Is a restored sample clock one that can run: t0 finite, k an integer in [0, 2^52),
+ * started 0 or 1?  0, or HL_ERR_SOLVER with the reason in err. */
+int hl_sampler_check_saved(double t0, double k, int started, char *err, size_t errlen);
+/* the same of the bytes of an hl_sampler at p (any alignment) */
+int hl_sampler_check_bytes(const void *p, char *err, size_t errlen);
+
 /* The valve dead-band (overlap) inverse, continuous: v + db_pos for v > eps,
  * v - db_neg for v < -eps, straight lines through zero inside |v| <= eps; then
  * clamped to [u_min, u_max].  db_pos = db_neg = 0 gives u = clamp(v). */

@@ -66,3 +66,10 @@ static void compute(const hl_core *c, const double *u, double *y)
 }
 
 HL_ALGEBRAIC_STEP
+
+/* the restored state's invariants (hl_core.h) */
+int hl_check_state(const hl_core *c, const void *buf, char *err, size_t errlen)
+{
+    (void)c;
+    return hl_saved_finite(HL_SAVED(buf, t), 1, "t", err, errlen);
+}

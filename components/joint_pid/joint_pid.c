@@ -102,3 +102,10 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     outputs(c, y);
     return HL_OK;
 }
+
+/* the restored state's invariants (hl_core.h) */
+int hl_check_state(const hl_core *c, const void *buf, char *err, size_t errlen)
+{
+    (void)c;
+    return hl_sampler_check_bytes(HL_SAVED(buf, clk), err, errlen);
+}

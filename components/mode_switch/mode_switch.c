@@ -51,3 +51,11 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     c->st.t = t + h;
     return hl_outputs(c, u, y);
 }
+
+/* the restored state's invariants (hl_core.h) */
+int hl_check_state(const hl_core *c, const void *buf, char *err, size_t errlen)
+{
+    (void)c;
+    int rc = hl_saved_finite(HL_SAVED(buf, t), 1, "t", err, errlen);
+    return rc ? rc : hl_saved_finite(HL_SAVED(buf, w), 1, "w", err, errlen);
+}

@@ -57,3 +57,10 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     y[Y_y] = value(c, c->st.t);
     return HL_OK;
 }
+
+/* the restored state's invariants (hl_core.h) */
+int hl_check_state(const hl_core *c, const void *buf, char *err, size_t errlen)
+{
+    (void)c;
+    return hl_saved_finite(HL_SAVED(buf, t), 1, "t", err, errlen);
+}

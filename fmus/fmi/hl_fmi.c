@@ -121,6 +121,7 @@ static void drop_core(hl_fmi_instance *x)
 
 void hl_fmi_release(hl_fmi_instance *x)
 {
+    while (x->states) hl_fmi_state_free(x->states);   /* the states the importer never freed */
     drop_core(x);
     if (x->owns) free(x->p);
     x->p = x->u = x->y = x->init_key = NULL;
@@ -354,10 +355,27 @@ int hl_fmi_get_reals(hl_fmi_instance *x, const uint32_t vr[], size_t n, double v
  * struct.  It can be taken while the instance is initialised (step mode, no
  * error) and restored in any state but the error state after a failed
  * creation: a terminated or reset instance gets its core back (created from
- * the restored parameters).  Serialized (the layout of the pythonfmu shim):
- * "HLFS", np, nu, ny, ns as uint64, then the bytes of p, u, y and the core. */
+ * the restored parameters).  Before a restore the core checks the state's
+ * invariants (hl_check_state).  A native instance keeps the states it allocated
+ * in a list and frees those the importer did not at hl_fmi_release.  The
+ * serialized layout (README.md): "HLFS", version, np, nu, ny, ns, the model's
+ * name id and token id, a checksum of the rest, then p, u, y and the core. */
 /* %lu, not %zu: the Windows C runtime's printf lacks %zu */
 #define SIZES(a, b, c, d) (unsigned long)(a), (unsigned long)(b), (unsigned long)(c), (unsigned long)(d)
+#define MAX_VARS (1u << 20)        /* np, nu, ny of a deserialized state at most          */
+#define MAX_CORE_STATE (1u << 28)  /* ns at most (bytes)                                   */
+
+uint64_t hl_fmi_fnv1a(uint64_t h, const void *p, size_t n)
+{
+    const unsigned char *b = p;
+    for (size_t i = 0; i < n; ++i) { h ^= b[i]; h *= 1099511628211ull; }
+    return h;
+}
+
+static uint64_t text_id(const char *s)
+{
+    return s && *s ? hl_fmi_fnv1a(HL_FMI_FNV_START, s, strlen(s)) : 0;
+}
 
 static size_t state_bytes(size_t np, size_t nu, size_t ny, size_t ns)
 {
@@ -368,6 +386,23 @@ static int same_shape(const hl_fmi_instance *x, const hl_fmi_state *st)
 {
     const hl_fmi_model *m = x->model;
     return st->np == m->np && st->nu == m->nu && st->ny == m->ny && st->ns == x->ns;
+}
+
+/* a new state of these sizes, zeros (parts a core does not copy), in x's list when x owns its core */
+static hl_fmi_state *state_new(hl_fmi_instance *x, size_t np, size_t nu, size_t ny, size_t ns)
+{
+    hl_fmi_state *st = calloc(1, sizeof *st + state_bytes(np, nu, ny, ns));
+    if (!st) { hl_fmi_log(x, HL_FMI_ERROR, "%s: out of memory", x->fn); return NULL; }
+    st->magic = HL_FMI_STATE_MAGIC;
+    st->np = np; st->nu = nu; st->ny = ny; st->ns = ns;
+    st->time = NAN;
+    if (x->owns) {
+        st->owner = x;
+        st->next = x->states;
+        if (x->states) x->states->prev = st;
+        x->states = st;
+    }
+    return st;
 }
 
 hl_fmi_state *hl_fmi_state_check(hl_fmi_instance *x, void *st)
@@ -388,11 +423,9 @@ hl_fmi_state *hl_fmi_state_get(hl_fmi_instance *x, hl_fmi_state *reuse)
     }
     hl_fmi_state *st = reuse;
     if (!(st && same_shape(x, st))) {
-        st = calloc(1, sizeof *st + state_bytes(m->np, m->nu, m->ny, x->ns));   /* zeros: parts a core does not copy */
-        if (!st) { hl_fmi_log(x, HL_FMI_ERROR, "%s: out of memory", x->fn); return NULL; }
+        st = state_new(x, m->np, m->nu, m->ny, x->ns);
+        if (!st) return NULL;
         hl_fmi_state_free(reuse);
-        st->magic = HL_FMI_STATE_MAGIC;
-        st->np = m->np; st->nu = m->nu; st->ny = m->ny; st->ns = x->ns;
     }
     unsigned char *d = st->data;
     memcpy(d, x->p, m->np * sizeof(double)); d += m->np * sizeof(double);
@@ -400,28 +433,59 @@ hl_fmi_state *hl_fmi_state_get(hl_fmi_instance *x, hl_fmi_state *reuse)
     memcpy(d, x->y, m->ny * sizeof(double)); d += m->ny * sizeof(double);
     x->api->get_state(x->core, d);
     st->time = x->time;
+    st->name_id = text_id(m->name);
+    st->token_id = text_id(m->token);
     return st;
+}
+
+/* the state's identity and sizes against this instance: NULL if it fits, else why */
+static const char *foreign(const hl_fmi_instance *x, const hl_fmi_state *st)
+{
+    const uint64_t name = text_id(x->model->name), token = text_id(x->model->token);
+    if (name && st->name_id && st->name_id != name) return "it is a state of another model";
+    if (token && st->token_id && st->token_id != token) return "it is a state of another build of this model (GUID)";
+    if (!same_shape(x, st) || !x->api->set_state) return "its sizes are not this model's";
+    return NULL;
+}
+
+/* the core's and the integrator's invariants of the state's core part: 0 if they hold */
+static int core_state_refused(hl_fmi_instance *x, const unsigned char *core_part)
+{
+    char err[ERRLEN];
+    if (!x->api->check_state || x->api->check_state(x->core, core_part, err, sizeof err) == 0) return 0;
+    hl_fmi_log(x, HL_FMI_ERROR, "%s: %s: state refused: %s", x->fn, x->model->name, err);
+    return 1;
 }
 
 int hl_fmi_state_set(hl_fmi_instance *x, const hl_fmi_state *st)
 {
     const hl_fmi_model *m = x->model;
-    if (!same_shape(x, st) || !x->api->set_state) {
-        hl_fmi_log(x, HL_FMI_ERROR, "%s: the state does not fit this model (%lu, %lu, %lu, %lu bytes "
-                   "instead of %lu, %lu, %lu, %lu)", x->fn, SIZES(st->np, st->nu, st->ny, st->ns),
-                   SIZES(m->np, m->nu, m->ny, x->ns));
+    const char *why = foreign(x, st);
+    if (why || (!isnan(st->time) && !isfinite(st->time))) {
+        hl_fmi_log(x, HL_FMI_ERROR, "%s: the state does not fit this model: %s (%lu, %lu, %lu, %lu bytes "
+                   "instead of %lu, %lu, %lu, %lu)", x->fn, why ? why : "its time is not finite",
+                   SIZES(st->np, st->nu, st->ny, st->ns), SIZES(m->np, m->nu, m->ny, x->ns));
         return HL_FMI_ERROR;
     }
-    const unsigned char *d = st->data;
-    memcpy(x->p, d, m->np * sizeof(double)); d += m->np * sizeof(double);
+    const size_t bp = m->np * sizeof(double);
+    const unsigned char *d = st->data, *core_part = d + state_bytes(m->np, m->nu, m->ny, 0);
+    if (x->core && core_state_refused(x, core_part)) return HL_FMI_ERROR;
     if (!x->core) {   /* terminated, reset or never initialised: a core from the restored parameters */
         char err[ERRLEN];
+        if (x->init_key) memcpy(x->init_key, x->p, bp);   /* to put back if the state is refused */
+        memcpy(x->p, d, bp);
         x->core = create_core(x, err);
         if (!x->core) return hl_fmi_error(x, "%s: %s: %s", x->fn, m->name, err);
+        if (core_state_refused(x, core_part)) {
+            drop_core(x);
+            if (x->init_key) memcpy(x->p, x->init_key, bp);
+            return HL_FMI_ERROR;
+        }
     }
+    memcpy(x->p, d, bp); d += bp;
     memcpy(x->u, d, m->nu * sizeof(double)); d += m->nu * sizeof(double);
-    memcpy(x->y, d, m->ny * sizeof(double)); d += m->ny * sizeof(double);
-    x->api->set_state(x->core, d);
+    memcpy(x->y, d, m->ny * sizeof(double));
+    x->api->set_state(x->core, core_part);
     if (!isnan(st->time)) x->time = st->time;
     x->mode = HL_MODE_STEP;
     x->failed = 0;
@@ -432,6 +496,11 @@ int hl_fmi_state_set(hl_fmi_instance *x, const hl_fmi_state *st)
 void hl_fmi_state_free(hl_fmi_state *st)
 {
     if (!st) return;
+    if (st->owner) {   /* out of its instance's list */
+        if (st->prev) st->prev->next = st->next;
+        else st->owner->states = st->next;
+        if (st->next) st->next->prev = st->prev;
+    }
     st->magic = 0;
     free(st);
 }
@@ -441,6 +510,13 @@ size_t hl_fmi_state_serialized_size(const hl_fmi_state *st)
     return HL_FMI_SER_HEADER + state_bytes(st->np, st->nu, st->ny, st->ns);
 }
 
+/* the checksum of a serialized state: FNV-1a over every byte but the checksum's own */
+static uint64_t ser_checksum(const unsigned char *buf, size_t n)
+{
+    const uint64_t h = hl_fmi_fnv1a(HL_FMI_FNV_START, buf, HL_FMI_SER_CHECKSUM_AT);
+    return hl_fmi_fnv1a(h, buf + HL_FMI_SER_HEADER, n - HL_FMI_SER_HEADER);
+}
+
 int hl_fmi_state_serialize(hl_fmi_instance *x, const hl_fmi_state *st, unsigned char *buf, size_t n)
 {
     const size_t bytes = state_bytes(st->np, st->nu, st->ny, st->ns);
@@ -448,40 +524,51 @@ int hl_fmi_state_serialize(hl_fmi_instance *x, const hl_fmi_state *st, unsigned 
         hl_fmi_log(x, HL_FMI_ERROR, "%s: buffer too small", x->fn);
         return HL_FMI_ERROR;
     }
-    const uint32_t magic = HL_FMI_STATE_MAGIC;
-    const uint64_t sz[4] = {st->np, st->nu, st->ny, st->ns};
-    memcpy(buf, &magic, 4);
-    memcpy(buf + 4, sz, sizeof sz);
+    const uint32_t head[2] = {HL_FMI_STATE_MAGIC, HL_FMI_SER_VERSION};
+    const uint64_t sz[6] = {st->np, st->nu, st->ny, st->ns, st->name_id, st->token_id};
+    memcpy(buf, head, sizeof head);
+    memcpy(buf + sizeof head, sz, sizeof sz);
     memcpy(buf + HL_FMI_SER_HEADER, st->data, bytes);
+    const uint64_t sum = ser_checksum(buf, HL_FMI_SER_HEADER + bytes);
+    memcpy(buf + HL_FMI_SER_CHECKSUM_AT, &sum, sizeof sum);
     return HL_FMI_OK;
 }
 
-/* match_model: the sizes must be this model's (0: checked later, when restored) */
+/* why a serialized state is refused before anything is allocated: NULL if its header holds */
+static const char *ser_refused(const unsigned char *buf, size_t n, uint64_t sz[6])
+{
+    uint32_t head[2] = {0, 0};
+    uint64_t sum;
+    if (n >= sizeof head) memcpy(head, buf, sizeof head);
+    if (head[0] != HL_FMI_STATE_MAGIC) return "not a serialized state of a hydroleg FMU";
+    if (n < HL_FMI_SER_HEADER) return "malformed state (truncated header)";
+    if (head[1] != HL_FMI_SER_VERSION) return "serialized by another version of the state format";
+    memcpy(sz, buf + 8, 6 * sizeof *sz);
+    memcpy(&sum, buf + HL_FMI_SER_CHECKSUM_AT, sizeof sum);
+    if (sz[0] > MAX_VARS || sz[1] > MAX_VARS || sz[2] > MAX_VARS || sz[3] > MAX_CORE_STATE
+        || n != HL_FMI_SER_HEADER + state_bytes(sz[0], sz[1], sz[2], sz[3]))
+        return "malformed state (sizes do not match its length)";
+    if (sum != ser_checksum(buf, n)) return "damaged state (checksum mismatch)";
+    return NULL;
+}
+
+/* match_model: identity and sizes must be this model's (0: checked later, when restored) */
 hl_fmi_state *hl_fmi_state_deserialize(hl_fmi_instance *x, const unsigned char *buf, size_t n, int match_model)
 {
-    uint32_t magic = 0;
-    uint64_t sz[4];
-    if (n >= 4) memcpy(&magic, buf, 4);
-    if (magic != HL_FMI_STATE_MAGIC || n < HL_FMI_SER_HEADER) {
-        hl_fmi_log(x, HL_FMI_ERROR, "%s: %s", x->fn, magic != HL_FMI_STATE_MAGIC ?
-                   "not a serialized state of a hydroleg FMU" : "truncated state");
+    uint64_t sz[6];
+    const char *why = ser_refused(buf, n, sz);
+    if (why) {
+        hl_fmi_log(x, HL_FMI_ERROR, "%s: %s", x->fn, why);
         return NULL;
     }
-    memcpy(sz, buf + 4, sizeof sz);
-    if (sz[0] > (1u << 20) || sz[1] > (1u << 20) || sz[2] > (1u << 20) || sz[3] > (1u << 28)
-        || n != HL_FMI_SER_HEADER + state_bytes(sz[0], sz[1], sz[2], sz[3])) {
-        hl_fmi_log(x, HL_FMI_ERROR, "%s: malformed state (sizes do not match its length)", x->fn);
-        return NULL;
-    }
-    hl_fmi_state *st = malloc(sizeof *st + (n - HL_FMI_SER_HEADER));
-    if (!st) { hl_fmi_log(x, HL_FMI_ERROR, "%s: out of memory", x->fn); return NULL; }
-    st->magic = HL_FMI_STATE_MAGIC;
-    st->np = sz[0]; st->nu = sz[1]; st->ny = sz[2]; st->ns = sz[3];
-    st->time = NAN;   /* not serialized: the time is the importer's */
+    hl_fmi_state *st = state_new(x, sz[0], sz[1], sz[2], sz[3]);
+    if (!st) return NULL;
+    st->name_id = sz[4];
+    st->token_id = sz[5];   /* the time is not serialized: it is the importer's (NAN) */
     memcpy(st->data, buf + HL_FMI_SER_HEADER, n - HL_FMI_SER_HEADER);
-    if (match_model && !same_shape(x, st)) {
-        hl_fmi_log(x, HL_FMI_ERROR, "%s: the serialized state is not one of model %s (%lu, %lu, %lu, %lu bytes "
-                   "instead of %lu, %lu, %lu, %lu)", x->fn, x->model->name, SIZES(st->np, st->nu, st->ny, st->ns),
+    if (match_model && (why = foreign(x, st))) {
+        hl_fmi_log(x, HL_FMI_ERROR, "%s: the serialized state is not one of model %s: %s (%lu, %lu, %lu, %lu bytes "
+                   "instead of %lu, %lu, %lu, %lu)", x->fn, x->model->name, why, SIZES(st->np, st->nu, st->ny, st->ns),
                    SIZES(x->model->np, x->model->nu, x->model->ny, x->ns));
         hl_fmi_state_free(st);
         return NULL;

@@ -61,6 +61,9 @@ typedef struct {
     void (*get_state)(const struct hl_core *c, void *buf);
     void (*set_state)(struct hl_core *c, const void *buf);
     int (*check_inputs)(const double *u, char *err, size_t errlen);          /* NULL: the core's own */
+    /* is the core state buf (hl_get_state's bytes) one this core can run?  0, or non-zero
+     * with the reason in err (hl_check_state of hl_core.h).  NULL: not checked (the shim) */
+    int (*check_state)(const struct hl_core *c, const void *buf, char *err, size_t errlen);
 } hl_fmi_core_api;
 
 /* the constants of one model */
@@ -77,7 +80,9 @@ typedef struct {
 /* message already formatted; status as above; category e.g. "logStatusError" */
 typedef void (*hl_fmi_logger)(void *env, int status, const char *category, const char *message);
 
-typedef struct {
+struct hl_fmi_state;
+
+typedef struct hl_fmi_instance {
     const hl_fmi_model *model;
     const hl_fmi_core_api *api;
     struct hl_core *core;
@@ -94,18 +99,29 @@ typedef struct {
     const char *fn;            /* name of the FMI function running (log messages)   */
     double *init_key;          /* p and u at the last provisional creation          */
     int init_key_valid;
+    struct hl_fmi_state *states;   /* the FMU states this instance allocated and the
+                                      importer has not freed (owns = 1 only): freed by
+                                      hl_fmi_release (FMI 2.0: FreeInstance frees them) */
 } hl_fmi_instance;
 
 /* an FMU state: the buffers and the core's state struct */
-typedef struct {
+typedef struct hl_fmi_state {
     uint32_t magic;            /* HL_FMI_STATE_MAGIC while alive                    */
     double time;
     size_t np, nu, ny, ns;
+    uint64_t name_id;          /* hl_fmi_fnv1a of the model name                    */
+    uint64_t token_id;         /* hl_fmi_fnv1a of the GUID / token, 0: not known    */
+    hl_fmi_instance *owner;    /* the instance whose list holds it (NULL: none)     */
+    struct hl_fmi_state *prev, *next;
     unsigned char data[];      /* p, u, y (doubles), then ns bytes of core state    */
 } hl_fmi_state;
 
 #define HL_FMI_STATE_MAGIC 0x53464c48u   /* "HLFS" */
-#define HL_FMI_SER_HEADER (4 + 4 * 8)    /* "HLFS", np, nu, ny, ns as uint64       */
+/* the serialized layout (README.md): "HLFS", format version (uint32), np, nu, ny, ns,
+ * name id, token id, checksum (uint64 each), then the body */
+#define HL_FMI_SER_VERSION 2u
+#define HL_FMI_SER_HEADER (4 + 4 + 4 * 8 + 3 * 8)
+#define HL_FMI_SER_CHECKSUM_AT (4 + 4 + 4 * 8 + 2 * 8)
 
 /* Bounds of the time arguments (issue 32), so that no call hangs or loses time:
  * start and stop times finite, within +-HL_FMI_TIME_MAX, stop >= start; doStep's
@@ -116,6 +132,10 @@ typedef struct {
  * 1.2e-4 s, the size of the communication steps these models are made for. */
 #define HL_FMI_TIME_MAX 1.0e12
 #define HL_FMI_STEP_RESOLUTION 9.094947017729282e-13
+
+/* FNV-1a, 64 bits, of n bytes, continuing from h (start: HL_FMI_FNV_START) */
+#define HL_FMI_FNV_START 14695981039346656037ull
+uint64_t hl_fmi_fnv1a(uint64_t h, const void *p, size_t n);
 
 /* life cycle */
 int hl_fmi_init(hl_fmi_instance *x, const hl_fmi_model *m, const hl_fmi_core_api *api,
