@@ -22,7 +22,7 @@ BAD_PARAMETERS = [
     ("VariableLoad", "Bp0", -5e4, "[0, inf)"),
     ("VariableLoadHDU", "ps", math.nan, "(0, inf)"),
     ("ServoValve", "Kd", -1.0, "(0, inf)"),
-    ("ForceController", "Ts", 0.0, "(0, 1]"),
+    ("ForceController", "Ts", 0.0, "[1e-09, 1]"),
     ("LoadCompensator", "Bp", 0.0, "(0, inf)"),
     ("LoadCompensator", "K", -5.0, "[0, inf)"),
 ]

@@ -99,7 +99,7 @@ def test_cut_off_at_or_above_nyquist_is_fmi2Error_naming_fc(raw_fmu, params):
     assert f.step(1e-3) == FMI_ERROR
 
 
-@pytest.mark.parametrize("name,value,rng", [("Ts", 0.0, "(0, 1]"), ("Ts", -1e-3, "(0, 1]"),
+@pytest.mark.parametrize("name,value,rng", [("Ts", 0.0, "[1e-09, 1]"), ("Ts", -1e-3, "[1e-09, 1]"),
                                             ("fc", 0.0, "(0, inf)"), ("T_der", -1.0, "[0, inf)")])
 def test_bad_parameter_is_fmi2Error_naming_it(raw_fmu, name, value, rng):
     f = raw_fmu("ButterworthFilter", init=False)

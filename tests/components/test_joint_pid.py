@@ -139,7 +139,7 @@ def test_output_held_between_samples(raw_fmu):
     assert np.all(outs == outs[:, :1]) and len(np.unique(outs[:, 0])) == 10
 
 
-@pytest.mark.parametrize("name,value,rng", [("Ts", 0.0, "(0, 1]"), ("Kp", -1.0, "[0, inf)"),
+@pytest.mark.parametrize("name,value,rng", [("Ts", 0.0, "[1e-09, 1]"), ("Kp", -1.0, "[0, inf)"),
                                             ("u_eps", 0.0, "(0, inf)"), ("u_db_pos", -0.1, "[0, inf)")])
 def test_bad_parameter_is_fmi2Error_naming_it(raw_fmu, name, value, rng):
     f = raw_fmu("PID", init=False)

@@ -375,7 +375,7 @@ def test_non_finite_input_is_fmi2Error_naming_the_input(raw_fmu, inp):
     assert f"input {inp}" in msg and "not finite" in msg
 
 
-@pytest.mark.parametrize("name,value,rng", [("Ts", 0.0, "(0, 1]"), ("Ts", -1e-3, "(0, 1]"),
+@pytest.mark.parametrize("name,value,rng", [("Ts", 0.0, "[1e-09, 1]"), ("Ts", -1e-3, "[1e-09, 1]"),
                                             ("u_max", 0.0, "(0, inf)"), ("Ki_2_1", math.nan, "(-inf, inf)")])
 def test_bad_parameter_is_fmi2Error_naming_it(raw_fmu, name, value, rng):
     f = raw_fmu("LQR", init=False)

@@ -86,7 +86,7 @@ def test_two_instances_in_two_threads_equal_one_after_the_other():
     ("VariableLoadHDU", "Vg1", 0.0, "(0, inf)", "u"),
     ("VariableLoadHDU", "ps", math.nan, "(0, inf)", "u"),
     ("ServoValve", "Kd", -1.0, "(0, inf)", "pA"),
-    ("ForceController", "Ts", 0.0, "(0, 1]", "F_meas"),
+    ("ForceController", "Ts", 0.0, "[1e-09, 1]", "F_meas"),
     ("LoadCompensator", "K", -5.0, "[0, inf)", "F_meas"),
 ])
 def test_bad_input_is_fmi2Error_with_a_log_line_and_no_crash(model, param, value, rng, inp):
