@@ -357,9 +357,9 @@ int hl_ode_advance_err(hl_ode *o, hl_rhs f, void *m, double t, double dt, double
         rc = drive(o, &b, bs23_trial, bs23_accepted, t, dt, x, &lim);
     }
     if (rc == HL_ERR_LIMIT && err)
-        snprintf(err, errlen, "communication step h = %.9g s at t = %.9g s refused: %s (sub-step %.3g s)", dt, t,
-                 lim == 1 ? "the error control needed more than HL_ODE_MAX_SUBSTEPS = 1e7 sub-steps"
-                          : "a sub-step fell below the resolution of t", o->h);
+        snprintf(err, errlen, "communication step h = %.9g s at t = %.9g s refused: %s (%.0f; sub-step %.3g s)", dt,
+                 t, lim == 1 ? "the error control needed more sub-steps than HL_ODE_MAX_SUBSTEPS"
+                             : "a sub-step fell below the resolution of t", HL_ODE_MAX_SUBSTEPS, o->h);
     return rc;
 }
 

@@ -64,13 +64,15 @@ void hl_ode_init(hl_ode *o, int n, double rtol, double h_max);
  *                        is at most h_max (RK4: h_fixed), so an interval dt needs at least
  *                        dt / h_max of them: an interval that needs more is refused before
  *                        the first, and a call that reaches the cap while the error control
- *                        shrinks the sub-step stops there.  10^7 is 20x the most a doStep
- *                        of the shipped systems takes (a 1 s doStep of the leg at
- *                        solver_h_max = 1e-3 s, rtol 1e-8: ~1e5) and ~1-10 s of CPU.
+ *                        shrinks the sub-step stops there.  10^6 is 25 s of simulated time
+ *                        in one doStep at the most sub-steps measured (~40 per ms: the
+ *                        HDU on its stiff load, components/common/README.md) and ~0.2-1 s
+ *                        of CPU (2-3 s under AddressSanitizer); 10^7 took 20 s and more
+ *                        under ASan for VariableLoad pushed with F_piston = -1e15 N.
  *   resolution           an interval or a sub-step that does not move t (t + dt == t,
  *                        t + hs == t: below the resolution of t) is refused.
  * Both return HL_ERR_LIMIT (hl_core.h) with the reason in err. */
-#define HL_ODE_MAX_SUBSTEPS 1.0e7
+#define HL_ODE_MAX_SUBSTEPS 1.0e6
 
 /* Advance x from t to t+dt. Returns 0, HL_ERR_SOLVER when the state becomes non-finite or
  * the step size falls below h_min, or HL_ERR_LIMIT (above; err, when not NULL, says why:

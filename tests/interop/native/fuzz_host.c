@@ -25,7 +25,8 @@
  * second instance must give that instance the same outputs bit for bit.
  * Every FMI call runs under alarm(CALL_TIMEOUT_S): a call that does not
  * return is a hang (exit 3).  Prints "SEQUENCES <n> CALLS <n> STEPS_OK <n>
- * REFUSED <n>" (doSteps that returned OK or Warning; hostile doSteps refused); exit 0 when
+ * REFUSED <n> MAX_CALL_MS <ms>" (doSteps that returned OK or Warning; hostile doSteps
+ * refused; the slowest call, named on stderr); exit 0 when
  * nothing failed, 1 on a failed check, 3 on a hang.
  */
 #define _GNU_SOURCE
@@ -81,6 +82,8 @@ typedef struct {
     uint64_t rng;
     long calls, steps_ok, refused;   /* FMI calls; doSteps that returned OK / Warning; hostile calls refused */
     int failed;
+    double max_call;             /* s: the slowest FMI call, and which */
+    const char *slowest;
     int params_set;
     int hostile_steps;   /* this sequence draws hostile steps and inputs too (1 in 3) */   /* this sequence set parameters: another instance (start values) differs */
 } Fuzz;
@@ -99,10 +102,34 @@ static void on_alarm(int sig)
 }
 
 /* every FMI call: under alarm(CALL_TIMEOUT_S), counted; ARM/DISARM for the ones returning a pointer */
-#define CALL(f, name, ...) (current_call = (name), alarm(CALL_TIMEOUT_S), fz->calls++, \
-                            call_done(f(__VA_ARGS__)))
-#define ARM(name) (current_call = (name), alarm(CALL_TIMEOUT_S), fz->calls++)
-static int call_done(int rc) { alarm(0); return rc; }
+#define CALL(f, name, ...) (arm(fz, name), call_done(fz, f(__VA_ARGS__)))
+#define ARM(name) arm(fz, name)
+#define DISARM() call_done(fz, 0)
+
+static double now_s(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static double call_t0;
+
+static void arm(Fuzz *fz, const char *name)
+{
+    current_call = name;
+    fz->calls++;
+    call_t0 = now_s();
+    alarm(CALL_TIMEOUT_S);
+}
+
+static int call_done(Fuzz *fz, int rc)   /* the slowest call: MAX_CALL_S in the summary */
+{
+    alarm(0);
+    const double dt = now_s() - call_t0;
+    if (dt > fz->max_call) { fz->max_call = dt; fz->slowest = current_call; }
+    return rc;
+}
 
 static uint64_t next(Fuzz *fz)   /* xorshift64* */
 {
@@ -208,7 +235,9 @@ static void set_inputs(Fuzz *fz, fmi2Component c, int allow_hostile)
         const Var *v = &fz->v[i];
         if (v->kind != 'U') continue;
         const double legal = v->start + 0.01 * (unit(fz) - 0.5) * (fabs(v->start) + 1.0);
-        set_var(fz, c, v, allow_hostile && pick(fz, 25) == 0 ? hostile(fz) : legal);
+        const double value = allow_hostile && pick(fz, 25) == 0 ? hostile(fz) : legal;
+        if (getenv("FUZZ_TRACE") && value != legal) fprintf(stderr, "input %u = %g\n", v->vr, value);
+        set_var(fz, c, v, value);
     }
 }
 
@@ -232,7 +261,7 @@ static fmi2Component new_instance(Fuzz *fz, const char *guid)
 {
     ARM("fmi2Instantiate");
     fmi2Component c = fz->api.instantiate("fuzz", fmi2CoSimulation, guid, "file:///", &CALLBACKS, fmi2False, fmi2False);
-    alarm(0);
+    DISARM();
     return c;
 }
 
@@ -317,7 +346,7 @@ static void other_instance(Fuzz *fz, fmi2Component c, double t)
     CALL(a->free_state, "fmi2FreeFMUstate", c, &st);
     ARM("fmi2FreeInstance");
     a->free_instance(d);
-    alarm(0);
+    DISARM();
 }
 
 static void state_op(Fuzz *fz, fmi2Component c, States *h, double t)
@@ -361,6 +390,7 @@ static void step_op(Fuzz *fz, fmi2Component c, double *t)
     double h = step_size(fz, &must_fail), tc = *t;
     if (fz->hostile_steps && pick(fz, 30) == 0) { tc = pick(fz, 2) ? NAN : INFINITY; must_fail = 1; }
     if (pick(fz, 2)) set_inputs(fz, c, fz->hostile_steps);
+    if (getenv("FUZZ_TRACE")) fprintf(stderr, "doStep(%.17g, %.17g)\n", tc, h);
     const int rc = CALL(a->do_step, "fmi2DoStep", c, tc, h, fmi2True);
     if (must_fail && rc <= fmi2Warning) fail(fz, "fmi2DoStep(t = %g, h = %g) was accepted", tc, h);
     if (must_fail && rc > fmi2Warning) fz->refused++;
@@ -419,7 +449,7 @@ static void sequence(Fuzz *fz, long k)
         while (held.n) CALL(a->free_state, "fmi2FreeFMUstate", c, &held.s[--held.n]);
     ARM("fmi2FreeInstance");
     a->free_instance(c);
-    alarm(0);
+    DISARM();
 }
 
 /* a serialized state of this model into path (another model's run gets it as its foreign state) */
@@ -440,7 +470,7 @@ static void dump_state(Fuzz *fz, const char *path)
     free(b);
     ARM("fmi2FreeInstance");
     a->free_instance(c);   /* frees st too */
-    alarm(0);
+    DISARM();
 }
 
 static int read_spec(Fuzz *fz, const char *path)
@@ -495,7 +525,9 @@ int main(int argc, char **argv)
         if ((double)(now.tv_sec - t0.tv_sec) + 1e-9 * (double)(now.tv_nsec - t0.tv_nsec) > budget) { ++n; break; }
     }
     if (argc > 8 && !fz->failed) dump_state(fz, argv[8]);
-    printf("SEQUENCES %ld CALLS %ld STEPS_OK %ld REFUSED %ld\n", n, fz->calls, fz->steps_ok, fz->refused);
+    printf("SEQUENCES %ld CALLS %ld STEPS_OK %ld REFUSED %ld MAX_CALL_MS %.0f\n", n, fz->calls, fz->steps_ok,
+           fz->refused, 1e3 * fz->max_call);
+    fprintf(stderr, "slowest call: %s\n", fz->slowest ? fz->slowest : "-");
     free(fz->foreign);
     return fz->failed ? 1 : 0;
 }
