@@ -258,7 +258,8 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     memcpy(c->u, u, sizeof c->u);
     c->t0 = t;
     c->h = h;
-    rc = hl_ode_advance(&c->st.ode, rhs, c, t, h, c->st.x);
+    rc = hl_ode_advance_err(&c->st.ode, rhs, c, t, h, c->st.x, c->err, sizeof c->err);
+    if (rc == HL_ERR_LIMIT) return rc;   /* refused at a bound: the message is the integrator's */
     c->st.tlm_live = 1.0;
     c->st.cA_prev = u[U_pA_port] + c->p[P_Zc_A] * u[U_qA];
     c->st.cB_prev = u[U_pB_port] + c->p[P_Zc_B] * u[U_qB];
@@ -274,4 +275,13 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     c->st.t = t + h;
     outputs(c, u[U_x_piston] + u[U_v_piston] * h, u[U_v_piston], y);
     return plausibility(c, t + h, u[U_x_piston] + u[U_v_piston] * h);
+}
+
+/* the restored state's invariants (hl_core.h) */
+int hl_check_state(const hl_core *c, const void *buf, char *err, size_t errlen)
+{
+    int rc = hl_ode_check_saved(&c->st.ode, HL_SAVED(buf, ode), HL_SAVED(buf, x), err, errlen);
+    if (!rc) rc = hl_line_check_saved(HL_SAVED(buf, line), err, errlen);
+    if (!rc) rc = hl_saved_finite(HL_SAVED(buf, t), 1, "t", err, errlen);
+    return rc;
 }

@@ -56,6 +56,26 @@ int hl_inputs_finite(const hl_var_info *info, int n, const double *u, char *err,
                      info[i].name, u[i], info[i].unit, range);
             return HL_ERR_INPUT;
         }
+        if (hl_range_check(&info[i], u[i], NULL, 0)) {   /* a range the table declares (issue 32) */
+            char range[80];
+            hl_format_range(&info[i], range, sizeof range);
+            snprintf(err, errlen, "input %s = %g %s is outside its valid range %s", info[i].name, u[i],
+                     info[i].unit, range);
+            return HL_ERR_INPUT;
+        }
+    }
+    return HL_OK;
+}
+
+int hl_saved_finite(const void *p, int n, const char *what, char *err, size_t errlen)
+{
+    for (int i = 0; i < n; ++i) {
+        double v;
+        memcpy(&v, (const char *)p + (size_t)i * sizeof v, sizeof v);
+        if (!isfinite(v)) {
+            if (err) snprintf(err, errlen, "the restored state is invalid: %s[%d] = %g is not finite", what, i, v);
+            return HL_ERR_SOLVER;
+        }
     }
     return HL_OK;
 }

@@ -314,6 +314,8 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
 {
     int rc = hl_inputs_finite(INPUT_INFO, NU, u, c->err, sizeof c->err);
     if (rc) return rc;
+    rc = hl_sampler_limit(&c->st.clk, t, h, c->p[P_Ts], c->err, sizeof c->err);
+    if (rc) return rc;
     while (hl_sampler_due(&c->st.clk, t, h, c->p[P_Ts])) {
         sample(c, u);
         for (int i = 0; i < NY; ++i) {
@@ -327,4 +329,11 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     }
     memcpy(y, c->st.y, sizeof c->st.y);
     return HL_OK;
+}
+
+/* the restored state's invariants (hl_core.h) */
+int hl_check_state(const hl_core *c, const void *buf, char *err, size_t errlen)
+{
+    (void)c;
+    return hl_sampler_check_bytes(HL_SAVED(buf, clk), err, errlen);
 }

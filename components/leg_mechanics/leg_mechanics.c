@@ -549,7 +549,8 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     c->F[0] = u[U_F_hip];
     c->F[1] = u[U_F_knee];
     c->F_body = u[U_F_body];
-    rc = hl_ode_advance(&c->st.ode, c->rig ? rhs_rig : rhs, c, t, h, c->st.x);
+    rc = hl_ode_advance_err(&c->st.ode, c->rig ? rhs_rig : rhs, c, t, h, c->st.x, c->err, sizeof c->err);
+    if (rc == HL_ERR_LIMIT) return rc;   /* refused at a bound: the message is the integrator's */
     if (rc && c->rig) {
         snprintf(c->err, sizeof c->err,
                  "solver diverged at t = %.9g s: q_hip = %g rad, q_knee = %g rad, y_body = %g m, v_body = %g m/s "
@@ -568,4 +569,12 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     outputs(c, y);
     c->err[0] = '\0';
     return check_energy(c, t + h, y);
+}
+
+/* the restored state's invariants (hl_core.h) */
+int hl_check_state(const hl_core *c, const void *buf, char *err, size_t errlen)
+{
+    int rc = hl_ode_check_saved(&c->st.ode, HL_SAVED(buf, ode), HL_SAVED(buf, x), err, errlen);
+    if (!rc) rc = hl_saved_finite(HL_SAVED(buf, t), 1, "t", err, errlen);
+    return rc;
 }

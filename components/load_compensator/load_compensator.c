@@ -19,6 +19,7 @@
  * rigid_load: G3 = 0, q_c = -Ap s F / (B_pD s + K_D) (dynamic pressure feedback).
  */
 #include "LoadCompensator_vars.h"
+#include "hl_pid.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -163,6 +164,8 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     int rc = hl_inputs_finite(INPUT_INFO, NU, u, c->err, sizeof c->err);
     if (rc) return rc;
     const double Ts = c->p[P_Ts];
+    rc = hl_sample_clock_limit(c->st.t0, c->st.k, c->st.started, t, h, Ts, c->err, sizeof c->err);
+    if (rc) return rc;
     if (!c->st.started) { c->st.t0 = t; c->st.k = 0.0; c->st.started = 1; }
     while (c->st.t0 + c->st.k * Ts < t + h - 1e-6 * Ts) {
         sample(c, u[U_F_meas], u[U_u_in]);
@@ -170,4 +173,16 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     }
     outputs(c, u, y);
     return HL_OK;
+}
+
+/* the restored state's invariants (hl_core.h) */
+int hl_check_state(const hl_core *c, const void *buf, char *err, size_t errlen)
+{
+    double t0, k;
+    int started;
+    (void)c;
+    memcpy(&t0, HL_SAVED(buf, t0), sizeof t0);
+    memcpy(&k, HL_SAVED(buf, k), sizeof k);
+    memcpy(&started, HL_SAVED(buf, started), sizeof started);
+    return hl_sampler_check_saved(t0, k, started, err, errlen);
 }

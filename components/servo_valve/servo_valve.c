@@ -98,7 +98,7 @@ static int spool_advance(hl_core *c, double t, double h)
             return HL_OK;
         }
     }
-    return hl_ode_advance(&c->st.ode, rhs, c, t, h, c->st.x);
+    return hl_ode_advance_err(&c->st.ode, rhs, c, t, h, c->st.x, c->err, sizeof c->err);
 }
 
 int hl_outputs(hl_core *c, const double *u, double *y)
@@ -149,7 +149,9 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
         }
     }
     c->u = u[U_u];
-    if (spool_advance(c, t, h)) {
+    rc = spool_advance(c, t, h);
+    if (rc == HL_ERR_LIMIT) return rc;   /* refused at a bound: the message is the integrator's */
+    if (rc) {
         snprintf(c->err, sizeof c->err, "solver diverged at t = %.9g s (spool state not finite)", t + h);
         return HL_ERR_SOLVER;
     }
@@ -164,4 +166,15 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
                      c->valve.Ka * c->valve.Kxv * c->u, c->u, c->valve.xv_max, c->st.t_sat, c->p[P_t_sat_max]))
         return HL_WARN;
     return HL_OK;
+}
+
+/* the restored state's invariants (hl_core.h) */
+int hl_check_state(const hl_core *c, const void *buf, char *err, size_t errlen)
+{
+    int rc = hl_ode_check_saved(&c->st.ode, HL_SAVED(buf, ode), HL_SAVED(buf, x), err, errlen);
+    if (!rc) rc = hl_line_check_saved(HL_SAVED(buf, line), err, errlen);
+    if (!rc) rc = hl_saved_finite(HL_SAVED(buf, x), HL_VALVE_NSTATES_MAX, "x", err, errlen);
+    if (!rc) rc = hl_saved_finite(HL_SAVED(buf, t), 1, "t", err, errlen);
+    if (!rc) rc = hl_saved_finite(HL_SAVED(buf, t_sat), 1, "t_sat", err, errlen);
+    return rc;
 }

@@ -271,7 +271,8 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     int rc = hl_inputs_finite(INPUT_INFO, NU, u, c->err, sizeof c->err);
     if (rc) return rc;
     c->u = u[U_u];
-    rc = hl_ode_advance(&c->st.ode, rhs, c, t, h, c->st.x);
+    rc = hl_ode_advance_err(&c->st.ode, rhs, c, t, h, c->st.x, c->err, sizeof c->err);
+    if (rc == HL_ERR_LIMIT) return rc;   /* refused at a bound: the message is the integrator's */
     const double ps = c->p[P_ps];
     if (!rc) {
         for (int i = S_P1; i <= S_P2; ++i)
@@ -290,4 +291,13 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
     c->st.t = t + h;
     outputs(c, y);
     return plausibility(c, t + h, h);
+}
+
+/* the restored state's invariants (hl_core.h) */
+int hl_check_state(const hl_core *c, const void *buf, char *err, size_t errlen)
+{
+    int rc = hl_ode_check_saved(&c->st.ode, HL_SAVED(buf, ode), HL_SAVED(buf, x), err, errlen);
+    if (!rc) rc = hl_saved_finite(HL_SAVED(buf, t), 1, "t", err, errlen);
+    if (!rc) rc = hl_saved_finite(HL_SAVED(buf, t_sat), 1, "t_sat", err, errlen);
+    return rc;
 }
