@@ -16,8 +16,13 @@ TOML); the equations live in ``<Model>_core.so``.
 Error policy: nothing raises into pythonfmu (an exception there becomes
 fmi2Fatal and destroys the instance).  A bad parameter or input is logged
 with status fmi2Error naming the variable and its valid range; the FMI shim
-wrapped around pythonfmu's library (components/common/fmi2_shim.c) turns
-that into the fmi2Error return code of the call.
+wrapped around pythonfmu's library (fmus/shim/fmi2_shim.c) turns that into
+the fmi2Error return code of the call.
+
+Ownership: the slave's CCore owns the C core and its buffers.  The shim's C
+fast path borrows them on a lease (ShimLink, CCore.lease) that CCore.free,
+the one place a core is freed, revokes before it frees: the shim never
+steps a core that is gone (docs/architecture.md, "Ownership and teardown").
 """
 from __future__ import annotations
 
@@ -79,6 +84,7 @@ class CCore:
         self._y_ptr = ctypes.cast(self.y, _c_double_p)
         self._err = ctypes.create_string_buffer(320)
         self.handle = None
+        self._lessee = None     # the ShimLink that borrows handle and the buffers (fast path)
         self._state_size = lib.hl_state_size()
         self._step = lib.hl_step
 
@@ -122,7 +128,22 @@ class CCore:
         buf = ctypes.create_string_buffer(raw, self._state_size)
         self.lib.hl_set_state(self.handle, buf)
 
+    def lease(self, link: "ShimLink", model: str, vr_buf, vr_index) -> bool:
+        """Lend the core and its buffers to the shim's fast path until the next free()."""
+        self.revoke()
+        if not self.handle or not link.attach(self, model, vr_buf, vr_index):
+            return False
+        self._lessee = link
+        return True
+
+    def revoke(self) -> None:
+        if self._lessee is not None:
+            self._lessee.detach(self.handle)
+            self._lessee = None
+
     def free(self) -> None:
+        """The only place a core is freed: the lease goes first."""
+        self.revoke()
         if self.handle:
             self.lib.hl_free(self.handle)
             self.handle = None
@@ -132,6 +153,40 @@ class CCore:
             self.free()
         except Exception:
             pass
+
+
+class ShimLink:
+    """The lease functions of this FMU's shim (fmus/shim/fmi2_shim.c), or none.
+
+    The shim is the FMU's binary, binaries/linux64/<Model>.so beside
+    resources/, already loaded by the importer (RTLD_NOLOAD: never a second
+    copy).  Its calls reach the instance whose FMI call is running on this
+    thread, so the slave keeps no pointer to the shim."""
+
+    def __init__(self, lib):
+        self._attach, self._detach = lib.hydroleg_shim_attach, lib.hydroleg_shim_detach
+        self._attach.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_void_p, _c_double_p, _c_double_p,
+                                 _c_double_p, ctypes.c_size_t, ctypes.c_char_p, ctypes.POINTER(ctypes.c_uint32)]
+        self._attach.restype = ctypes.c_int
+        self._detach.argtypes = [ctypes.c_void_p]
+        self._detach.restype = None
+
+    @classmethod
+    def find(cls, resources: str, model: str) -> "ShimLink | None":
+        if os.environ.get("HYDROLEG_NO_FASTPATH") == "1" or not resources:
+            return None
+        path = os.path.join(os.path.dirname(os.path.abspath(resources)), "binaries", "linux64", f"{model}.so")
+        try:
+            return cls(ctypes.PyDLL(path, mode=os.RTLD_NOW | getattr(os, "RTLD_NOLOAD", 0)))
+        except (OSError, AttributeError):   # not loaded from there, not Linux, or an older shim
+            return None
+
+    def attach(self, core: CCore, model: str, vr_buf, vr_index) -> bool:
+        return bool(self._attach(core.path.encode(), model.encode(), core.handle, core._p_ptr, core._u_ptr,
+                                 core._y_ptr, len(vr_index), vr_buf, vr_index))
+
+    def detach(self, handle) -> None:
+        self._detach(handle)
 
 
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
@@ -178,6 +233,16 @@ class CoreSlave(_PyFmi2Slave):
             self._loc.append((arr, v["index"], v["name"], v["section"]))
         self._u = self.core.u
         self._in_vr = {vr: idx for vr, (a, idx, n, s) in enumerate(self._loc) if s == "inputs"}
+        self._link = ShimLink.find(self.resources, model)
+        self._vr_map = self._fast_map()
+
+    def _fast_map(self):
+        """Per value reference the buffer ('p', 'u', 'y'; 0: not a Real) and index, for the shim."""
+        code = {"parameters": b"p", "inputs": b"u", "outputs": b"y", "calculated": b"y"}
+        bufs = b"".join(code[section] if v["type"] == "Real" else b"\0"
+                        for (arr, i, name, section), v in zip(self._loc, self._spec))
+        index = (ctypes.c_uint32 * max(len(self._loc), 1))(*[i for (arr, i, name, section) in self._loc])
+        return ctypes.create_string_buffer(bufs, max(len(bufs), 1)), index
 
     # -- variable access -------------------------------------------------
     @staticmethod
@@ -262,23 +327,17 @@ class CoreSlave(_PyFmi2Slave):
             self._error(f"{self.modelName}: {msg}")
             return
         self._initialized = True
-        self._announce_fast_path()
+        self._lend_core()
 
-    def _announce_fast_path(self):
-        """Tell the FMI shim (fmus/shim/fmi2_shim.c) where the C core and its buffers are.
+    def _lend_core(self):
+        """Lend the core to the shim's C fast path (fmus/shim/fmi2_shim.c).
 
         The shim then serves fmi2SetReal (inputs), fmi2GetReal and fmi2DoStep in
-        C on the same memory; everything else stays here.  Sent after every
-        (re)creation of the core; HYDROLEG_NO_FASTPATH=1 disables it."""
-        if os.environ.get("HYDROLEG_NO_FASTPATH") == "1" or not self.core.handle:
-            return
-        code = {"parameters": "p", "inputs": "u", "outputs": "y", "calculated": "y"}
-        vr_map = ",".join(code[section] + str(i) if v["type"] == "Real" else "-"
-                          for (arr, i, name, section), v in zip(self._loc, self._spec))
-        c = self.core
-        self.log(f"attach lib={c.path}\ncore={c.handle:x} p={ctypes.addressof(c.p):x} "
-                 f"u={ctypes.addressof(c.u):x} y={ctypes.addressof(c.y):x} model={self.modelName} map={vr_map}",
-                 Fmi2Status.ok, category="hydroleg-fastpath")
+        C on the same memory; everything else stays here.  Granted after every
+        (re)creation of the core while initialised; CCore.free revokes it.
+        HYDROLEG_NO_FASTPATH=1 disables it."""
+        if self._link is not None and self._initialized and not self._failed:
+            self.core.lease(self._link, self.modelName, *self._vr_map)
 
     def do_step(self, current_time, step_size):
         if self._failed or not self._initialized:
@@ -305,21 +364,23 @@ class CoreSlave(_PyFmi2Slave):
                 "core": core_state, "init": self._initialized, "failed": self._failed}
 
     def _set_fmu_state(self, state):
-        ctypes.memmove(self.core.p, state["p"], len(state["p"]))
-        ctypes.memmove(self.core.u, state["u"], len(state["u"]))
-        ctypes.memmove(self.core.y, state["y"], len(state["y"]))
-        if state["core"]:
-            if not self.core.handle:
-                msg = self.core.create()
-                if msg:
-                    self._error(f"{self.modelName}: {msg}")
-                    return
-                self.core.set_state(state["core"])
-                if state["init"]:
-                    self._announce_fast_path()
-            else:
-                self.core.set_state(state["core"])
-        self._initialized, self._failed = state["init"], state["failed"]
+        c = self.core
+        ctypes.memmove(c.p, state["p"], len(state["p"]))
+        ctypes.memmove(c.u, state["u"], len(state["u"]))
+        ctypes.memmove(c.y, state["y"], len(state["y"]))
+        # SetFMUstate keeps the FMI mode: a state of initialization mode restored while
+        # initialised starts the core afresh from the restored parameters, as
+        # ExitInitializationMode makes it (a fresh run from that state)
+        fresh = self._initialized and not state["init"]
+        if fresh or (state["core"] and not c.handle):
+            msg = c.create()
+            if msg:
+                self._error(f"{self.modelName}: {msg}")
+                return
+        if state["core"] and not fresh:
+            c.set_state(state["core"])
+        self._initialized, self._failed = self._initialized or state["init"], state["failed"]
+        self._lend_core()
 
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:

@@ -15,23 +15,41 @@
  * formatted, with '%' doubled, so loggers that format and loggers that do not
  * (fmpy's) both show it right.
  *
- * C fast path.  After fmi2ExitInitializationMode the Python slave (fmus/
- * slave_base.py) announces its C core in a log message of category
- * "hydroleg-fastpath": the core library, the hl_core pointer, the addresses
- * of its parameter / input / output buffers and, per value reference, which
- * buffer and index holds the variable.  From then on fmi2SetReal on inputs,
- * fmi2GetReal on Real variables and fmi2DoStep go straight to the C core
- * (hl_step) without entering Python: the same memory the Python slave reads
- * and writes, so every other call (parameters, Integer/Boolean, anything the
- * map does not cover) keeps working through pythonfmu.  fmi2GetFMUstate /
- * SetFMUstate (and their serialisation) copy the buffers and the core's state
- * struct in C too while the fast path is on (end of this file).  The
- * shim drops the fast path before fmi2Terminate, fmi2Reset and
- * fmi2FreeInstance (the Python side frees or recreates the core there) and
- * when the slave announces "detach".  A failing hl_step logs
+ * C fast path.  The Python slave (fmus/slave_base.py) owns its C core and the
+ * core's parameter / input / output buffers; the shim only borrows them, on a
+ * lease the slave grants and revokes by calling two functions this library
+ * exports (hydroleg_shim_attach / hydroleg_shim_detach, ctypes, below).  The
+ * slave grants it when it is initialised (after fmi2ExitInitializationMode,
+ * or a restored state), and its one function that frees a core
+ * (CCore.free) revokes it first: so the shim never holds a freed core.  The
+ * lease names the core library, the hl_core pointer, the three buffers and,
+ * per value reference, which buffer and index holds the variable.  Both calls
+ * reach the instance whose FMI call is running on this thread (every call
+ * into pythonfmu sets it: current_shim), so the slave holds no pointer to the
+ * shim either.  While the lease is on, fmi2SetReal on inputs, fmi2GetReal on
+ * Real variables and fmi2DoStep go straight to the C core (hl_step) without
+ * entering Python: the same memory the Python slave reads and writes, so
+ * every other call (parameters, Integer/Boolean, anything the map does not
+ * cover) keeps working through pythonfmu.  fmi2GetFMUstate / SetFMUstate (and
+ * their serialisation) copy the buffers and the core's state struct in C too
+ * while the fast path is on (end of this file).  The shim also drops the
+ * lease itself before fmi2Terminate, fmi2Reset and fmi2FreeInstance and after
+ * a call that returned fmi2Fatal.  A failing hl_step logs
  * "<Model>: <core's error text>" with fmi2Error, exactly as the Python path.
  * HYDROLEG_NO_FASTPATH=1 in the environment of the process keeps every call
- * in Python (the slave then announces nothing).
+ * in Python (the slave then grants no lease).
+ *
+ * Process exit.  pythonfmu 0.7.0's library (kept loaded: RTLD_NODELETE below)
+ * holds its interpreter state in a global std::shared_ptr and resets it from
+ * an ELF destructor (finalizePythonInterpreter).  At exit() the C++ static
+ * destructors (__cxa_atexit) run before the ELF destructors (_dl_fini), so
+ * the reset wrote into the freed block, once per FMU library (valgrind:
+ * invalid read in finalizePythonInterpreter from _dl_fini).  The shim
+ * registers an exit handler right after loading the library, which runs
+ * before the library's own (exit handlers run last registered first) and
+ * calls finalizePythonInterpreter while the pointer is alive; the later
+ * destructors then find it empty.  docs/architecture.md, "Ownership and
+ * teardown".
  *
  * The fast path's FMI behaviour (get/set by value reference, doStep and its
  * error text, FMU state copies and their "HLFS" serialization) is the shared
@@ -55,7 +73,7 @@ typedef struct {
     int on;
     void *lib;                         /* dlopen handle of the core library (RTLD_NOLOAD) */
     hl_fmi_core_api api;               /* resolved with dlsym; create / destroy stay Python's */
-    hl_fmi_model model;                /* sizes and the vr map of the announcement          */
+    hl_fmi_model model;                /* sizes and the vr map of the lease                 */
     hl_fmi_var *vars;                  /* per value reference: 'p', 'u', 'y' or 0 (not Real) */
     char name[128];
 } Fast;
@@ -71,9 +89,22 @@ typedef struct {
     hl_fmi_instance inst;              /* the fast path's instance on the slave's buffers */
 } Shim;
 
+#define SHIM_API __attribute__((visibility("default")))
+
 static void *lib_handle = NULL;
+/* the instance whose call into pythonfmu runs on this thread (NULL outside one) */
+static _Thread_local Shim *current_shim = NULL;
 
 #define INNER(name) ((name##TYPE *)resolve(#name))
+
+typedef void (*finalize_fn)(void);
+
+/* before pythonfmu's own exit handlers (see the top of this file) */
+static void finalize_pythonfmu(void)
+{
+    finalize_fn f = (finalize_fn)dlsym(lib_handle, "finalizePythonInterpreter");
+    if (f) f();
+}
 
 static void *resolve(const char *name)
 {
@@ -86,12 +117,30 @@ static void *resolve(const char *name)
         memcpy(path, info.dli_fname, n - 3); /* strip ".so" */
         strcpy(path + n - 3, "_pythonfmu.so");
         /* never unloaded: pythonfmu's library owns the embedded interpreter
-         * state and must outlive every Python object it created */
+         * state and must outlive every Python object it created; loading and
+         * unloading it again and again crashes (FMPy #110) */
         lib_handle = dlopen(path, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE);
         if (!lib_handle) return NULL;
+        atexit(finalize_pythonfmu);
     }
     return dlsym(lib_handle, name);
 }
+
+/* around every call into pythonfmu: the slave's lease calls find their instance */
+static Shim *enter(Shim *s)
+{
+    Shim *prev = current_shim;
+    current_shim = s;
+    return prev;
+}
+
+static void leave(Shim *prev)
+{
+    current_shim = prev;
+}
+
+/* r = call, with s as this thread's current instance during it */
+#define CALL(s, r, call) do { Shim *prev_ = enter(s); (r) = (call); leave(prev_); } while (0)
 
 static void fast_detach(Shim *s)
 {
@@ -103,33 +152,6 @@ static void fast_detach(Shim *s)
     s->inst.model = &f->model;
     s->inst.api = &f->api;
     s->inst.core = NULL;
-}
-
-/* the vr map "<s><i>,<s><i>,...,-,..." -> one hl_fmi_var per value reference (NULL if malformed) */
-static hl_fmi_var *parse_map(const char *q, size_t *nvr)
-{
-    size_t n = 1;
-    for (const char *c = q; *c && *c != ' '; ++c) n += (*c == ',');
-    hl_fmi_var *vars = calloc(n, sizeof *vars);
-    if (!vars) return NULL;
-    for (size_t vr = 0; vr < n; ++vr) {
-        char c = *q;
-        if (c == 'p' || c == 'u' || c == 'y') {
-            char *end;
-            vars[vr].buf = c;
-            vars[vr].type = 'R';
-            vars[vr].index = (unsigned)strtoul(q + 1, &end, 10);
-            q = end;
-        } else if (c == '-') {
-            ++q;
-        } else {   /* malformed: no fast path */
-            free(vars);
-            return NULL;
-        }
-        if (*q == ',') ++q;
-    }
-    *nvr = n;
-    return vars;
 }
 
 /* the core's functions; state functions only if the core has all of them */
@@ -157,40 +179,55 @@ static int resolve_core(Fast *f, void *h)
     return 1;
 }
 
-/* "attach lib=<path>\ncore=<hex> p=<hex> u=<hex> y=<hex> model=<name> map=<s><i>,<s><i>,..." */
-static void fast_attach(Shim *s, const char *msg)
+/* the vr map: buf[vr] is 'p', 'u', 'y' (a Real in that buffer at index[vr]) or 0; NULL if malformed */
+static hl_fmi_var *copy_map(size_t nvr, const char *buf, const uint32_t *index, const hl_fmi_model *m)
 {
+    hl_fmi_var *vars = calloc(nvr ? nvr : 1, sizeof *vars);
+    if (!vars) return NULL;
+    for (size_t vr = 0; vr < nvr; ++vr) {
+        const char c = buf[vr];
+        const size_t n = c == 'p' ? m->np : c == 'u' ? m->nu : c == 'y' ? m->ny : 0;
+        if (c == 0) continue;
+        if (index[vr] >= n) { free(vars); return NULL; }   /* outside its buffer, or an unknown buffer */
+        vars[vr].buf = c;
+        vars[vr].type = 'R';
+        vars[vr].index = index[vr];
+    }
+    return vars;
+}
+
+/* The slave grants the lease (fmus/slave_base.py CCore.lease): its core, buffers and vr map, for
+ * the instance whose call is running on this thread.  1: the fast path is on. */
+SHIM_API int hydroleg_shim_attach(const char *core_lib, const char *model, void *core, double *p, double *u,
+                                  double *y, size_t nvr, const char *buf, const uint32_t *index)
+{
+    Shim *s = current_shim;
+    if (!s || !core_lib || !model || !core || !p || !u || !y || !buf || !index) return 0;
     fast_detach(s);
     Fast *f = &s->fast;
-    const char *lib = strstr(msg, "lib="), *nl = strchr(msg, '\n');
-    const char *core = strstr(msg, "core="), *pp = strstr(msg, " p="), *up = strstr(msg, " u=");
-    const char *yp = strstr(msg, " y="), *model = strstr(msg, " model="), *map = strstr(msg, " map=");
-    if (!lib || !nl || !core || !pp || !up || !yp || !model || !map || nl < lib) return;
-    char path[4096];
-    size_t n = (size_t)(nl - lib - 4);
-    if (n >= sizeof path) return;
-    memcpy(path, lib + 4, n);
-    path[n] = '\0';
-    void *h = dlopen(path, RTLD_NOW | RTLD_NOLOAD);   /* the library the slave already loaded */
-    if (!h) return;
-    size_t nvr = 0;
+    void *h = dlopen(core_lib, RTLD_NOW | RTLD_NOLOAD);   /* the library the slave already loaded */
+    if (!h) return 0;
     hl_fmi_var *vars = NULL;
-    if (!resolve_core(f, h) || !(vars = parse_map(map + 5, &nvr))) {
+    if (!resolve_core(f, h) || !f->api.state_size || !(vars = copy_map(nvr, buf, index, &f->model))) {
         dlclose(h);
         fast_detach(s);
-        return;
+        return 0;
     }
-    sscanf(model + 7, "%127s", f->name);
+    snprintf(f->name, sizeof f->name, "%s", model);
     f->lib = h;
     f->vars = vars;
     f->model.nvr = nvr;
     f->model.vars = vars;
-    void *c = (void *)(uintptr_t)strtoull(core + 5, NULL, 16);
-    double *p = (double *)(uintptr_t)strtoull(pp + 3, NULL, 16);
-    double *u = (double *)(uintptr_t)strtoull(up + 3, NULL, 16);
-    double *y = (double *)(uintptr_t)strtoull(yp + 3, NULL, 16);
-    hl_fmi_borrow(&s->inst, &f->model, &f->api, (struct hl_core *)c, p, u, y);
-    f->on = c && p && u && y;
+    hl_fmi_borrow(&s->inst, &f->model, &f->api, (struct hl_core *)core, p, u, y);
+    f->on = 1;
+    return 1;
+}
+
+/* The slave revokes it before it frees that core (CCore.free); any other core: nothing to do. */
+SHIM_API void hydroleg_shim_detach(const void *core)
+{
+    Shim *s = current_shim;
+    if (s && s->fast.on && (const void *)s->inst.core == core) fast_detach(s);
 }
 
 static void forward_log(Shim *s, fmi2String instance, fmi2Status status, fmi2String category, const char *buf)
@@ -223,16 +260,14 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2S
     va_start(ap, message);
     vsnprintf(buf, sizeof buf, message ? message : "", ap);
     va_end(ap);
-    if (category && strcmp(category, "hydroleg-fastpath") == 0) {
-        if (strncmp(buf, "attach ", 7) == 0) fast_attach(s, buf + 7);
-        else fast_detach(s);
-        return;
-    }
     forward_log(s, instance, status, category, buf);
 }
 
+/* what a call into pythonfmu returns: fmi2Error if the slave logged an error; after fmi2Fatal
+ * pythonfmu may have dropped the slave, so the lease goes too */
 static fmi2Status result(Shim *s, fmi2Status st)
 {
+    if (st == fmi2Fatal) fast_detach(s);
     if (s->error && st < fmi2Error) return fmi2Error;
     return st;
 }
@@ -263,7 +298,7 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     s->inst.log_env = s;
     s->inst.logging_on = 1;
     fast_detach(s);
-    s->inner = f(name, type, guid, resources, &s->mine, visible, fmi2True);
+    CALL(s, s->inner, f(name, type, guid, resources, &s->mine, visible, fmi2True));
     if (!s->inner) { free(s); return NULL; }
     return s;
 }
@@ -274,7 +309,11 @@ void fmi2FreeInstance(fmi2Component c)
     Shim *s = c;
     fast_detach(s);
     fmi2FreeInstanceTYPE *f = INNER(fmi2FreeInstance);
-    if (f) f(s->inner);
+    if (f) {
+        Shim *prev = enter(s);
+        f(s->inner);
+        leave(prev);
+    }
     free(s);
 }
 
@@ -286,7 +325,9 @@ void fmi2FreeInstance(fmi2Component c)
         Shim *s = c;                                             \
         name##TYPE *f = INNER(name);                             \
         if (!f) return fmi2Error;                                \
-        return result(s, f args);                                \
+        fmi2Status r_;                                           \
+        CALL(s, r_, f args);                                     \
+        return result(s, r_);                                    \
     }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[])
@@ -329,7 +370,9 @@ fmi2Status fmi2Reset(fmi2Component c)
     fmi2ResetTYPE *f = INNER(fmi2Reset);
     if (!f) return fmi2Error;
     s->error = 0;
-    return result(s, f(s->inner));
+    fmi2Status r_;
+    CALL(s, r_, f(s->inner));
+    return result(s, r_);
 }
 
 /* ------------------------------------------------------------ C fast path */
@@ -340,7 +383,9 @@ fmi2Status fmi2Terminate(fmi2Component c)
     fast_detach(s);   /* the slave frees its core now */
     fmi2TerminateTYPE *f = INNER(fmi2Terminate);
     if (!f) return fmi2Error;
-    return result(s, f(s->inner));
+    fmi2Status r_;
+    CALL(s, r_, f(s->inner));
+    return result(s, r_);
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[])
@@ -351,7 +396,9 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
         return s->error ? fmi2Error : fmi2OK;
     fmi2SetRealTYPE *f = INNER(fmi2SetReal);
     if (!f) return fmi2Error;
-    return result(s, f(s->inner, vr, n, v));
+    fmi2Status r_;
+    CALL(s, r_, f(s->inner, vr, n, v));
+    return result(s, r_);
 }
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[])
@@ -366,7 +413,9 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     }
     fmi2GetRealTYPE *f = INNER(fmi2GetReal);
     if (!f) return fmi2Error;
-    return result(s, f(s->inner, vr, n, v));
+    fmi2Status r_;
+    CALL(s, r_, f(s->inner, vr, n, v));
+    return result(s, r_);
 }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean nsp)
@@ -381,7 +430,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean nsp)
     }
     fmi2DoStepTYPE *f = INNER(fmi2DoStep);
     if (!f) return fmi2Error;
-    return result(s, f(s->inner, t, h, nsp));
+    fmi2Status r_;
+    CALL(s, r_, f(s->inner, t, h, nsp));
+    return result(s, r_);
 }
 
 /* ------------------------------------------------------- FMU state in C
@@ -416,7 +467,9 @@ static fmi2Status free_inner(Shim *s, ShimState *ss)
     if (!f) return fmi2Error;
     fmi2FMUstate in = ss->inner;
     ss->inner = NULL;
-    return result(s, f(s->inner, &in));
+    fmi2Status r_;
+    CALL(s, r_, f(s->inner, &in));
+    return result(s, r_);
 }
 
 static ShimState *own_state(fmi2FMUstate st)
@@ -470,7 +523,9 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *st)
     ShimState *ss = old;
     if (ss && ss->fast) { hl_fmi_state_free(ss->copy); ss->copy = NULL; ss->fast = 0; }
     if (!ss && !(ss = new_state(s, 0))) return fmi2Error;
-    fmi2Status r = result(s, g(s->inner, &ss->inner));
+    fmi2Status r;
+    CALL(s, r, g(s->inner, &ss->inner));
+    r = result(s, r);
     if (r > fmi2Warning && !ss->inner) {
         if (ss == old) *st = NULL;
         free(ss);
@@ -498,7 +553,9 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate st)
     }
     fmi2SetFMUstateTYPE *g = INNER(fmi2SetFMUstate);
     if (!g) return fmi2Error;
-    return result(s, g(s->inner, ss->inner));
+    fmi2Status r_;
+    CALL(s, r_, g(s->inner, ss->inner));
+    return result(s, r_);
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *st)
@@ -525,7 +582,9 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate st, size_t *
     if (ss->fast) { *n = hl_fmi_state_serialized_size(ss->copy); return fmi2OK; }
     fmi2SerializedFMUstateSizeTYPE *g = INNER(fmi2SerializedFMUstateSize);
     if (!g) return fmi2Error;
-    return result(s, g(s->inner, ss->inner, n));
+    fmi2Status r_;
+    CALL(s, r_, g(s->inner, ss->inner, n));
+    return result(s, r_);
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate st, fmi2Byte b[], size_t n)
@@ -540,7 +599,9 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate st, fmi2Byte b[],
     }
     fmi2SerializeFMUstateTYPE *g = INNER(fmi2SerializeFMUstate);
     if (!g) return fmi2Error;
-    return result(s, g(s->inner, ss->inner, b, n));
+    fmi2Status r_;
+    CALL(s, r_, g(s->inner, ss->inner, b, n));
+    return result(s, r_);
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *st)
@@ -563,7 +624,9 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n
     if (!g) return fmi2Error;
     ShimState *ss = new_state(s, 0);
     if (!ss) return fmi2Error;
-    fmi2Status r = result(s, g(s->inner, b, n, &ss->inner));
+    fmi2Status r;
+    CALL(s, r, g(s->inner, b, n, &ss->inner));
+    r = result(s, r);
     if (r > fmi2Warning) { free(ss); return r; }
     *st = ss;
     return r;

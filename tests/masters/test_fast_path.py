@@ -291,3 +291,73 @@ def test_state_copy_is_refused_after_reset_and_bad_bytes_are_refused(raw_fmu):
     assert f.f["fmi2SetFMUstate"](f.c, st) == FMI_ERROR
     assert any("cannot be restored after fmi2Reset" in m for s, m in f.log if s == FMI_ERROR), f.log
     assert f.f["fmi2FreeFMUstate"](f.c, ctypes.byref(st)) == 0 and not st
+
+
+# -- issue 32 item 3: the fast path never steps a core the slave rebuilt ---------------
+H = 1e-3
+
+
+class _Valve:
+    """One ServoValve instance through fmpy's FMU2Slave (public calls only)."""
+
+    def __init__(self, folder, md):
+        from fmpy.fmi2 import FMU2Slave
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.s = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier="ServoValve", instanceName="sv")
+        self.s.instantiate()
+        self.s.setupExperiment(startTime=0.0)
+        self.s.enterInitializationMode()
+        self.s.setReal([self.vr["u"]], [0.5])
+
+    def steps(self, t0, n):
+        out = []
+        for k in range(n):
+            self.s.doStep(t0 + k * H, H)
+            out.append(self.s.getReal([self.vr[v] for v in ("xv", "qA", "qB")]))
+        return out
+
+    def close(self):
+        self.s.terminate()
+        self.s.freeInstance()
+
+
+def _init_state_sequence(folder, md, rebuild_steps):
+    """Instantiate, EnterInitializationMode, GetFMUstate, ExitInitializationMode, DoStep x
+    rebuild_steps, SetFMUstate (the state of initialization mode), GetReal of the Boolean
+    parameter spool_exact (through pythonfmu), then three steps from t0."""
+    v = _Valve(folder, md)
+    st = v.s.getFMUstate()
+    v.s.exitInitializationMode()
+    v.steps(0.0, rebuild_steps)
+    v.s.setFMUstate(st)
+    assert v.s.getReal([v.vr["spool_exact"]]) == [1.0]
+    out = v.steps(0.0, 3)
+    v.s.freeFMUstate(st)
+    v.close()
+    return out
+
+
+@pytest.fixture
+def servo_valve(tmp_path):
+    from fmpy import extract, read_model_description
+    from hydroleg.fmus import build
+    path = build.FMU_DIR / "ServoValve.fmu"
+    return extract(path, unzipdir=str(tmp_path / "sv")), read_model_description(path)
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_restoring_an_initialization_mode_state_steps_a_fresh_core(servo_valve, monkeypatch, fast):
+    """Issue 32 item 3: the slave rebuilds its core there (the restored state holds no core
+    state; before the fix the shim then stepped the freed one: valgrind invalid reads and
+    writes in hl_step).  SetFMUstate keeps the FMI mode, so the three steps after it are
+    those of a fresh run from that state: bit for bit, on the fast path and on the Python path."""
+    if not fast:
+        monkeypatch.setenv("HYDROLEG_NO_FASTPATH", "1")
+    folder, md = servo_valve
+    fresh = _Valve(folder, md)
+    fresh.s.exitInitializationMode()
+    expected = fresh.steps(0.0, 3)
+    fresh.close()
+    assert np.ptp(np.asarray(expected), axis=0).max() > 0     # the spool moved
+    assert _init_state_sequence(folder, md, rebuild_steps=3) == expected
+    assert _init_state_sequence(folder, md, rebuild_steps=0) == expected   # a fresh run restored to it
