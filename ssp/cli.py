@@ -449,12 +449,10 @@ def main(argv=None) -> int:
 
 
 def entry() -> None:
-    """Console-script entry: exit without the C-level teardown of the loaded FMU
-    libraries (glibc has aborted there after a complete run; see ssp/__init__.py)."""
-    rc = main()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(int(rc or 0))
+    """Console-script entry.  The process exits normally, exit handlers and all: the FMU
+    libraries' teardown is safe (fmus/shim/fmi2_shim.c, docs/architecture.md "Ownership
+    and teardown")."""
+    sys.exit(main())
 
 
 if __name__ == "__main__":

@@ -17,7 +17,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import gc
 import sys
 import tempfile
@@ -157,11 +156,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    # As the `hydroleg` entry point: the results are written; leave without the interpreter's
-    # teardown of the FMU libraries libcosim loaded into this process (pythonfmu slaves freed
-    # at shutdown corrupted the heap now and then, "corrupted double-linked list", after a
-    # complete run)
-    rc = main()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(int(rc or 0))
+    sys.exit(main())

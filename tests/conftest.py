@@ -1,7 +1,5 @@
-"""Shared fixtures: the built FMUs/SSPs and the raw-FMI driver (helpers.RawFMU); the process exit."""
+"""Shared fixtures: the built FMUs/SSPs and the raw-FMI driver (helpers.RawFMU)."""
 from __future__ import annotations
-
-import os
 
 import hydroleg.fmus  # noqa: F401  before numpy: its __init__ keeps OpenBLAS single-threaded
 import pytest
@@ -39,22 +37,3 @@ def raw_fmu():
     yield make
     for f in made:
         f.close()
-
-
-# -- process exit --------------------------------------------------------------------
-# glibc has aborted this process at exit ("corrupted double-linked list", freeing the
-# thread-local storage of threads started before later FMU libraries were loaded:
-# OpenBLAS's workers, pythonfmu's interpreter threads) after every test had passed.
-# The test run's result is known by then: leave without the C-level teardown.
-_EXIT = {"status": 0}
-
-
-def pytest_sessionfinish(session, exitstatus):
-    _EXIT["status"] = int(exitstatus)
-
-
-def pytest_unconfigure(config):
-    import sys
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(_EXIT["status"])
