@@ -52,10 +52,25 @@ def _fmpy_include() -> str:
     return os.path.join(os.path.dirname(fmpy.__file__), "c-code")
 
 
+def libpython() -> tuple[str, str]:
+    """The libpython of this interpreter: (its path, "" if none is installed; its soname).
+    The shim loads it into a process that has no Python (a plain C importer)."""
+    import sysconfig
+    ver = f"{sys.version_info.major}.{sys.version_info.minor}{getattr(sys, 'abiflags', '')}"
+    soname = sysconfig.get_config_var("INSTSONAME") or ""
+    if not soname.startswith("libpython") or ".so" not in soname:   # a static build: the usual shared twin
+        soname = f"libpython{ver}.so.1.0"
+    dirs = [sysconfig.get_config_var("LIBDIR") or "", os.path.join("/usr/lib", sysconfig.get_config_var("MULTIARCH") or "")]
+    path = next((os.path.join(d, soname) for d in dirs if d and os.path.isfile(os.path.join(d, soname))), "")
+    return path, soname
+
+
 def build_shim(out: Path) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
+    path, soname = libpython()
     subprocess.run([ccompile.compiler(), "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra", "-Werror",
-                    f"-I{_fmpy_include()}", f"-I{HERE / 'fmi'}", str(HERE / "shim" / "fmi2_shim.c"),
+                    f"-I{_fmpy_include()}", f"-I{HERE / 'fmi'}", f'-DHL_LIBPYTHON="{path}"',
+                    f'-DHL_LIBPYTHON_SONAME="{soname}"', str(HERE / "shim" / "fmi2_shim.c"),
                     str(HERE / "fmi" / "hl_fmi.c"), "-o", str(out), "-ldl", "-Wl,-z,nodelete"],
                    check=True)
     return out

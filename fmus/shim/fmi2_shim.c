@@ -106,9 +106,31 @@ static void finalize_pythonfmu(void)
     if (f) f();
 }
 
+/* The libpython this FMU was built with (fmus/build.py): its path there, and its soname for
+ * the same Python installed elsewhere. */
+#ifndef HL_LIBPYTHON
+#define HL_LIBPYTHON ""
+#endif
+#ifndef HL_LIBPYTHON_SONAME
+#define HL_LIBPYTHON_SONAME ""
+#endif
+
+/* pythonfmu's library is not linked to libpython: it takes Python's symbols from the process.
+ * A process without Python (a plain C importer) gets that libpython loaded here, global, and
+ * pythonfmu starts the interpreter in it (as an LD_PRELOAD of libpython would). */
+static int ensure_libpython(void)
+{
+    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized")) return 1;    /* a Python process, or an embedding one */
+    const char *const names[] = {HL_LIBPYTHON, HL_LIBPYTHON_SONAME};
+    for (size_t i = 0; i < sizeof names / sizeof names[0]; ++i)
+        if (names[i][0] && dlopen(names[i], RTLD_NOW | RTLD_GLOBAL | RTLD_NODELETE)) return 1;
+    return 0;
+}
+
 static void *resolve(const char *name)
 {
     if (!lib_handle) {
+        if (!ensure_libpython()) return NULL;
         Dl_info info;
         if (!dladdr((void *)&resolve, &info) || !info.dli_fname) return NULL;
         char path[4096];
@@ -282,7 +304,8 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     if (!f) {
         if (functions && functions->logger)
             functions->logger(functions->componentEnvironment, name, fmi2Fatal, "logStatusFatal",
-                              "cannot load the pythonfmu library next to this FMU's binary: %s", dlerror());
+                              "cannot load the pythonfmu library next to this FMU's binary, or the libpython "
+                              "it needs (%s, %s): %s", HL_LIBPYTHON, HL_LIBPYTHON_SONAME, dlerror());
         return NULL;
     }
     if (!functions) return NULL;

@@ -15,7 +15,8 @@
  * params: lines "R|B|I <vr> <value>".  scenario: "<nsteps> <nin> <nout>", a
  * line of input vrs, a line of output vrs, then nsteps lines "t h u1 .. un".
  * out: nsteps + 1 lines of the outputs (%.17g), the first after
- * fmi2ExitInitializationMode.  On Linux the host finally checks
+ * fmi2ExitInitializationMode.  The resource location passed to fmi2Instantiate is the
+ * FMU's resources/ folder beside binaries/ (the pythonfmu FMUs need it).  On Linux the host finally checks
  * /proc/self/maps for libpython (exit code 4 if it is mapped).
  */
 #ifdef _WIN32
@@ -46,6 +47,7 @@ typedef struct {
     fmi2SetBooleanTYPE *set_bool;
     fmi2DoStepTYPE *do_step;
     fmi2TerminateTYPE *terminate;
+    char resources[1200];              /* file:// URI of the FMU's resources/ (from the binary's path) */
 } Api;
 
 typedef struct { char type; fmi2ValueReference vr; double value; } Param;
@@ -70,8 +72,18 @@ static void *sym(void *lib, const char *name)
 #endif
 }
 
+/* <fmu>/binaries/<platform>/<file> -> file://<fmu>/resources (else "file:///": FMUs that need none) */
+static void resources_uri(const char *path, char *uri, size_t n)
+{
+    const char *b = strstr(path, "/binaries/");
+    snprintf(uri, n, "file:///");
+    if (b && (size_t)(b - path) + 20 < n)   /* "/dir" -> file:///dir, "Z:/dir" (wine) -> file:///Z:/dir */
+        snprintf(uri, n, path[0] == '/' ? "file://%.*s/resources" : "file:///%.*s/resources", (int)(b - path), path);
+}
+
 static int load(const char *path, Api *a)
 {
+    resources_uri(path, a->resources, sizeof a->resources);
 #ifdef _WIN32
     void *lib = (void *)LoadLibraryA(path);
 #else
@@ -106,7 +118,7 @@ static fmi2Component instantiate(const Api *a, const char *name, const char *gui
 {
     const fmi2CallbackFunctions cb0 = {logger, calloc, free, NULL, log};
     *cb = cb0;
-    return a->instantiate(name, fmi2CoSimulation, guid, "file:///", cb, fmi2False, fmi2False);
+    return a->instantiate(name, fmi2CoSimulation, guid, a->resources, cb, fmi2False, fmi2False);
 }
 
 static int read_params(const char *path, Param **out)
