@@ -6,7 +6,9 @@ iterative master (FMU states in C), then a normal interpreter exit.  Any invalid
 write, invalid free or use of an uninitialised value whose culprit is our code (the shim,
 pythonfmu's library we ship, the C cores, the C kernel: valgrind_helpers.OURS) fails.
 Before the fixes: 44 errors in hl_step after item 3's SetFMUstate, and one invalid read in
-finalizePythonInterpreter at exit per pythonfmu library."""
+finalizePythonInterpreter at exit per pythonfmu library (12).  Also the pythonfmu FMUs in
+the plain C host (tests/interop/native/host.c), where the FMU loads libpython and
+pythonfmu finalizes the interpreter at exit (about 15 s)."""
 from __future__ import annotations
 
 import sys
@@ -25,7 +27,7 @@ HERE = Path(__file__).resolve().parent
 def memcheck(tmp_path_factory):
     out = tmp_path_factory.mktemp("valgrind")
     xml = out / "memcheck.xml"
-    p = vg.run([str(HERE / "valgrind_driver.py"), str(out)], xml, timeout=600)
+    p = vg.run_python([str(HERE / "valgrind_driver.py"), str(out)], xml, timeout=600)
     return p, vg.parse(xml), out
 
 
@@ -47,4 +49,30 @@ def test_no_memory_error_in_our_code_while_running(memcheck):
 
 def test_no_memory_error_in_our_code_at_exit(memcheck):
     errors = [e for e in memcheck[1] if _at_exit(e)]
+    assert not errors, vg.summary(errors)
+
+
+def test_pythonfmu_fmus_in_the_c_host_exit_included(tmp_path):
+    """Three pythonfmu FMUs, 20 steps each, in the C host (no Python until the shim loads
+    libpython); pythonfmu's interpreter is finalized by the shim's exit handler."""
+    sys.path.insert(0, str(HERE / "native"))
+    import native_helpers as nh
+    from hydroleg.fmus import build
+    if nh.runner("x86_64-linux").missing:
+        pytest.skip(nh.runner("x86_64-linux").missing)
+    lines = []
+    for m in ("ServoValve", "LegMechanics", "SignalSource"):
+        fmu = build.FMU_DIR / f"{m}.fmu"
+        d = nh.unpack(fmu, tmp_path / "fmu" / m)
+        pf, sf = nh.write_scenario(nh.scenario(m, n=20), tmp_path / "scenarios")
+        lines.append(" ".join(map(str, (d / "binaries" / "linux64" / f"{m}.so", nh.token_of(fmu), pf, sf,
+                                        tmp_path / f"{m}.txt"))))
+    jobs = tmp_path / "jobs.txt"
+    jobs.write_text("\n".join(lines) + "\n")
+    xml = tmp_path / "memcheck.xml"
+    p = vg.run([str(nh.host("x86_64-linux")), "run", str(jobs)], xml, timeout=300)
+    assert p.returncode == 4 and "LIBPYTHON mapped" in p.stdout, (p.returncode, p.stdout[-500:], p.stderr[-2000:])
+    assert all(len((tmp_path / f"{m}.txt").read_text().splitlines()) == 21
+               for m in ("ServoValve", "LegMechanics", "SignalSource")), p.stderr[-2000:]
+    errors = vg.parse(xml)
     assert not errors, vg.summary(errors)

@@ -53,12 +53,16 @@ def parse(xml_path: Path) -> list[dict]:
     return out
 
 
-def run(argv: list[str], xml_path: Path, timeout: float, cwd=None) -> subprocess.CompletedProcess:
-    """python argv... under memcheck; the XML report in xml_path."""
+def run(cmd: list[str], xml_path: Path, timeout: float, cwd=None) -> subprocess.CompletedProcess:
+    """cmd under memcheck (a Python in it runs with PYTHONMALLOC=malloc); the XML report in xml_path."""
     env = dict(os.environ, PYTHONMALLOC="malloc")
-    cmd = ["valgrind", "--tool=memcheck", f"--suppressions={SUPP}", "--error-limit=no",
-           "--xml=yes", f"--xml-file={xml_path}", sys.executable, *argv]
-    return subprocess.run(cmd, env=env, cwd=cwd, capture_output=True, text=True, timeout=timeout)
+    vg = ["valgrind", "--tool=memcheck", f"--suppressions={SUPP}", "--error-limit=no",
+          "--xml=yes", f"--xml-file={xml_path}"]
+    return subprocess.run(vg + cmd, env=env, cwd=cwd, capture_output=True, text=True, timeout=timeout)
+
+
+def run_python(argv: list[str], xml_path: Path, timeout: float) -> subprocess.CompletedProcess:
+    return run([sys.executable, *argv], xml_path, timeout)
 
 
 def summary(errors: list[dict]) -> str:
