@@ -219,7 +219,9 @@ static hl_fmi_var *copy_map(size_t nvr, const char *buf, const uint32_t *index, 
 }
 
 /* The slave grants the lease (fmus/slave_base.py CCore.lease): its core, buffers and vr map, for
- * the instance whose call is running on this thread.  1: the fast path is on. */
+ * the instance whose call is running on this thread.  1: the fast path is on; 0: no instance's
+ * call is running, or the core library lacks the count or state functions, or a map index lies
+ * outside its buffer (every call then stays in Python). */
 SHIM_API int hydroleg_shim_attach(const char *core_lib, const char *model, void *core, double *p, double *u,
                                   double *y, size_t nvr, const char *buf, const uint32_t *index)
 {

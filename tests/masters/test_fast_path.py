@@ -35,7 +35,7 @@ def test_fast_path_is_bit_identical_to_the_python_path(request, name, stop, step
     assert np.ptp(fast, axis=0).max() > 0      # something moved
 
 
-def test_fast_path_announcement_never_reaches_the_importer(raw_fmu):
+def test_fast_path_lease_never_reaches_the_importer_log(raw_fmu):
     f = raw_fmu("VariableLoadHDU")
     f.set("u", 0.2)
     assert f.step(1e-3) == 0
