@@ -87,13 +87,19 @@ class CCore:
             return self._err.value.decode()
         return None
 
-    def create(self) -> str | None:
+    def create(self, check: bool = True) -> str | None:
+        """A new core and its first outputs; with check an error of those outputs (a start
+        computed from the inputs that cannot be reached) is the message (hl_fmi.c create_core)."""
         self.free()
         h = self.lib.hl_create(self._p_ptr, self._err, len(self._err))
         if not h:
             return self._err.value.decode()
         self.handle = h
-        self.lib.hl_outputs(h, self._u_ptr, self._y_ptr)
+        rc = self.lib.hl_outputs(h, self._u_ptr, self._y_ptr)
+        if check and rc not in (0, HL_WARN):
+            msg = self.last_error()
+            self.free()
+            return msg
         return None
 
     def step(self, t: float, h: float) -> int:
@@ -215,7 +221,7 @@ class CoreSlave(_PyFmi2Slave):
         if key == getattr(self, "_init_key", None):
             return
         self._init_key = key
-        self.core.create()
+        self.core.create(check=False)
 
     def set_real(self, vrs, values):
         u, in_vr = self._u, self._in_vr
@@ -310,7 +316,7 @@ class CoreSlave(_PyFmi2Slave):
         ctypes.memmove(self.core.y, state["y"], len(state["y"]))
         if state["core"]:
             if not self.core.handle:
-                msg = self.core.create()
+                msg = self.core.create(check=False)
                 if msg:
                     self._error(f"{self.modelName}: {msg}")
                     return

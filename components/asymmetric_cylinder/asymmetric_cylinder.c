@@ -33,6 +33,7 @@
 #include "AsymmetricCylinder_vars.h"
 #include "hl_integrator.h"
 #include "hl_line.h"
+#include "hl_valve.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -50,6 +51,7 @@ struct hl_core {
     struct {
         double t;
         double tlm_live;   /* 0 until the first step: the lines start at rest */
+        double fresh;      /* 1 from hl_create to the first hl_outputs: init_steady sets the start there */
         double cA_prev, cB_prev; /* TLM waves received one step earlier */
         hl_line line;      /* TLM with a fixed delay T_line > 0: the waves received */
         double x[NS];
@@ -187,6 +189,11 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
                  "the annulus area alpha Ap must be positive", d, D);
         return NULL;
     }
+    if (params[P_init_steady] != 0.0 && !(params[P_p0] < params[P_ps])) {
+        snprintf(err, errlen, "parameter p0 = %g Pa must be below ps = %g Pa (valid range [0, ps)) for the "
+                 "steady start (init_steady = true)", params[P_p0], params[P_ps]);
+        return NULL;
+    }
     if (params[P_pA_start] < params[P_p_min] || params[P_pB_start] < params[P_p_min]) {
         const int a = params[P_pA_start] < params[P_p_min];
         snprintf(err, errlen, "parameter %s = %g Pa must not be below p_min = %g Pa (valid range [p_min, inf))",
@@ -203,15 +210,47 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
     c->st.ode.atol[S_PA] = c->st.ode.atol[S_PB] = p_scale * 1e-6;
     c->st.x[S_PA] = params[P_pA_start];
     c->st.x[S_PB] = params[P_pB_start];
+    c->st.fresh = 1.0;
     return c;
 }
 
+/* init_steady: the chamber pressures at rest that make F_piston = F_hold (README, "Steady
+ * start"): pA + pB = ps + p0 (hl_valve_steady_chambers) and the hydraulic force F_hold plus the
+ * friction less the end-stop force at x_piston, v_piston.  A force the supply cannot hold
+ * leaves the given start and returns HL_ERR_PARAM with the message (the FMI layer reports it
+ * at fmi2ExitInitializationMode). */
+static int steady_start(hl_core *c, const double *u)
+{
+    const double *p = c->p;
+    const double x = u[U_x_piston], v = u[U_v_piston];
+    const double F = u[U_F_hold] + friction(c, v) - endstop(c, x, v);
+    double pA, pB;
+    if (!isfinite(F)) {
+        snprintf(c->err, sizeof c->err, "steady start (init_steady = true): input F_hold = %g N, x_piston = %g m "
+                 "or v_piston = %g m/s is not finite", u[U_F_hold], x, v);
+        return HL_ERR_INPUT;
+    }
+    if (hl_valve_steady_chambers(F, c->Ap, c->alpha, p[P_ps], p[P_p0], p[P_p_min], &pA, &pB)) {
+        snprintf(c->err, sizeof c->err, "steady start impossible: F_hold = %.6g N needs pA = %.6g Pa, "
+                 "pB = %.6g Pa outside [max(p_min, p0), ps] = [%.6g, %.6g] Pa (pA + pB = ps + p0); "
+                 "raise ps or D_bore, or set init_steady = false", u[U_F_hold], pA, pB,
+                 fmax(p[P_p_min], p[P_p0]), p[P_ps]);
+        return HL_ERR_PARAM;
+    }
+    c->st.x[S_PA] = pA;
+    c->st.x[S_PB] = pB;
+    c->st.ode.atol[S_PA] = c->st.ode.atol[S_PB] = fmax(fmax(pA, pB), 1e6) * 1e-6;
+    return HL_OK;
+}
 
 int hl_outputs(hl_core *c, const double *u, double *y)
 {
+    int rc = HL_OK;
     memcpy(c->u, u, sizeof c->u);
+    if (c->st.fresh != 0.0 && c->p[P_init_steady] != 0.0) rc = steady_start(c, u);
+    c->st.fresh = 0.0;
     outputs(c, u[U_x_piston], u[U_v_piston], y);
-    return HL_OK;
+    return rc;
 }
 
 /* the plausibility checks after a step to t: HL_WARN with the message(s) in c->err, once each */
@@ -255,6 +294,8 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
             return HL_ERR_INPUT;
         }
     }
+    if (c->st.fresh != 0.0 && c->p[P_init_steady] != 0.0 && (rc = steady_start(c, u)) != HL_OK) return rc;
+    c->st.fresh = 0.0;
     memcpy(c->u, u, sizeof c->u);
     c->t0 = t;
     c->h = h;

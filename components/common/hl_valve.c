@@ -156,3 +156,12 @@ double hl_valve_tlm_flow(const hl_valve_params *v, double xv, int port, double c
     *p = c + Zc * q;
     return q;
 }
+
+int hl_valve_steady_chambers(double F, double Ap, double alpha, double ps, double p0, double p_lo,
+                             double *pA, double *pB)
+{
+    *pA = (F / Ap + alpha * (ps + p0)) / (1.0 + alpha);
+    *pB = ps + p0 - *pA;
+    const double lo = p_lo > p0 ? p_lo : p0;
+    return !(*pA >= lo && *pA <= ps && *pB >= lo && *pB <= ps);
+}

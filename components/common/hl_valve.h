@@ -59,4 +59,16 @@ int hl_valve_saturated(const hl_valve_params *v, double u, const double *s);
  * falls with its pressure).  Writes the port pressure to *p. */
 double hl_valve_tlm_flow(const hl_valve_params *v, double xv, int port, double c, double Zc, double *p);
 
+/* Steady chamber pressures of a cylinder at rest behind a matched 4-edge valve
+ * (components/asymmetric_cylinder/README.md, "Steady start").  The openings of P->A and
+ * B->T are equal (a+), so are those of P->B and A->T (a-), whatever the overlaps, and all
+ * four edges share Kd and sq(): the valve feeds the piston seal's leakage Q_L (qA = Q_L,
+ * qB = -Q_L) only when sq(ps - pA) = sq(pB - p0), i.e. pA + pB = ps + p0.  With the force
+ * balance Ap pA - alpha Ap pB = F (no friction at rest):
+ *   pA = (F / Ap + alpha (ps + p0)) / (1 + alpha),   pB = ps + p0 - pA.
+ * Returns 0, or 1 when pA or pB lies outside [max(p_lo, p0), ps]: the valve cannot hold
+ * the force (pA, pB are written either way). */
+int hl_valve_steady_chambers(double F, double Ap, double alpha, double ps, double p0, double p_lo,
+                             double *pA, double *pB);
+
 #endif

@@ -358,6 +358,34 @@ static void lever_range(const joint *jt, double *rmin, double *rmax)
     }
 }
 
+/* The cylinder forces that give q'' = 0 at state s (README, "Holding forces"): tau_i = F_i r_i
+ * from the joint rows with q'' = 0; with the rig, the body row gives y_b'' at q'' = 0 and the
+ * ground forces at the foot enter through J^T.  F_body: the held input (at t0 the one of
+ * hl_outputs). */
+static void hold_forces(const hl_core *c, const double *s, const config *k, const double cq[2],
+                        const double G[2], double *y)
+{
+    double tau[2];
+    for (int i = 0; i < 2; ++i) {
+        const double q = s[S_Q1 + i], w = s[S_W1 + i];
+        tau[i] = cq[i] + G[i] + c->j[i].damp * w - limit_torque(c, &c->j[i], q, w);
+    }
+    if (c->rig) {
+        const double *p = c->p;
+        const double l1 = p[P_l_femur], l2 = p[P_l_tibia];
+        double B01, B02, c0;
+        rig_coupling(c, s, k, &B01, &B02, &c0);
+        rig_contact r;
+        rig_forces(c, s, k, &r);
+        const double M = rig_total_mass(p);
+        const double a0 = (r.Fn + c->F_body - p[P_c_slider] * s[S_VB] + r.F_stop - M * p[P_g] - c0) / M;
+        tau[0] += B01 * a0 - (l1 * k->s1 + l2 * k->s12) * r.Fn - (l1 * k->c1 + l2 * k->c12) * r.Ft;
+        tau[1] += B02 * a0 - l2 * k->s12 * r.Fn - l2 * k->c12 * r.Ft;
+    }
+    y[Y_F_hold_hip] = tau[0] / k->r[0];
+    y[Y_F_hold_knee] = tau[1] / k->r[1];
+}
+
 static void outputs(const hl_core *c, double *y)
 {
     const double *s = c->st.x, *p = c->p;
@@ -383,6 +411,7 @@ static void outputs(const hl_core *c, double *y)
     y[Y_foot_y] = -l1 * k.c1 - l2 * k.c12;
     y[Y_tau_gravity_hip] = G[0];
     y[Y_tau_gravity_knee] = G[1];
+    hold_forces(c, s, &k, cq, G, y);
     const double T = 0.5 * (B[0] * w1 * w1 + 2.0 * B[1] * w1 * w2 + B[2] * w2 * w2);
     const double V = -p[P_g] * (p[P_m_femur] * d1 * k.c1 + p[P_m_tibia] * (l1 * k.c1 + d2 * k.c12));
     y[Y_E_total] = T + V + limit_energy(c, &c->j[0], q1) + limit_energy(c, &c->j[1], q2);
@@ -540,7 +569,14 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
 }
 
 
-HL_OUTPUTS_FROM_STATE
+/* outputs from the state; F_body (support rig) enters the holding forces F_hold_*: at t0 the
+ * input given here, after a step the one held over it (no direct feedthrough in step mode) */
+int hl_outputs(hl_core *c, const double *u, double *y)
+{
+    if (isfinite(u[U_F_body])) c->F_body = u[U_F_body];
+    outputs(c, y);
+    return HL_OK;
+}
 
 int hl_step(hl_core *c, double t, double h, const double *u, double *y)
 {

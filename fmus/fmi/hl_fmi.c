@@ -142,13 +142,22 @@ int hl_fmi_enter_init(hl_fmi_instance *x, double start_time)
     return HL_FMI_OK;
 }
 
-/* a new core from the parameters: NULL and the core's message in err on failure */
-static struct hl_core *create_core(hl_fmi_instance *x, char *err)
+/* a new core from the parameters: NULL and the core's message in err on failure.  With
+ * check, an error from its first outputs (a start computed from the inputs that cannot be
+ * reached, e.g. the cylinder's init_steady) fails it too; the provisional cores of
+ * initialization mode keep it (their inputs may not have settled yet). */
+static struct hl_core *create_core(hl_fmi_instance *x, char *err, int check)
 {
     drop_core(x);
     err[0] = '\0';
     struct hl_core *c = x->api->create(x->p, err, ERRLEN);
-    if (c) x->api->outputs(c, x->u, x->y);
+    if (!c) return c;
+    const int rc = x->api->outputs(c, x->u, x->y);
+    if (check && rc != 0 && rc != HL_CORE_WARN) {
+        snprintf(err, ERRLEN, "%s", x->api->last_error(c));
+        x->api->destroy(c);
+        return NULL;
+    }
     return c;
 }
 
@@ -164,7 +173,7 @@ static void provisional_outputs(hl_fmi_instance *x)
     if (x->init_key_valid && memcmp(x->init_key, x->p, bp) == 0 && memcmp(x->init_key + m->np, x->u, bu) == 0)
         return;
     char err[ERRLEN];
-    x->core = create_core(x, err);
+    x->core = create_core(x, err, 0);
     memcpy(x->init_key, x->p, bp);
     memcpy(x->init_key + m->np, x->u, bu);
     x->init_key_valid = 1;
@@ -173,7 +182,7 @@ static void provisional_outputs(hl_fmi_instance *x)
 int hl_fmi_exit_init(hl_fmi_instance *x)
 {
     char err[ERRLEN];
-    x->core = create_core(x, err);
+    x->core = create_core(x, err, 1);
     if (!x->core) return hl_fmi_error(x, "%s: %s", x->model->name, err);
     x->mode = HL_MODE_STEP;
     return HL_FMI_OK;
@@ -384,7 +393,7 @@ int hl_fmi_state_set(hl_fmi_instance *x, const hl_fmi_state *st)
     memcpy(x->p, d, m->np * sizeof(double)); d += m->np * sizeof(double);
     if (!x->core) {   /* terminated, reset or never initialised: a core from the restored parameters */
         char err[ERRLEN];
-        x->core = create_core(x, err);
+        x->core = create_core(x, err, 0);
         if (!x->core) return hl_fmi_error(x, "%s: %s: %s", x->fn, m->name, err);
     }
     memcpy(x->u, d, m->nu * sizeof(double)); d += m->nu * sizeof(double);
