@@ -32,6 +32,7 @@ struct hl_core {
         hl_sampler clk;
         hl_pid_state pid;
         double u;        /* compensated command of the last sample */
+        double fresh;    /* 1 from hl_create to the first outputs: init_steady sets I there */
     } st;
     char err[HL_ERRLEN];
 };
@@ -68,6 +69,7 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
     pid->anti_windup = params[P_anti_windup] != 0.0;
     pid->d_mode = params[P_derivative_on_measurement] != 0.0 ? HL_PID_D_EXTERNAL : HL_PID_D_ERROR;
     hl_pid_init(pid, &c->st.pid);
+    c->st.fresh = 1.0;
     return c;
 }
 
@@ -86,12 +88,36 @@ static void outputs(const hl_core *c, double *y)
     y[Y_u_int] = c->st.pid.I;
 }
 
-HL_OUTPUTS_FROM_STATE
+/* init_steady (from hl_create to the first step): the integrator whose output, through the dead-band inverse, is the command
+ * u_hold (zero error, at rest: u_pid = I): the inverse of hl_deadband_inverse, u_pid limited to
+ * [u_min + u_db_neg, u_max - u_db_pos] as the samples limit it */
+static void steady_integrator(hl_core *c, double u_hold)
+{
+    const double *p = c->p, eps = p[P_u_eps];
+    double v;
+    if (u_hold > eps + p[P_u_db_pos]) v = u_hold - p[P_u_db_pos];
+    else if (u_hold < -eps - p[P_u_db_neg]) v = u_hold + p[P_u_db_neg];
+    else if (u_hold >= 0.0) v = u_hold / (1.0 + p[P_u_db_pos] / eps);
+    else v = u_hold / (1.0 + p[P_u_db_neg] / eps);
+    v = fmin(fmax(v, c->pid.u_min), c->pid.u_max);
+    c->st.pid.I = c->st.pid.u = c->st.pid.f = v;
+    c->st.u = deadband_inverse(p, v);
+}
+
+int hl_outputs(hl_core *c, const double *u, double *y)
+{
+    /* fresh stays set: the first hl_step takes u_hold again, from its own inputs */
+    if (c->st.fresh != 0.0 && c->p[P_init_steady] != 0.0 && isfinite(u[U_u_hold])) steady_integrator(c, u[U_u_hold]);
+    outputs(c, y);
+    return HL_OK;
+}
 
 int hl_step(hl_core *c, double t, double h, const double *u, double *y)
 {
     int rc = hl_inputs_finite(INPUT_INFO, NU, u, c->err, sizeof c->err);
     if (rc) return rc;
+    if (c->st.fresh != 0.0 && c->p[P_init_steady] != 0.0) steady_integrator(c, u[U_u_hold]);
+    c->st.fresh = 0.0;
     while (hl_sampler_due(&c->st.clk, t, h, c->pid.Ts)) {
         const double e = u[U_q_ref] - u[U_q_meas];
         const double v = hl_pid_sample(&c->pid, &c->st.pid, e, -u[U_dq_meas]);

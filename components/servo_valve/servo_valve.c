@@ -32,6 +32,7 @@ struct hl_core {
         double t;          /* time of the last communication point */
         hl_line line;      /* TLM with a fixed delay T_line > 0: the waves received */
         double t_sat;      /* time the spool command has been saturated without a break */
+        double fresh;      /* 1 from hl_create to the first outputs: init_steady sets the spool there */
     } st;
     unsigned warned;       /* plausibility warning given: once per instance, not state */
     char err[HL_ERRLEN];
@@ -80,7 +81,28 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
     double A[4][4];
     hl_valve_linear(&c->valve, A);
     hl_lti_init(&c->spool, hl_valve_nstates(&c->valve), A);
+    c->st.fresh = 1.0;
     return c;
+}
+
+/* The spool opening that feeds q into port A (and -q into B) at rest: P->A and B->T open
+ * (x > overlap_pos) for q > 0, P->B and A->T (x < -overlap_neg) for q < 0; with the steady
+ * chambers pA + pB = ps + p0 both ports need the same opening (hl_valve_steady_chambers).
+ * Limited to +-xv_max. */
+static double hold_opening(const hl_core *c, double q, double pA)
+{
+    const hl_valve_params *v = &c->valve;
+    if (q > 0.0) return hl_valve_limit(v, v->overlap_pos + q / (v->Kd * hl_sqrt_reg(v->ps - pA, v->dp_lam)));
+    if (q < 0.0) return hl_valve_limit(v, -v->overlap_neg + q / (v->Kd * hl_sqrt_reg(pA - v->p0, v->dp_lam)));
+    return 0.0;
+}
+
+/* init_steady: the spool at rest at xv_hold (y1 = xv = xv_hold, vv = 0, i = xv_hold / Kxv) */
+static void steady_spool(hl_core *c, double xv)
+{
+    c->st.x[0] = c->st.x[1] = xv;
+    c->st.x[2] = 0.0;
+    c->st.x[3] = xv / c->valve.Kxv;
 }
 
 
@@ -103,6 +125,10 @@ static int spool_advance(hl_core *c, double t, double h)
 
 int hl_outputs(hl_core *c, const double *u, double *y)
 {
+    const double xv_hold = hold_opening(c, u[U_q_hold], u[U_pA]);
+    if (c->st.fresh != 0.0 && c->p[P_init_steady] != 0.0 && isfinite(xv_hold)) steady_spool(c, xv_hold);
+    c->st.fresh = 0.0;
+    y[Y_u_hold] = xv_hold / (c->valve.Ka * c->valve.Kxv);
     y[Y_xv] = hl_valve_limit(&c->valve, c->st.x[1]);
     if (c->p[P_tlm] != 0.0) {
         /* wave arriving from the chamber end: c = p_far - Zc q_far (both from the
@@ -148,6 +174,8 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
             return HL_ERR_INPUT;
         }
     }
+    if (c->st.fresh != 0.0 && c->p[P_init_steady] != 0.0) steady_spool(c, hold_opening(c, u[U_q_hold], u[U_pA]));
+    c->st.fresh = 0.0;
     c->u = u[U_u];
     if (spool_advance(c, t, h)) {
         snprintf(c->err, sizeof c->err, "solver diverged at t = %.9g s (spool state not finite)", t + h);

@@ -116,6 +116,16 @@ class NamedCore:
         self.iu = {v.name: v.index for v in t.inputs}
         self.iy = {v.name: v.index for v in t.outputs}
 
+    def outputs(self, **inputs) -> dict:
+        """A fresh core with these inputs (its start computed from them: the steady start of
+        init_steady, as at fmi2ExitInitializationMode) and its outputs."""
+        for k, v in inputs.items():
+            self.c.u[self.iu[k]] = v
+        msg = self.c.create()
+        if msg:
+            raise ValueError(msg)
+        return {k: self.c.y[i] for k, i in self.iy.items()}
+
     def step(self, t: float, h: float, **inputs) -> None:
         for k, v in inputs.items():
             self.c.u[self.iu[k]] = v
@@ -125,6 +135,27 @@ class NamedCore:
 
     def __getitem__(self, name: str) -> float:
         return self.c.y[self.iy[name]]
+
+
+# ---------------------------------------------------------------- the steady start (C cores)
+
+def steady_start(prm: dict, F_body: float = 0.0) -> list[dict]:
+    """Per joint the start the FMUs compute in initialization mode with init_steady, from the same
+    C cores (components/asymmetric_cylinder/README.md, "Steady start"): LegMechanics' holding
+    force F_hold_<joint> at the start posture -> AsymmetricCylinder pA, pB (and its seal leakage
+    QL) -> ServoValve's spool xv_hold and command u_hold.  A part without init_steady keeps its
+    given start (pA_start, pB_start; spool centred, u_hold 0).  F_body: the rig's body force at t0."""
+    leg = NamedCore("LegMechanics", prm["leg"]).outputs(F_body=F_body)
+    out = []
+    for j in JOINTS:
+        cp, vp = prm[f"cyl_{j}"], prm[f"valve_{j}"]
+        cyl = NamedCore("AsymmetricCylinder", cp).outputs(
+            F_hold=leg[f"F_hold_{j}"], x_piston=leg[f"x_{j}"], v_piston=leg[f"v_{j}"])
+        valve = NamedCore("ServoValve", vp).outputs(pA=cyl["pA"], pB=cyl["pB"], q_hold=cyl["QL"])
+        steady_valve = vp.get("init_steady", 0.0) != 0.0
+        out.append({"pA": cyl["pA"], "pB": cyl["pB"], "xv": valve["xv"] if steady_valve else 0.0,
+                    "u_hold": valve["u_hold"], "F_hold": leg[f"F_hold_{j}"]})
+    return out
 
 
 # ---------------------------------------------------------------- the continuous plant (ported)
@@ -308,12 +339,16 @@ class Plant:
         self.F_body = 0.0
         self.network = None      # callable(t, s) -> derivatives of the extra states; sets u, F_body
         self.n_extra = n_extra
+        self.steady = steady_start(prm)   # the start (steady or given) of the FMUs' initialization
 
     def initial_state(self) -> np.ndarray:
         s = np.zeros(self.ns)
         for i in range(2):
-            s[6 * i + 4] = self.cyls[i].p["pA_start"]
-            s[6 * i + 5] = self.cyls[i].p["pB_start"]
+            st = self.steady[i]
+            xv = st["xv"]
+            s[6 * i:6 * i + 4] = (xv, xv, 0.0, xv / self.valves[i].p["Kxv"])
+            s[6 * i + 4] = st["pA"]
+            s[6 * i + 5] = st["pB"]
         lp = self.leg.p
         s[I_LEG:I_LEG + 4] = (lp["q_hip_start"], lp["q_knee_start"], lp["dq_hip_start"], lp["dq_knee_start"])
         if self.rig:
@@ -359,7 +394,8 @@ class Plant:
                         f"cyl_{j}.pA": pA, f"cyl_{j}.pB": pB, f"cyl_{j}.F_piston": F,
                         f"cyl_{j}.F_hydraulic": cyl.Ap * pA - cyl.alpha * cyl.Ap * pB,
                         f"valve_{j}.xv": self.valves[i].limit(s[6 * i + 1]),
-                        f"valve_{j}.qA": qA, f"valve_{j}.qB": qB})
+                        f"valve_{j}.qA": qA, f"valve_{j}.qB": qB,
+                        f"valve_{j}.u_hold": self.steady[i]["u_hold"]})   # read by the PIDs at t0 only
         if self.rig:
             r = self.leg.rig_forces(q1, q2, w1, w2, *s[I_RIG:I_RIG + 3])
             out.update({"leg.y_body": s[I_RIG], "leg.v_body": s[I_RIG + 1], "leg.F_ground": r["Fn"],

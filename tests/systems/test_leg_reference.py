@@ -12,7 +12,7 @@ PRM = parameters()
 
 
 def _fmu_params(p: dict, skip=()) -> dict:
-    return {k: (bool(v) if k == "tlm" else v) for k, v in p.items() if k not in skip}
+    return {k: (bool(v) if k in ("tlm", "init_steady") else v) for k, v in p.items() if k not in skip}
 
 
 @pytest.mark.parametrize("u", [3.0, -2.5, 0.9, 8.0])
@@ -41,7 +41,7 @@ def test_valve_spool_and_flows_match_fmu(raw_fmu, u):
 def test_cylinder_pressures_and_force_match_fmu(raw_fmu, qA, qB, x, v):
     p = PRM["cyl_hip"]
     assert p["tlm"] == 0.0 and p["V_hoseA"] == p["V_hoseB"] == 2e-6
-    f = raw_fmu("AsymmetricCylinder", _fmu_params(p))
+    f = raw_fmu("AsymmetricCylinder", {**_fmu_params(p), "init_steady": False})   # the stored start
     c = Cylinder(p)
     h = 1e-4
     f.run({"qA": qA, "qB": qB, "x_piston": x, "v_piston": v}, h, h)
