@@ -52,3 +52,19 @@ double hl_deadband_inverse(double v, double db_pos, double db_neg, double eps, d
     if (u < u_min) u = u_min;
     return u;
 }
+
+double hl_deadband_uninverse(double u, double db_pos, double db_neg, double eps)
+{
+    if (u > eps + db_pos) return u - db_pos;
+    if (u < -eps - db_neg) return u + db_neg;
+    if (u >= 0.0) return u / (1.0 + db_pos / eps);
+    return u / (1.0 + db_neg / eps);
+}
+
+void hl_pid_preset(const hl_pid *p, hl_pid_state *s, double v)
+{
+    if (v > p->u_max) v = p->u_max;
+    if (v < p->u_min) v = p->u_min;
+    s->I = s->f = s->u = v;
+    s->e = 0.0;
+}

@@ -79,4 +79,12 @@ int hl_sampler_due(hl_sampler *c, double t, double h, double Ts);
  * clamped to [u_min, u_max].  db_pos = db_neg = 0 gives u = clamp(v). */
 double hl_deadband_inverse(double v, double db_pos, double db_neg, double eps, double u_min, double u_max);
 
+/* Its inverse (the steady start of a controller, init_steady): the v whose
+ * hl_deadband_inverse is u, for u inside [u_min, u_max]. */
+double hl_deadband_uninverse(double u, double db_pos, double db_neg, double eps);
+
+/* A controller at rest with output v (zero error, no derivative): I = f = u = v, limited to
+ * [u_min, u_max], so the next sample at zero error repeats v (the steady start). */
+void hl_pid_preset(const hl_pid *p, hl_pid_state *s, double v);
+
 #endif

@@ -165,3 +165,10 @@ int hl_valve_steady_chambers(double F, double Ap, double alpha, double ps, doubl
     const double lo = p_lo > p0 ? p_lo : p0;
     return !(*pA >= lo && *pA <= ps && *pB >= lo && *pB <= ps);
 }
+
+double hl_valve_hold_opening(const hl_valve_params *v, double q, double pA)
+{
+    if (q > 0.0) return hl_valve_limit(v, v->overlap_pos + q / (v->Kd * hl_sqrt_reg(v->ps - pA, v->dp_lam)));
+    if (q < 0.0) return hl_valve_limit(v, -v->overlap_neg + q / (v->Kd * hl_sqrt_reg(pA - v->p0, v->dp_lam)));
+    return 0.0;
+}

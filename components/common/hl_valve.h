@@ -71,4 +71,11 @@ double hl_valve_tlm_flow(const hl_valve_params *v, double xv, int port, double c
 int hl_valve_steady_chambers(double F, double Ap, double alpha, double ps, double p0, double p_lo,
                              double *pA, double *pB);
 
+/* The spool opening at rest that feeds the flow q into port A (and -q into B: the seal leakage
+ * of a cylinder at rest) at port pressure pA: P->A and B->T open for q > 0,
+ * xv = overlap_pos + q / (Kd sq(ps - pA)); P->B and A->T for q < 0,
+ * xv = -overlap_neg + q / (Kd sq(pA - p0)); 0 for q = 0.  Limited to +-xv_max.  With the
+ * steady chambers (hl_valve_steady_chambers) port B then carries exactly -q. */
+double hl_valve_hold_opening(const hl_valve_params *v, double q, double pA);
+
 #endif

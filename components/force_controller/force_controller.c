@@ -32,6 +32,7 @@ struct hl_core {
     struct {
         hl_sampler clk;
         hl_pid_state pid;
+        double fresh;     /* 1 from hl_create to the first step (init_steady) */
     } st;
     char err[HL_ERRLEN];
 };
@@ -60,6 +61,7 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
     pid->anti_windup = params[P_anti_windup] != 0.0;
     pid->d_mode = HL_PID_D_ERROR;
     hl_pid_init(pid, &c->st.pid);
+    c->st.fresh = 1.0;
     return c;
 }
 
@@ -72,12 +74,26 @@ static void outputs(const hl_core *c, double *y)
     y[Y_u_int] = c->st.pid.I;
 }
 
-HL_OUTPUTS_FROM_STATE
+/* init_steady (from hl_create to the first step): at rest at the command u_hold */
+static void steady_start(hl_core *c, double u_hold)
+{
+    const double *p = c->p;
+    if (isfinite(u_hold)) hl_pid_preset(&c->pid, &c->st.pid, hl_deadband_uninverse(u_hold, p[P_u_db_pos], p[P_u_db_neg], p[P_u_eps]));
+}
+
+int hl_outputs(hl_core *c, const double *u, double *y)
+{
+    if (c->st.fresh != 0.0 && c->p[P_init_steady] != 0.0) steady_start(c, u[U_u_hold]);
+    outputs(c, y);
+    return HL_OK;
+}
 
 int hl_step(hl_core *c, double t, double h, const double *u, double *y)
 {
     int rc = hl_inputs_finite(INPUT_INFO, NU, u, c->err, sizeof c->err);
     if (rc) return rc;
+    if (c->st.fresh != 0.0 && c->p[P_init_steady] != 0.0) steady_start(c, u[U_u_hold]);
+    c->st.fresh = 0.0;
     /* every sample instant t0 + k Ts in [t, t+h) */
     while (hl_sampler_due(&c->st.clk, t, h, c->pid.Ts)) {
         const double e = c->p[P_K_F] * (u[U_F_ref] - u[U_F_meas]);

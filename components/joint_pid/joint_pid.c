@@ -89,19 +89,13 @@ static void outputs(const hl_core *c, double *y)
 }
 
 /* init_steady (from hl_create to the first step): the integrator whose output, through the dead-band inverse, is the command
- * u_hold (zero error, at rest: u_pid = I): the inverse of hl_deadband_inverse, u_pid limited to
- * [u_min + u_db_neg, u_max - u_db_pos] as the samples limit it */
+ * u_hold (zero error, at rest: u_pid = I): hl_deadband_uninverse, u_pid limited to
+ * [u_min + u_db_neg, u_max - u_db_pos] as the samples limit it (hl_pid_preset) */
 static void steady_integrator(hl_core *c, double u_hold)
 {
-    const double *p = c->p, eps = p[P_u_eps];
-    double v;
-    if (u_hold > eps + p[P_u_db_pos]) v = u_hold - p[P_u_db_pos];
-    else if (u_hold < -eps - p[P_u_db_neg]) v = u_hold + p[P_u_db_neg];
-    else if (u_hold >= 0.0) v = u_hold / (1.0 + p[P_u_db_pos] / eps);
-    else v = u_hold / (1.0 + p[P_u_db_neg] / eps);
-    v = fmin(fmax(v, c->pid.u_min), c->pid.u_max);
-    c->st.pid.I = c->st.pid.u = c->st.pid.f = v;
-    c->st.u = deadband_inverse(p, v);
+    const double *p = c->p;
+    hl_pid_preset(&c->pid, &c->st.pid, hl_deadband_uninverse(u_hold, p[P_u_db_pos], p[P_u_db_neg], p[P_u_eps]));
+    c->st.u = deadband_inverse(p, c->st.pid.u);
 }
 
 int hl_outputs(hl_core *c, const double *u, double *y)

@@ -85,16 +85,10 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
     return c;
 }
 
-/* The spool opening that feeds q into port A (and -q into B) at rest: P->A and B->T open
- * (x > overlap_pos) for q > 0, P->B and A->T (x < -overlap_neg) for q < 0; with the steady
- * chambers pA + pB = ps + p0 both ports need the same opening (hl_valve_steady_chambers).
- * Limited to +-xv_max. */
+/* the opening that feeds q into port A at rest (hl_valve_hold_opening) */
 static double hold_opening(const hl_core *c, double q, double pA)
 {
-    const hl_valve_params *v = &c->valve;
-    if (q > 0.0) return hl_valve_limit(v, v->overlap_pos + q / (v->Kd * hl_sqrt_reg(v->ps - pA, v->dp_lam)));
-    if (q < 0.0) return hl_valve_limit(v, -v->overlap_neg + q / (v->Kd * hl_sqrt_reg(pA - v->p0, v->dp_lam)));
-    return 0.0;
+    return hl_valve_hold_opening(&c->valve, q, pA);
 }
 
 /* init_steady: the spool at rest at xv_hold (y1 = xv = xv_hold, vv = 0, i = xv_hold / Kxv) */

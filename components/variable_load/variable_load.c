@@ -39,6 +39,7 @@ struct hl_core {
     struct {
         double t;
         double x[NS];
+        double E0;        /* stored energy at t0 (x_start): the balance's reference */
         hl_ode ode;
     } st;
     unsigned warned;   /* plausibility warnings given: once per instance, not state */
@@ -92,11 +93,12 @@ static void outputs(const hl_core *c, double *y)
     y[Y_B_load] = B;
     y[Y_F_friction] = hl_load_friction(&c->load, v);
     y[Y_F_endstop] = hl_load_end_stop(&c->load, c->p[P_L0] + x, v);
+    y[Y_F_hold] = y[Y_F_out] + y[Y_F_friction] - y[Y_F_endstop];
     y[Y_solver_steps] = c->st.ode.n_steps;
     y[Y_E_total] = stored_energy(c, x, v);
     y[Y_W_in] = c->st.x[Q_W_IN];
     y[Y_W_diss] = c->st.x[Q_W_DISS];
-    y[Y_E_balance] = y[Y_E_total] - c->st.x[Q_W_IN] + c->st.x[Q_W_DISS];
+    y[Y_E_balance] = y[Y_E_total] - c->st.E0 - c->st.x[Q_W_IN] + c->st.x[Q_W_DISS];
 }
 
 HL_STANDARD_API
@@ -106,6 +108,11 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
     if (hl_check_all(PARAM_INFO, NP, params, err, errlen)) return NULL;
     if (params[P_L0] > params[P_L]) {
         snprintf(err, errlen, "parameter L0 = %g m must lie in [0, L] = [0, %g] m", params[P_L0], params[P_L]);
+        return NULL;
+    }
+    if (params[P_L0] + params[P_x_start] < 0.0 || params[P_L0] + params[P_x_start] > params[P_L]) {
+        snprintf(err, errlen, "parameter x_start = %g m puts the piston at L0 + x_start = %g m, outside the stroke "
+                 "[0, L] = [0, %g] m", params[P_x_start], params[P_L0] + params[P_x_start], params[P_L]);
         return NULL;
     }
     hl_core *c = calloc(1, sizeof *c);
@@ -119,6 +126,8 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
     c->st.ode.method = params[P_solver_stiff] != 0.0 ? HL_ODE_ROSW : HL_ODE_BS23;
     c->st.ode.atol[S_X] = 1e-9;   /* as VariableLoadHDU's piston states */
     c->st.ode.atol[S_V] = 1e-7;
+    c->st.x[S_X] = params[P_x_start];
+    c->st.E0 = stored_energy(c, params[P_x_start], 0.0);
     return c;
 }
 

@@ -160,6 +160,7 @@ static void outputs(const hl_core *c, double *y)
     y[Y_Q1] = qA;
     y[Y_Q2] = 0.0 - qB; /* +0.0, not -0.0, when the valve is closed */
     y[Y_xv] = hl_valve_limit(&c->valve, s[S_XV]);
+    y[Y_u_hold] = hl_valve_hold_opening(&c->valve, p[P_Cip] * (s[S_P1] - s[S_P2]), s[S_P1]) / (p[P_Ka] * p[P_Kxv]);
     y[Y_K_load] = K;
     y[Y_B_load] = B;
     y[Y_x_sim] = s[S_XS];
@@ -177,6 +178,28 @@ static void outputs(const hl_core *c, double *y)
 }
 
 HL_STANDARD_API
+
+/* init_steady: the tested HDU at rest at x_start (README, "Steady start"): Ap pL = the load's
+ * force less the end stop's, p1 + p2 = ps + p0 (hl_valve_steady_chambers, alpha = 1), the
+ * spool at the opening that feeds the seal leakage Cip pL (hl_valve_hold_opening); 1 and the
+ * message when the supply cannot hold the load */
+static int steady_start(hl_core *c, char *err, size_t errlen)
+{
+    const double *p = c->p, x = p[P_x_start];
+    double K, B, p1, p2;
+    hl_load_law(&c->load, x, &K, &B);
+    const double F = K * x - hl_load_end_stop(&c->load, p[P_L0] + x, 0.0);
+    if (hl_valve_steady_chambers(F, p[P_Ap], 1.0, p[P_ps], p[P_p0], 0.0, &p1, &p2)) {
+        snprintf(err, errlen, "steady start impossible: the load force %.6g N at x_start = %.6g m needs p1 = %.6g Pa, "
+                 "p2 = %.6g Pa outside [p0, ps] = [%.6g, %.6g] Pa (p1 + p2 = ps + p0); lower x_start or K0, raise "
+                 "ps, or set init_steady = false", F, x, p1, p2, p[P_p0], p[P_ps]);
+        return 1;
+    }
+    c->st.x[S_P1] = p1;
+    c->st.x[S_P2] = p2;
+    c->st.x[S_Y1] = c->st.x[S_XV] = hl_valve_hold_opening(&c->valve, p[P_Cip] * (p1 - p2), p1);
+    return 0;
+}
 
 hl_core *hl_create(const double *params, char *err, size_t errlen)
 {
@@ -198,6 +221,12 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
     if (params[P_L0_sim] > params[P_L]) {
         snprintf(err, errlen, "parameter L0_sim = %g m must lie in [0, L] = [0, %g] m",
                  params[P_L0_sim], params[P_L]);
+        return NULL;
+    }
+    if (params[P_L0] + params[P_x_start] < 0.0 || params[P_L0] + params[P_x_start] > params[P_L]
+        || (params[P_emulated_load] != 0.0 && params[P_x_start] != 0.0)) {
+        snprintf(err, errlen, "parameter x_start = %g m must keep L0 + x_start in [0, L] = [0, %g] m and be 0 with "
+                 "emulated_load = true (the rig starts unloaded)", params[P_x_start], params[P_L]);
         return NULL;
     }
     hl_core *c = calloc(1, sizeof *c);
@@ -225,6 +254,11 @@ hl_core *hl_create(const double *params, char *err, size_t errlen)
     c->st.ode.atol[S_X] = 1e-9;
     c->st.ode.atol[S_V] = 1e-7;
     c->st.x[S_P1] = c->st.x[S_P2] = 0.5 * (params[P_ps] + params[P_p0]);
+    c->st.x[S_X] = params[P_x_start];
+    if (params[P_init_steady] != 0.0 && steady_start(c, err, errlen)) {
+        free(c);
+        return NULL;
+    }
     if (c->emulated) {
         for (int i = 0; i < 3; ++i) c->st.ode.atol[S_Y1S + i] = c->st.ode.atol[S_Y1 + i];
         c->st.ode.atol[S_P1S] = c->st.ode.atol[S_P2S] = params[P_ps_sim] * 1e-6;

@@ -102,8 +102,12 @@ def split_as_hdu(valve: dict, cyl: dict, load: dict) -> dict:
     need = {"valve.T_sol": (valve["T_sol"], 0.0), "valve.overlap_pos": (valve["overlap_pos"], 0.0),
             "valve.overlap_neg": (valve["overlap_neg"], 0.0), "cyl.d_rod": (cyl["d_rod"], 0.0),
             **{f"cyl.{k}": (cyl[k], 0.0) for k in ("F_s", "F_c", "b_v", "k_endstop", "d_endstop")},
-            "cyl.pA_start": (cyl["pA_start"], 0.5 * (ps + p0)), "cyl.pB_start": (cyl["pB_start"], 0.5 * (ps + p0)),
             "load.L": (load["L"], cyl["stroke"])}
+    if cyl.get("init_steady", 0.0) == 0.0:   # the given start: the HDU's at rest, unloaded
+        need.update({"cyl.pA_start": (cyl["pA_start"], 0.5 * (ps + p0)), "cyl.pB_start": (cyl["pB_start"], 0.5 * (ps + p0)),
+                     "load.x_start": (load.get("x_start", 0.0), 0.0)})
+    else:                                    # the steady start: the HDU's, with the cylinder's tank pressure
+        need.update({"cyl.p0": (cyl["p0"], p0), "cyl.ps": (cyl["ps"], ps)})
     bad = [f"{k} = {v!r} (needs {want!r})" for k, (v, want) in need.items() if v != want]
     if bad:
         raise ValueError("the split HDU has no VariableLoadHDU counterpart: " + "; ".join(bad))
@@ -113,6 +117,8 @@ def split_as_hdu(valve: dict, cyl: dict, load: dict) -> dict:
     p.update({"Ap": 0.25 * math.pi * cyl["D_bore"] ** 2, "L": cyl["stroke"], "Vg1": cyl["V_hoseA"] + cyl["V_deadA"],
               "Vg2": cyl["V_hoseB"] + cyl["V_deadB"], "Cip": cyl["C_leak"], "Cep": 0.0, "beta_e": cyl["beta_eff"],
               "k_p_max": cyl["k_p_max"], "emulated_load": 0.0})
+    p["x_start"] = load.get("x_start", 0.0)
+    p["init_steady"] = 1.0 if cyl.get("init_steady", 0.0) != 0.0 else 0.0
     p.update({k: load[k] for k in ("m_t", "L0", "K0", "M", "Bp0", "N", "variable_load", "F_coulomb", "v_coulomb",
                                    "b_viscous", "k_endstop", "d_endstop")})
     return p
@@ -185,7 +191,27 @@ class Plant(PythonHDU):
     def initial_state(self) -> np.ndarray:
         s = np.zeros(7)
         s[I_P1] = s[I_P2] = 0.5 * (self.p["ps"] + self.p["p0"])
+        s[I_X] = self.p.get("x_start", 0.0)
+        if self.p.get("init_steady", 1.0) != 0.0:
+            s = self.steady()["state"]
         return s
+
+    def steady(self) -> dict:
+        """VariableLoadHDU's steady start (variable_load_hdu.c steady_start, README "Steady
+        start"), reproduced: at rest at x_start, Ap pL = K x (inside the stroke), p1 + p2 =
+        ps + p0, the spool at the opening that feeds Cip pL; u_hold = xv / (Ka Kxv)."""
+        p, x = self.p, self.p.get("x_start", 0.0)
+        K, _ = self._load(x)
+        p1 = (K * x / p["Ap"] + (p["ps"] + p["p0"])) / 2.0
+        p2 = p["ps"] + p["p0"] - p1
+        q = p["Cip"] * (p1 - p2)
+        sq = lambda dp: dp / math.sqrt(math.sqrt(dp * dp + p["dp_lam"] ** 2))
+        xv = 0.0
+        if q > 0.0:
+            xv = self._limit(q / (p["Kd"] * sq(p["ps"] - p1)))
+        elif q < 0.0:
+            xv = self._limit(q / (p["Kd"] * sq(p1 - p["p0"])))
+        return {"state": np.array([xv, xv, 0.0, p1, p2, x, 0.0]), "u_hold": xv / (p["Ka"] * p["Kxv"])}
 
     def atol(self, scale: float = 1e-4) -> np.ndarray:
         """Absolute tolerances: `scale` x the core's own ones (hl_create in variable_load_hdu.c)."""
@@ -241,6 +267,8 @@ def simulate_monolithic(stop_time: float, overrides: dict | None = None, system:
         if abs(prm[comp_name]["Ts"] - Ts) > 1e-15:
             raise ValueError(f"{comp_name}.Ts = {prm[comp_name]['Ts']} differs from {cname}.Ts = {Ts}")
         comp = NamedCore("LoadCompensator", prm[comp_name])
+    if initial_state is None and prm[cname].get("init_steady", 0.0) != 0.0 and initial_command == 0.0:
+        initial_command = plant.steady()["u_hold"] if prm[hname].get("init_steady", 1.0) != 0.0 else 0.0
     pid.I = pid.f = pid.u = initial_command   # e = 0: integrator = filter = output
     u_prev = initial_command                  # the command of the previous sample (command_delay)
     s = plant.initial_state() if initial_state is None else np.array(initial_state, float)
