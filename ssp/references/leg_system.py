@@ -577,6 +577,11 @@ class _Network:
                        if any(feeds[b].get(i, ("",))[0] == n for b in cont + self.plant_names for i in feeds[b])}
         self.held: dict[str, float] = {}           # '<sampled>.<out>' over the current sample
         self.plant_in = [(b, bi, feeds[b][bi]) for b in self.plant_names for bi in feeds[b]]
+        body = feeds.get("leg", {}).get("F_body")
+        if body and body[0] in self.sources:   # the rig's hoist at t0 enters the holding forces
+            hoist = NamedCore("SignalSource", prm[body[0]])
+            hoist.step(0.0, 0.0)
+            self.plant.steady = steady_start(prm, hoist["y"])
         self.valve_index = {f"valve_{j}": i for i, j in enumerate(JOINTS)}
         self.continuous = bool(cont or self.srcs_t)
         if self.continuous:
