@@ -102,8 +102,9 @@ def test_start_of_step_inputs_are_declared_in_both_builds_modeldescriptions():
     from hydroleg.fmus import paths
     from hydroleg.fmus.model_description import start_of_step_inputs
     declared = {table.load(toml).model: set(table.load(toml).start_of_step_inputs) for _, toml in MODELS}
-    assert declared["AsymmetricCylinder"] == {"x_piston", "v_piston"}
-    assert all(not v for k, v in declared.items() if k != "AsymmetricCylinder")
+    assert declared["AsymmetricCylinder"] == {"x_piston", "v_piston", "F_hold"}
+    assert declared["ServoValve"] == {"q_hold"}     # read only at the steady start (issue 25)
+    assert all(not v for k, v in declared.items() if k not in ("AsymmetricCylinder", "ServoValve"))
     for model, names in declared.items():
         assert start_of_step_inputs(build.FMU_DIR / f"{model}.fmu") == names
         assert start_of_step_inputs(paths.NATIVE_DIR / "fmi2" / f"{model}.fmu") == names

@@ -214,7 +214,9 @@ def test_iterative_with_nothing_left_to_iterate_is_gauss_seidel_bit_for_bit(name
         with open_ssp(packing.ssp_path(name)) as folder:
             return Simulation(read_ssd(folder)).run(0.1, 2.5e-4, master=master)
     it, gs = run("iterative"), run("gauss-seidel")
-    assert it.stats["iterated_signals"] == 0 and it.stats["start_of_step_held"] == 4
+    # held: x_piston, v_piston and F_hold of both cylinders, q_hold of each valve with a steady start
+    held = {"leg-position": 8, "leg-support-pid": 7}[name]
+    assert it.stats["iterated_signals"] == 0 and it.stats["start_of_step_held"] == held
     assert it.stats["iterations"] == 400
     assert np.array_equal(np.asarray(it.data), np.asarray(gs.data))
 
