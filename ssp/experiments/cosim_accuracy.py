@@ -103,8 +103,10 @@ CHECKS = {
     # the fall and the bounces: the impact wants the step of support-phases (0.125 ms)
     "leg_support": Study("leg-support", 0.5, (), ("leg.q_hip", "leg.q_knee"), "support-phases",
                          tlm_overrides, "leg-support (10 mm fall onto the ground): joint angles"),
-    **{n.replace("-", "_"): Study(n, 0.5, (), ("leg.q_hip", "leg.q_knee", "cyl_hip.F_hydraulic"), "imc-force",
-                                  tlm_overrides, f"{n} (300 N hip force reference): joint angles, hip force")
+    # the hip force only: from the steady start (issue 25) the joints hold their pose to about 1e-3 rad,
+    # and an NRMSE over that peak-to-peak measures the seal friction's ringing at rest, not the loop
+    **{n.replace("-", "_"): Study(n, 0.5, (), ("cyl_hip.F_hydraulic",), "imc-force",
+                                  tlm_overrides, f"{n} (300 N hip force reference): hip force")
        for n in ("leg-support-pid", "leg-support-imc", "leg-support-improved-imc")},
     # swing, touch-down onto Hunt-Crossley ground, support, lift-off: the whole 2.5 s experiment
     "leg_support_phases": Study("leg-support-phases", 2.5, (), ("leg.q_hip", "leg.q_knee", "cyl_hip.F_hydraulic"),

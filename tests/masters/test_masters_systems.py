@@ -123,12 +123,16 @@ def test_all_masters_run_every_system(built, name):
                 # 2e7 N/m ground, with Jacobi)
                 lines = {f"{c.name}.T_line": STEP for c in sim.system.components if c.parameter_values.get("tlm")}
                 with_lines = Simulation(sim.system, parameters={**MOVE.get(name, {}), **lines})
+                # the rig standing at rest from its steady start (issue 25): the cylinders' seal friction
+                # (slope F_s / v_tanh = 9e4 N s/m at v = 0) rings across the rod coupling and amplifies
+                # those last-bit differences to 5.3e-6 (leg-support-improved-imc's ground force)
+                dev_tol = 1e-5 if name.startswith("leg-support") else 1e-6
                 for coupling in ("gauss-seidel", "jacobi"):
                     fixed = sim.run(STOP, STEP, master="adaptive", min_step=STEP, max_step=STEP, coupling=coupling)
                     half = with_lines.run(STOP, STEP / 2, master=coupling)
                     for c in moving:
                         dev = np.max(np.abs(fixed[c] - half[c][::2])) / max(np.ptp(half[c][::2]), 1e-300)
-                        assert dev < 1e-6, (name, coupling, c, dev)
+                        assert dev < dev_tol, (name, coupling, c, dev)
             elif master == "adaptive":
                 assert res.stats["accepted"] >= round(STOP / STEP)
                 # no crawl at min_step: the jumps of the sampled controller's output that the

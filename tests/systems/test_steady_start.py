@@ -151,3 +151,27 @@ def test_unloaded_hdu_steady_start_is_the_stored_one_bit_for_bit(system, h):
     a, b = _run(system, stop=0.03, h=h), _run(system, off, stop=0.03, h=h)
     assert a.columns == b.columns
     assert np.array_equal(a.data, b.data)
+
+
+@pytest.mark.parametrize("system", ["leg-position", "leg-support-phases", "hdu-step-split"])
+def test_initialization_exchange_settles_on_the_steady_start(system, monkeypatch):
+    """The master's initialization exchange (ssp/masters/lifecycle.py) reaches a fixed point
+    well inside its limit (one pass per FMU plus one) with the steady-start chains (leg: F_hold
+    -> cylinder -> QL -> valve -> u_hold -> PID: 4 passes that change something, then one that
+    does not), and the exchange after fmi2ExitInitializationMode changes nothing: the state
+    the FMUs computed at exit is the one of the exchanged values."""
+    from hydroleg.ssp.masters import lifecycle
+    orig, changed = lifecycle.exchange, []
+
+    def counting(ex, t):
+        before = ex.layout.signals.copy()
+        orig(ex, t)
+        changed.append(not np.array_equal(before, ex.layout.signals))
+    monkeypatch.setattr(lifecycle, "exchange", counting)
+    with open_ssp(packing.ssp_path(system, "native")) as folder:
+        sim = Simulation(read_ssd(folder))
+        n_units = len(sim.units)
+        sim.run(H_LEG, H_LEG, master="gauss-seidel")
+    inside, after = changed[:-1], changed[-1]
+    assert len(inside) < n_units + 1 and inside[-1] is False, changed
+    assert after is False
