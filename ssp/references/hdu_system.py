@@ -229,6 +229,16 @@ class Plant(PythonHDU):
 PLANT_KEYS = ("F_out", "x_piston", "v_piston", "p1", "p2", "pL", "Q1", "Q2", "xv")
 
 
+def _start_command(ctrl: dict, hdu: dict, plant: Plant, initial_state, initial_command: float) -> float:
+    """The controller's start, held in its integrator, output filter and output (e = 0):
+    initial_command, or with ForceController init_steady (and the plant at its own start) the
+    HDU's u_hold, as in the FMUs."""
+    if initial_state is not None or initial_command != 0.0 or ctrl.get("init_steady", 0.0) == 0.0 \
+            or hdu.get("init_steady", 1.0) == 0.0:
+        return initial_command
+    return plant.steady()["u_hold"]
+
+
 def simulate_monolithic(stop_time: float, overrides: dict | None = None, system: str = "hdu-step",
                         rtol: float = 1e-10, method: str = "Radau", substeps: int = 1,
                         initial_state: np.ndarray | None = None, initial_command: float = 0.0,
@@ -267,9 +277,7 @@ def simulate_monolithic(stop_time: float, overrides: dict | None = None, system:
         if abs(prm[comp_name]["Ts"] - Ts) > 1e-15:
             raise ValueError(f"{comp_name}.Ts = {prm[comp_name]['Ts']} differs from {cname}.Ts = {Ts}")
         comp = NamedCore("LoadCompensator", prm[comp_name])
-    if initial_state is None and prm[cname].get("init_steady", 0.0) != 0.0 and initial_command == 0.0:
-        initial_command = plant.steady()["u_hold"] if prm[hname].get("init_steady", 1.0) != 0.0 else 0.0
-    pid.I = pid.f = pid.u = initial_command   # e = 0: integrator = filter = output
+    pid.I = pid.f = pid.u = initial_command = _start_command(prm[cname], prm[hname], plant, initial_state, initial_command)
     u_prev = initial_command                  # the command of the previous sample (command_delay)
     s = plant.initial_state() if initial_state is None else np.array(initial_state, float)
     atol = plant.atol()
