@@ -175,3 +175,33 @@ def test_initialization_exchange_settles_on_the_steady_start(system, monkeypatch
     inside, after = changed[:-1], changed[-1]
     assert len(inside) < n_units + 1 and inside[-1] is False, changed
     assert after is False
+
+
+def test_hdu_reference_reproduces_the_cores_steady_start_to_rounding(raw_fmu):
+    """ssp/references/hdu_system.py reproduces VariableLoadHDU's steady start (p1, p2, spool,
+    u_hold): the same formula, to rounding."""
+    from hydroleg.ssp.references.hdu_system import Plant
+    from hydroleg.fmus import table
+    for extra in ({"x_start": 1e-3, "K0": 2e6, "variable_load": False}, {"x_start": -4e-4, "ps": 10e6},
+                  {"x_start": 6e-4, "variable_load": True}):
+        f = raw_fmu("VariableLoadHDU", extra)
+        assert f.status == 0, f.log
+        p = {**table.defaults("VariableLoadHDU"), **{k: float(v) for k, v in extra.items()}}
+        st = Plant(p).steady()
+        s = st["state"]
+        assert f.get("p1") == pytest.approx(s[3], rel=1e-15) and f.get("p2") == pytest.approx(s[4], rel=1e-15)
+        assert f.get("xv") == pytest.approx(s[1], rel=1e-14, abs=1e-300)
+        assert f.get("u_hold") == pytest.approx(st["u_hold"], rel=1e-14, abs=1e-300)
+        assert f.get("x_piston") == s[5]
+
+
+def test_leg_reference_starts_where_the_cosimulation_starts():
+    """The leg reference takes its start from the same C cores (leg_system.steady_start): for a
+    changed bore and supply the chambers, the spools and the PID commands at t0 are the FMUs'."""
+    from hydroleg.ssp.references.leg_system import Plant, parameters
+    ov = LEG_CHANGES["bore 19.2 mm at 12 MPa (issue 25)"]
+    s = Plant(parameters(ov)).initial_state()
+    r = _run("leg-position", ov, stop=H_LEG)
+    for i, j in enumerate(JOINTS):
+        assert s[6 * i + 4] == r[f"cyl_{j}.pA"][0] and s[6 * i + 5] == r[f"cyl_{j}.pB"][0]
+        assert s[6 * i + 1] == r[f"valve_{j}.xv"][0]
