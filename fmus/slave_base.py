@@ -74,6 +74,8 @@ class CCore:
         lib.hl_get_state.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
         lib.hl_get_state.restype = None
         lib.hl_set_state.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        lib.hl_check_state.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_size_t]
+        lib.hl_check_state.restype = ctypes.c_int
         lib.hl_set_state.restype = None
         self.np, self.nu, self.ny = lib.hl_num_params(), lib.hl_num_inputs(), lib.hl_num_outputs()
         self.p = (ctypes.c_double * max(self.np, 1))()
@@ -129,10 +131,23 @@ class CCore:
         return buf.raw
 
     def set_state(self, raw: bytes) -> None:
+        """Restore a state of hl_get_state's bytes, after the core's own check of its invariants
+        (hl_check_state, as the native FMI layer makes it): CoreError naming what is wrong."""
         if len(raw) != self._state_size:
             raise CoreError(f"state of {len(raw)} bytes, core expects {self._state_size}")
+        msg = self.check_state(raw)
+        if msg:
+            raise CoreError(msg)
+        self.lib.hl_set_state(self.handle, ctypes.create_string_buffer(raw, self._state_size))
+
+    def check_state(self, raw: bytes) -> str | None:
+        """Why this core cannot run the state ``raw`` (hl_check_state), or None."""
+        if len(raw) != self._state_size:
+            return f"state of {len(raw)} bytes, core expects {self._state_size}"
         buf = ctypes.create_string_buffer(raw, self._state_size)
-        self.lib.hl_set_state(self.handle, buf)
+        if self.lib.hl_check_state(self.handle, buf, self._err, len(self._err)):
+            return f"state refused: {self._err.value.decode()}"
+        return None
 
     def lease(self, link: "ShimLink", model: str, vr_buf, vr_index) -> bool:
         """Lend the core and its buffers to the shim's fast path until the next free()."""
@@ -371,20 +386,28 @@ class CoreSlave(_PyFmi2Slave):
 
     def _set_fmu_state(self, state):
         c = self.core
+        fresh = self._initialized and not state["init"]
+        refused = state["core"] and not fresh and c.handle and c.check_state(state["core"])
+        if refused:   # checked before anything is written: a refused state changes nothing (fmi2Error)
+            self.log(f"{self.modelName}: {refused}".replace("%", "%%"), Fmi2Status.error)
+            return
         ctypes.memmove(c.p, state["p"], len(state["p"]))
         ctypes.memmove(c.u, state["u"], len(state["u"]))
         ctypes.memmove(c.y, state["y"], len(state["y"]))
         # SetFMUstate keeps the FMI mode: a state of initialization mode restored while
         # initialised starts the core afresh from the restored parameters, as
         # ExitInitializationMode makes it (a fresh run from that state)
-        fresh = self._initialized and not state["init"]
         if fresh or (state["core"] and not c.handle):
             msg = c.create(check=fresh)
             if msg:
                 self._error(f"{self.modelName}: {msg}")
                 return
         if state["core"] and not fresh:
-            c.set_state(state["core"])
+            try:
+                c.set_state(state["core"])   # a core made just now from the restored parameters
+            except CoreError as e:
+                self._error(f"{self.modelName}: {e}")
+                return
         self._initialized, self._failed = self._initialized or state["init"], state["failed"]
         self._lend_core()
 

@@ -136,16 +136,21 @@ void hl_fmi_reset(hl_fmi_instance *x)
     x->time = 0.0;
 }
 
+const char *hl_fmi_setup_refusal(double start_time, int stop_defined, double stop_time)
+{
+    if (!(fabs(start_time) <= HL_FMI_TIME_MAX)) return "startTime is not finite or beyond +-1e12 s (HL_FMI_TIME_MAX)";
+    if (stop_defined && !(fabs(stop_time) <= HL_FMI_TIME_MAX && stop_time >= start_time))
+        return "stopTime is not finite, beyond +-1e12 s (HL_FMI_TIME_MAX) or before startTime";
+    return NULL;
+}
+
 /* fmi2SetupExperiment / the times of fmi3EnterInitializationMode: finite, stop >= start */
 int hl_fmi_setup(hl_fmi_instance *x, double start_time, int stop_defined, double stop_time)
 {
-    const char *name = x->model->name;
-    if (!(fabs(start_time) <= HL_FMI_TIME_MAX))
-        return hl_fmi_error(x, "%s: %s: startTime = %g s is not finite or beyond +-%g s (HL_FMI_TIME_MAX)", name,
-                            x->fn, start_time, HL_FMI_TIME_MAX);
-    if (stop_defined && !(fabs(stop_time) <= HL_FMI_TIME_MAX && stop_time >= start_time))
-        return hl_fmi_error(x, "%s: %s: stopTime = %g s is not finite, beyond +-%g s or before startTime = %.17g s",
-                            name, x->fn, stop_time, HL_FMI_TIME_MAX, start_time);
+    const char *why = hl_fmi_setup_refusal(start_time, stop_defined, stop_time);
+    if (why)
+        return hl_fmi_error(x, "%s: %s refused: %s (startTime = %g s, stopTime = %g s)", x->model->name,
+                            x->fn, why, start_time, stop_defined ? stop_time : NAN);
     x->time = start_time;
     return HL_FMI_OK;
 }
@@ -203,17 +208,22 @@ int hl_fmi_exit_init(hl_fmi_instance *x)
     return HL_FMI_OK;
 }
 
+const char *hl_fmi_step_refusal(double t, double h)
+{
+    if (!isfinite(t)) return "currentCommunicationPoint is not finite";
+    if (!isfinite(h)) return "the communication step size is not finite";
+    if (h < 0.0) return "the communication step size is negative";
+    if (!(fabs(t) <= HL_FMI_TIME_MAX && t + h <= HL_FMI_TIME_MAX))
+        return "the step reaches beyond HL_FMI_TIME_MAX = 1e12 s";
+    if (h > 0.0 && h < fabs(t) * HL_FMI_STEP_RESOLUTION)
+        return "the communication step size is below the resolution of t (2^-40 |t|)";
+    return NULL;
+}
+
 /* the bounds of a doStep's times (hl_fmi.h): 0, or an error naming the value */
 static int step_refused(hl_fmi_instance *x, double t, double h)
 {
-    const char *why = NULL;
-    if (!isfinite(t)) why = "currentCommunicationPoint is not finite";
-    else if (!isfinite(h)) why = "the communication step size is not finite";
-    else if (h < 0.0) why = "the communication step size is negative";
-    else if (!(fabs(t) <= HL_FMI_TIME_MAX && t + h <= HL_FMI_TIME_MAX))
-        why = "the step reaches beyond HL_FMI_TIME_MAX = 1e12 s";
-    else if (h > 0.0 && h < fabs(t) * HL_FMI_STEP_RESOLUTION)
-        why = "the communication step size is below the resolution of t (2^-40 |t|)";
+    const char *why = hl_fmi_step_refusal(t, h);
     if (!why) return 0;
     hl_fmi_error(x, "%s: doStep refused: %s (currentCommunicationPoint = %.17g s, communicationStepSize = %.17g s)",
                  x->model->name, why, t, h);

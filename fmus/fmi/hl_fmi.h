@@ -62,7 +62,7 @@ typedef struct {
     void (*set_state)(struct hl_core *c, const void *buf);
     int (*check_inputs)(const double *u, char *err, size_t errlen);          /* NULL: the core's own */
     /* is the core state buf (hl_get_state's bytes) one this core can run?  0, or non-zero
-     * with the reason in err (hl_check_state of hl_core.h).  NULL: not checked (the shim) */
+     * with the reason in err (hl_check_state of hl_core.h); the shim resolves it too */
     int (*check_state)(const struct hl_core *c, const void *buf, char *err, size_t errlen);
 } hl_fmi_core_api;
 
@@ -132,6 +132,11 @@ typedef struct hl_fmi_state {
  * 1.2e-4 s, the size of the communication steps these models are made for. */
 #define HL_FMI_TIME_MAX 1.0e12
 #define HL_FMI_STEP_RESOLUTION 9.094947017729282e-13
+/* why those bounds refuse a setup's times / a doStep's (NULL: they hold); the one place they
+ * are written: hl_fmi_setup and hl_fmi_do_step use them, and the pythonfmu shim for every
+ * call it forwards to the Python slave */
+const char *hl_fmi_setup_refusal(double start_time, int stop_defined, double stop_time);
+const char *hl_fmi_step_refusal(double t, double h);
 
 /* FNV-1a, 64 bits, of n bytes, continuing from h (start: HL_FMI_FNV_START) */
 #define HL_FMI_FNV_START 14695981039346656037ull

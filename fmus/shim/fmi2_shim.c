@@ -58,6 +58,7 @@
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -189,6 +190,7 @@ static int resolve_core(Fast *f, void *h)
     a->state_size = (size_t (*)(void))dlsym(h, "hl_state_size");
     a->get_state = (void (*)(const struct hl_core *, void *))dlsym(h, "hl_get_state");
     a->set_state = (void (*)(struct hl_core *, const void *))dlsym(h, "hl_set_state");
+    a->check_state = (int (*)(const struct hl_core *, const void *, char *, size_t))dlsym(h, "hl_check_state");
     if (num_p && num_u && num_y && a->state_size && a->get_state && a->set_state) {
         f->model.np = (size_t)num_p();
         f->model.nu = (size_t)num_u();
@@ -197,6 +199,7 @@ static int resolve_core(Fast *f, void *h)
         a->state_size = NULL;
         a->get_state = NULL;
         a->set_state = NULL;
+        a->check_state = NULL;
     }
     return 1;
 }
@@ -363,7 +366,29 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const 
     (void)n; (void)cat;  /* the inner instance keeps logging everything; the shim filters */
     return s->error ? fmi2Error : fmi2OK;
 }
-FWD(fmi2SetupExperiment, (fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd, fmi2Real t1), (s->inner, td, tol, t0, sd, t1))
+/* a call the shared layer's time bounds refuse (hl_fmi_setup_refusal, hl_fmi_step_refusal):
+ * logged as the native FMUs log it, fmi2Error, pythonfmu not called */
+static fmi2Status refuse(Shim *s, const char *what, const char *why, const char *fmt, double a, double b)
+{
+    char buf[512], args[160];
+    snprintf(args, sizeof args, fmt, a, b);
+    snprintf(buf, sizeof buf, "%s: %s refused: %s (%s)", s->fast.name[0] ? s->fast.name : s->instance, what, why, args);
+    forward_log(s, s->instance, fmi2Error, "logStatusError", buf);
+    return fmi2Error;
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd, fmi2Real t1)
+{
+    if (!c) return fmi2Error;
+    Shim *s = c;
+    const char *why = hl_fmi_setup_refusal(t0, sd, t1);
+    if (why) return refuse(s, "fmi2SetupExperiment", why, "startTime = %g s, stopTime = %g s", t0, sd ? t1 : NAN);
+    fmi2SetupExperimentTYPE *f = INNER(fmi2SetupExperiment);
+    if (!f) return fmi2Error;
+    fmi2Status r_;
+    CALL(s, r_, f(s->inner, td, tol, t0, sd, t1));
+    return result(s, r_);
+}
 FWD(fmi2EnterInitializationMode, (fmi2Component c), (s->inner))
 FWD(fmi2ExitInitializationMode, (fmi2Component c), (s->inner))
 /* fmi2Terminate: below (C fast path) */
@@ -453,6 +478,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean nsp)
         const int st = hl_fmi_do_step(&s->inst, t, h);
         return st == HL_FMI_OK ? fmi2OK : st == HL_FMI_WARNING ? fmi2Warning : fmi2Error;
     }
+    const char *why = hl_fmi_step_refusal(t, h);   /* the fast path's bounds for the Python slave too */
+    if (why) return refuse(s, "doStep", why, "currentCommunicationPoint = %.17g s, communicationStepSize = %.17g s", t, h);
     fmi2DoStepTYPE *f = INNER(fmi2DoStep);
     if (!f) return fmi2Error;
     fmi2Status r_;

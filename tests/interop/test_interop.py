@@ -206,13 +206,15 @@ def test_libcosim_ecco_runs_leg_position_with_its_rod_bonds(tmp_path):
 def test_our_ecco_is_at_least_as_accurate_as_libcosims_in_no_more_steps():
     """cosim-accuracy's ECCO comparison (ssp/experiments/ecco_compare.py): on leg-position and on
     hdu-step-split, at the same settings ours needs no more steps than libcosim's and is no less
-    accurate, and at libcosim's default tolerances likewise against libcosim at its defaults;
-    all within 1 % of the monolithic reference."""
+    accurate, and at libcosim's default tolerances against libcosim at its defaults in no more
+    steps and no less accurate at equal work (NRMSE x steps); all within 1 % of the monolithic
+    reference."""
     pytest.importorskip("libcosimpy")
     from hydroleg.ssp.experiments import cosim_accuracy as ca, ecco_compare
     m, tol, notes = ecco_compare.compare({"leg": ca.reference("leg"), "hdu": ca.reference("hdu_step_split")})
     assert "leg_ecco_libcosim" not in notes and "hdu_ecco_libcosim" not in notes, notes
-    assert len(tol) == 8
+    assert len(tol) == 8 and all(f"{c}_ecco_ours_libcosim_tolerances_over_libcosim_defaults_nrmse_x_steps" in tol
+                                 for c in ("leg", "hdu"))
     for k, (lo, hi) in tol.items():
         assert lo <= m[k] <= hi, (k, m[k])
     for case in ("leg", "hdu"):

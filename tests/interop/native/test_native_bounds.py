@@ -102,30 +102,34 @@ def test_step_below_the_resolution_of_t_is_refused(model, kind):
     assert any("resolution of t" in m for m in errs), errs
     f.free()
     g = Fmu2(model, kind)
-    try:
-        g.init(t0=1e15)                        # native: refused here; pythonfmu: SetupExperiment is Python's
-    except FMICallException:
-        assert any("startTime = 1e+15 s" in m for m in g.errors()), g.log
-    else:
-        refused_promptly(g, g.fmu.doStep, 1e15, 1.0)
-        assert any("HL_FMI_TIME_MAX" in m for m in g.errors()), g.log
+    with pytest.raises(FMICallException):      # both builds: the shim checks SetupExperiment in C too
+        g.init(t0=1e15)
+    assert any("startTime = 1e+15 s" in m and "HL_FMI_TIME_MAX" in m for m in g.errors()), g.log
     g.free()
 
 
 @pytest.mark.parametrize("model", ["AsymmetricCylinder", "ForceController", "SignalSource"])
 def test_infinite_start_time_is_refused(model):
-    """native: SetupExperiment refuses it; pythonfmu: SetupExperiment is Python's, the doStep at t0 refuses."""
-    f = Fmu2(model, "native")
-    refused_promptly(f, f.fmu.setupExperiment, None, math.inf)
-    assert any("startTime = inf" in m for m in f.errors()), f.log
-    f.free()
-    p = Fmu2(model, "pythonfmu")
-    try:
-        p.init(t0=math.inf)
-    except FMICallException:
-        return
-    refused_promptly(p, p.fmu.doStep, math.inf, 1e-3)
-    p.free()
+    """SetupExperiment refuses it in both builds (the pythonfmu shim applies hl_fmi.c's bounds
+    before the Python slave sees the call)."""
+    for kind in BUILDS:
+        f = Fmu2(model, kind)
+        refused_promptly(f, f.fmu.setupExperiment, None, math.inf)
+        assert any("startTime = inf" in m for m in f.errors()), (kind, f.log)
+        f.free()
+
+
+@pytest.mark.parametrize("model", ["SignalSource", "FlowCompensator", "VelocityCompensator", "ModeSwitch",
+                                   "ForceController"])
+def test_the_python_slave_gets_the_same_time_bounds(model, monkeypatch):
+    """HYDROLEG_NO_FASTPATH=1: every call goes to the Python slave, whose algebraic cores have no
+    sub-step to bound; the shim refuses a non-finite or absurd step before it (hl_fmi_step_refusal)."""
+    monkeypatch.setenv("HYDROLEG_NO_FASTPATH", "1")
+    for h in (math.inf, 1e300, -1e-3):
+        f = Fmu2(model, "pythonfmu", name=f"i{h}").init()
+        errs = refused_promptly(f, f.fmu.doStep, 0.0, h)
+        assert any("doStep refused" in m for m in errs), errs
+        f.free()
 
 
 def test_fmi3_hostile_start_time_and_step_are_refused(tmp_path):
@@ -254,4 +258,40 @@ def test_a_consistent_state_of_another_build_or_with_broken_invariants_is_refuse
     with pytest.raises(FMICallException):
         f.fmu.setFMUstate(st)
     assert any("state refused" in m and "not finite" in m for m in f.errors()), f.log
+    f.free()
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_the_pythonfmu_build_checks_the_cores_invariants_too(fast, monkeypatch):
+    """pythonfmu, fast path on (the shim's C state, hl_check_state resolved from the core) or off
+    (the Python slave's CCore.check_state): a non-finite core state behind a valid checksum is
+    refused at SetFMUstate (fmi2Error; the pythonfmu build then stays in error until fmi2Reset,
+    where the native one accepts a good state again)."""
+    if not fast:
+        monkeypatch.setenv("HYDROLEG_NO_FASTPATH", "1")
+    f = Fmu2("VariableLoadHDU", "pythonfmu", name=f"p{fast}").init()
+    _steps(f, 0.0, n=5)
+    good = f.fmu.getFMUstate()
+    blob = bytes(f.fmu.serializeFMUstate(good))
+    after = _steps(f, 5e-4, n=3)
+    f.fmu.setFMUstate(good)
+    if blob[:4] == b"HLFS":      # the shim's serialized layout (fast path); else pythonfmu's own
+        np_, nu, ny, _ = struct.unpack("=4Q", blob[8:40])
+        core = HEADER + 8 * (np_ + nu + ny)
+        broken = bytearray(blob)
+        broken[core:core + 8] = struct.pack("=d", math.nan)
+        broken = bytes(broken)
+    else:                        # the Python slave's: JSON, the core's state base64 (slave_base.py)
+        import base64
+        import json
+        doc = json.loads(blob.decode())
+        core = bytearray(base64.b64decode(doc["core"]))
+        core[0:8] = struct.pack("=d", math.nan)          # st.t, the first member of the core's state
+        doc["core"] = base64.b64encode(bytes(core)).decode()
+        broken = json.dumps(doc).encode()
+    st = f.fmu.deSerializeFMUstate(resealed(broken) if blob[:4] == b"HLFS" else broken)
+    with pytest.raises(FMICallException):
+        f.fmu.setFMUstate(st)
+    assert any("state refused" in m and "not finite" in m for m in f.errors()), f.log
+    assert after and all(math.isfinite(v) for row in after for v in row)
     f.free()
