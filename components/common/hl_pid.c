@@ -73,6 +73,16 @@ int hl_sampler_check_saved(double t0, double k, int started, char *err, size_t e
     return HL_ERR_SOLVER;
 }
 
+int hl_sampler_check_fields(const void *t0, const void *k, const void *started, char *err, size_t errlen)
+{
+    double t0v, kv;
+    int sv;
+    memcpy(&t0v, t0, sizeof t0v);
+    memcpy(&kv, k, sizeof kv);
+    memcpy(&sv, started, sizeof sv);
+    return hl_sampler_check_saved(t0v, kv, sv, err, errlen);
+}
+
 int hl_sampler_check_bytes(const void *p, char *err, size_t errlen)
 {
     hl_sampler c;

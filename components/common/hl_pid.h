@@ -91,6 +91,9 @@ int hl_sample_clock_limit(double t0, double k, int started, double t, double h, 
 /* Is a restored sample clock one that can run: t0 finite, k an integer in [0, 2^52),
  * started 0 or 1?  0, or HL_ERR_SOLVER with the reason in err. */
 int hl_sampler_check_saved(double t0, double k, int started, char *err, size_t errlen);
+/* the same of a clock kept as three members of a core's state (double t0, double k, int
+ * started), given their addresses in a saved state (HL_SAVED; unaligned) */
+int hl_sampler_check_fields(const void *t0, const void *k, const void *started, char *err, size_t errlen);
 /* the same of the bytes of an hl_sampler at p (any alignment) */
 int hl_sampler_check_bytes(const void *p, char *err, size_t errlen);
 

@@ -178,11 +178,6 @@ int hl_step(hl_core *c, double t, double h, const double *u, double *y)
 /* the restored state's invariants (hl_core.h) */
 int hl_check_state(const hl_core *c, const void *buf, char *err, size_t errlen)
 {
-    double t0, k;
-    int started;
     (void)c;
-    memcpy(&t0, HL_SAVED(buf, t0), sizeof t0);
-    memcpy(&k, HL_SAVED(buf, k), sizeof k);
-    memcpy(&started, HL_SAVED(buf, started), sizeof started);
-    return hl_sampler_check_saved(t0, k, started, err, errlen);
+    return hl_sampler_check_fields(HL_SAVED(buf, t0), HL_SAVED(buf, k), HL_SAVED(buf, started), err, errlen);
 }

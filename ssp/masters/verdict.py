@@ -26,15 +26,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-WINDOWS = 10           # the run cut into tenths
-GROWTH_WINDOWS = 5     # the last half
-GROWTH_SLACK = 0.005   # a window's peak-to-peak may fall by this fraction of the one before
+MIN_CYCLES = 6         # full cycles in the last half (two thirds of two each compared): fewer cannot show a growth
+GROWTH_SLACK = 0.005   # a cycle's peak-to-peak may fall by this fraction of the one before ...
+RISING = 0.8           # ... in this share of the cycles at least
 GROWTH_MIN = 0.05      # and must grow by this fraction over the last half (constant excitation)
 FORCED_GROWTH = 1.0    # or by this fraction (2x) while the excitation changes
 GROWTH_SHARE = 0.1     # of the output's largest magnitude, in the last window
 ENERGY_DIVERGED = 0.1  # a bond's residual, of the energy transferred (energy.py: residual_rel_system)
 CHATTER = 0.5         # reversals per sample from which an oscillation is the step's own (period 2 h)
-CROSSINGS = 2          # mean crossings per window: it turns back (an accumulator or a ramp crosses once)
 
 
 @dataclass(frozen=True)
@@ -53,27 +52,39 @@ def _detrended(p: np.ndarray) -> np.ndarray:
     return p - np.polyval(np.polyfit(x, p, 1), x)
 
 
+def _cycles(y: np.ndarray) -> tuple[np.ndarray, float]:
+    """The peak-to-peak of each full cycle of ``y`` (less its straight-line fit and its mean),
+    the cycles bounded by every other crossing of zero; and the crossings per sample."""
+    z = _detrended(y)
+    z = z - z.mean()
+    cross = np.nonzero(np.diff(np.signbit(z)))[0] + 1
+    bounds = cross[::2]
+    ptp = np.array([np.ptp(z[a:b + 1]) for a, b in zip(bounds[:-1], bounds[1:])])
+    return ptp, len(cross) / max(1, len(z) - 1)
+
+
 def growing_oscillation(y: np.ndarray, growth: float = GROWTH_MIN) -> tuple[str, str]:
-    """(kind, reason) when ``y`` oscillates with an amplitude growing by at least ``growth``
-    (see the module): kind 'diverged', or 'chatter' when it reverses at nearly every sample (a
-    period of two communication steps: a coupling artefact, not a physical mode); ('', '')."""
+    """(kind, reason) when ``y`` oscillates over the last half of the run with an amplitude growing
+    by at least ``growth`` (see the module): kind 'diverged', or 'chatter' when it reverses at
+    nearly every sample (a period of two communication steps: a coupling artefact, not a
+    physical mode); ('', '') otherwise."""
     y = np.asarray(y, dtype=float)
-    if len(y) < WINDOWS * 8:
+    if len(y) < 40:
         return "", ""
-    parts = [_detrended(p) for p in np.array_split(y, WINDOWS)[-GROWTH_WINDOWS:]]
-    ptp = np.array([np.ptp(p) for p in parts])
+    half = y[len(y) // 2:]
+    amp, rate = _cycles(half)
+    if len(amp) < MIN_CYCLES or amp[0] <= 0:
+        return "", ""
     scale = float(np.max(np.abs(y)))
-    if scale <= 0 or ptp[-1] < GROWTH_SHARE * scale or ptp[0] <= 0:
+    rising = np.mean(amp[1:] >= amp[:-1] * (1 - GROWTH_SLACK))
+    third = max(1, len(amp) // 3)
+    first, last = float(np.mean(amp[:third])), float(np.mean(amp[-third:]))
+    if amp[-1] < GROWTH_SHARE * scale or rising < RISING or last < first * (1 + growth):
         return "", ""
-    if np.any(ptp[1:] < ptp[:-1] * (1 - GROWTH_SLACK)) or ptp[-1] < ptp[0] * (1 + growth):
-        return "", ""
-    crossings = [np.count_nonzero(np.diff(np.signbit(p))) for p in parts]
-    if min(crossings) < CROSSINGS:
-        return "", ""
-    amp = f"peak-to-peak {ptp[0]:.4g} -> {ptp[-1]:.4g} over the last half"
-    if min(c / (len(p) - 1) for c, p in zip(crossings, parts)) >= CHATTER:
-        return "chatter", f"chatters at the communication step with a growing amplitude ({amp}): a coupling artefact"
-    return "diverged", f"oscillates with a growing amplitude ({amp})"
+    what = f"cycle peak-to-peak {amp[0]:.4g} -> {amp[-1]:.4g} over the last half, {len(amp)} cycles"
+    if rate >= CHATTER:
+        return "chatter", f"chatters at the communication step with a growing amplitude ({what}): a coupling artefact"
+    return "diverged", f"oscillates with a growing amplitude ({what})"
 
 
 def _changing(result, sources) -> bool:

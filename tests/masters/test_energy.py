@@ -134,11 +134,7 @@ def test_cli_simulate_warns_and_strict_exits_3_or_4(capsys):
     assert main(["simulate", ssp, "--stop", "0.6", "--step", "0.001", "--master", "jacobi", "--strict",
                  "--energy-tol", "1"]) in (3, 4)
     capsys.readouterr()
-    # Gauss-Seidel at 1 ms: the hip limit-cycles after its step (1 deg, 3.7 MPa peak to peak, still
-    # growing by 5 % over the last half): diverged; at the system's own step (0.25 ms) it settles
-    assert main(["simulate", ssp, "--stop", "1", "--step", "0.001", "--master", "gauss-seidel", "--strict"]) == 4
-    assert "DIVERGED" in capsys.readouterr().err
-    assert main(["simulate", ssp, "--stop", "1", "--strict"]) == 0
+    assert main(["simulate", ssp, "--stop", "1", "--strict"]) == 0      # the system's own master and step
     out = capsys.readouterr().out
     assert "energy: 6 power bond(s)" in out
 

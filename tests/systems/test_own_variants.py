@@ -218,8 +218,13 @@ def test_the_verdict_tells_a_growing_oscillation_from_settling_and_forcing():
     forced = (1 - np.exp(-t / 0.3)) * np.sin(2 * np.pi * 30 * t)     # a sine's response from rest
     ramp = 5.0 * t
     chatter = np.exp(2.0 * t) * (-1.0) ** np.arange(len(t)) + 10.0
+    t2 = np.linspace(0.0, 2.0, 2001)
+    steady_sine = np.sin(2 * np.pi * 3.0 * t2)      # 0.6 periods per tenth of the run: no growth by phase
+    limit_cycle = (1 - 0.02 * np.exp(-t / 0.2)) * np.sin(2 * np.pi * 30 * t)   # saturated: below 5 %
     assert growing_oscillation(growing)[0] == "diverged"
     assert growing_oscillation(settling)[0] == ""
     assert growing_oscillation(ramp)[0] == ""
     assert growing_oscillation(forced, growth=1.0)[0] == ""
     assert growing_oscillation(chatter)[0] == "chatter"
+    assert growing_oscillation(steady_sine)[0] == "" and growing_oscillation(steady_sine, growth=1.0)[0] == ""
+    assert growing_oscillation(limit_cycle)[0] == ""
