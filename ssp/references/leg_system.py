@@ -73,7 +73,9 @@ def system_components(system_dir: Path = SYSTEM_DIR) -> dict[str, str]:
 
 def system_parameters(system_dir: Path, overrides: dict | None = None) -> dict[str, dict]:
     """component -> {parameter: value} of an SSP system's sources: TOML defaults, then the
-    component's .ssv, then overrides '<component>.<parameter>' (shared by the references)."""
+    component's bindings (its .ssv and the system parameters mapped to it), then overrides: a
+    system parameter's name ('ps': every copy) or '<component>.<parameter>' (a copy bound to a
+    system parameter only with its value, as Simulation.set_parameters); shared by the references."""
     system = _system(system_dir)
     comps = {c.name: Path(c.source).stem for c in system.components}
     out = {}
@@ -81,13 +83,25 @@ def system_parameters(system_dir: Path, overrides: dict | None = None) -> dict[s
         p = {v.name: float(v.start) for v in component_table(comps[c.name]).parameters}
         p.update({k: float(v) for k, v in c.parameter_values.items()})
         out[c.name] = p
+    system_values = dict(system.parameters)
+    for key, value in (overrides or {}).items():      # a system parameter: every copy bound to it
+        if key in system_values:
+            system_values[key] = float(value)
+            for cname, vname in system.bound_to(key):
+                out[cname][vname] = float(value)
     for key, value in (overrides or {}).items():
+        if key in system_values:
+            continue
         cname = max((c for c in comps if key.startswith(c + ".")), key=len, default=None)
         if cname is None:
             raise KeyError(f"override {key!r}: expected '<component>.<variable>' with a known component")
         vname = key[len(cname) + 1:]
         if vname not in out[cname]:
             raise KeyError(f"override {key!r}: {vname!r} is not a parameter of {comps[cname]}")
+        sp = system.component(cname).system_bound.get(vname)
+        if sp is not None and float(value) != float(system_values[sp]):
+            raise KeyError(f"override {key!r} contradicts the system parameter {sp} = {system_values[sp]!r} "
+                           f"bound to it: set {sp} instead")
         out[cname][vname] = float(value)
     return out
 

@@ -53,8 +53,8 @@ def _hold_figures(r) -> dict:
 
 
 LEG_CHANGES = {
-    "bore 19.2 mm at 12 MPa (issue 25)": {"cyl_hip.D_bore": 0.0192, "valve_hip.ps": 12e6, "cyl_hip.ps": 12e6},
-    "supply 12 MPa": {f"{c}_{j}.ps": 12e6 for c in ("valve", "cyl") for j in JOINTS},
+    "bore 19.2 mm at 12 MPa (issue 25)": {"cyl_hip.D_bore": 0.0192, "ps": 12e6},
+    "supply 12 MPa": {"ps": 12e6},
     "leg mass 1.5 x femur, 2 x tibia": {"leg.m_femur": 3.9, "leg.m_tibia": 1.8},
     "posture hip 50 deg, knee -80 deg": {"leg.q_hip_start": 0.8726646259971648, "leg.q_knee_start": -1.3962634015954636,
                                          "filter.y1_start": 0.8726646259971648, "filter.y2_start": -1.3962634015954636,
@@ -109,11 +109,11 @@ def test_shipped_leg_systems_start_at_their_holding_force(system):
 
 def test_a_posture_the_supply_cannot_hold_is_an_error_naming_it():
     with pytest.raises(CosimError, match=r"steady start impossible: F_hold = 73\.\d+ N needs pA"):
-        _run("leg-position", {"valve_hip.ps": 3e5, "cyl_hip.ps": 3e5}, stop=H_LEG)
+        _run("leg-position", {"ps": 3e5}, stop=H_LEG)
 
 
 HDU_CHANGES = {
-    "supply 10 MPa, preload 0.5 mm": ({"hdu.ps": 10e6, "hdu.x_start": 5e-4}, 500.0),
+    "supply 10 MPa, preload 0.5 mm": ({"ps": 10e6, "hdu.x_start": 5e-4}, 500.0),
     "stiffness 2e6 N/m, preload 1 mm": ({"hdu.K0": 2e6, "hdu.x_start": 1e-3}, 2000.0),   # hdu-step: constant K0
 }
 
@@ -130,7 +130,7 @@ def test_changed_hdu_holds_its_load_for_50_ms(change):
 
 
 @pytest.mark.parametrize("params,F", [({"load.x_start": 5e-4}, 500.0),
-                                      ({"load.x_start": 1e-3, "valve.ps": 10e6, "cyl.ps": 10e6}, 1000.0)])
+                                      ({"load.x_start": 1e-3, "ps": 10e6}, 1000.0)])
 def test_changed_split_hdu_holds_its_load_for_50_ms(params, F):
     params = {**params, "reference.offset": F, "reference.step_height": 0.0}
     r = _run("hdu-step-split", params, h=5e-4)
