@@ -165,7 +165,6 @@ class Simulation:
                                f"set {sp}={value!r} instead")
             values[cname][vname] = value
         self.parameter_values = values
-        self.system_values = system
 
     def check_outputs(self, names) -> None:
         """SSPError unless each name is a recorded connector ('component.connector'), or 'A-B'
