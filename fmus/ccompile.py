@@ -1,7 +1,11 @@
-"""Compile a component's C core with the system C compiler."""
+"""Compile a component's C core with the system C compiler; ``compile_cached``: a helper C file
+of the product compiled once into the build tree."""
 from __future__ import annotations
 
+import hashlib
+import os
 import subprocess
+import tempfile
 from pathlib import Path
 
 from . import paths, table as tbl
@@ -32,6 +36,33 @@ def compile_core(component_dir: Path, out_dir: Path) -> tuple[Path, tbl.Table]:
            *(str(COMMON / s) for s in COMMON_SOURCES), "-o", str(lib), "-lm"]
     subprocess.run(cmd, check=True)
     return lib, table
+
+
+def compile_cached(source: Path, out_dir: Path, extra_flags: tuple[str, ...] = (), libs: tuple[str, ...] = ()) -> Path:
+    """``source`` as a shared library ``<stem>_<hash>.so`` in ``out_dir`` (or, when that is not
+    writable, in a temporary folder), compiled on first use: the hash is of the source and the
+    flags, so a changed file or flag builds anew; written under a temporary name and renamed
+    (atomic: concurrent first uses never load half a file).  RuntimeError when it cannot."""
+    source = Path(source)
+    flags = [*CFLAGS, *extra_flags]
+    digest = hashlib.sha256(source.read_bytes() + " ".join(flags).encode()).hexdigest()[:12]
+    errors = []
+    for d in (Path(out_dir), Path(tempfile.gettempdir()) / f"hydroleg_{Path(out_dir).name}"):
+        lib = d / f"{source.stem}_{digest}.so"
+        if lib.exists():
+            return lib
+        try:
+            d.mkdir(parents=True, exist_ok=True)
+            tmp = d / f".{lib.name}.{os.getpid()}"
+            subprocess.run([compiler(), *flags, str(source), "-o", str(tmp), *libs], check=True,
+                           capture_output=True, text=True)
+            os.replace(tmp, lib)
+            return lib
+        except subprocess.CalledProcessError as e:
+            errors.append(e.stderr.strip())
+        except (OSError, RuntimeError) as e:
+            errors.append(str(e))
+    raise RuntimeError(f"cannot compile {source.name}: {'; '.join(errors)}")
 
 
 _BUILT: dict[str, tuple[Path, tbl.Table]] = {}

@@ -15,6 +15,7 @@ Build output (written, never inside site-packages):
   NATIVE_DIR     BUILD/native/{fmi2,fmi3,ssp}
   CORES_DIR      BUILD/cores/<Model>/        (cores compiled for references, benches, tests)
   KERNEL_DIR     BUILD/kernel/               (the master's C hot loop)
+  BINDING_DIR    BUILD/binding/              (the FMI binding's C logger, ssp/binding/hl_logger.c)
 """
 from __future__ import annotations
 
@@ -59,3 +60,4 @@ SSP_DIR = BUILD / "ssp"
 NATIVE_DIR = BUILD / "native"
 CORES_DIR = BUILD / "cores"
 KERNEL_DIR = BUILD / "kernel"
+BINDING_DIR = BUILD / "binding"
