@@ -47,8 +47,8 @@ from hydroleg.fmus.ccompile import load_core
 from hydroleg.ssp.references.hdu import PythonHDU
 from hydroleg.fmus.slave_base import CCore
 
-from . import kernel, packing
-from .masters.fmi import functions
+from . import binding, kernel, packing
+from .masters import fmi
 from .archive import open_ssp
 from .master import CosimError, Simulation
 from .reader import read_ssd
@@ -122,8 +122,9 @@ def time_core_steps(make, inputs: np.ndarray, h: float) -> float:
 def time_fmi_calls(r, n_steps: int = 5000, from_c: bool = True) -> dict:
     """The FMI calls alone (setReal + doStep + getReal per FMU, as the master makes them:
     from C when the C hot loop runs, else from Python through ctypes)."""
+    import ctypes
+
     from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
     per = {}
     for model, comp, ins, outs in (("SignalSource", "reference", [], ["y"]),
                                    ("ForceController", "controller", ["F_ref", "F_meas"], ["u", "e_V", "u_int"]),
@@ -131,25 +132,23 @@ def time_fmi_calls(r, n_steps: int = 5000, from_c: bool = True) -> dict:
                                                                       "pL", "Q1", "Q2", "xv", "K_load", "B_load"])):
         path = build.FMU_DIR / f"{model}.fmu"
         md = read_model_description(path)
-        d = extract(path)
-        fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=model, instanceName="b")
-        fmu.instantiate()
-        fmu.setupExperiment(startTime=0.0)
-        fmu.enterInitializationMode()
+        inst = binding.load(extract(path), md, "b")
+        inst.instantiate()
+        inst.enter_initialization_mode(0.0)
         vr = {v.name: v.valueReference for v in md.modelVariables}
         types = {v.name: v.type for v in md.modelVariables}
         for name, value in _ssv_params("hdu-step", comp).items():   # the system's own parameters
+            one = (binding.ValueReference * 1)(vr[name])
             if types[name] == "Boolean":
-                fmu.setBoolean([vr[name]], [bool(value)])
+                inst.set_boolean(one, [bool(value)])
             else:
-                fmu.setReal([vr[name]], [float(value)])
-        fmu.exitInitializationMode()
-        ivr = (fmi2ValueReference * max(len(ins), 1))(*[vr[i] for i in ins])
-        ovr = (fmi2ValueReference * len(outs))(*[vr[o] for o in outs])
-        ival = (fmi2Real * max(len(ins), 1))()
-        oval = (fmi2Real * len(outs))()
-        f = functions(fmu)
-        setr, dostep, getr, c = f["fmi2SetReal"], f["fmi2DoStep"], f["fmi2GetReal"], fmu.component
+                inst.set_real(one, (ctypes.c_double * 1)(float(value)))
+        inst.exit_initialization_mode()
+        ivr = (binding.ValueReference * max(len(ins), 1))(*[vr[i] for i in ins])
+        ovr = (binding.ValueReference * len(outs))(*[vr[o] for o in outs])
+        ival = (ctypes.c_double * max(len(ins), 1))()
+        oval = (ctypes.c_double * len(outs))()
+        setr, dostep, getr = inst.set_real, inst.do_step, inst.get_real
         series = {"ForceController": ["controller.F_ref", "controller.F_meas"], "VariableLoadHDU": ["hdu.u"]}
         data = np.column_stack([r[s] for s in series.get(model, [])]) if ins else None
         def once():
@@ -158,16 +157,19 @@ def time_fmi_calls(r, n_steps: int = 5000, from_c: bool = True) -> dict:
                 if ins:
                     for j in range(len(ins)):
                         ival[j] = data[k % len(data), j]
-                    setr(c, ivr, len(ins), ival)
-                dostep(c, k * STEP, STEP, 1)
-                getr(c, ovr, len(outs), oval)
+                    setr(ivr, ival, len(ins))
+                dostep(k * STEP, STEP)
+                getr(ovr, oval, len(outs))
             return (time.perf_counter() - t0) / n_steps
 
         def once_c():   # as the C hot loop makes them
-            return kernel.time_unit(fmu, ivr, ival, ovr, oval, data if ins else np.zeros((0, 0)), n_steps, STEP)
+            # TEMPORARY legacy_view: the kernel of before issue 28 reads fmpy-style tables
+            return kernel.time_unit(fmi.legacy_view(inst), ivr, ival, ovr, oval, data if ins else np.zeros((0, 0)),
+                                    n_steps, STEP)
         per[model] = best_of(once_c if from_c else once)
-        fmu.terminate()
-        fmu.freeInstance()
+        inst.terminate()
+        inst.free_instance()
+        inst.unload()
     return per
 
 
@@ -223,7 +225,7 @@ def realtime_factors() -> dict:
     for system, step, sim_s in (("hdu-step", 1e-3, 5.0), ("leg-position", 2.5e-4, 1.0)):
         for master in MASTERS:
             rt = {}
-            for fmus_build in packing.BUILDS:
+            for fmus_build in ("pythonfmu", "native"):   # (native-fmi3: the same C as native)
                 def once():
                     with warnings.catch_warnings():
                         warnings.simplefilter("ignore", RuntimeWarning)   # forced steps, counted in stats
@@ -320,7 +322,8 @@ def _replay_once(sim: Simulation, r, step: float) -> dict:
                       else np.zeros((0, 0)))
             in_buf = (ctypes.c_double * max(p.n_real_in, 1))()
             out_buf = (ctypes.c_double * p.n_real_out)()
-            per[u.name] = kernel.time_unit(u.fmu, p.in_vr, in_buf, p.out_vr, out_buf, series, n, step)
+            # TEMPORARY: a Unit is the old kernel's view of it (masters/fmi.py LegacyKernelView)
+            per[u.name] = kernel.time_unit(u, p.in_vr, in_buf, p.out_vr, out_buf, series, n, step)
     finally:
         lifecycle.free_all(sim.units)
     return per
@@ -372,21 +375,19 @@ def instantiate_ms(build: str, model: str = "ServoValve", n: int = 30) -> float:
     """Median milliseconds of fmi2Instantiate + setupExperiment + enter/exitInitializationMode of one
     FMU (library loaded once; each instance terminated and freed after)."""
     from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
     path = packing.fmu_dir(build) / f"{model}.fmu"
     md = read_model_description(path)
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=model, instanceName="i")
+    inst = binding.load(extract(path), md, "i")
     times = []
     for _ in range(n):
         t0 = time.perf_counter()
-        fmu.instantiate()
-        fmu.setupExperiment(startTime=0.0)
-        fmu.enterInitializationMode()
-        fmu.exitInitializationMode()
+        inst.instantiate()
+        inst.enter_initialization_mode(0.0)
+        inst.exit_initialization_mode()
         times.append(time.perf_counter() - t0)
-        fmu.terminate()
-        fmu.fmi2FreeInstance(fmu.component)   # not fmu.freeInstance(): that also unloads the library
-    fmu.freeLibrary()
+        inst.terminate()
+        inst.free_instance()
+    inst.unload()
     return float(np.median(times) * 1e3)
 
 

@@ -1,4 +1,4 @@
-"""Co-simulation masters for FMI 2.0 CS FMUs: Jacobi, Gauss-Seidel, multirate, iterative, adaptive.
+"""Co-simulation masters for FMI 2.0 and 3.0 CS FMUs: Jacobi, Gauss-Seidel, multirate, iterative, adaptive.
 
 The public entry points, kept here; the masters themselves live in ssp/masters/ (one module
 each behind one interface, base.Algorithm) and are described in docs/masters.md.

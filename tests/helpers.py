@@ -1,16 +1,17 @@
-"""Helpers the tests import (`from helpers import ...`): paths, a raw FMI 2.0 driver over
-fmpy, table defaults, the interop systems' stop times and steps. Fixtures live in conftest.py."""
+"""Helpers the tests import (`from helpers import ...`): paths, a raw FMI driver over our
+binding (ssp/binding, the masters' own), table defaults, the interop systems' stop times and
+steps. Fixtures live in conftest.py."""
 from __future__ import annotations
 
+import ctypes
 import shutil
 from pathlib import Path
 
 import numpy as np
-from fmpy import calloc, extract, free, read_model_description
-from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real, fmi2ValueReference)
+from fmpy import extract, read_model_description
 
 from hydroleg.fmus import build
+from hydroleg.ssp import binding
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -28,53 +29,43 @@ FMPY_SYSTEMS = sorted(set(STOP) - set(LEG_SYSTEMS) - set(SUPPORT_SYSTEMS))
 
 
 class RawFMU:
-    """One FMU instance driven through the raw FMI 2.0 C functions (fmpy's ctypes)."""
+    """One FMU instance driven call by call through the binding the masters use
+    (``inst``: its hydroleg.ssp.binding.Instance); ``log``: its (status, message) pairs."""
 
-    def __init__(self, model: str, params: dict | None = None, instance: str = "x", init: bool = True):
-        path = build.FMU_DIR / f"{model}.fmu"
+    def __init__(self, model: str, params: dict | None = None, instance: str = "x", init: bool = True,
+                 path: Path | None = None):
+        path = path or build.FMU_DIR / f"{model}.fmu"
         self.md = read_model_description(path)
         self.dir = extract(path)
         self.vars = {v.name: v for v in self.md.modelVariables}
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance)
-        self.f = self.fmu._functions
         self.log: list[tuple[int, str]] = []
-
-        def logger(env, name, status, category, message):
-            self.log.append((status, message.decode(errors="replace")))
-
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(logger)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self._cb = cb
-        self.fmu.instantiate(callbacks=cb)
-        self.c = self.fmu.component
-        assert self.f["fmi2SetupExperiment"](self.c, 0, 0.0, 0.0, 0, 0.0) == 0
-        assert self.f["fmi2EnterInitializationMode"](self.c) == 0
+        self.inst = binding.load(self.dir, self.md, instance,
+                                 lambda name, status, category, message: self.log.append((status, message)))
+        assert self.inst.instantiate() == 0, self.log
+        assert self.inst.enter_initialization_mode(0.0) == 0, self.log
         self.status = 0
         for k, v in (params or {}).items():
             self.status = max(self.status, self.set(k, v))
         if init:
-            self.status = max(self.status, self.f["fmi2ExitInitializationMode"](self.c))
+            self.status = max(self.status, self.inst.exit_initialization_mode())
         self.t = 0.0
 
     def set(self, name: str, value) -> int:
         v = self.vars[name]
-        vr = (fmi2ValueReference * 1)(v.valueReference)
+        vr = (binding.ValueReference * 1)(v.valueReference)
         if v.type == "Boolean":
-            return self.f["fmi2SetBoolean"](self.c, vr, 1, (fmi2Boolean * 1)(1 if value else 0))
-        return self.f["fmi2SetReal"](self.c, vr, 1, (fmi2Real * 1)(float(value)))
+            return self.inst.set_boolean(vr, [1 if value else 0])
+        return self.inst.set_real(vr, (ctypes.c_double * 1)(float(value)))
 
     def get(self, *names):
-        vr = (fmi2ValueReference * len(names))(*[self.vars[n].valueReference for n in names])
-        out = (fmi2Real * len(names))()
-        st = self.f["fmi2GetReal"](self.c, vr, len(names), out)
+        vr = (binding.ValueReference * len(names))(*[self.vars[n].valueReference for n in names])
+        out = (ctypes.c_double * len(names))()
+        st = self.inst.get_real(vr, out)
         assert st == 0, st
         return list(out) if len(names) > 1 else out[0]
 
     def step(self, h: float) -> int:
-        st = self.f["fmi2DoStep"](self.c, self.t, h, 1)
+        st = self.inst.do_step(self.t, h)
         if st in (0, 1):   # fmi2Warning: the step was taken (a plausibility warning, hl_core.h)
             self.t += h
         return st
@@ -93,10 +84,11 @@ class RawFMU:
 
     def close(self):
         try:
-            self.fmu.terminate()
+            self.inst.terminate()
         except Exception:
             pass
-        self.fmu.freeInstance()
+        self.inst.free_instance()
+        self.inst.unload()
         shutil.rmtree(self.dir, ignore_errors=True)
 
 

@@ -13,11 +13,12 @@ LAYERS = [
     (0, ("hydroleg.fmus.paths", "hydroleg.fmus.toolchain")),
     (1, ("hydroleg.fmus", "hydroleg.components")),
     (2, ("hydroleg.ssp.archive", "hydroleg.ssp.reader", "hydroleg.ssp.packing", "hydroleg.ssp.names")),
-    (3, ("hydroleg.ssp.masters", "hydroleg.ssp.master", "hydroleg.ssp.kernel", "hydroleg.ssp.recorder")),
-    (4, ("hydroleg.ssp.references", "hydroleg.ssp.experiments", "hydroleg.ssp.tools", "hydroleg.ssp.bench",
+    (3, ("hydroleg.ssp.binding",)),
+    (4, ("hydroleg.ssp.masters", "hydroleg.ssp.master", "hydroleg.ssp.kernel", "hydroleg.ssp.recorder")),
+    (5, ("hydroleg.ssp.references", "hydroleg.ssp.experiments", "hydroleg.ssp.tools", "hydroleg.ssp.bench",
          "hydroleg.ssp.soak", "hydroleg.ssp.interop", "hydroleg.ssp.interop_ecco", "hydroleg.ssp.sweeps",
          "hydroleg.ssp.report")),
-    (5, ("hydroleg.ssp.cli",)),
+    (6, ("hydroleg.ssp.cli",)),
 ]
 PACKAGE_INITS = {"hydroleg.fmus": 0, "hydroleg.ssp": 2}   # the packages' own __init__ modules
 MAX_FUNCTION_LINES = 80

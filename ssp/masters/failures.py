@@ -14,10 +14,14 @@ import numpy as np
 
 from .. import kernel
 from ..recorder import Result
-from . import fmi
+from ..binding import ERROR, WARNING, function_name, status_name
 from .errors import CosimError
-from .fmi import status_name
 from .lifecycle import Unit
+
+
+def _name(u: Unit, key: str) -> str:
+    """The FMI name of the call ``key`` of the unit's version ("fmi2GetReal", "fmi3GetFloat64")."""
+    return function_name(key, u.version)
 
 
 def _with_log(msg: str, log) -> str:
@@ -33,20 +37,20 @@ class Failures:
 
     def fmi(self, u: Unit, function: str, status: int, t: float) -> CosimError:
         """``function`` returned ``status`` (above fmi2Warning) at ``t``."""
-        if status >= fmi.ERROR:
+        if status >= ERROR:
             u.failed_hard = True
         log = list(u.logs)
-        msg = _with_log(f"component {u.name!r}: {function} returned {status_name(status)} at t={t!r}", log)
+        msg = _with_log(f"component {u.name!r}: {function} returned {status_name(status, u.version)} at t={t!r}", log)
         return CosimError(msg, result=self.result(), component=u.name, function=function,
                           status=status, time=t, log=log)
 
     def check(self, u: Unit, function: str, status: int, t: float) -> None:
-        if status > fmi.WARNING:
+        if status > WARNING:
             raise self.fmi(u, function, status, t)
 
     def nonfinite(self, u: Unit, cname: str, value: float, t: float) -> CosimError:
         return CosimError(f"component {u.name!r}: output {u.name}.{cname} is {value!r} at t={t!r}",
-                          result=self.result(), component=u.name, function="fmi2GetReal",
+                          result=self.result(), component=u.name, function=_name(u, "get_real"),
                           status=None, time=t, log=list(u.logs))
 
     def kernel(self, fail: kernel.Fail, units: list[Unit], t: float, h: float,
@@ -72,6 +76,7 @@ class Failures:
                           result=self.result(), component=u.name)
 
     def instantiate(self, u: Unit, e: Exception, t: float) -> CosimError:
-        return CosimError(_with_log(f"component {u.name!r}: fmi2Instantiate failed: {e}", u.logs),
-                          result=self.result(), component=u.name, function="fmi2Instantiate",
+        fn = _name(u, "instantiate")
+        return CosimError(_with_log(f"component {u.name!r}: {fn} failed: {e}", u.logs),
+                          result=self.result(), component=u.name, function=fn,
                           time=t, log=list(u.logs))

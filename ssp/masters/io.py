@@ -1,20 +1,20 @@
 """The one path by which the masters (in Python) move values and step the FMUs: outputs into
-the signal array, the signal array into inputs, fmi2DoStep, and the FMU states of the
-rollback masters.  The C loop (ssp/kernel) makes the same calls in the same order."""
+the signal array, the signal array into inputs, doStep, and the FMU states of the rollback
+masters, through each unit's binding instance (ssp/binding).  The C loop (ssp/kernel) makes the
+same calls in the same order."""
 from __future__ import annotations
 
 import ctypes
 import math
 
 import numpy as np
-from fmpy.fmi2 import fmi2Boolean, fmi2FMUstate, fmi2Integer, fmi2Real, fmi2ValueReference
 
-from . import fmi
+from ..binding import BOOLEAN, REAL, WARNING, ValueReference, kind
 from .failures import Failures
-from .layout import REAL, Port, SignalLayout
+from .layout import Port, SignalLayout
 from .lifecycle import Unit
 
-_WARNING = fmi.WARNING
+_WARNING = WARNING
 
 
 class UnitIO:
@@ -27,9 +27,9 @@ class UnitIO:
         ``check_finite``: the adaptive master judges those itself)."""
         p = u.ports
         if p.n_real_out:
-            st = u.fn["fmi2GetReal"](u.handle, p.out_vr, p.n_real_out, p.out_ptr)
+            st = u.instance.get_real(p.out_vr, p.out_ptr, p.n_real_out)
             if st > _WARNING:
-                raise self.failures.fmi(u, "fmi2GetReal", st, t)
+                raise self.failures.fmi(u, u.instance.function_name("get_real"), st, t)
             if check_finite:
                 self.check_finite(u, t)
         if p.other_out_ports:
@@ -50,74 +50,75 @@ class UnitIO:
         if p.n_real_in:
             np.take(self.signals if source is None else source, p.in_idx if idx is None else idx,
                     out=p.in_buf, mode="clip")
-            st = u.fn["fmi2SetReal"](u.handle, p.in_vr, p.n_real_in, p.in_ptr)
+            st = u.instance.set_real(p.in_vr, p.in_ptr, p.n_real_in)
             if st > _WARNING:
-                raise self.failures.fmi(u, "fmi2SetReal", st, t)
+                raise self.failures.fmi(u, u.instance.function_name("set_real"), st, t)
         if p.other_in_ports:
             self.set_ports(u, t)
 
     def do_step(self, u: Unit, t: float, h: float) -> None:
-        st = u.fn["fmi2DoStep"](u.handle, t, h, 1)
+        st = u.instance.do_step(t, h)
         if st > _WARNING:
-            raise self.failures.fmi(u, "fmi2DoStep", st, t)
+            raise self.failures.fmi(u, u.instance.function_name("do_step"), st, t)
 
     # ----------------------------------------------------------- one value at a time
     def get_ports(self, u: Unit, ports: list[Port], t: float) -> None:
-        f, signals = u.fn, self.signals
+        inst, signals = u.instance, self.signals
         for port in ports:
             v = port.var
-            vr = (fmi2ValueReference * 1)(v.valueReference)
-            if v.type == REAL:
-                buf, fn = (fmi2Real * 1)(), "fmi2GetReal"
-            elif v.type == "Boolean":
-                buf, fn = (fmi2Boolean * 1)(), "fmi2GetBoolean"
+            vr = (ValueReference * 1)(v.valueReference)
+            k = kind(v.type)
+            if k == REAL:
+                buf, key = (ctypes.c_double * 1)(), "get_real"
+            elif k == BOOLEAN:
+                buf, key = (inst.BOOLEAN * 1)(), "get_boolean"
             else:
-                buf, fn = (fmi2Integer * 1)(), "fmi2GetInteger"
-            st = f[fn](u.handle, vr, 1, buf)
+                buf, key = (inst.INTEGER * 1)(), "get_integer"
+            st = getattr(inst, key)(vr, buf, 1)
             if st > _WARNING:
-                raise self.failures.fmi(u, fn, st, t)
+                raise self.failures.fmi(u, inst.function_name(key), st, t)
             val = float(buf[0])
             if not math.isfinite(val):
                 raise self.failures.nonfinite(u, port.name, val, t)
             signals[port.slot] = val
 
     def set_ports(self, u: Unit, t: float) -> None:
-        f, signals = u.fn, self.signals
+        inst, signals = u.instance, self.signals
         for port in u.ports.other_in_ports:
             v = port.var
             val = signals[port.source]
             signals[port.slot] = val
-            vr = (fmi2ValueReference * 1)(v.valueReference)
-            if v.type == "Boolean":
-                st, fn = f["fmi2SetBoolean"](u.handle, vr, 1, (fmi2Boolean * 1)(1 if val else 0)), "fmi2SetBoolean"
+            vr = (ValueReference * 1)(v.valueReference)
+            if kind(v.type) == BOOLEAN:
+                key, st = "set_boolean", inst.set_boolean(vr, [1 if val else 0])
             else:
-                st, fn = f["fmi2SetInteger"](u.handle, vr, 1, (fmi2Integer * 1)(int(val))), "fmi2SetInteger"
+                key, st = "set_integer", inst.set_integer(vr, [int(val)])
             if st > _WARNING:
-                raise self.failures.fmi(u, fn, st, t)
+                raise self.failures.fmi(u, inst.function_name(key), st, t)
 
 
 class SavedStates:
     """The FMU states at the start of a step, for the masters that roll back
-    (fmi2GetFMUstate / fmi2SetFMUstate / fmi2FreeFMUstate)."""
+    (get_state / set_state / free_state: fmi2GetFMUstate ..., fmi3GetFMUState ...)."""
 
     def __init__(self, units: list[Unit], failures: Failures):
         self.units = units
         self.failures = failures
-        self.states = [fmi2FMUstate() for _ in units]
+        self.states = [ctypes.c_void_p() for _ in units]
 
     def save(self, t: float) -> None:
         for u, st in zip(self.units, self.states):
-            rc = u.fn["fmi2GetFMUstate"](u.handle, ctypes.byref(st))
+            rc = u.instance.get_state(st)
             if rc > _WARNING:
-                raise self.failures.fmi(u, "fmi2GetFMUstate", rc, t)
+                raise self.failures.fmi(u, u.instance.function_name("get_state"), rc, t)
 
     def restore(self, t: float) -> None:
         for u, st in zip(self.units, self.states):
-            rc = u.fn["fmi2SetFMUstate"](u.handle, st)
+            rc = u.instance.set_state(st)
             if rc > _WARNING:
-                raise self.failures.fmi(u, "fmi2SetFMUstate", rc, t)
+                raise self.failures.fmi(u, u.instance.function_name("set_state"), rc, t)
 
     def free(self) -> None:
         for u, st in zip(self.units, self.states):
             if st:
-                u.fn["fmi2FreeFMUstate"](u.handle, ctypes.byref(st))
+                u.instance.free_state(st)

@@ -5,7 +5,7 @@
 Per FMU (in SSD order) the Real outputs are contiguous, then its Integer / Boolean outputs;
 the parameters and calculated parameters that feed inputs ("constant sources") follow; then
 per FMU its connected Real inputs, its other connected inputs and its unconnected inputs
-(recorded, never set).  fmi2GetReal / fmi2SetReal read and write the numpy memory directly.
+(recorded, never set).  get_real / set_real (ssp/binding) read and write the numpy memory directly.
 Gauss-Seidel feeds a delay line (org.hydroleg.delay-line) the value of the start of the
 step, as Jacobi does: a copy of the outputs at t after the signals ("held copy").
 """
@@ -18,14 +18,15 @@ from functools import cached_property
 from typing import TYPE_CHECKING
 
 import numpy as np
-from fmpy.fmi2 import fmi2ValueReference
+
+from ..binding import BOOLEAN, INTEGER, REAL, ValueReference
 
 if TYPE_CHECKING:
     from .lifecycle import Unit
     from .simulation import Simulation
 
-REAL = "Real"
-_SLOW_TYPES = ("Integer", "Enumeration", "Boolean")
+# the connectors' kinds (u.conn_types: ssp/binding/variables.py kind) moved one value at a time
+_SLOW_TYPES = (INTEGER, BOOLEAN)
 _RECORDED_KINDS = ("input", "output")
 
 
@@ -138,7 +139,7 @@ class SignalLayout:
         base, dptr = signals.ctypes.data, POINTER(c_double)
 
         def vr_array(cnames):
-            return (fmi2ValueReference * max(len(cnames), 1))(*[u.vars[c].valueReference for c in cnames])
+            return (ValueReference * max(len(cnames), 1))(*[u.vars[c].valueReference for c in cnames])
 
         def ports(cnames, fed=False):
             return [Port(c, u.vars[c], slot[(u.name, c)], slot[feeds[(u.name, c)]] if fed else None)

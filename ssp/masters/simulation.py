@@ -15,6 +15,7 @@ from fmpy import read_model_description
 from hydroleg.fmus.model_description import start_of_step_inputs
 
 from ..archive import open_ssp
+from ..binding import kind
 from ..names import closest, listing, unknown
 from ..reader import SSPError, System, component_path, read_ssd
 from ..recorder import Recorder, Result
@@ -122,7 +123,7 @@ class Simulation:
                     raise SSPError(f"component {comp.name!r}: cannot read modelDescription of "
                                    f"{comp.source}: {e}") from e
             md, start_of_step = md_cache[path]
-            if md.fmiVersion != "2.0":
+            if md.fmiVersion != "2.0" and not md.fmiVersion.startswith("3."):
                 raise SSPError(f"component {comp.name!r}: FMI version {md.fmiVersion} is not supported")
             if md.coSimulation is None:
                 raise SSPError(f"component {comp.name!r}: FMU does not support co-simulation")
@@ -196,8 +197,8 @@ class Simulation:
                 if v is None:
                     raise SSPError(f"component {u.name!r}: connector {c.name!r} is not a variable of "
                                    f"the FMU {u.comp.source}")
-                vtype = "Integer" if v.type == "Enumeration" else v.type
-                ctype = "Integer" if c.type == "Enumeration" else c.type
+                vtype = kind(v.type)   # Real (FMI 3: Float64), Integer (Int32, ...), Boolean, String
+                ctype = kind(c.type)
                 if ctype is not None and ctype != vtype:
                     raise SSPError(f"component {u.name!r}: connector {c.name!r} declared {c.type} "
                                    f"but the FMU variable is {v.type}")

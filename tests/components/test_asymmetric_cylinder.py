@@ -179,7 +179,7 @@ def test_bad_parameter_is_fmi2Error_naming_it(raw_fmu, name, value, rng):
     assert c.set(name, value) == FMI_ERROR
     msgs = [m for s, m in c.log if s == FMI_ERROR]
     assert msgs and name in msgs[-1] and rng in msgs[-1], c.log
-    assert c.f["fmi2ExitInitializationMode"](c.c) == FMI_ERROR
+    assert c.inst.exit_initialization_mode() == FMI_ERROR
     assert c.step(1e-3) == FMI_ERROR
 
 

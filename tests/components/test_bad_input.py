@@ -35,7 +35,7 @@ def test_out_of_range_parameter_is_fmi2Error_naming_variable_and_range(raw_fmu, 
     msgs = [m for s, m in f.log if s == FMI_ERROR]
     assert msgs and name in msgs[-1] and rng in msgs[-1], f.log
     # the instance is alive and keeps answering with fmi2Error (not Fatal, no crash)
-    assert f.f["fmi2ExitInitializationMode"](f.c) == FMI_ERROR
+    assert f.inst.exit_initialization_mode() == FMI_ERROR
     assert f.step(1e-3) == FMI_ERROR
 
 

@@ -106,7 +106,7 @@ def test_bad_parameter_is_fmi2Error_naming_it(raw_fmu, name, value, rng):
     assert f.set(name, value) == FMI_ERROR
     msg = [m for s, m in f.log if s == FMI_ERROR][-1]
     assert name in msg and rng in msg
-    assert f.f["fmi2ExitInitializationMode"](f.c) == FMI_ERROR
+    assert f.inst.exit_initialization_mode() == FMI_ERROR
 
 
 @pytest.mark.parametrize("inp", ["x1", "x2"])

@@ -15,7 +15,7 @@ def _initialised(raw_fmu, model, params, inputs):
     f = raw_fmu(model, params, init=False)
     for k, v in inputs.items():
         assert f.set(k, v) == 0
-    return f, f.f["fmi2ExitInitializationMode"](f.c)
+    return f, f.inst.exit_initialization_mode()
 
 
 @pytest.mark.parametrize("d_rod,F,x,v", [(0.010, 73.39, 0.03, 0.0), (0.010, -900.0, 0.05, 0.0),

@@ -382,7 +382,7 @@ def test_bad_parameter_is_fmi2Error_naming_it(raw_fmu, name, value, rng):
     assert f.set(name, value) == FMI_ERROR
     msgs = [m for s, m in f.log if s == FMI_ERROR]
     assert msgs and name in msgs[-1] and rng in msgs[-1], f.log
-    assert f.f["fmi2ExitInitializationMode"](f.c) == FMI_ERROR
+    assert f.inst.exit_initialization_mode() == FMI_ERROR
     assert f.step(1e-3) == FMI_ERROR
 
 

@@ -310,10 +310,10 @@ def test_exact_spool_half_step_from_the_cache_is_the_one_computed_afresh(raw_fmu
         v.run({"u": 3.0, "pA": 5e6, "pB": 4e6}, 0.01, 1e-3)   # same history: same state
     H = 3.7e-4
     st = ctypes.c_void_p()
-    assert a.f["fmi2GetFMUstate"](a.c, ctypes.byref(st)) == 0
+    assert a.inst.get_state(st) == 0
     assert a.step(H) == 0
-    assert a.f["fmi2SetFMUstate"](a.c, st) == 0
+    assert a.inst.set_state(st) == 0
     a.t -= H
     assert a.step(H / 2) == 0 and b.step(H / 2) == 0
     assert [float(x).hex() for x in a.get("xv", "qA", "qB")] == [float(x).hex() for x in b.get("xv", "qA", "qB")]
-    assert a.f["fmi2FreeFMUstate"](a.c, ctypes.byref(st)) == 0
+    assert a.inst.free_state(st) == 0

@@ -134,33 +134,30 @@ def test_c_core_matches_python_port_and_stiff_reference(raw_fmu):
 
 def test_fmu_state_restores_the_full_core_state(raw_fmu):
     hdu = raw_fmu("VariableLoadHDU")
-    f = hdu.f
+    f = hdu.inst
     hdu.run({"u": 0.7}, 0.03, 1e-3)
-    from fmpy.fmi2 import fmi2FMUstate
     import ctypes
-    state = fmi2FMUstate()
-    assert f["fmi2GetFMUstate"](hdu.c, ctypes.byref(state)) == 0
+    state = ctypes.c_void_p()
+    assert f.get_state(state) == 0
     t0 = hdu.t
     first = hdu.run({"u": -0.4}, 0.02, 1e-3, record=OUT)
-    assert f["fmi2SetFMUstate"](hdu.c, state) == 0
+    assert f.set_state(state) == 0
     hdu.t = t0
     hdu.set("u", -0.4)
     second = hdu.run({}, 0.02, 1e-3, record=OUT)
     assert np.array_equal(first, second)  # bitwise: integrator memory is part of the state
     # serialised state round trip
-    size = ctypes.c_size_t()
-    assert f["fmi2SerializedFMUstateSize"](hdu.c, state, ctypes.byref(size)) == 0
-    buf = (ctypes.c_char * size.value)()
-    assert f["fmi2SerializeFMUstate"](hdu.c, state, buf, size) == 0
-    state2 = fmi2FMUstate()
-    assert f["fmi2DeSerializeFMUstate"](hdu.c, buf, size, ctypes.byref(state2)) == 0
-    assert f["fmi2SetFMUstate"](hdu.c, state2) == 0
+    st, blob = f.serialize_state(state)
+    assert st == 0 and blob
+    state2 = ctypes.c_void_p()
+    assert f.deserialize_state(blob, state2) == 0
+    assert f.set_state(state2) == 0
     hdu.t = t0
     hdu.set("u", -0.4)
     third = hdu.run({}, 0.02, 1e-3, record=OUT)
     assert np.array_equal(first, third)
-    f["fmi2FreeFMUstate"](hdu.c, ctypes.byref(state))
-    f["fmi2FreeFMUstate"](hdu.c, ctypes.byref(state2))
+    f.free_state(state)
+    f.free_state(state2)
 
 
 def test_step_series_equals_single_steps():

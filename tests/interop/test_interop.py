@@ -77,12 +77,11 @@ def test_fmus_of_different_versions_run_their_own_code(tmp_path, raw_fmu):
 def test_reset_returns_to_start_values(raw_fmu):
     f = raw_fmu("VariableLoadHDU", {"K0": 2e6})
     first = f.run({"u": 0.5}, 0.05, 1e-3, record=("F_out", "p1"))
-    assert f.f["fmi2Reset"](f.c) == 0
+    assert f.inst.reset() == 0
     assert f.get("K0") == pytest.approx(1e6)                  # the table's start value again
-    assert f.f["fmi2SetupExperiment"](f.c, 0, 0.0, 0.0, 0, 0.0) == 0
-    assert f.f["fmi2EnterInitializationMode"](f.c) == 0
+    assert f.inst.enter_initialization_mode(0.0) == 0         # fmi2SetupExperiment + fmi2EnterInitializationMode
     assert f.set("K0", 2e6) == 0
-    assert f.f["fmi2ExitInitializationMode"](f.c) == 0
+    assert f.inst.exit_initialization_mode() == 0
     f.t = 0.0
     second = f.run({"u": 0.5}, 0.05, 1e-3, record=("F_out", "p1"))
     assert np.array_equal(first, second)
@@ -91,10 +90,9 @@ def test_reset_returns_to_start_values(raw_fmu):
 def test_reset_clears_an_error(raw_fmu):
     f = raw_fmu("VariableLoadHDU", {"Ap": -1.0})
     assert f.status == 3
-    assert f.f["fmi2Reset"](f.c) == 0
-    assert f.f["fmi2SetupExperiment"](f.c, 0, 0.0, 0.0, 0, 0.0) == 0
-    assert f.f["fmi2EnterInitializationMode"](f.c) == 0
-    assert f.f["fmi2ExitInitializationMode"](f.c) == 0
+    assert f.inst.reset() == 0
+    assert f.inst.enter_initialization_mode(0.0) == 0
+    assert f.inst.exit_initialization_mode() == 0
     assert f.step(1e-3) == 0
 
 
@@ -165,7 +163,8 @@ def test_libcosim_runs_our_archives_unchanged(tmp_path, name):
 
 def test_fmpy_logs_after_our_master_ran_in_the_same_process(tmp_path):
     """fmpy's logger proxy holds one Python logger per process: ours must not dangle there after a
-    run (it did: the next fmpy.simulate_fmu crashed the process in its first log message)."""
+    run (it did: the next fmpy.simulate_fmu crashed the process in its first log message; our
+    binding's loggers are per instance now, and never touch fmpy's)."""
     script = tmp_path / "after.py"
     script.write_text(
         "import fmpy\n"
@@ -181,7 +180,7 @@ def test_fmpy_logs_after_our_master_ran_in_the_same_process(tmp_path):
         "print('alive')\n")
     p = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300)
     assert p.returncode == 0 and "alive" in p.stdout, (p.returncode, p.stdout[-1000:], p.stderr[-1000:])
-    assert p.stdout.count("refused:") == 2 and "outside its valid range" in p.stdout + p.stderr
+    assert p.stdout.count("refused:") == len(packing.BUILDS) and "outside its valid range" in p.stdout + p.stderr
 
 
 def test_libcosim_ecco_runs_leg_position_with_its_rod_bonds(tmp_path):

@@ -62,19 +62,18 @@ def test_parameters_after_initialisation_still_refused_beside_the_fast_path(raw_
 def test_fmu_state_round_trip_through_both_paths(raw_fmu):
     """Get the state after fast-path steps, restore it, step again: identical outputs."""
     import ctypes
-    from fmpy.fmi2 import fmi2FMUstate
     f = raw_fmu("VariableLoadHDU")
     f.run({"u": 0.3}, 0.01, 1e-4)
-    st = fmi2FMUstate()
-    assert f.f["fmi2GetFMUstate"](f.c, ctypes.byref(st)) == 0
+    st = ctypes.c_void_p()
+    assert f.inst.get_state(st) == 0
     t0 = f.t
     f.run({"u": -0.2}, 0.005, 1e-4)
     first = f.get("F_out", "p1", "xv")
-    assert f.f["fmi2SetFMUstate"](f.c, st) == 0
+    assert f.inst.set_state(st) == 0
     f.t = t0
     f.run({"u": -0.2}, 0.005, 1e-4)
     assert f.get("F_out", "p1", "xv") == first
-    f.f["fmi2FreeFMUstate"](f.c, ctypes.byref(st))
+    f.inst.free_state(st)
 
 
 @pytest.fixture
@@ -276,23 +275,20 @@ def test_rollback_masters_are_bit_identical_with_the_state_in_c(request, master)
 
 def test_state_copy_is_refused_after_reset_and_bad_bytes_are_refused(raw_fmu):
     import ctypes
-    from fmpy.fmi2 import fmi2FMUstate
     f = raw_fmu("AsymmetricCylinder")
     f.run({"qA": 1e-6}, 0.002, 1e-4)
-    st = fmi2FMUstate()
-    assert f.f["fmi2GetFMUstate"](f.c, ctypes.byref(st)) == 0
+    st = ctypes.c_void_p()
+    assert f.inst.get_state(st) == 0
     # serialized: a copy of the buffers and the core state; a truncated copy is an error, no crash
-    size = ctypes.c_size_t()
-    assert f.f["fmi2SerializedFMUstateSize"](f.c, st, ctypes.byref(size)) == 0
-    buf = (ctypes.c_char * size.value)()
-    assert f.f["fmi2SerializeFMUstate"](f.c, st, buf, size) == 0
-    st2 = fmi2FMUstate()
-    assert f.f["fmi2DeSerializeFMUstate"](f.c, buf, size.value - 8, ctypes.byref(st2)) == FMI_ERROR
+    rc, blob = f.inst.serialize_state(st)
+    assert rc == 0 and blob
+    st2 = ctypes.c_void_p()
+    assert f.inst.deserialize_state(blob[:-8], st2) == FMI_ERROR
     assert any("malformed state" in m for s, m in f.log if s == FMI_ERROR), f.log
-    assert f.f["fmi2Reset"](f.c) == 0
-    assert f.f["fmi2SetFMUstate"](f.c, st) == FMI_ERROR
+    assert f.inst.reset() == 0
+    assert f.inst.set_state(st) == FMI_ERROR
     assert any("cannot be restored after fmi2Reset" in m for s, m in f.log if s == FMI_ERROR), f.log
-    assert f.f["fmi2FreeFMUstate"](f.c, ctypes.byref(st)) == 0 and not st
+    assert f.inst.free_state(st) == 0 and not st
 
 
 # -- issue 32 item 3: the fast path never steps a core the slave rebuilt ---------------

@@ -182,14 +182,14 @@ def _adaptive_error_three_ways(coupled, monkeypatch, parameters=None, fail_do_st
     out, initialize = [], adaptive.Adaptive.initialize
 
     def failing(self, t0):   # s1's fmi2DoStep through a wrapper, for C and Python alike
-        fn, calls = self.ex.units[0].fn, [0]
-        real = fn["fmi2DoStep"]
+        fns, calls = self.ex.units[0].instance.functions, [0]   # the binding's table (its pointers too)
+        real = fns["do_step"]
 
         def do_step(c, t, h, new_step):
             calls[0] += 1
             return 3 if calls[0] == fail_do_step else real(c, t, h, new_step)
-        fn["fmi2DoStep"] = self._failing = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double,
-                                                            ctypes.c_double, ctypes.c_int)(do_step)
+        fns["do_step"] = self._failing = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double,
+                                                          ctypes.c_double, ctypes.c_int)(do_step)
         initialize(self, t0)
     if fail_do_step:
         monkeypatch.setattr(adaptive.Adaptive, "initialize", failing)
@@ -433,51 +433,61 @@ def test_stiff_spring_jacobi_blows_up_iterative_and_adaptive_do_not(spring):
 # ------------------------------------------------------------------ rollback
 
 def _raw_roundtrip(fmu_path, inputs, params, h, n=5):
-    """get state, step n times, set state, step n times again: identical outputs."""
+    """get state, step n times, set state, step n times again (through the binding the masters
+    use): identical outputs."""
+    import ctypes
     import shutil
-    from ctypes import byref
 
     from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave, fmi2FMUstate
+    from hydroleg.ssp import binding
 
     md = read_model_description(str(fmu_path))
     d = extract(str(fmu_path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+
+    def one(name):
+        return (binding.ValueReference * 1)(vr[name])
+
+    def real(x):
+        return (ctypes.c_double * 1)(x)
     try:
-        fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
-                        instanceName="rt")
-        fmu.instantiate()
-        fmu.setupExperiment(startTime=0.0)
-        fmu.enterInitializationMode()
-        vr = {v.name: v.valueReference for v in md.modelVariables}
+        inst = binding.load(d, md, "rt")
+        assert inst.instantiate() == 0
+        assert inst.enter_initialization_mode(0.0) == 0
         for k, v in params.items():
-            fmu.setReal([vr[k]], [v])
-        fmu.exitInitializationMode()
+            assert inst.set_real(one(k), real(v)) == 0
+        assert inst.exit_initialization_mode() == 0
         outs = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+        out_vr = (binding.ValueReference * len(outs))(*[vr[o] for o in outs])
         t = 0.0
         for k, v in inputs.items():
-            fmu.setReal([vr[k]], [v])
+            inst.set_real(one(k), real(v))
         for _ in range(3):       # leave the initial point
-            fmu.doStep(t, h)
+            assert inst.do_step(t, h) == 0
             t += h
-        state = fmu.getFMUstate()
+        state = ctypes.c_void_p()
+        assert inst.get_state(state) == 0
         t_saved = t
 
         def run(t):
             rows = []
             for i in range(n):
                 for k, v in inputs.items():
-                    fmu.setReal([vr[k]], [v * (1 + 0.1 * i)])
-                fmu.doStep(t, h)
+                    inst.set_real(one(k), real(v * (1 + 0.1 * i)))
+                assert inst.do_step(t, h) == 0
                 t += h
-                rows.append(fmu.getReal([vr[o] for o in outs]))
+                buf = (ctypes.c_double * len(outs))()
+                assert inst.get_real(out_vr, buf) == 0
+                rows.append(list(buf))
             return np.array(rows)
 
         first = run(t_saved)
-        fmu.setFMUstate(state)
+        assert inst.set_state(state) == 0
         second = run(t_saved)
-        fmu.freeFMUstate(state)
-        fmu.terminate()
-        fmu.freeInstance()
+        assert inst.free_state(state) == 0 and not state
+        inst.terminate()
+        inst.free_instance()
+        inst.unload()
         return outs, first, second
     finally:
         shutil.rmtree(d, ignore_errors=True)
