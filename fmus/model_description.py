@@ -117,7 +117,8 @@ def log_categories() -> ET.Element:
     return el
 
 
-# FMI 2.0 VendorAnnotations of ours: <Tool name="org.hydroleg"><StartOfStepInputs names="a b"/>
+# Annotations of ours, FMI 2.0: <VendorAnnotations><Tool name="org.hydroleg"><StartOfStepInputs names="a b"/>;
+# FMI 3.0: <Annotations><Annotation type="org.hydroleg"><StartOfStepInputs names="a b"/>
 VENDOR = "org.hydroleg"
 
 
@@ -131,9 +132,19 @@ def vendor_annotations(table: tbl.Table) -> ET.Element | None:
     return va
 
 
+def fmi3_annotations(table: tbl.Table) -> ET.Element | None:
+    """The FMI 3.0 <Annotations> of a table (its start-of-step inputs, as vendor_annotations), or None."""
+    names = table.start_of_step_inputs
+    if not names:
+        return None
+    an = ET.Element("Annotations")
+    ET.SubElement(ET.SubElement(an, "Annotation", type=VENDOR), "StartOfStepInputs", names=" ".join(names))
+    return an
+
+
 def start_of_step_inputs(fmu: str | Path) -> frozenset[str]:
     """The start-of-step inputs an FMU (.fmu archive or extracted folder) declares in its
-    modelDescription's VendorAnnotations (none for FMUs not built here)."""
+    modelDescription's VendorAnnotations (FMI 3.0: Annotations; none for FMUs not built here)."""
     fmu = Path(fmu)
     if fmu.is_dir():
         data = (fmu / "modelDescription.xml").read_bytes()
@@ -142,8 +153,10 @@ def start_of_step_inputs(fmu: str | Path) -> frozenset[str]:
             data = z.read("modelDescription.xml")
     root = ET.fromstring(data)
     names: set[str] = set()
-    for tool in root.iterfind("VendorAnnotations/Tool"):
-        if tool.get("name") == VENDOR:
+    tools = [(t, t.get("name")) for t in root.iterfind("VendorAnnotations/Tool")] + \
+        [(a, a.get("type")) for a in root.iterfind("Annotations/Annotation")]   # FMI 2.0, FMI 3.0
+    for tool, name in tools:
+        if name == VENDOR:
             for el in tool.iterfind("StartOfStepInputs"):
                 names.update((el.get("names") or "").split())
     return frozenset(names)

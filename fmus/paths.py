@@ -12,7 +12,7 @@ Build output (written, never inside site-packages):
                  ${XDG_CACHE_HOME:-~/.cache}/hydroleg/<version>
   FMU_DIR        BUILD/fmus/<Model>.fmu      (pythonfmu FMUs)
   SSP_DIR        BUILD/ssp/<system>.ssp
-  NATIVE_DIR     BUILD/native/{fmi2,fmi3,ssp}
+  NATIVE_DIR     BUILD/native/{fmi2,fmi3,ssp,ssp-fmi3}
   CORES_DIR      BUILD/cores/<Model>/        (cores compiled for references, benches, tests)
   KERNEL_DIR     BUILD/kernel/               (the master's C hot loop)
   BINDING_DIR    BUILD/binding/              (the FMI binding's C logger, ssp/binding/hl_logger.c)

@@ -2,7 +2,7 @@
 
   hydroleg list
   hydroleg build
-  hydroleg run NAME|all [--out DIR] [--master M] [--step H] [--fmus pythonfmu|native]
+  hydroleg run NAME|all [--out DIR] [--master M] [--step H] [--fmus pythonfmu|native|native-fmi3]
                         [--full] [--scheduler tcp://HOST:PORT]
                         [--rtol R --atol A --min-step H0 --max-step H1]
   hydroleg simulate SYSTEM.ssp --stop T --step H [--master M] [--out results.csv]
@@ -24,6 +24,7 @@ import sys
 from pathlib import Path
 
 from .masters import MASTERS, MODES   # the one registry (light: no numpy / fmpy)
+from .packing import BUILDS          # the FMU builds (--fmus)
 
 
 def _experiments():
@@ -478,7 +479,7 @@ def main(argv=None) -> int:
                    help="co-simulation master (default: the experiment's own, see README)")
     r.add_argument("--step", type=float, default=None,
                    help="communication step [s] (default: the experiment's own, see README)")
-    r.add_argument("--fmus", choices=("pythonfmu", "native"), default="pythonfmu",
+    r.add_argument("--fmus", choices=BUILDS, default="pythonfmu",
                    help="which build of the FMUs the systems use (default pythonfmu; native: plain C, build/native/ssp)")
     r.add_argument("--full", action="store_true", help="the sweep studies (sweep-*) at their full size, for a cluster")
     r.add_argument("--scheduler", default=None,
@@ -493,7 +494,7 @@ def main(argv=None) -> int:
                    help="co-simulation master (default: the system's, printed in the first line)")
     s.add_argument("--out", default=None, help="CSV file for the recorded connectors")
     s.add_argument("--param", action="append", help="component.variable=value (after the SSP's bindings)")
-    s.add_argument("--fmus", choices=("pythonfmu", "native"), default="pythonfmu",
+    s.add_argument("--fmus", choices=BUILDS, default="pythonfmu",
                    help="with a system name: which build's archive (default pythonfmu)")
     s.add_argument("--multiplier", action="append",
                    help="component=N for --master multirate (overrides the SSD's org.hydroleg.multirate annotation)")
@@ -520,7 +521,7 @@ def main(argv=None) -> int:
     w.add_argument("--scheduler", default=None, help="tcp://HOST:PORT of an existing dask.distributed cluster")
     w.add_argument("--out", default="out/sweep", help="folder for cases.parquet, cases.csv, summary.json, plots")
     w.add_argument("--resume", action="store_true", help="skip the cases already in --out")
-    w.add_argument("--fmus", choices=("pythonfmu", "native"), default="pythonfmu",
+    w.add_argument("--fmus", choices=BUILDS, default="pythonfmu",
                    help="with a system name: which build's archive (default pythonfmu)")
     _add_tolerance_options(w)
     w.set_defaults(fn=cmd_sweep)

@@ -14,11 +14,12 @@ from hydroleg.fmus.paths import FMU_DIR, NATIVE_DIR, SSP_DIR, SYSTEMS as SOURCES
 
 _SOURCE = re.compile(r'source="resources/([^"]+)"')
 
-# The two builds of every FMU: pythonfmu (build/fmus, build/ssp) and native, plain C, no
-# Python needed by the importer (build/native/fmi2, build/native/ssp): the same SSD and SSV.
-BUILDS = ("pythonfmu", "native")
-_FMU_DIRS = {"pythonfmu": FMU_DIR, "native": NATIVE_DIR / "fmi2"}
-_SSP_DIRS = {"pythonfmu": SSP_DIR, "native": NATIVE_DIR / "ssp"}
+# The builds of every FMU: pythonfmu (build/fmus, build/ssp) and native, plain C, no Python
+# needed by the importer, as FMI 2.0 (build/native/fmi2, build/native/ssp) and as FMI 3.0
+# (build/native/fmi3, build/native/ssp-fmi3): the same SSD and SSV.
+BUILDS = ("pythonfmu", "native", "native-fmi3")
+_FMU_DIRS = {"pythonfmu": FMU_DIR, "native": NATIVE_DIR / "fmi2", "native-fmi3": NATIVE_DIR / "fmi3"}
+_SSP_DIRS = {"pythonfmu": SSP_DIR, "native": NATIVE_DIR / "ssp", "native-fmi3": NATIVE_DIR / "ssp-fmi3"}
 
 
 def _check(build: str) -> str:
@@ -102,7 +103,7 @@ def pack_all(build: str = "pythonfmu") -> list[Path]:
 
 
 def build_everything(quiet: bool = False) -> None:
-    """Both builds of every FMU, then every SSP archive of each (`hydroleg build`, `make build`).
+    """Every build of every FMU, then every SSP archive of each (`hydroleg build`, `make build`).
 
     The native FMUs carry a binary for every platform whose cross compiler is present
     (hydroleg.fmus.native.shippable_platforms: with its emulator, so that the tests run it)."""
@@ -115,7 +116,7 @@ def build_everything(quiet: bool = False) -> None:
     plats = native.shippable_platforms()
     for p in native.build_all(plats):
         say(f"built {p}")
-    for p in pack_all("native"):
+    for p in pack_all("native") + pack_all("native-fmi3"):
         say(f"packed {p}")
     say(f"native platforms: {', '.join(plats)}")
 
