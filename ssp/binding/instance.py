@@ -17,6 +17,7 @@ or any sequence of Python values.
 from __future__ import annotations
 
 import ctypes
+import os
 from ctypes import POINTER, c_bool, c_char_p, c_double, c_int, c_int32, c_size_t, c_uint32, c_void_p
 from pathlib import Path
 from typing import Callable
@@ -96,14 +97,14 @@ class Instance:
     def __init__(self, library: Library, version: int, token: str, name: str, resources: Path,
                  logger: Logger | None = None):
         self.library, self.version, self.name = library, version, name
-        self.token, self.resources = token, Path(resources)
+        self.token, self.resources = token, Path(resources).resolve()
         self.logger = logger
         self.handle = 0                      # the fmi2Component / fmi3Instance, 0 before instantiate
         self.functions: dict[str, object] = {}
         for key, (n2, n3, restype, a2, a3, required) in _FUNCTIONS.items():
-            name_ = n2 if version == 2 else n3
-            if name_ is not None:
-                f = library.function(name_, restype, a2 if version == 2 else a3, required)
+            fname = n2 if version == 2 else n3
+            if fname is not None:
+                f = library.function(fname, restype, a2 if version == 2 else a3, required)
                 if f is not None:
                     self.functions[key] = f
         self._callbacks = None               # kept alive while the FMU may call them
@@ -230,10 +231,11 @@ class Fmi2Instance(Instance):
 
     def instantiate(self, visible: bool = False, logging_on: bool = False) -> int:
         """fmi2Instantiate as co-simulation; OK, or fmi2Error when it returned NULL."""
-        self._callbacks = Fmi2Callbacks(self._log)
+        if self._callbacks is None:   # (once: an instance freed and instantiated again keeps them)
+            self._callbacks = Fmi2Callbacks(self._log)
+            self._location = self.resources.as_uri().encode("utf-8")
         self._name_b, self._token_b = self.name.encode("utf-8"), self.token.encode("utf-8")
-        self._uri_b = self.resources.resolve().as_uri().encode("utf-8")
-        self.handle = self._fn("instantiate")(self._name_b, _CO_SIMULATION, self._token_b, self._uri_b,
+        self.handle = self._fn("instantiate")(self._name_b, _CO_SIMULATION, self._token_b, self._location,
                                               self._callbacks.pointer(), int(visible), int(logging_on)) or 0
         return OK if self.handle else ERROR
 
@@ -290,10 +292,11 @@ class Fmi3Instance(Instance):
     def instantiate(self, visible: bool = False, logging_on: bool = False) -> int:
         """fmi3InstantiateCoSimulation (no event mode, no early return); OK, or fmi3Error when it
         returned NULL."""
-        self._callbacks = Fmi3Logger(self.name, self._log)
+        if self._callbacks is None:
+            self._callbacks = Fmi3Logger(self.name, self._log)
+            self._location = (str(self.resources) + os.sep).encode("utf-8")
         self._name_b, self._token_b = self.name.encode("utf-8"), self.token.encode("utf-8")
-        self._path_b = (str(self.resources.resolve()) + "/").encode("utf-8")
-        self.handle = self._fn("instantiate")(self._name_b, self._token_b, self._path_b, visible, logging_on,
+        self.handle = self._fn("instantiate")(self._name_b, self._token_b, self._location, visible, logging_on,
                                               False, False, None, 0, None, self._callbacks.callback, None) or 0
         return OK if self.handle else ERROR
 
