@@ -480,7 +480,8 @@ def main(argv=None) -> int:
     r.add_argument("--step", type=float, default=None,
                    help="communication step [s] (default: the experiment's own, see README)")
     r.add_argument("--fmus", choices=BUILDS, default="pythonfmu",
-                   help="which build of the FMUs the systems use (default pythonfmu; native: plain C, build/native/ssp)")
+                   help="which build of the FMUs the systems use (default pythonfmu; native: plain C FMI 2.0, "
+                        "build/native/ssp; native-fmi3: the same as FMI 3.0, build/native/ssp-fmi3)")
     r.add_argument("--full", action="store_true", help="the sweep studies (sweep-*) at their full size, for a cluster")
     r.add_argument("--scheduler", default=None,
                    help="tcp://HOST:PORT: the sweep studies run on this dask cluster (default: a LocalCluster)")
