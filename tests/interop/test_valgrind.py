@@ -4,7 +4,7 @@ valgrind_driver.py: item 3's call sequence, the lease's life-cycle calls, leg-su
 (12 pythonfmu FMUs) through `hydroleg simulate` with the C master kernel and the shim's fast
 path, hdu-step with the iterative master (FMU states in C), then a normal interpreter exit.
 Any invalid read or write, invalid free or use of an uninitialised value whose culprit is
-our code (the shim, pythonfmu's library we ship, the C cores, the C kernel:
+our code (the shim, pythonfmu's library we ship, the C cores, the C kernel, the binding's logger:
 valgrind_helpers.OURS) fails. Before the fixes: 44 errors in hl_step after item 3's
 SetFMUstate, and one invalid read in finalizePythonInterpreter at exit per pythonfmu library
 (12). Also the pythonfmu FMUs in the plain C host (tests/interop/native/host.c), where the

@@ -18,7 +18,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 SUPP = Path("/usr/lib/valgrind/python3.supp")
-OURS = re.compile(r"/binaries/linux64/[^/]+\.so$|_core_[0-9a-f]+\.so$|hl_master_[0-9a-f]+\.so$")
+OURS = re.compile(r"/binaries/linux64/[^/]+\.so$|_core_[0-9a-f]+\.so$|hl_master_[0-9a-f]+\.so$|hl_logger_[0-9a-f]+\.so$")
 PASS_THROUGH = re.compile(r"vgpreload_|/libc\.so")
 # memory errors and uses of undefined values (memcheck's kinds)
 KINDS = ("InvalidRead", "InvalidWrite", "InvalidFree", "MismatchedFree", "UninitCondition",
