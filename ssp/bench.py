@@ -32,6 +32,7 @@ its default master Gauss-Seidel, 1 kHz communication step, 10 s simulated):
 """
 from __future__ import annotations
 
+import ctypes
 import json
 import math
 import os
@@ -164,7 +165,9 @@ def time_fmi_calls(r, n_steps: int = 5000, from_c: bool = True) -> dict:
             return (time.perf_counter() - t0) / n_steps
 
         def once_c():   # as the C hot loop makes them
-            return kernel.time_unit(fmu, ivr, ival, ovr, oval, data if ins else np.zeros((0, 0)), n_steps, STEP)
+            fmi = (fmu.component, 2, {k: ctypes.cast(f[n], ctypes.c_void_p).value for k, n in
+                                      (("set_real", "fmi2SetReal"), ("do_step", "fmi2DoStep"), ("get_real", "fmi2GetReal"))})
+            return kernel.time_unit(fmi, ivr, ival, ovr, oval, data if ins else np.zeros((0, 0)), n_steps, STEP)
         per[model] = best_of(once_c if from_c else once)
         fmu.terminate()
         fmu.freeInstance()
@@ -320,7 +323,7 @@ def _replay_once(sim: Simulation, r, step: float) -> dict:
                       else np.zeros((0, 0)))
             in_buf = (ctypes.c_double * max(p.n_real_in, 1))()
             out_buf = (ctypes.c_double * p.n_real_out)()
-            per[u.name] = kernel.time_unit(u.fmu, p.in_vr, in_buf, p.out_vr, out_buf, series, n, step)
+            per[u.name] = kernel.time_unit(kernel.fmi_of(u), p.in_vr, in_buf, p.out_vr, out_buf, series, n, step)
     finally:
         lifecycle.free_all(sim.units)
     return per
@@ -465,7 +468,7 @@ def main(out: Path) -> int:
     c_src_s = time_core_steps(lambda: _core("SignalSource", src_params)[0], np.zeros((n, 0)), STEP)
     c_total = c_hdu_s + c_ctl_s + c_src_s
     py_s, c_first_s = python_vs_c_hdu(hdu_params, t_hdu, u_hdu)
-    from_c = kernel.library() is not None
+    from_c = True   # the masters step in C (ssp/kernel)
     fmi = time_fmi_calls(r, from_c=from_c)
     fmi_total = sum(fmi.values())
     # the same run with the hot loop in Python, and with every FMI call in Python as well

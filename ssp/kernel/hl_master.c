@@ -15,75 +15,153 @@
  * macro step (hl_iterate_step) and the adaptive master's communication interval
  * (hl_adaptive_step, Gauss-Seidel or Jacobi passes), over the same Gauss-Seidel / Jacobi pass code.
  */
+/*
+ * hl_master.c -- the masters' stepping, the one implementation of each (ssp/masters: the Python
+ * side sets them up, wires the signals and reports; the numbers are made here).
+ *
+ * hl_master_run: the fixed-step masters (Jacobi, Gauss-Seidel, multirate): per FMU, gather its
+ * inputs from the signal array (Real ones in one fmiSetReal / fmi3SetFloat64, Integer / Boolean
+ * ones one at a time), step it, publish its outputs into the signal array; check every Real
+ * output for NaN/Inf; copy a row of the recorded signals every `every` steps.  Gauss-Seidel with
+ * delay lines: the outputs are copied to signals[hold_off ..] at the start of each step and the
+ * delay-line inputs read that copy (their value at t, as in Jacobi).  hl_iterate_step: the
+ * iterative master's macro step (rollback, passes, IQN-ILS); hl_adaptive_step / hl_adaptive_run:
+ * the adaptive master's communication interval (step doubling, rollback, the step controller).
+ * Stops at the first FMI status above Warning or the first non-finite output and says where
+ * (hl_fail); ssp/masters/failures.py turns that into a CosimError.  The structures and
+ * constants are in hl_master.h, the one source of the Python side too (ssp/kernel/cdecl.py).
+ * Pure C, no globals, no Python, no FMI headers: the FMI functions come as pointers
+ * (hl_unit, ssp/binding), called with the signatures of the unit's FMI version.
+ * Built with -ffp-contract=off: the test oracle (tests/masters/oracle.py) gives the same bits.
+ */
+#include "hl_master.h"
+
 #include <math.h>
-#include <stddef.h>
+#include <stdbool.h>
+#include <stdint.h>
 #include <string.h>
 
-typedef int (*hl_set_real)(void *c, const unsigned *vr, size_t n, const double *v);
-typedef int (*hl_do_step)(void *c, double t, double h, int new_step);
-typedef int (*hl_get_real)(void *c, const unsigned *vr, size_t n, double *v);
-typedef int (*hl_get_state)(void *c, void **state);   /* fmi2GetFMUstate  */
-typedef int (*hl_set_state)(void *c, void *state);    /* fmi2SetFMUstate  */
-typedef int (*hl_free_state)(void *c, void **state);  /* fmi2FreeFMUstate */
+typedef int (*fmi2_set_real)(void *c, const unsigned *vr, size_t n, const double *v);
+typedef int (*fmi2_get_real)(void *c, const unsigned *vr, size_t n, double *v);
+typedef int (*fmi2_do_step)(void *c, double t, double h, int no_set_state_prior);
+typedef int (*fmi2_set_int)(void *c, const unsigned *vr, size_t n, const int *v);
+typedef int (*fmi2_get_int)(void *c, const unsigned *vr, size_t n, int *v);
+typedef int (*fmi3_set_f64)(void *c, const unsigned *vr, size_t n, const double *v, size_t nv);
+typedef int (*fmi3_get_f64)(void *c, const unsigned *vr, size_t n, double *v, size_t nv);
+typedef int (*fmi3_do_step)(void *c, double t, double h, bool no_set_state_prior, bool *event_needed,
+                            bool *terminate, bool *early_return, double *last_successful);
+typedef int (*fmi3_set_i32)(void *c, const unsigned *vr, size_t n, const int32_t *v, size_t nv);
+typedef int (*fmi3_get_i32)(void *c, const unsigned *vr, size_t n, int32_t *v, size_t nv);
+typedef int (*fmi3_set_bool)(void *c, const unsigned *vr, size_t n, const bool *v, size_t nv);
+typedef int (*fmi3_get_bool)(void *c, const unsigned *vr, size_t n, bool *v, size_t nv);
+/* the FMU state calls have the same shape in FMI 2 and 3 */
+typedef int (*hl_get_state)(void *c, void **state);
+typedef int (*hl_set_state)(void *c, void *state);
+typedef int (*hl_free_state)(void *c, void **state);
 
-typedef struct {
-    void *c;
-    hl_set_real set_real;
-    hl_do_step do_step;
-    hl_get_real get_real;
-    long n_in;
-    const unsigned *in_vr;
-    const long *in_idx;    /* signal slots feeding each input */
-    double *in_buf;        /* the inputs' own slots in the signal array */
-    long n_out;
-    const unsigned *out_vr;
-    double *out_buf;       /* the outputs' slots in the signal array */
-    long mult;             /* multirate: steps every mult-th point over mult * h */
-    hl_get_state get_state;    /* the iterative master's rollback (hl_iterate_step) */
-    hl_set_state set_state;
-    hl_free_state free_state;
-} hl_unit;
-
-typedef struct {
-    long unit;             /* index into the unit array, -1: none           */
-    int function;          /* enum hl_fail_function                          */
-    int status;
-    long k;                /* step index                                     */
-    long slot;             /* for 4: index of the output within the unit     */
-} hl_fail;
-
-/* where a run stopped (ssp/kernel/__init__.py: FAIL_SET_REAL ...) */
-enum hl_fail_function { FAIL_SET_REAL = 1, FAIL_DO_STEP = 2, FAIL_GET_REAL = 3, FAIL_NON_FINITE = 4,
-                        FAIL_GET_STATE = 5, FAIL_SET_STATE = 6 };
-
-enum { MODE_JACOBI = 0, MODE_GAUSS_SEIDEL = 1, MODE_MULTIRATE = 2 };
-
-static int set_inputs(hl_unit *u, const double *signals)
+int hl_unit_set_real(const hl_unit *u)
 {
-    if (!u->n_in) return 0;
-    for (long i = 0; i < u->n_in; ++i) u->in_buf[i] = signals[u->in_idx[i]];
-    return u->set_real(u->c, u->in_vr, (size_t)u->n_in, u->in_buf);
+    const size_t n = (size_t)u->n_in;
+    return u->version == 3 ? ((fmi3_set_f64)u->set_real)(u->c, u->in_vr, n, u->in_buf, n)
+                           : ((fmi2_set_real)u->set_real)(u->c, u->in_vr, n, u->in_buf);
 }
 
-static int get_outputs(hl_unit *u, long *bad)
+int hl_unit_get_real(const hl_unit *u)
 {
-    if (!u->n_out) return 0;
-    int st = u->get_real(u->c, u->out_vr, (size_t)u->n_out, u->out_buf);
-    if (st > 1) return st;
-    for (long i = 0; i < u->n_out; ++i)
-        if (!isfinite(u->out_buf[i])) { *bad = i; return -1; }
+    const size_t n = (size_t)u->n_out;
+    return u->version == 3 ? ((fmi3_get_f64)u->get_real)(u->c, u->out_vr, n, u->out_buf, n)
+                           : ((fmi2_get_real)u->get_real)(u->c, u->out_vr, n, u->out_buf);
+}
+
+int hl_unit_do_step(const hl_unit *u, double t, double h)
+{
+    if (u->version != 3) return ((fmi2_do_step)u->do_step)(u->c, t, h, 1);
+    bool event_needed = false, terminate = false, early_return = false;
+    double last = t;
+    return ((fmi3_do_step)u->do_step)(u->c, t, h, true, &event_needed, &terminate, &early_return, &last);
+}
+
+/* One Integer / Boolean value in, as the Python per-value path sets it: int(value), or
+ * 1 for any non-zero value. */
+static int set_value(const hl_unit *u, unsigned vr, int boolean, double value)
+{
+    if (u->version == 3) {
+        if (boolean) { const bool b = value != 0.0; return ((fmi3_set_bool)u->set_boolean)(u->c, &vr, 1, &b, 1); }
+        const int32_t i = (int32_t)value;
+        return ((fmi3_set_i32)u->set_integer)(u->c, &vr, 1, &i, 1);
+    }
+    const int i = boolean ? value != 0.0 : (int)value;
+    return ((fmi2_set_int)(boolean ? u->set_boolean : u->set_integer))(u->c, &vr, 1, &i);
+}
+
+static int get_value(const hl_unit *u, unsigned vr, int boolean, double *value)
+{
+    int st;
+    if (u->version == 3) {
+        if (boolean) { bool b = false; st = ((fmi3_get_bool)u->get_boolean)(u->c, &vr, 1, &b, 1); *value = b; }
+        else { int32_t i = 0; st = ((fmi3_get_i32)u->get_integer)(u->c, &vr, 1, &i, 1); *value = i; }
+        return st;
+    }
+    int i = 0;
+    st = ((fmi2_get_int)(boolean ? u->get_boolean : u->get_integer))(u->c, &vr, 1, &i);
+    *value = i;
+    return st;
+}
+
+/* Its inputs from the signal array: the Real ones (0, or the status), then the Integer /
+ * Boolean ones (their own slots get the value too); *fn, *bad: which call, which value. */
+static int set_inputs(hl_unit *u, double *signals, int *fn, long *bad)
+{
+    if (u->n_in) {
+        for (long i = 0; i < u->n_in; ++i) u->in_buf[i] = signals[u->in_idx[i]];
+        const int st = hl_unit_set_real(u);
+        if (st > 1) { *fn = FAIL_SET_REAL; return st; }
+    }
+    for (long i = 0; i < u->n_vin; ++i) {
+        const double v = signals[u->vin_src[i]];
+        signals[u->vin_slot[i]] = v;
+        const int st = set_value(u, u->vin_vr[i], (int)u->vin_bool[i], v);
+        if (st > 1) { *fn = u->vin_bool[i] ? FAIL_SET_BOOLEAN : FAIL_SET_INTEGER; *bad = i; return st; }
+    }
+    return 0;
+}
+
+/* Its outputs into the signal array: 0, -1 (a Real one not finite: *bad) or the status of the
+ * call *fn. */
+static int get_outputs(hl_unit *u, double *signals, int *fn, long *bad)
+{
+    if (u->n_out) {
+        const int st = hl_unit_get_real(u);
+        if (st > 1) { *fn = FAIL_GET_REAL; return st; }
+        for (long i = 0; i < u->n_out; ++i)
+            if (!isfinite(u->out_buf[i])) { *bad = i; return -1; }
+    }
+    for (long i = 0; i < u->n_vout; ++i) {
+        const int st = get_value(u, u->vout_vr[i], (int)u->vout_bool[i], &signals[u->vout_slot[i]]);
+        if (st > 1) { *fn = u->vout_bool[i] ? FAIL_GET_BOOLEAN : FAIL_GET_INTEGER; *bad = i; return st; }
+    }
     return 0;
 }
 
 #define FAIL(ui, fn, st) do { fail->unit = (ui); fail->function = (fn); fail->status = (st); \
                               fail->k = k; return 1; } while (0)
 
-static int out_or_fail(hl_unit *u, long ui, long k, hl_fail *fail)
+static int out_or_fail(hl_unit *u, double *signals, long ui, long k, hl_fail *fail)
 {
     long bad = -1;
-    int st = get_outputs(u, &bad);
+    int fn = 0;
+    const int st = get_outputs(u, signals, &fn, &bad);
     if (st == -1) { fail->slot = bad; FAIL(ui, FAIL_NON_FINITE, 0); }
-    if (st > 1) FAIL(ui, FAIL_GET_REAL, st);
+    if (st > 1) { fail->slot = bad; FAIL(ui, fn, st); }
+    return 0;
+}
+
+static int in_or_fail(hl_unit *u, double *signals, long ui, long k, hl_fail *fail)
+{
+    long bad = -1;
+    int fn = 0;
+    const int st = set_inputs(u, signals, &fn, &bad);
+    if (st > 1) { fail->slot = bad; FAIL(ui, fn, st); }
     return 0;
 }
 
@@ -95,11 +173,10 @@ static int gauss_seidel_pass(hl_unit *units, long first, long n_units, double *s
 {
     for (long i = first; i < n_units; ++i) {
         hl_unit *u = &units[i];
-        int st = set_inputs(u, signals);
-        if (st > 1) FAIL(i, FAIL_SET_REAL, st);
-        st = u->do_step(u->c, t, h, 1);
+        if (in_or_fail(u, signals, i, k, fail)) return 1;
+        const int st = hl_unit_do_step(u, t, h);
         if (st > 1) FAIL(i, FAIL_DO_STEP, st);
-        if (out_or_fail(u, i, k, fail)) return 1;
+        if (out_or_fail(u, signals, i, k, fail)) return 1;
     }
     return 0;
 }
@@ -113,19 +190,18 @@ static int jacobi_pass(hl_unit *units, long n_units, double *signals, double t, 
     for (long i = 0; i < n_units; ++i) {
         hl_unit *u = &units[i];
         if (mr && k % u->mult) continue;
-        int st = set_inputs(u, signals);
-        if (st > 1) FAIL(i, FAIL_SET_REAL, st);
+        if (in_or_fail(u, signals, i, k, fail)) return 1;
     }
     for (long i = 0; i < n_units; ++i) {
         hl_unit *u = &units[i];
         if (mr && k % u->mult) continue;
-        int st = u->do_step(u->c, t, mr ? u->mult * h : h, 1);
+        const int st = hl_unit_do_step(u, t, mr ? u->mult * h : h);
         if (st > 1) FAIL(i, FAIL_DO_STEP, st);
     }
     for (long i = 0; i < n_units; ++i) {
         hl_unit *u = &units[i];
         if (mr && k % u->mult) continue;
-        if (out_or_fail(u, i, k, fail)) return 1;
+        if (out_or_fail(u, signals, i, k, fail)) return 1;
     }
     return 0;
 }
@@ -168,33 +244,6 @@ int hl_master_run(hl_unit *units, long n_units, double *signals, int mode,
  * accelerator ssp/masters/iqn_ils.py): the same scalar operations in the same order as the
  * Python reference, so that both give the same bits (built with -ffp-contract=off).
  */
-#define HL_MAX_COLUMNS 8     /* capacity of the least squares; iqn_ils.MAX_COLUMNS <= this */
-
-typedef struct {
-    long n_x;                /* the iterated values (unknowns x)                          */
-    const long *x_slots;     /* their slots in signals (outputs, written over by the pass) */
-    double rtol, atol;
-    long max_iterations;
-    double stall_rel;        /* iterative.STALL_REL, STALL_ITERS                           */
-    long stall_iters;
-    double omega0, rcond;    /* iqn_ils.OMEGA0, RCOND, MAX_COLUMNS                        */
-    long max_columns;
-    long first;              /* the first unit that reads an iterated value: the units before it
-                                see the same inputs in every pass, so they step once (first pass)
-                                and are neither saved nor restored                             */
-    double *peak;            /* n_x: largest |value| of each so far, updated               */
-    double *x_last;          /* n_x: the values at the last point (first guess), updated   */
-    long have_last;          /* x_last holds them (0 before the first step)                */
-    void **states;           /* n_units FMU states: NULL at first, overwritten each step    */
-    double *work;            /* (7 + 3 max_columns) n_x doubles                            */
-    double *change;          /* out, n_x: |xt - x| / (atol + rtol |xt|) of the last pass    */
-    long passes;             /* out: passes made                                           */
-    int converged;           /* out: 1 converged (or stalled), 0 not                       */
-    int stalled;             /* out: accepted as stalled                                   */
-    long worst;              /* out, stalled: index of the largest change (first of equals) */
-    double c_max;            /* out, stalled: the largest change                           */
-} hl_iter;
-
 /* IQN-ILS of one step: the newest max_columns secant pairs in rings V (residuals), W (H(x)). */
 typedef struct {
     long n, cap, cols, head, have_prev, scaled;
@@ -297,6 +346,8 @@ static int stalled(hl_iter *it, const double *x, const double *xt, double *best,
     if (c_max < 0.5 * *best) { *best = c_max; *since_best = 0; }
     else ++*since_best;
     if (*since_best < it->stall_iters) return 0;
+    for (long i = 0; i < it->n_o; ++i)
+        if (it->o_change[i] != 0.0) return 0;
     for (long i = 0; i < n; ++i)
         if (!(fabs(xt[i] - x[i]) <= it->stall_rel * larger(fabs(xt[i]), it->peak[i]))) return 0;
     it->worst = worst;
@@ -316,7 +367,7 @@ int hl_iterate_step(hl_unit *units, long n_units, double *signals, double t, dou
                     hl_iter *it, hl_fail *fail)
 {
     const long n = it->n_x;
-    double *x = it->work, *xt = x + n, *w = xt + n;
+    double *x = it->work, *xt = x + n, *w = xt + n, *o = it->work + (7 + 3 * it->max_columns) * n;
     hl_iqn q = {n, it->max_columns, 0, 0, 0, 0, it->atol, it->rtol, it->omega0, it->rcond,
                 w, w + n, w + 2 * n, w + 3 * n, w + 4 * n, w + 5 * n, w + (5 + it->max_columns) * n,
                 w + (5 + 2 * it->max_columns) * n};
@@ -333,13 +384,15 @@ int hl_iterate_step(hl_unit *units, long n_units, double *signals, double t, dou
         it->x_last[i] = x0;
     }
     it->have_last = 1;
+    for (long i = 0; i < it->n_o; ++i) o[i] = signals[it->o_slots[i]];   /* plainly: the values at t */
     const long first = it->first < 0 ? 0 : (it->first > n_units ? n_units : it->first);
     for (long u = first; u < n_units; ++u) {
-        int st = units[u].get_state(units[u].c, &it->states[u]);
+        int st = ((hl_get_state)units[u].get_state)(units[u].c, &it->states[u]);
         if (st > 1) FAIL_STATE(u, FAIL_GET_STATE, st);
     }
     for (long k = 0; k < it->max_iterations; ++k) {
         for (long i = 0; i < n; ++i) signals[it->x_slots[i]] = x[i];
+        for (long i = 0; i < it->n_o; ++i) signals[it->o_slots[i]] = o[i];
         it->passes = k + 1;
         if (gauss_seidel_pass(units, k ? first : 0, n_units, signals, t, h, 0, fail)) return 1;
         int converged = 1, finite = 1;
@@ -349,14 +402,20 @@ int hl_iterate_step(hl_unit *units, long n_units, double *signals, double t, dou
             if (!(it->change[i] <= 1.0)) converged = 0;
             if (!isfinite(it->change[i])) finite = 0;
         }
+        for (long i = 0; i < it->n_o; ++i) {
+            const double ot = signals[it->o_slots[i]];
+            it->o_change[i] = ot == o[i] ? 0.0 : INFINITY;
+            if (ot != o[i]) converged = 0;
+        }
         if (converged) { it->converged = 1; return 0; }
         if (!finite) return 0;
         if (stalled(it, x, xt, &best, &since_best)) { it->converged = it->stalled = 1; return 0; }
         for (long u = first; u < n_units; ++u) {
-            int st = units[u].set_state(units[u].c, it->states[u]);
+            int st = ((hl_set_state)units[u].set_state)(units[u].c, it->states[u]);
             if (st > 1) FAIL_STATE(u, FAIL_SET_STATE, st);
         }
         iqn_update(&q, x, xt, x);
+        for (long i = 0; i < it->n_o; ++i) o[i] = signals[it->o_slots[i]];
     }
     return 0;
 }
@@ -368,7 +427,7 @@ long hl_iterate_free(hl_unit *units, long n_units, void **states)
     long bad = -1;
     for (long u = 0; u < n_units; ++u)
         if (states[u]) {
-            if (units[u].free_state(units[u].c, &states[u]) > 1 && bad < 0) bad = u;
+            if (((hl_free_state)units[u].free_state)(units[u].c, &states[u]) > 1 && bad < 0) bad = u;
             states[u] = NULL;
         }
     return bad;
@@ -381,42 +440,8 @@ long hl_iterate_free(hl_unit *units, long n_units, void **states)
  * Python's err ** -0.5, sqrt is math.sqrt; min / max as Python's built-ins: the first
  * argument unless the second is strictly smaller / larger).
  */
-#define AD_SAFETY 0.9        /* step_control.SAFETY, FMIN, FMAX */
-#define AD_FMIN 0.2
-#define AD_FMAX 2.0
-#define AD_GRID_K_MAX 256    /* step_control.GRID_K_MAX, SNAP */
-#define AD_SNAP 1e-9
-/* step_control.GRID_ROOTS: the step-size grid hmax 2^(-k/4) is hmax AD_ROOTS[k % 4] 2^-(k / 4) */
+/* the step-size grid hmax 2^(-k/4) is hmax AD_ROOTS[k % 4] 2^-(k / 4) */
 static const double AD_ROOTS[4] = {1.0, 0.8408964152537145, 0.7071067811865476, 0.5946035575013605};
-
-enum { AD_OK = 0, AD_FAIL_FMI = 1, AD_NONFINITE_AT_MIN = 2 };
-
-typedef struct {
-    long n_err;              /* the coupling signals (connected Real outputs)              */
-    const long *err_slots;   /* their slots in signals                                     */
-    long n_out;              /* the out region: signals[0 .. n_out)                        */
-    int gauss_seidel;        /* the passes: 1 Gauss-Seidel (the units in their order, each with
-                                its predecessors' new outputs), 0 Jacobi                     */
-    int grid;                /* StepController.GRID: the steps quantised (1) or not (0)       */
-    long hold_off, n_hold;   /* Gauss-Seidel: the delay lines' copy of the outputs at the start
-                                of each pass, signals[hold_off ..] (n_hold 0: none)          */
-    double rtol, atol, hmin, hmax;
-    double *peak;            /* n_err: largest |y| at accepted points so far, updated       */
-    double *y_t;             /* n_out: the out region at the start of a macro step (work)  */
-    double *y_big;           /* n_err: the big step's values (work)                         */
-    double *e;               /* n_err: the errors of the last estimate (work)               */
-    void **states;           /* n_units FMU states: NULL at first, overwritten each step    */
-    long *limiting;          /* n_err: how often each had the largest error (err > 1)       */
-    long *first_seen;        /* n_err: the order in which each was first counted, -1: never */
-    long n_seen;
-    double H, prev_err, prev_hh, h_first;    /* StepController: the proposal, carried over  */
-    long stalls;
-    long accepted, rejected, forced, stalled, do_steps;   /* statistics, cumulative         */
-    double h_min, h_max;
-    int status;              /* out: AD_OK, AD_FAIL_FMI (*fail), AD_NONFINITE_AT_MIN         */
-    double fail_t, fail_h;   /* out: the failing pass's t and h (states: the step's t); at min:
-                                the macro step's t and H                                    */
-} hl_adapt;
 
 static double py_min(double a, double b) { return b < a ? b : a; }
 static double py_max(double a, double b) { return b > a ? b : a; }
@@ -508,7 +533,8 @@ static int ad_pass(hl_unit *units, long n_units, double *signals, double t, doub
 static int ad_states(hl_unit *units, long n_units, hl_adapt *ad, int save, double t, hl_fail *fail)
 {
     for (long u = 0; u < n_units; ++u) {
-        int st = save ? units[u].get_state(units[u].c, &ad->states[u]) : units[u].set_state(units[u].c, ad->states[u]);
+        int st = save ? ((hl_get_state)units[u].get_state)(units[u].c, &ad->states[u])
+                       : ((hl_set_state)units[u].set_state)(units[u].c, ad->states[u]);
         if (st > 1) {
             fail->unit = u; fail->function = save ? FAIL_GET_STATE : FAIL_SET_STATE; fail->status = st; fail->k = 0;
             ad->fail_t = t; ad->fail_h = 0.0; ad->status = AD_FAIL_FMI;
@@ -629,27 +655,4 @@ int hl_adaptive_run(hl_unit *units, long n_units, double *signals, double t0, do
     }
     *k_done = k1;
     return 0;
-}
-
-/* Benchmark helper: n_steps of fmi2SetReal + fmi2DoStep + fmi2GetReal on one
- * unit, inputs replayed from series (n_rows rows of n_in values), called from
- * C as hl_master_run calls them.  Returns the elapsed seconds, or -1 when a
- * call failed. */
-#include <time.h>
-
-double hl_master_time_unit(hl_unit *u, const double *series, long n_rows, long n_steps, double h)
-{
-    struct timespec a, b;
-    clock_gettime(CLOCK_MONOTONIC, &a);
-    for (long k = 0; k < n_steps; ++k) {
-        if (u->n_in) {
-            const double *row = series + (k % n_rows) * u->n_in;
-            for (long i = 0; i < u->n_in; ++i) u->in_buf[i] = row[i];
-            if (u->set_real(u->c, u->in_vr, (size_t)u->n_in, u->in_buf) > 1) return -1.0;
-        }
-        if (u->do_step(u->c, k * h, h, 1) > 1) return -1.0;
-        if (u->n_out && u->get_real(u->c, u->out_vr, (size_t)u->n_out, u->out_buf) > 1) return -1.0;
-    }
-    clock_gettime(CLOCK_MONOTONIC, &b);
-    return (double)(b.tv_sec - a.tv_sec) + 1e-9 * (double)(b.tv_nsec - a.tv_nsec);
 }

@@ -18,12 +18,10 @@ A non-finite output in any of the three passes makes the estimate non-finite (re
 min_step a CosimError) and skips the passes after it (a Gauss-Seidel pass stops after the unit
 that gave it).
 
-Where the passes run in C (ssp/kernel) the whole communication interval does (hl_master.c,
-hl_adaptive_step: the states, the three passes, the error, the controller's arithmetic, the
-statistics), and so does the run loop over the intervals with their rows (hl_adaptive_run),
-with the same operations in the same order as ``_macro_step`` here and StepController, the
-reference (HYDROLEG_PY_MASTER=1, or Integer / Boolean connections): the same results and
-statistics bit for bit.
+The stepping runs in C, its one implementation (ssp/kernel/hl_master.c: hl_adaptive_step, the
+states, the three passes, the error, the controller, the statistics; hl_adaptive_run, the
+intervals with their rows; constants in hl_master.h); this module sets it up and reports.  The
+Python reference it is tested against is tests/masters/oracle.py.
 """
 from __future__ import annotations
 
@@ -38,9 +36,7 @@ from .base import Algorithm, Execution
 from .fixed_step import CHUNK
 from .errors import CosimError
 from .gauss_seidel import algebraic_loop_error
-from .io import SavedStates
 from .layout import REAL
-from .step_control import StepController
 
 # communication points a fixed-delay transmission line keeps (HL_LINE_HIST, components/common/hl_line.h)
 LINE_HISTORY = 128
@@ -71,8 +67,6 @@ class Adaptive(Algorithm):
     TOLERANCES = (1e-3, 1e-6)
     NEEDS_STATES = True
     ROWS_ARE_STEPS = False   # macro steps between the rows
-    C_STEP = True            # the whole interval in C where the passes run in C (False: the
-                             # passes only, the control in Python; for measurements)
     DEFAULT_COUPLING = "gauss-seidel"
 
     # Gauss-Seidel passes: the units in Simulation.topological_order (or ``order``), the
@@ -149,28 +143,17 @@ class Adaptive(Algorithm):
                    "line_delay": min(self.line_delay.values()) if self.line_delay else None}
 
     def initialize(self, t0: float) -> None:
-        ex = self.ex
-        self.peak = np.abs(self.out_region[self.err_idx])
-        self.y_t = self.out_region.copy()
-        self.states = SavedStates(ex.units, ex.failures)
-        self.control = StepController(self.min_step, self.max_step)
-        # the pass in C (ssp/kernel: the same calls, order and arithmetic) when it can
+        ex, o = self.ex, self.options
         layout = ex.layout
-        self.kernel = (None if any(u.ports.slow for u in ex.units)
-                       else _kernel.prepare_step(ex.units, layout.signals, self.coupling,
-                                                 hold=(layout.hold_off, layout.n_hold)))
-        o = self.options
-        self.c_step = (_kernel.prepare_adaptive(self.kernel, self.err_idx, len(self.out_region), self.peak,
-                                                o.rtol, o.atol, self.min_step, self.max_step,
-                                                self.control.GRID)
-                       if self.C_STEP else None)
+        self.peak = np.abs(self.out_region[self.err_idx])
+        self.kernel = _kernel.prepare_step(ex.units, layout.signals, self.coupling,
+                                           hold=(layout.hold_off, layout.n_hold))
+        self.c_step = _kernel.AdaptiveStep(self.kernel, self.err_idx, len(self.out_region), self.peak,
+                                           o.rtol, o.atol, self.min_step, self.max_step)
 
     def advance(self, k0: int, k1: int) -> None:
-        """Communication points k0 + 1 .. k1: in C (hl_adaptive_run: each interval and its row)
-        where the interval runs in C, in chunks as the fixed-step masters' (one per row when
-        someone waits for the rows); else do_step at each point."""
-        if self.c_step is None:
-            return super().advance(k0, k1)
+        """Communication points k0 + 1 .. k1 in C (hl_adaptive_run: each interval and its row),
+        in chunks as the fixed-step masters' (one per row when someone waits for the rows)."""
         grid, observer = self.grid, self.ex.observer
         self.c_step.record_into(observer.rows, self.ex.layout.perm, observer.every)
         chunk = observer.every if observer.on_row is not None else CHUNK
@@ -184,23 +167,13 @@ class Adaptive(Algorithm):
             k = k_end
 
     def do_step(self, t: float, h: float) -> float:
-        """Macro steps from communication point t until the next one."""
-        t_next = self.grid.point(self.grid.index(t) + 1)
-        if self.c_step is not None:
-            self._step_c(t, t_next)
-            return h
-        landed = False
-        while not landed:
-            t, landed = self._macro_step(t, t_next)
+        """The macro steps from communication point t until the next one, in C (hl_adaptive_step,
+        the states kept between steps)."""
+        self._raise_c(*self.c_step.step(t, self.grid.point(self.grid.index(t) + 1)))
         return h
 
-    def _step_c(self, t: float, t_next: float) -> None:
-        """The interval in C (hl_adaptive_step, the states kept between steps); its errors raised
-        as ``_macro_step`` raises them."""
-        self._raise_c(*self.c_step.step(t, t_next))
-
     def _raise_c(self, res, fail) -> None:
-        """A C interval's failure raised as ``_macro_step`` raises it (nothing when it went well)."""
+        """A C interval's failure raised (nothing when it went well)."""
         if res.status == _kernel.AD_FAIL_FMI:
             raise self.ex.failures.kernel(fail, self.ex.units, res.fail_t, res.fail_h)
         if res.status == _kernel.AD_NONFINITE_AT_MIN:
@@ -214,111 +187,6 @@ class Adaptive(Algorithm):
         return CosimError(f"adaptive master: non-finite coupling error at t={t!r} "
                           f"with the minimum step {self.min_step!r}", result=self.ex.failures.result(), time=t)
 
-    def _macro_step(self, t: float, t_next: float) -> tuple[float, bool]:
-        """One accepted macro step from t towards t_next: (where it ended, whether at t_next)."""
-        ctl, st = self.control, self.st
-        hh, land = ctl.first(t_next - t)
-        self.y_t[:] = self.out_region
-        self.states.save(t)
-        while True:
-            err, e, finite, y_half = self._estimate(t, hh)
-            at_min = ctl.at_min(hh)
-            stalled = ctl.not_falling(err, hh, finite)
-            if err > 1.0 and e is not None:   # which signal limits the step
-                worst = self.ex.layout.slot_names[self.err_slots[int(np.nanargmax(e)) if finite else
-                                                                 int(np.argmax(~np.isfinite(e)))]]
-                self.limiting[worst] = self.limiting.get(worst, 0) + 1
-            if finite and (err <= 1.0 or at_min or stalled):
-                if err > 1.0:
-                    st["forced" if at_min else "stalled"] += 1
-                break
-            if not finite and at_min:
-                raise self._nonfinite_at_min(t, hh)
-            st["rejected"] += 1
-            self.states.restore(t)
-            self.out_region[:] = self.y_t
-            hh, land = ctl.reject(err, hh, finite), False
-        self.states.free()
-        st["accepted"] += 1
-        st["h_min"] = min(st["h_min"], hh)
-        st["h_max"] = max(st["h_max"], hh)
-        np.maximum(self.peak, np.abs(y_half), out=self.peak)
-        ctl.accept(err, hh, land)
-        return (t_next, True) if land else (t + hh, False)
-
-    def _estimate(self, t: float, hh: float):
-        """Step doubling from the states at t: (err, the errors per signal or None, finite, the
-        outputs after the two half steps, which the signals then hold).  A non-finite output in
-        any of the three passes makes the estimate non-finite, (inf, None, False, None), and
-        skips the passes after it: the signals keep that pass's outputs."""
-        if not self._pass(t, hh):
-            return math.inf, None, False, None
-        y_big = self.out_region[self.err_idx]
-        self.states.restore(t)
-        self.out_region[:] = self.y_t
-        half = 0.5 * hh
-        if not (self._pass(t, half) and self._pass(t + half, hh - half)):
-            return math.inf, None, False, None
-        y_half = self.out_region[self.err_idx]
-        e, err = None, 0.0
-        if len(self.err_idx):
-            o = self.options
-            e = np.abs(y_big - y_half) / (o.atol + o.rtol * np.maximum(np.abs(y_half), self.peak))
-            err = float(e.max())
-        return err, e, math.isfinite(err), y_half
-
-    def _pass(self, t: float, hh: float) -> bool:
-        """One pass of an estimate (Gauss-Seidel or Jacobi), counted; whether all its Real
-        outputs are finite."""
-        self.st["do_steps"] += len(self.ex.units)
-        if self.coupling == "gauss-seidel":
-            return self._gauss_seidel(t, hh)
-        return self._jacobi(t, hh) and (self.kernel is not None
-                                        or bool(np.isfinite(self.out_region[self.real_out]).all()))
-
-    def _c_pass(self, t: float, hh: float) -> bool:
-        """One step of the C kernel (its mode); False when it stopped at a non-finite output."""
-        ex = self.ex
-        _, fail = self.kernel.run(t, hh, 0, 1, 0)
-        if fail.unit >= 0:
-            err = ex.failures.kernel(fail, ex.units, t, hh, nonfinite=False)
-            if err is not None:
-                raise err
-            return False
-        return True
-
-    def _gauss_seidel(self, t: float, hh: float) -> bool:
-        """One Gauss-Seidel step, the Gauss-Seidel master's: the delay lines' copy of the outputs
-        at t, then each unit in turn gets its inputs, steps and publishes its outputs; False
-        when a unit's Real output is not finite (the units after it are not stepped, as in C)."""
-        if self.kernel is not None:
-            return self._c_pass(t, hh)
-        io, layout = self.ex.io, self.ex.layout
-        if layout.n_hold:
-            layout.signals[layout.hold_off:] = layout.out_region
-        for u in self.ex.units:
-            io.set_inputs(u, t)
-            io.do_step(u, t, hh)
-            io.get_outputs(u, t + hh, check_finite=False)
-            p = u.ports
-            if p.n_real_out and p.out_view.dot(p.out_zero) != 0.0:   # nan: an output is not finite
-                return False
-        return True
-
-    def _jacobi(self, t: float, hh: float) -> bool:
-        """One Jacobi step; False when the C pass stopped at a non-finite output, True otherwise
-        (the Python pass reads every output: the caller judges their finiteness)."""
-        ex = self.ex
-        if self.kernel is not None:
-            return self._c_pass(t, hh)
-        for u in ex.units:
-            ex.io.set_inputs(u, t)
-        for u in ex.units:
-            ex.io.do_step(u, t, hh)
-        for u in ex.units:
-            ex.io.get_outputs(u, t + hh, check_finite=False)
-        return True
-
     def _c_stats(self) -> None:
         """The statistics the C step accumulated, into st and limiting (in the order in which
         each signal was first counted, as the Python path inserts them)."""
@@ -331,7 +199,7 @@ class Adaptive(Algorithm):
 
     def finish(self) -> dict:
         st = self.st
-        if self.c_step is not None:
+        if self.c_step is not None:   # ECCO steps in Python (ecco.py)
             self._c_stats()
         st["limiting"] = dict(sorted(self.limiting.items(), key=lambda kv: -kv[1])[:5])
         if st["forced"]:

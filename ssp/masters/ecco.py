@@ -21,8 +21,10 @@ import math
 
 import numpy as np
 
+from .. import kernel as _kernel
 from . import energy
 from .adaptive import Adaptive
+from .base import Algorithm
 from .errors import CosimError
 from .step_control import EccoController
 
@@ -31,7 +33,6 @@ class Ecco(Adaptive):
     name = "ecco"
     TOLERANCES = (1e-2, 1e-6)   # rtol of the energy level per step, atol [J]
     NEEDS_STATES = False
-    C_STEP = False              # its own macro step (below), over the Jacobi passes in C
     OPTIONS = ("rtol", "atol", "min_step", "max_step")   # no ``coupling``: Jacobi steps, as libcosim's
     DEFAULT_COUPLING = "jacobi"
 
@@ -56,13 +57,35 @@ class Ecco(Adaptive):
         self.transferred_J = np.zeros(len(self.bonds))   # per bond: sum of H max(|P_a|, |P_b|)
 
     def initialize(self, t0: float) -> None:
-        super().initialize(t0)
+        """Its own macro steps (below, the one implementation of ECCO's control) over Jacobi
+        passes in C (a single-step kernel)."""
+        self.kernel = _kernel.prepare_step(self.ex.units, self.ex.layout.signals, "jacobi")
+        self.c_step = None
         self.control = EccoController(self.min_step, self.max_step)
+
+    def advance(self, k0: int, k1: int) -> None:
+        Algorithm.advance(self, k0, k1)
+
+    def do_step(self, t: float, h: float) -> float:
+        """Macro steps from communication point t until the next one."""
+        t_next, landed = self.grid.point(self.grid.index(t) + 1), False
+        while not landed:
+            t, landed = self._macro_step(t, t_next)
+        return h
+
+    def _pass(self, t: float, hh: float) -> None:
+        """One Jacobi step in C; a non-finite output is judged by the caller."""
+        ex = self.ex
+        _, fail = self.kernel.run(t, hh, 0, 1, 0)
+        if fail.unit >= 0:
+            err = ex.failures.kernel(fail, ex.units, t, hh, nonfinite=False)
+            if err is not None:
+                raise err
 
     def _macro_step(self, t: float, t_next: float) -> tuple[float, bool]:
         ctl, st, s = self.control, self.st, self.ex.layout.signals
         hh, land = ctl.first(t_next - t)
-        self._jacobi(t, hh)
+        self._pass(t, hh)
         if not np.isfinite(self.out_region[self.real_out]).all():
             for u in self.ex.units:
                 self.ex.io.check_finite(u, t + hh)

@@ -59,8 +59,9 @@ class Failures:
                 return None
             p = u.ports
             return self.nonfinite(u, p.real_out[fail.slot], float(self.signals[p.out_start + fail.slot]), t + h)
-        return self.fmi(u, kernel.FUNCTIONS[fail.function], fail.status,
-                        t + h if fail.function == kernel.FAIL_GET_REAL else t)
+        inst = getattr(u, "instance", None)
+        return self.fmi(u, kernel.function_name(fail.function, inst.version if inst is not None else 2),
+                        fail.status, t + h if fail.function == kernel.FAIL_GET_REAL else t)
 
     def parameter(self, u: Unit, function: str, status: int, t: float, vname: str, value) -> CosimError:
         err = self.fmi(u, function, status, t)

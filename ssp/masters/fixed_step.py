@@ -1,8 +1,6 @@
-"""What the fixed-step masters (Jacobi, multirate, Gauss-Seidel) share: their steps run in
-the C hot loop (ssp/kernel/hl_master.c: the same FMI calls, in the same order, with the same
-arithmetic as their ``do_step`` in Python), which also records the rows; the Python
-``do_step`` runs when there is no C compiler, with HYDROLEG_PY_MASTER=1, or when a component
-has Integer / Boolean connections."""
+"""What the fixed-step masters (Jacobi, multirate, Gauss-Seidel) share: their steps run in the
+masters' C kernel (ssp/kernel/hl_master.c, hl_master_run), which also records the rows; the
+Python side sets it up over the signal layout and reports the rows and failures."""
 from __future__ import annotations
 
 from .. import kernel as _kernel
@@ -21,18 +19,21 @@ class FixedStep(Algorithm):
         layout, observer = ex.layout, ex.observer
         self.mult = self.decimation()
         self.kernel = _kernel.prepare(ex.units, self.mult, layout.signals, self.name, observer.rows,
-                                      layout.perm, observer.every, slow=any(u.ports.slow for u in ex.units),
-                                      hold=(layout.hold_off, layout.n_hold))
+                                      layout.perm, observer.every, hold=(layout.hold_off, layout.n_hold))
+
+    def do_step(self, t: float, h: float) -> float:
+        """The step from communication point t to the next one, in C (its row recorded)."""
+        k = self.grid.index(t)
+        self.advance(k, k + 1)
+        return h
 
     def advance(self, k0: int, k1: int) -> None:
-        if self.kernel is None:
-            return super().advance(k0, k1)
         run_in_c(self.kernel, self.grid, self.ex, k0, k1)
 
 
 def run_in_c(kernel, grid, ex, k0: int, k1: int, after_chunk=None) -> None:
-    """Communication points k0 + 1 .. k1 in the C hot loop (``kernel``: _kernel.prepare's),
-    in chunks (one per row when someone waits for the rows), each reported to the observer;
+    """Communication points k0 + 1 .. k1 in the C loop (``kernel``: _kernel.prepare's), in
+    chunks (one per row when someone waits for the rows), each reported to the observer;
     ``after_chunk()`` runs after each chunk, before a failure is raised."""
     observer, failures = ex.observer, ex.failures
     chunk = observer.every if observer.on_row is not None else CHUNK

@@ -5,7 +5,8 @@ The order is Simulation.topological_order (components annotated org.hydroleg.sam
 or the ``order`` given; an algebraic loop (direct feedthrough all around a cycle) has no such
 order and is refused (AlgebraicLoopError).  A delay line (org.hydroleg.delay-line) carries
 the value of the start of the step, as in Jacobi: its inputs read the layout's held copy of
-the outputs at t.  See docs/masters.md.
+the outputs at t.  The steps run in C (fixed_step.py, ssp/kernel/hl_master.c
+gauss_seidel_pass).  See docs/masters.md.
 """
 from __future__ import annotations
 
@@ -36,13 +37,3 @@ class GaussSeidel(FixedStep):
         err = algebraic_loop_error(self.sim)
         if err is not None:
             raise err
-
-    def do_step(self, t: float, h: float) -> float:
-        io, layout = self.ex.io, self.ex.layout
-        if layout.n_hold:   # the delay lines: the outputs at t
-            layout.signals[layout.hold_off:] = layout.out_region
-        for u in self.ex.units:
-            io.set_inputs(u, t)
-            io.do_step(u, t, h)
-            io.get_outputs(u, t + h)
-        return h

@@ -12,16 +12,14 @@ unknowns x are the other values from an output that enter an FMU stepped before 
 their source; Integer / Boolean ones are iterated plainly.  The first guess of a step extrapolates the values at the last two
 communication points linearly.  See docs/masters.md for the stall acceptance and the statistics.
 
-Where the passes run in C (ssp/kernel) and nothing but Real values is iterated, the whole
-macro step does (hl_master.c, hl_iterate_step: the states, the passes, the convergence and
-stall tests, IQN-ILS), with the same arithmetic in the same order as ``_iterate`` here, the
-reference (HYDROLEG_PY_MASTER=1): the same results and statistics bit for bit.
+The macro step runs in C, its one implementation (ssp/kernel/hl_master.c, hl_iterate_step: the
+states, the passes, the convergence and stall tests, IQN-ILS; constants in hl_master.h); this
+module sets it up and reports.  The Python reference it is tested against is
+tests/masters/oracle.py.
 """
 from __future__ import annotations
 
-import math
 import warnings
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -30,14 +28,11 @@ from ..reader import SSPError
 from .base import Algorithm, Execution
 from .fixed_step import run_in_c
 from .errors import CosimError
-from . import iqn_ils
-from .io import SavedStates
-from .iqn_ils import IQNILS
 from .layout import REAL
 
 # a stalled step is accepted: the change has not halved for STALL_ITERS iterations and each
 # iterated signal agrees with its input to STALL_REL of its magnitude (its largest so far)
-STALL_REL, STALL_ITERS = 1e-3, 5
+STALL_REL, STALL_ITERS = _kernel.C["HL_STALL_REL"], _kernel.C["HL_STALL_ITERS"]
 
 
 def _is_real(sim, c) -> bool:
@@ -46,13 +41,6 @@ def _is_real(sim, c) -> bool:
 
 def _from_output(sim, c) -> bool:
     return sim._by_name[c.start_element].comp.connector(c.start_connector).kind == "output"
-
-
-@dataclass
-class _Progress:
-    """The smallest largest change of a step so far and the iterations since it halved."""
-    best: float = math.inf
-    since_best: int = 0
 
 
 class Iterative(Algorithm):
@@ -88,18 +76,16 @@ class Iterative(Algorithm):
         for c in conns:
             if c.delay_line and not _is_real(sim, c):
                 raise SSPError(f"connection {c}: a delay line (org.hydroleg.delay-line) must be Real")
-        # the Python pass reads feed = [this iteration's values | the outputs at t]
+        # the held inputs read the outputs at t, a copy after the signals (initialize)
         self.held_in = {(c.end_element, c.end_connector) for c in conns if c.delay_line or id(c) in held}
-        self.feed = np.zeros(2 * max(n_o, 1))
-        self.idx_feed = self._input_slots(n_o)
         # the first unit that reads an iterated value (held inputs read from n_o on): the ones
         # before it get the same inputs in every pass, so they step once per macro step
         iterated = set(self.x_slots.tolist()) | set(self.o_slots.tolist())
-        self.first = next((i for i, ix in enumerate(self.idx_feed) if iterated.intersection(ix.tolist())),
-                          len(ex.units))
+        reads = [set(ix.tolist()) | {p.source for p in u.ports.other_in_ports}
+                 for u, ix in zip(ex.units, self._input_slots(n_o))]
+        self.first = next((i for i, r in enumerate(reads) if iterated & r), len(ex.units))
         self.out_region, self.y_t = layout.out_region, np.empty(n_o)
         self.peak = np.zeros(len(self.x_slots))     # largest |value| of each iterated signal so far
-        self.x_last = None                          # the Real iterated values at the last point
         self.stalled_on: dict[str, int] = {}
         o = self.options
         self.st = {"accepted": self.grid.n_steps, "rejected": 0, "iterations": 0, "max_iterations_used": 0,
@@ -116,32 +102,23 @@ class Iterative(Algorithm):
                             for cn in u.ports.real_in], dtype=np.intp) for u in self.ex.units]
 
     def initialize(self, t0: float) -> None:
+        """The macro step in C over a Gauss-Seidel step kernel on its own signal array
+        [outputs | inputs | outputs at t], the held inputs reading the last part."""
         ex = self.ex
-        # the pass in C (ssp/kernel, Gauss-Seidel over one step) when it can: its own signal
-        # array [outputs | inputs | outputs at t], the held inputs reading the last part
-        self.kernel = self.c_step = None
-        if not any(u.ports.slow for u in ex.units):
-            n_sig = len(ex.layout.signals)
-            self.sig2 = np.zeros(n_sig + ex.layout.n_out_region)
-            self.kernel = _kernel.prepare_step(ex.units, self.sig2, "gauss-seidel", in_idx=self._input_slots(n_sig))
-        if not len(self.o_slots):   # the whole step in C: only Real values are iterated
-            o = self.options
-            self.c_step = _kernel.prepare_iterate(self.kernel, self.x_slots, self.peak, o.rtol, o.atol,
-                                                  o.max_iterations, (STALL_REL, STALL_ITERS),
-                                                  (iqn_ils.OMEGA0, iqn_ils.MAX_COLUMNS, iqn_ils.RCOND),
-                                                  self.first)
-        if self.kernel is not None and self.c_step is None:
-            self.first = 0      # the C pass (_evaluate_c) steps every unit
+        n_sig = len(ex.layout.signals)
+        self.sig2 = np.zeros(n_sig + ex.layout.n_out_region)
+        self.kernel = _kernel.prepare_step(ex.units, self.sig2, "gauss-seidel", in_idx=self._input_slots(n_sig))
+        o = self.options
+        self.c_step = _kernel.IterateStep(self.kernel, self.x_slots, self.o_slots, self.peak, o.rtol, o.atol,
+                                          o.max_iterations, self.first)
         # nothing to iterate (every coupling held: delay lines, sampled and start-of-step
         # inputs): the step is one Gauss-Seidel pass, so the whole loop runs in C as
         # Gauss-Seidel's does, on sig2 with its held part refreshed each step (the same bits)
         self.gs_loop = None
-        if self.c_step is not None and not len(self.x_slots):
-            n_sig = len(ex.layout.signals)
+        if not len(self.x_slots) and not len(self.o_slots):
             self.gs_loop = _kernel.prepare(ex.units, [1] * len(ex.units), self.sig2, "gauss-seidel",
-                                           ex.observer.rows, ex.layout.perm, ex.observer.every, slow=False,
+                                           ex.observer.rows, ex.layout.perm, ex.observer.every,
                                            hold=(n_sig, ex.layout.n_out_region), in_idx=self._input_slots(n_sig))
-        self.states = SavedStates(ex.units[self.first:], ex.failures)
 
     def advance(self, k0: int, k1: int) -> None:
         if self.gs_loop is None:
@@ -156,28 +133,10 @@ class Iterative(Algorithm):
         self.st["max_iterations_used"] = max(self.st["max_iterations_used"], 1 if k1 > k0 else 0)
 
     def do_step(self, t: float, h: float) -> float:
-        n_o = self.ex.layout.n_out_region
-        self.y_t[:] = self.out_region
-        if self.c_step is not None:
-            it, converged, change = self._step_c(t, h)
-            o_change = np.zeros(0)
-        else:
-            self.feed[n_o:n_o + n_o] = self.y_t
-            self.states.save(t)
-            it, converged, change, o_change = self._iterate(t, h)
-        if not converged:
-            raise self._no_fixed_point(t, it, change, o_change)
-        self.st["iterations"] += it + 1
-        self.st["max_iterations_used"] = max(self.st["max_iterations_used"], it + 1)
-        if self.c_step is None:
-            self.states.free()
-        return h
-
-    def _step_c(self, t: float, h: float):
-        """The step in C (hl_iterate_step, the states kept between steps): (iterations - 1,
-        converged, the last changes), as ``_iterate``."""
+        """One macro step in C (hl_iterate_step, the states kept between steps)."""
         layout, sig2 = self.ex.layout, self.sig2
         n_sig = len(layout.signals)
+        self.y_t[:] = self.out_region
         sig2[:layout.n_out_region] = self.out_region
         sig2[n_sig:] = self.y_t
         res, fail = self.c_step.step(t, h)
@@ -186,82 +145,17 @@ class Iterative(Algorithm):
             raise self.ex.failures.kernel(fail, self.ex.units, t, h)
         if res.stalled:
             self._count_stall(res.c_max, res.worst)
-        return res.passes - 1, bool(res.converged), self.c_step.change.copy()
-
-    def _iterate(self, t: float, h: float):
-        """Passes from the states at t until a fixed point: (iterations - 1, converged, the
-        last changes relative to atol + rtol |y| of the Real and of the other iterated values)."""
-        rtol, atol = self.options.rtol, self.options.atol
-        x, o = self.y_t[self.x_slots], self.y_t[self.o_slots]
-        accel, progress = IQNILS(rtol, atol), _Progress()
-        np.maximum(self.peak, np.abs(x), out=self.peak)
-        x, self.x_last = (x if self.x_last is None else x + (x - self.x_last)), x
-        for it in range(self.options.max_iterations):
-            xt, ot = self._evaluate(t, h, x, o, first=self.first if it else 0)
-            change = np.abs(xt - x) / (atol + rtol * np.abs(xt))
-            o_change = np.where(ot == o, 0.0, np.inf)
-            if np.all(change <= 1.0) and np.all(o_change <= 1.0):
-                return it, True, change, o_change
-            if not np.all(np.isfinite(change)):
-                return it, False, change, o_change
-            if self._stalled(progress, change, o_change, x, xt):
-                return it, True, change, o_change
-            self.states.restore(t)
-            x, o = accel.update(x, xt), ot
-        return it, False, change, o_change
-
-    def _stalled(self, progress: _Progress, change, o_change, x, xt) -> bool:
-        """A step the iteration cannot resolve further: the FMUs' own noise floor (an FMU with an
-        adaptive integrator moves its outputs by its solver tolerance when its inputs move by
-        less) or a discontinuity of the coupled map (a switching law: H(x) jumps across x).
-        Accepted, counted and warned (finish)."""
-        c_max = float(change.max()) if len(change) else 0.0
-        if c_max < 0.5 * progress.best:
-            progress.best, progress.since_best = c_max, 0
-        else:
-            progress.since_best += 1
-        if not (progress.since_best >= STALL_ITERS and np.all(o_change <= 1.0) and np.all(
-                np.abs(xt - x) <= STALL_REL * np.maximum(np.abs(xt), self.peak))):
-            return False
-        self._count_stall(c_max, int(np.argmax(change)))
-        return True
+        if not res.converged:
+            raise self._no_fixed_point(t, res.passes - 1, self.c_step.change.copy(), self.c_step.o_change.copy())
+        self.st["iterations"] += res.passes
+        self.st["max_iterations_used"] = max(self.st["max_iterations_used"], res.passes)
+        return h
 
     def _count_stall(self, c_max: float, worst_index: int) -> None:
         worst = self.ex.layout.slot_names.get(int(self.x_slots[worst_index]), "?")
         self.st["stalled"] += 1
         self.st["stalled_worst"] = max(self.st["stalled_worst"], c_max)
         self.stalled_on[worst] = self.stalled_on.get(worst, 0) + 1
-
-    def _evaluate(self, t: float, h: float, x, o, first: int = 0):
-        """One pass over the FMUs in order, from unit ``first`` on (the ones before it already
-        stepped with the same inputs), from the states at t with the iterated values x, o;
-        returns their new values."""
-        out_region = self.out_region
-        if self.kernel is not None:
-            return self._evaluate_c(t, h, x)
-        out_region[self.x_slots] = x
-        out_region[self.o_slots] = o
-        feed, io = self.feed, self.ex.io
-        feed[:self.ex.layout.n_out_region] = out_region
-        for u, ix in zip(self.ex.units[first:], self.idx_feed[first:]):
-            io.set_inputs(u, t, source=feed, idx=ix)
-            io.do_step(u, t, h)
-            io.get_outputs(u, t + h)
-            p = u.ports
-            feed[p.out_start:p.out_start + p.n_real_out] = p.out_view
-        return out_region[self.x_slots].copy(), out_region[self.o_slots].copy()
-
-    def _evaluate_c(self, t: float, h: float, x):
-        layout, sig2, out_region = self.ex.layout, self.sig2, self.out_region
-        n_sig = len(layout.signals)
-        out_region[self.x_slots] = x
-        sig2[:layout.n_out_region] = out_region
-        sig2[n_sig:] = self.y_t
-        _, fail = self.kernel.run(t, h, 0, 1, 0)
-        layout.signals[:] = sig2[:n_sig]
-        if fail.unit >= 0:
-            raise self.ex.failures.kernel(fail, self.ex.units, t, h)
-        return out_region[self.x_slots].copy(), out_region[self.o_slots].copy()
 
     def _no_fixed_point(self, t: float, it: int, change, o_change) -> CosimError:
         allc = np.full(self.ex.layout.n_out_region, -np.inf)

@@ -1,6 +1,7 @@
 """Jacobi: every FMU sees the outputs of the previous communication point.
 
-At each point all FMUs get their inputs, then all step, then all publish their outputs.
+At each point all FMUs get their inputs, then all step, then all publish their outputs (in C:
+fixed_step.py, ssp/kernel/hl_master.c jacobi_pass).
 Multirate is Jacobi with a per-unit decimation factor m (its SSD annotation
 org.hydroleg.multirate, or ``multipliers``): a unit steps only at every m-th point, over
 m steps, and publishes its outputs right after its step.  See docs/masters.md.
@@ -12,17 +13,6 @@ from .fixed_step import FixedStep
 
 class Jacobi(FixedStep):
     name = "jacobi"
-
-    def do_step(self, t: float, h: float) -> float:
-        io, k = self.ex.io, self.grid.index(t)
-        due = [(u, m) for u, m in zip(self.ex.units, self.mult) if k % m == 0]
-        for u, m in due:
-            io.set_inputs(u, t)
-        for u, m in due:
-            io.do_step(u, t, m * h)
-        for u, m in due:
-            io.get_outputs(u, t + h)
-        return h
 
 
 class Multirate(Jacobi):

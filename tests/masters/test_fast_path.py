@@ -78,27 +78,23 @@ def test_fmu_state_round_trip_through_both_paths(raw_fmu):
 
 
 @pytest.fixture
-def python_master():
-    """Run the master's hot loop in Python instead of ssp/kernel/hl_master.c."""
-    os.environ["HYDROLEG_PY_MASTER"] = "1"
-    yield
-    del os.environ["HYDROLEG_PY_MASTER"]
+def python_master(monkeypatch):
+    """Run the masters' Python reference (tests/masters/oracle.py) instead of ssp/kernel/hl_master.c."""
+    from oracle import python_masters
+    python_masters(monkeypatch)
 
 
 @pytest.mark.filterwarnings("ignore:adaptive master:RuntimeWarning")
 @pytest.mark.parametrize("master", ["jacobi", "gauss-seidel", "multirate", "adaptive", "adaptive/jacobi",
                                     "iterative"])
 @pytest.mark.parametrize("name,stop,step", [("hdu-compensation", 0.05, 1e-3), ("leg-position", 0.12, 2.5e-4)])
-def test_c_hot_loop_is_bit_identical_to_the_python_loop(request, master, name, stop, step):
+def test_c_kernel_is_bit_identical_to_the_python_oracle(request, master, name, stop, step):
     """(adaptive: its whole communication interval in C, hl_adaptive_step, with Gauss-Seidel
     passes, its default, or Jacobi passes; iterative: its whole macro step in C, hl_iterate_step)"""
-    from hydroleg.ssp import kernel
     master, _, coupling = master.partition("/")
     kw = {"coupling": coupling} if coupling else {}
-    assert kernel.library() is not None      # a C compiler is part of the build environment
     fast = simulate_ssp(str(packing.ssp_path(name)), stop, step, master=master, **kw)
     request.getfixturevalue("python_master")
-    assert kernel.library() is None
     slow = simulate_ssp(str(packing.ssp_path(name)), stop, step, master=master, **kw)
     assert fast.columns == slow.columns
     assert np.array_equal(np.asarray(fast.data), np.asarray(slow.data))
@@ -110,7 +106,6 @@ def test_iterative_step_in_c_is_bit_identical_to_python_with_the_same_stats(requ
     """The iterative master's macro step in C (rollback, passes, convergence and stall tests,
     IQN-ILS with its explicit least squares) against the Python reference, 400 steps of
     0.25 ms: the same rows and the same statistics (iterations, max_iterations_used, stalls)."""
-    from hydroleg.ssp import kernel
     from hydroleg.ssp.archive import open_ssp
     from hydroleg.ssp.master import Simulation
     from hydroleg.ssp.reader import read_ssd
@@ -120,7 +115,6 @@ def test_iterative_step_in_c_is_bit_identical_to_python_with_the_same_stats(requ
             sim = Simulation(read_ssd(folder))
             r = sim.run(stop, 2.5e-4, master="iterative")
             return r, sim
-    assert kernel.library() is not None
     fast, sim = run()
     request.getfixturevalue("python_master")
     slow, _ = run()
@@ -157,8 +151,9 @@ def test_iterative_steps_the_units_before_the_first_iterated_input_once(monkeypa
     assert seen == [first]
     assert np.array_equal(np.asarray(once.data), np.asarray(all_units.data))
     assert once.stats == all_units.stats
-    monkeypatch.setenv("HYDROLEG_PY_MASTER", "1")
+    from oracle import python_masters
     monkeypatch.setattr(iterative.Iterative, "setup", setup)
+    python_masters(monkeypatch)
     python = run()
     assert np.array_equal(np.asarray(once.data), np.asarray(python.data))
 
@@ -169,28 +164,24 @@ def test_iterative_steps_the_units_before_the_first_iterated_input_once(monkeypa
                                             ("hdu-step", 0.3, 1e-3)])
 def test_adaptive_step_in_c_is_bit_identical_to_python_with_the_same_stats(monkeypatch, name, stop, step, coupling):
     """The adaptive master's communication interval in C (hl_adaptive_step: step doubling,
-    rollback, the step controller, the statistics) against the passes alone in C
-    (Adaptive.C_STEP off, the control in Python) and against all of it in Python: the same
+    rollback, the step controller, the statistics) against the Python oracle: the same
     rows, times and statistics (accepted, rejected, forced, do_steps, h_min, limiting ...),
     with Gauss-Seidel passes and with Jacobi passes.  (hdu-step with Gauss-Seidel passes meets
     the default rtol 1e-3 at every 1 ms step: rtol 1e-6 there, for rejections.)"""
-    from hydroleg.ssp import kernel
+    from oracle import python_masters
+
     from hydroleg.ssp.archive import open_ssp
     from hydroleg.ssp.master import Simulation
-    from hydroleg.ssp.masters import adaptive
     from hydroleg.ssp.reader import read_ssd
 
     def run():
         with open_ssp(packing.ssp_path(name)) as folder:
             return Simulation(read_ssd(folder)).run(stop, step, master="adaptive", coupling=coupling, **tol)
     tol = {"rtol": 1e-6} if (name, coupling) == ("hdu-step", "gauss-seidel") else {}
-    assert kernel.library() is not None
     fast = run()
-    monkeypatch.setattr(adaptive.Adaptive, "C_STEP", False)
-    passes = run()
-    monkeypatch.setenv("HYDROLEG_PY_MASTER", "1")
+    python_masters(monkeypatch)
     slow = run()
-    for other in (passes, slow):
+    for other in (slow,):
         assert fast.columns == other.columns
         assert np.array_equal(np.asarray(fast.data), np.asarray(other.data))
         assert np.array_equal(fast.time, other.time)

@@ -172,33 +172,37 @@ def test_adaptive_at_min_step_accepts_and_counts(coupled):
     assert res.stats["limiting"]
 
 
-def _adaptive_error_three_ways(coupled, monkeypatch, parameters=None, fail_do_step=None, **options):
-    """The CosimError of one adaptive run with the interval in C, with the passes only in C
-    (Adaptive.C_STEP off) and all in Python (HYDROLEG_PY_MASTER=1): (message, component,
-    function, status, time, rows) of each.  ``fail_do_step``: s1's fmi2DoStep call (counted
-    from 1) that returns fmi2Error instead of stepping."""
+def _adaptive_error_both_ways(coupled, monkeypatch, parameters=None, fail_do_step=None, **options):
+    """The CosimError of one adaptive run with the interval in C and through the Python oracle
+    (tests/masters/oracle.py): (message, component, function, status, time, rows) of each.
+    ``fail_do_step``: s1's fmi2DoStep call (counted from 1) that returns fmi2Error instead of
+    stepping."""
     import ctypes
+    from oracle import PyAdaptive, python_masters
+
     from hydroleg.ssp.masters import adaptive
-    out, initialize = [], adaptive.Adaptive.initialize
+    out = []
 
-    def failing(self, t0):   # s1's fmi2DoStep through a wrapper, for C and Python alike
-        fn, calls = self.ex.units[0].fn, [0]
-        real = fn["fmi2DoStep"]
+    def failing(initialize):
+        def init(self, t0):   # s1's fmi2DoStep through a wrapper, for C and Python alike
+            fn, calls = self.ex.units[0].fn, [0]
+            real = fn["fmi2DoStep"]
 
-        def do_step(c, t, h, new_step):
-            calls[0] += 1
-            return 3 if calls[0] == fail_do_step else real(c, t, h, new_step)
-        fn["fmi2DoStep"] = self._failing = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double,
-                                                            ctypes.c_double, ctypes.c_int)(do_step)
-        initialize(self, t0)
+            def do_step(c, t, h, new_step):
+                calls[0] += 1
+                return 3 if calls[0] == fail_do_step else real(c, t, h, new_step)
+            fn["fmi2DoStep"] = self._failing = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double,
+                                                                ctypes.c_double, ctypes.c_int)(do_step)
+            initialize(self, t0)
+        return init
     if fail_do_step:
-        monkeypatch.setattr(adaptive.Adaptive, "initialize", failing)
+        monkeypatch.setattr(PyAdaptive, "initialize", failing(PyAdaptive.initialize))
+        monkeypatch.setattr(adaptive.Adaptive, "initialize", failing(adaptive.Adaptive.initialize))
     coupled.set_parameters(parameters)
     try:
-        for c_step, py in ((True, None), (False, None), (True, "1")):
-            monkeypatch.setattr(adaptive.Adaptive, "C_STEP", c_step)
+        for py in (False, True):
             if py:
-                monkeypatch.setenv("HYDROLEG_PY_MASTER", py)
+                python_masters(monkeypatch)
             with pytest.raises(CosimError) as e, warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
                 coupled.run(1.0, 0.25, master="adaptive", **options)
@@ -216,9 +220,9 @@ def test_adaptive_non_finite_output_at_min_step_raises_the_same_error_each_way(c
     run stops naming the output, in C as in Python (the first interval's steps are finite,
     forced at min_step).  With Gauss-Seidel passes s1's input (s2's output of this pass, which
     saw s1's) has the opposite sign of its state: their terms overflow to inf - inf, nan."""
-    errs = _adaptive_error_three_ways(coupled, monkeypatch, {"s1.a": -2000.0, "s1.y0": 1e100}, min_step=0.05,
+    errs = _adaptive_error_both_ways(coupled, monkeypatch, {"s1.a": -2000.0, "s1.y0": 1e100}, min_step=0.05,
                                       coupling=coupling)
-    assert errs[0] == errs[1] == errs[2], errs
+    assert errs[0] == errs[1], errs
     assert f"output s1.y is {what}" in errs[0][0] and errs[0][1] == "s1", errs[0]
 
 
@@ -227,8 +231,8 @@ def test_adaptive_non_finite_output_at_min_step_raises_the_same_error_each_way(c
 def test_adaptive_failing_fmi_call_raises_the_same_error_each_way(coupled, monkeypatch, call, coupling):
     """s1's fmi2DoStep returns fmi2Error in the big step, the first or the second half step of
     the first interval, or later: the same CosimError (and time) each way."""
-    errs = _adaptive_error_three_ways(coupled, monkeypatch, fail_do_step=call, coupling=coupling)
-    assert errs[0] == errs[1] == errs[2], errs
+    errs = _adaptive_error_both_ways(coupled, monkeypatch, fail_do_step=call, coupling=coupling)
+    assert errs[0] == errs[1], errs
     assert errs[0][1:4] == ("s1", "fmi2DoStep", 3), errs[0]
 
 
@@ -525,7 +529,8 @@ def test_iterative_accepts_a_stalled_switch_within_1e3_of_the_signal_else_raises
             assert res.stats["stalled"] == 3 and set(res.stats["stalled_on"]) <= {"ft.y", "sw.y"}, res.stats
             assert res["ft.y"][1:] == pytest.approx(1000.0, abs=jump * 1.01)
             # the step in C (hl_iterate_step) stalls as the Python reference does, bit for bit
-            monkeypatch.setenv("HYDROLEG_PY_MASTER", "1")
+            from oracle import python_masters
+            python_masters(monkeypatch)
             with pytest.warns(RuntimeWarning, match="iteration stalled"):
                 ref = sim.run(0.3, 0.1, master="iterative")
             assert np.array_equal(res.data, ref.data) and res.stats == ref.stats, (res.stats, ref.stats)

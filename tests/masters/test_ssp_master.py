@@ -509,6 +509,24 @@ def test_integer_and_boolean_connections(tmp_path, fmus):
     assert rj["c2.r"].tolist() == [0.0, 0.0, 3.5, 6.0]
 
 
+@pytest.mark.parametrize("master", ["jacobi", "gauss-seidel", "multirate", "iterative", "adaptive"])
+def test_integer_and_boolean_values_in_c_equal_the_python_oracle(tmp_path, fmus, monkeypatch, master):
+    """Integer and Boolean connections in a loop (c1.n -> c2.m, c2.odd -> c1.b) move one value
+    at a time in the C kernel (hl_master.c set_inputs / get_outputs), the iterative master
+    iterating them plainly: the rows and statistics of the Python oracle, bit for bit."""
+    from oracle import python_masters
+    conns = [("m", "input", "Integer"), ("b", "input", "Boolean"), ("n", "output", "Integer"),
+             ("odd", "output", "Boolean"), ("r", "output", "Real")]
+    comps = [component("c1", "resources/counter.fmu", conns), component("c2", "resources/counter.fmu", conns)]
+    p = write_ssp(tmp_path / "int_loop.ssp", ssd(comps, [("c1", "n", "c2", "m"), ("c2", "odd", "c1", "b")]),
+                  {"resources/counter.fmu": fmus["counter"]})
+    c = simulate_ssp(p, stop_time=0.5, step_size=H, master=master)
+    python_masters(monkeypatch)
+    py = simulate_ssp(p, stop_time=0.5, step_size=H, master=master)
+    assert c.columns == py.columns and np.array_equal(c.data, py.data) and c.stats == py.stats
+    assert c["c2.m"][1:].tolist() != [0] * 5 and set(c["c1.b"].tolist()) == {0.0, 1.0}
+
+
 def test_iterative_master_finds_the_implicit_fixed_point(loop_ssp):
     """Each step iterated with rollback until inputs = outputs at t + h: the loop
     integ.y' = k g integ.y then follows implicit Euler, y_n = y0 / (1 - k g h)^n."""

@@ -1,7 +1,11 @@
-"""The adaptive master's step controller (ssp/masters/step_control.py): its grid of step sizes."""
+"""The step controllers: the adaptive master's grid of step sizes (its Python reference,
+tests/masters/oracle.py, which the C controller equals bit for bit: test_fast_path.py) and
+ECCO's controller (ssp/masters/step_control.py), which does not quantise."""
 import math
 
-from hydroleg.ssp.masters.step_control import EccoController, StepController
+from oracle import StepController
+
+from hydroleg.ssp.masters.step_control import EccoController
 
 H_MAX = 2.5e-4
 
@@ -30,4 +34,10 @@ def test_free_steps_round_down_to_the_grid_and_steps_to_a_point_snap_to_it():
 
 def test_ecco_controller_does_not_quantise():
     c = EccoController(1e-6, H_MAX)
-    assert c.quantise(1e-4) == 1e-4 and c.snap(1.0000001e-4) == 1.0000001e-4
+    assert c.H == 0.1 * H_MAX           # ECCO_FIRST of max_step
+    c.H = 1.0000001e-4
+    assert c.first(1.0000001e-4) == (1.0000001e-4, True)
+    c.H = 3.3e-5                        # off the adaptive master's grid: as it is
+    assert c.first(H_MAX) == (3.3e-5, False)
+    c.H = 2e-4                          # a sliver would be left: two halves
+    assert c.first(H_MAX) == (0.5 * H_MAX, False)
