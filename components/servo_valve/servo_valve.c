@@ -4,9 +4,8 @@
  * Flows are algebraic in the spool position and the port pressures (inputs),
  * evaluated at the communication points.  Plausibility: the spool command
  * saturated (|Ka Kxv u| >= xv_max) for longer than t_sat_max -> hl_step
- * returns HL_WARN, logged once as fmi2Warning.  With T_sol = 0 the integrator sees
- * the same 3 states as before the solenoid lag existed (bit-for-bit the same
- * steps); the overlaps enter only the flow law.
+ * returns HL_WARN, logged once as fmi2Warning.  With T_sol = 0 the solenoid lag is off
+ * and the integrator sees 3 states; the overlaps enter only the flow law.
  * spool_exact (default): the spool dynamics are linear under the held command, so each
  * communication step is their exact solution (hl_lti: matrix exponential, computed once
  * per step size); the integrator only while the solenoid current saturates.

@@ -9,7 +9,7 @@ step) or a Jacobi step (``coupling`` "jacobi"; the default too on a system with 
 loop, which no order can step).  Error over the connected Real outputs (the coupling signals):
     err = max_i |y_H,i - y_H/2,i| / (atol + rtol max(|y_H/2,i|, peak_i)),
 peak_i the largest |y_i| at accepted points so far.  err <= 1 accepts; else the FMUs are
-rolled back to t and H shrinks (step_control.py; the steps taken lie on its grid of sizes,
+rolled back to t and H shrinks (the controller, in C; the steps taken lie on its grid of sizes,
 so that what the FMUs compute per step size stays cached).  No macro step crosses a
 communication point.  See docs/masters.md for the forced and stalled steps and the
 transmission lines.

@@ -1,6 +1,6 @@
 """Iterative: implicit coupling.  Each macro step is repeated from the FMU states saved at t
 until every iterated input equals, to atol + rtol |y|, the output at t + h it is connected
-to (a fixed point), the iterates given by IQN-ILS (iqn_ils.py).
+to (a fixed point), the iterates given by IQN-ILS (in C: hl_master.c iqn_update).
 
 A pass steps the FMUs in Gauss-Seidel's order, each with the outputs this pass already gave.
 Held at their value at t, not iterated: the delay lines (org.hydroleg.delay-line), the

@@ -86,7 +86,7 @@ def test_the_wheel_holds_one_import_name_and_everything_the_build_needs(wheel_ve
     tmp, env, wheel, venv = wheel_venv
     names = zipfile.ZipFile(wheel).namelist()
     assert {n.split("/")[0] for n in names} == {"hydroleg", wheel.name.split("-py3")[0] + ".dist-info"}
-    for need in ("hydroleg/fmus/shim/fmi2_shim.c", "hydroleg/ssp/kernel/hl_master.c",
+    for need in ("hydroleg/fmus/shim/fmi2_shim.c", "hydroleg/ssp/kernel/hl_master.c", "hydroleg/ssp/kernel/hl_master.h",
                  "hydroleg/components/common/hl_core.h", "hydroleg/components/servo_valve/ServoValve.toml",
                  "hydroleg/ssp/tools/design_lqr.py", "hydroleg/ssp/tools/identify_imc.py",
                  "hydroleg/ssp/references/leg_system.py", "hydroleg/ssp/systems/hdu-step/SystemStructure.ssd",
