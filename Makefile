@@ -9,7 +9,7 @@ export PIP_CONSTRAINT       := $(abspath $(LOCK))
 export PIP_BUILD_CONSTRAINT := $(abspath $(LOCK))
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: env build run test bench soak clean lock
+.PHONY: env build run test bench soak clean lock cross-tools
 
 $(STAMP): pyproject.toml $(LOCK)
 	@# OSP libcosim (libcosimpy, used by the interoperability tests) needs Debian's libtbb12
@@ -40,6 +40,13 @@ soak: build
 
 clean:
 	rm -rf build $(OUT)
+
+# The cross compilers and emulators for the win64 and aarch64-linux binaries of the native FMUs
+# (Debian packages, as root; fmus/native.py CROSS_PACKAGES); then `make build` ships those platforms.
+CROSS_PACKAGES := gcc-mingw-w64-x86-64 wine64 gcc-aarch64-linux-gnu libc6-dev-arm64-cross qemu-user
+cross-tools:
+	@if [ "$$(id -u)" != 0 ]; then echo "run as root: sudo make cross-tools (apt-get install $(CROSS_PACKAGES))"; exit 1; fi
+	apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(CROSS_PACKAGES) >/dev/null
 
 # Refresh the lock: resolve pyproject.toml's ranges anew in a scratch venv and freeze it.
 # Then `make test` (it reinstalls .venv from the new lock) and commit constraints.txt.

@@ -104,6 +104,22 @@ def shippable_platforms() -> list[str]:
     return out
 
 
+# What each cross platform needs here (Debian packages): `make cross-tools` installs them
+CROSS_PACKAGES = {"x86_64-windows": ("gcc-mingw-w64-x86-64", "wine64"),
+                  "aarch64-linux": ("gcc-aarch64-linux-gnu", "libc6-dev-arm64-cross", "qemu-user")}
+
+
+def platform_report(built: list[str]) -> str:
+    """One line for `hydroleg build`: the platforms the native FMUs carry, and for each other one
+    what it needs and how to get it."""
+    line = f"native platforms: {', '.join(platform(p).folder(2) for p in built)}"
+    missing = [p for p in PLATFORMS if p not in built]
+    if not missing:
+        return line
+    need = "; ".join(f"{platform(p).folder(2)} needs {' '.join(CROSS_PACKAGES.get(p, ()))}" for p in missing)
+    return f"{line} (not built: {need}; `make cross-tools` installs them, then `make build`)"
+
+
 def _fmpy_headers(version: int) -> list[Path]:
     import fmpy
     inc = Path(fmpy.__file__).resolve().parent / "c-code"

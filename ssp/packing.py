@@ -117,7 +117,7 @@ def build_everything(quiet: bool = False) -> None:
         say(f"built {p}")
     for p in pack_all("native"):
         say(f"packed {p}")
-    say(f"native platforms: {', '.join(plats)}")
+    say(native.platform_report(plats))
 
 
 if __name__ == "__main__":

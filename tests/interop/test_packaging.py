@@ -136,3 +136,21 @@ def test_fmpy_runs_our_fmus_on_their_own():
     r = fmpy.simulate_fmu(str(build.FMU_DIR / "VariableLoadHDU.fmu"), stop_time=0.05, output_interval=1e-3,
                           start_values={"u": 0.5, "variable_load": False}, output=["F_out", "x_piston"])
     assert r["F_out"][-1] > 100.0
+
+
+def test_make_cross_tools_installs_what_the_build_says_each_platform_needs():
+    """`make cross-tools` (Makefile CROSS_PACKAGES) installs exactly the packages
+    fmus/native.py CROSS_PACKAGES names, and `hydroleg build`'s last line tells a machine
+    without them which platforms it left out and how to get them."""
+    import re
+    from pathlib import Path
+
+    from hydroleg.fmus import native
+    text = (Path(__file__).resolve().parents[2] / "Makefile").read_text()
+    make = set(re.search(r"^CROSS_PACKAGES := (.*)$", text, re.M).group(1).split())
+    assert make == {p for pkgs in native.CROSS_PACKAGES.values() for p in pkgs}
+    assert set(native.CROSS_PACKAGES) == set(native.PLATFORMS) - {"x86_64-linux"}
+    line = native.platform_report(["x86_64-linux"])
+    assert line.startswith("native platforms: linux64 (not built: win64 needs gcc-mingw-w64-x86-64 wine64; ")
+    assert "aarch64-linux needs" in line and "make cross-tools" in line
+    assert native.platform_report(list(native.PLATFORMS)) == "native platforms: linux64, win64, aarch64-linux"
