@@ -41,7 +41,47 @@ def _parse_value(text: str):
 def cmd_list(args) -> int:
     for name, e in _experiments().items():
         print(f"{name:20s} {e.summary}")
+    print("\nthe systems they run: hydroleg systems; a system's parameters and signals: hydroleg params SYSTEM")
     return 0
+
+
+def cmd_systems(args) -> int:
+    from .discovery import systems, systems_table
+    print(systems_table(systems(_experiments())))
+    print("\nparameters and signals: hydroleg params SYSTEM [COMPONENT] [--inputs | --outputs]; "
+          "the experiments: hydroleg list")
+    return 0
+
+
+def cmd_params(args) -> int:
+    from .discovery import parameters, signals, table
+    from .reader import SSPError
+    _ensure_built()
+    try:
+        if args.inputs or args.outputs:
+            print(table(signals(args.system, "input" if args.inputs else "output", args.component, args.fmus),
+                        signals_only=True))
+        else:
+            print(table(parameters(args.system, args.component, args.fmus)))
+    except SSPError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _add_discovery(sub) -> None:
+    sub.add_parser("systems", help="list the shipped systems: description, components, default experiment"
+                   ).set_defaults(fn=cmd_systems)
+    p = sub.add_parser("params", help="a system's (or an .ssp / .fmu file's) parameters with value, unit, range, "
+                       "description and where the value comes from; --inputs / --outputs: its signals")
+    p.add_argument("system", help="a shipped system's name, an .ssp archive or an .fmu")
+    p.add_argument("component", nargs="?", default=None, help="only this component")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--inputs", action="store_true", help="the input signals (and what feeds each)")
+    g.add_argument("--outputs", action="store_true", help="the output signals (and what each feeds)")
+    p.add_argument("--fmus", choices=("pythonfmu", "native"), default="pythonfmu",
+                   help="with a system name: which build's archive (default pythonfmu)")
+    p.set_defaults(fn=cmd_params)
 
 
 def cmd_build(args) -> int:
@@ -468,7 +508,8 @@ def _add_trust_options(p) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="hydroleg", description="hydroleg: FMI co-simulation of hydraulic legged-robot actuators")
     sub = ap.add_subparsers(dest="cmd", required=True)
-    sub.add_parser("list", help="list the experiments").set_defaults(fn=cmd_list)
+    sub.add_parser("list", help="list the experiments (the systems: hydroleg systems)").set_defaults(fn=cmd_list)
+    _add_discovery(sub)
     sub.add_parser("build", help="build every FMU and SSP archive into the build folder "
                    "($HYDROLEG_BUILD; build/ in a checkout; else ~/.cache/hydroleg/VERSION)").set_defaults(fn=cmd_build)
     r = sub.add_parser("run", help="run an experiment (or all)")

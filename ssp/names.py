@@ -29,3 +29,23 @@ def unknown(what: str, name: str, candidates, where: str = "") -> str:
     near = closest(name, cands)
     hint = f"; did you mean {' or '.join(near)}?" if near else ""
     return f"unknown {what} {name!r}{(' ' + where) if where else ''}{hint} The {what}s: {listing(cands)}"
+
+
+_ABBREVIATIONS = ("e.g", "i.e", "cf", "vs", "eq", "eqs", "fig", "figs", "no", "approx", "et al", "resp")
+
+
+def first_sentence(text: str) -> str:
+    """The first sentence of ``text``'s first paragraph, whole (its lines joined): up to the
+    first full stop outside parentheses that ends a word (not an abbreviation such as e.g.),
+    or the whole paragraph."""
+    para = " ".join((text or "").strip().split("\n\n", 1)[0].split())
+    depth = 0
+    for i, ch in enumerate(para):
+        depth += {"(": 1, ")": -1}.get(ch, 0)
+        if ch != "." or depth > 0 or (i + 1 < len(para) and not para[i + 1].isspace()):
+            continue
+        word = para[:i].rsplit(" ", 1)[-1].lower().lstrip("(")
+        if word in _ABBREVIATIONS:
+            continue
+        return para[:i + 1]
+    return para

@@ -35,6 +35,8 @@ class Connector:
     name: str
     kind: str
     type: str | None  # None when the SSD does not declare a type
+    unit: str = ""          # its ssc:Real unit attribute, if any
+    description: str = ""
 
 
 @dataclass
@@ -48,6 +50,9 @@ class Component:
     # parameter -> the system parameter bound to it (a binding of the system's parameter set
     # through an ssm:ParameterMapping; its value is in parameter_values too)
     system_bound: dict[str, str] = field(default_factory=dict)
+    # parameter -> where its value comes from: "system parameter <name>", the binding's source
+    # ("resources/<set>.ssv"), or "inline" (ssd:ParameterValues in the SSD)
+    parameter_origin: dict[str, str] = field(default_factory=dict)
 
     def connector(self, name: str) -> Connector | None:
         for c in self.connectors:
@@ -130,6 +135,7 @@ class System:
     # of the system): name -> value, and their connectors (unit, description)
     parameters: dict[str, Value] = field(default_factory=dict)
     parameter_connectors: list[Connector] = field(default_factory=list)
+    description: str = ""   # the ssd:System's description attribute
 
     def bound_to(self, name: str) -> list[tuple[str, str]]:
         """The (component, parameter) pairs the system parameter ``name`` sets."""
@@ -251,13 +257,15 @@ def _mapping(b, where: str) -> dict[str, str] | None:
     return entries
 
 
-def _parse_bindings(comp_el, comp_name: str, root: Path, source_tree: bool = False,
-                    own: bool = False) -> tuple[dict[str, Value], dict[str, str]]:
+def _parse_bindings(comp_el, comp_name: str, root: Path, source_tree: bool = False, own: bool = False,
+                    origin: dict[str, str] | None = None) -> tuple[dict[str, Value], dict[str, str]]:
     """The values of an element's ParameterBindings, later bindings overriding earlier ones, and
     the parameters bound through a mapping to the system's parameters (parameter -> system
     parameter; the binding of the system's own set, SSP 1.0 ssm:ParameterMapping: only the
     mapped names are applied, under their target names).  A mapped value that contradicts the
-    element's own value for the same parameter is refused, naming both."""
+    element's own value for the same parameter is refused, naming both.  ``origin`` (if given)
+    gets, per parameter, where its value comes from (Component.parameter_origin)."""
+    origin = {} if origin is None else origin
     values: dict[str, Value] = {}
     bound: dict[str, str] = {}
     for b in comp_el.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", NS):
@@ -267,6 +275,7 @@ def _parse_bindings(comp_el, comp_name: str, root: Path, source_tree: bool = Fal
         mapping = _mapping(b, where)
         if mapping is None:
             values.update(got)
+            origin.update(dict.fromkeys(got, b.get("source", "").split("#", 1)[0] or "inline"))
             continue
         for src, target in mapping.items():
             if src not in got:
@@ -276,7 +285,15 @@ def _parse_bindings(comp_el, comp_name: str, root: Path, source_tree: bool = Fal
                                f"{src} = {got[src]!r} bound to it; set {src} (the system's) instead")
             values[target] = got[src]
             bound[target] = src
+            origin[target] = f"system parameter {src}"
     return values, bound
+
+
+def _connector_unit(conn_el) -> str:
+    for child in conn_el:
+        if isinstance(child.tag, str) and child.tag == _SSC + "Real":
+            return child.get("unit", "")
+    return ""
 
 
 def _connector_type(conn_el) -> str | None:
@@ -360,7 +377,8 @@ def read_ssd(folder, source_tree: bool = False) -> System:
     connections = _read_connections(sys_el, by_name)
     bonds = _read_power_bonds(sys_el, by_name, connections)
     de = _default_experiment(doc)
-    return System(sys_name, components, connections, de, root, bonds, _run_defaults(doc, de), params, pconns)
+    return System(sys_name, components, connections, de, root, bonds, _run_defaults(doc, de), params, pconns,
+                  sys_el.get("description", ""))
 
 
 def _read_components(sys_el, root: Path, source_tree: bool) -> list[Component]:
@@ -388,9 +406,10 @@ def _read_components(sys_el, root: Path, source_tree: bool) -> list[Component]:
         source = el.get("source") or ""
         if not source_tree:
             _resolve_in_root(root, source, f"component {name!r}")
-        values, bound = _parse_bindings(el, name, root, source_tree)
+        origin: dict[str, str] = {}
+        values, bound = _parse_bindings(el, name, root, source_tree, origin=origin)
         components.append(Component(name, source, _read_connectors(el, name), values,
-                                    _step_multiplier(el, name), _sampled(el), bound))
+                                    _step_multiplier(el, name), _sampled(el), bound, origin))
     return components
 
 
@@ -425,7 +444,7 @@ def _read_connectors(el, name: str) -> list[Connector]:
         kind = c.get("kind")
         if kind not in CONNECTOR_KINDS:
             raise SSPError(f"component {name!r}: connector {cname!r} has invalid kind {kind!r}")
-        connectors.append(Connector(cname, kind, _connector_type(c)))
+        connectors.append(Connector(cname, kind, _connector_type(c), _connector_unit(c), c.get("description", "")))
     return connectors
 
 

@@ -16,7 +16,7 @@ LAYERS = [
     (3, ("hydroleg.ssp.masters", "hydroleg.ssp.master", "hydroleg.ssp.kernel", "hydroleg.ssp.recorder")),
     (4, ("hydroleg.ssp.references", "hydroleg.ssp.experiments", "hydroleg.ssp.tools", "hydroleg.ssp.bench",
          "hydroleg.ssp.soak", "hydroleg.ssp.interop", "hydroleg.ssp.interop_ecco", "hydroleg.ssp.sweeps",
-         "hydroleg.ssp.report")),
+         "hydroleg.ssp.report", "hydroleg.ssp.discovery")),
     (5, ("hydroleg.ssp.cli",)),
 ]
 PACKAGE_INITS = {"hydroleg.fmus": 0, "hydroleg.ssp": 2}   # the packages' own __init__ modules

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from .. import packing
+from ..names import first_sentence
 from . import cosim_accuracy, hdu, leg, leg_accuracy, support, sweep_compensation, sweep_cosim_step, sweep_studies
 
 _MODULES = (hdu, leg, leg_accuracy, cosim_accuracy, support, sweep_studies, sweep_compensation, sweep_cosim_step)
@@ -27,8 +28,8 @@ class Experiment:
 
     @property
     def summary(self) -> str:
-        doc = (self.run.__doc__ or "").strip().splitlines()
-        return doc[0] if doc else ""
+        """The first sentence of its docstring, whole."""
+        return first_sentence(self.run.__doc__ or "")
 
 
 def _experiment(m, name: str, fn) -> Experiment:
