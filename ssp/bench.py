@@ -32,6 +32,7 @@ its default master Gauss-Seidel, 1 kHz communication step, 10 s simulated):
 """
 from __future__ import annotations
 
+import ctypes
 import json
 import math
 import os
@@ -48,7 +49,6 @@ from hydroleg.ssp.references.hdu import PythonHDU
 from hydroleg.fmus.slave_base import CCore
 
 from . import binding, kernel, packing
-from .masters import fmi
 from .archive import open_ssp
 from .master import CosimError, Simulation
 from .reader import read_ssd
@@ -122,8 +122,6 @@ def time_core_steps(make, inputs: np.ndarray, h: float) -> float:
 def time_fmi_calls(r, n_steps: int = 5000, from_c: bool = True) -> dict:
     """The FMI calls alone (setReal + doStep + getReal per FMU, as the master makes them:
     from C when the C hot loop runs, else from Python through ctypes)."""
-    import ctypes
-
     from fmpy import extract, read_model_description
     per = {}
     for model, comp, ins, outs in (("SignalSource", "reference", [], ["y"]),
@@ -163,9 +161,8 @@ def time_fmi_calls(r, n_steps: int = 5000, from_c: bool = True) -> dict:
             return (time.perf_counter() - t0) / n_steps
 
         def once_c():   # as the C hot loop makes them
-            # TEMPORARY legacy_view: the kernel of before issue 28 reads fmpy-style tables
-            return kernel.time_unit(fmi.legacy_view(inst), ivr, ival, ovr, oval, data if ins else np.zeros((0, 0)),
-                                    n_steps, STEP)
+            return kernel.time_unit((inst.handle, inst.version, inst.pointers()), ivr, ival, ovr, oval,
+                                    data if ins else np.zeros((0, 0)), n_steps, STEP)
         per[model] = best_of(once_c if from_c else once)
         inst.terminate()
         inst.free_instance()
@@ -322,8 +319,7 @@ def _replay_once(sim: Simulation, r, step: float) -> dict:
                       else np.zeros((0, 0)))
             in_buf = (ctypes.c_double * max(p.n_real_in, 1))()
             out_buf = (ctypes.c_double * p.n_real_out)()
-            # TEMPORARY: a Unit is the old kernel's view of it (masters/fmi.py LegacyKernelView)
-            per[u.name] = kernel.time_unit(u, p.in_vr, in_buf, p.out_vr, out_buf, series, n, step)
+            per[u.name] = kernel.time_unit(kernel.fmi_of(u), p.in_vr, in_buf, p.out_vr, out_buf, series, n, step)
     finally:
         lifecycle.free_all(sim.units)
     return per
@@ -466,7 +462,7 @@ def main(out: Path) -> int:
     c_src_s = time_core_steps(lambda: _core("SignalSource", src_params)[0], np.zeros((n, 0)), STEP)
     c_total = c_hdu_s + c_ctl_s + c_src_s
     py_s, c_first_s = python_vs_c_hdu(hdu_params, t_hdu, u_hdu)
-    from_c = kernel.library() is not None
+    from_c = True   # the masters step in C (ssp/kernel)
     fmi = time_fmi_calls(r, from_c=from_c)
     fmi_total = sum(fmi.values())
     # the same run with the hot loop in Python, and with every FMI call in Python as well

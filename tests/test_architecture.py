@@ -17,7 +17,7 @@ LAYERS = [
     (4, ("hydroleg.ssp.masters", "hydroleg.ssp.master", "hydroleg.ssp.kernel", "hydroleg.ssp.recorder")),
     (5, ("hydroleg.ssp.references", "hydroleg.ssp.experiments", "hydroleg.ssp.tools", "hydroleg.ssp.bench",
          "hydroleg.ssp.soak", "hydroleg.ssp.interop", "hydroleg.ssp.interop_ecco", "hydroleg.ssp.sweeps",
-         "hydroleg.ssp.report")),
+         "hydroleg.ssp.report", "hydroleg.ssp.discovery")),
     (6, ("hydroleg.ssp.cli",)),
 ]
 PACKAGE_INITS = {"hydroleg.fmus": 0, "hydroleg.ssp": 2}   # the packages' own __init__ modules

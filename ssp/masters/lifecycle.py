@@ -21,7 +21,6 @@ from .. import binding
 from ..archive import check_archive
 from ..binding import BOOLEAN, INTEGER, REAL, WARNING, ValueReference, kind, status_name
 from ..reader import Component
-from . import fmi
 
 if TYPE_CHECKING:
     from .base import Execution
@@ -32,7 +31,7 @@ LOG_KEEP = 20          # FMU log messages kept per instance (quoted by CosimErro
 _STATUS_CATEGORIES = ("logStatusWarning", "logStatusDiscard", "logStatusError", "logStatusFatal")
 
 
-class Unit(fmi.LegacyKernelView):
+class Unit:
     """One FMU instance of the system."""
 
     def __init__(self, comp: Component, md, fmu_path: Path, start_of_step: frozenset[str] = frozenset()):

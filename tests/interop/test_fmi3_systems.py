@@ -4,9 +4,9 @@ per-instance loggers), and a shipped system built with the native FMI 3.0 FMUs (
 native-fmi3`) gives the CSV of the native FMI 2.0 build, bit for bit, under each master."""
 import ctypes
 import math
-import os
 import shutil
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -180,20 +180,24 @@ def _csv(tmp_path, name: str, build: str, master: str, stop: float) -> bytes:
     return r.to_csv(tmp_path / f"{name}-{build}-{master}.csv").read_bytes()
 
 
-@pytest.mark.parametrize("loop", ["c", "python"])
+def _oracle():
+    """tests/masters/oracle.py: the Python reference of the masters' stepping."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("oracle", Path(__file__).parent.parent / "masters" / "oracle.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize("loop", ["c", "oracle"])
 @pytest.mark.parametrize("name,master", CASES)
 def test_a_system_of_native_fmi3_fmus_gives_the_csv_of_its_fmi2_build(tmp_path, monkeypatch, name, master, loop):
-    if loop == "python":
-        monkeypatch.setenv("HYDROLEG_PY_MASTER", "1")
-    elif os.environ.get("HYDROLEG_PY_MASTER") == "1":
-        pytest.skip("HYDROLEG_PY_MASTER=1: no C loop")
+    """In C (the product; FMI 3.0 signatures dispatched there, ssp/kernel/hl_master.c) and in the
+    Python reference of the stepping (the same FMI calls through the binding)."""
+    if loop == "oracle":
+        _oracle().python_masters(monkeypatch)
     stop = SYSTEMS[name]
     fmi2 = _csv(tmp_path, name, "native", master, stop)
-    try:
-        fmi3 = _csv(tmp_path, name, "native-fmi3", master, stop)
-    except RuntimeError as e:
-        if "need the C kernel" in str(e):   # the kernel's FMI 3.0 dispatch is not merged yet
-            pytest.skip(str(e))
-        raise
+    fmi3 = _csv(tmp_path, name, "native-fmi3", master, stop)
     assert fmi3 == fmi2
     assert fmi3.count(b"\n") > 10
