@@ -120,13 +120,7 @@ def bench_library():
 
 def fmi_of(u) -> tuple[int, int, dict[str, int]]:
     """(instance handle, FMI version, C function addresses by hl_unit field) of a unit."""
-    inst = getattr(u, "instance", None)
-    if inst is None:   # TEMPORARY until the binding (ssp/binding) lands: fmpy's table
-        f = u.fn
-        names = dict(zip(_POINTER_FIELDS, ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep", "fmi2GetFMUstate",
-                                           "fmi2SetFMUstate", "fmi2FreeFMUstate", "fmi2SetInteger",
-                                           "fmi2GetInteger", "fmi2SetBoolean", "fmi2GetBoolean")))
-        return u.handle, 2, {k: ctypes.cast(f[n], ctypes.c_void_p).value for k, n in names.items() if n in f}
+    inst = u.instance
     return inst.handle, inst.version, inst.pointers()
 
 

@@ -2,7 +2,7 @@
 
 An FMI status above fmi2Warning, a non-finite output, an FMU that cannot be loaded or
 instantiated, a parameter it refuses, and the C loop's report of where it stopped
-(ssp/kernel: FAIL_SET_REAL, FAIL_DO_STEP, FAIL_GET_REAL, FAIL_NON_FINITE) all become a
+(ssp/kernel/hl_master.h: FAIL_SET_REAL, FAIL_DO_STEP, ...) all become a
 CosimError carrying the component, the FMI function, the status, the time, the FMU's last log
 messages and the rows recorded so far (``result``).
 """
@@ -63,9 +63,7 @@ class Failures:
                 return None
             p = u.ports
             return self.nonfinite(u, p.real_out[fail.slot], float(self.signals[p.out_start + fail.slot]), t + h)
-        inst = getattr(u, "instance", None)
-        return self.fmi(u, kernel.function_name(fail.function, inst.version if inst is not None else 2),
-                        fail.status, t + h if fail.function == kernel.FAIL_GET_REAL else t)
+        return self.fmi(u, kernel.function_name(fail.function, u.instance.version), fail.status, t + h if fail.function == kernel.FAIL_GET_REAL else t)
 
     def parameter(self, u: Unit, function: str, status: int, t: float, vname: str, value) -> CosimError:
         err = self.fmi(u, function, status, t)
