@@ -2,7 +2,8 @@
 
 This module is the registry: the masters' names (MASTERS, what ``Simulation.run(master=...)``
 and ``hydroleg ... --master`` accept) and their classes, imported on first use so that the
-command line can list the names without loading numpy and fmpy.  See docs/masters.md.
+command line can list the names without loading numpy and fmpy; ``create(name, **options)``
+builds one with its options.  See docs/masters.md.
 """
 from __future__ import annotations
 
@@ -46,9 +47,22 @@ def algorithm_class(master: str):
     return getattr(importlib.import_module(f"{__name__}.{module}"), cls)
 
 
+def create(master: str, **options):
+    """The master registered as ``master`` built with ``options`` (its own; None: the default):
+    ``create("adaptive", rtol=1e-4)`` is ``Adaptive(rtol=1e-4)``.  ValueError for an unknown
+    master, or an option it does not take or a bad value (naming the master and its options)."""
+    return algorithm_class(master)(**options)
+
+
+def takers(option: str) -> list[str]:
+    """The masters (MASTERS and MODES) that take ``option``."""
+    return [n for n in _REGISTRY if option in algorithm_class(n).OPTIONS]
+
+
 def options_for(master: str, options: dict) -> dict:
-    """The subset of ``options`` (rtol, atol, min_step, max_step; None = default) that
-    ``master`` uses, so one set of command-line options can serve runs of several masters."""
+    """The subset of ``options`` (None = default) that ``master`` takes, so that one set of
+    command-line options (rtol, atol, min_step, max_step, coupling) can serve runs of several
+    masters."""
     if master not in _REGISTRY:
         return {}
     used = algorithm_class(master).OPTIONS

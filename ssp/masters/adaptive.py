@@ -29,17 +29,17 @@ from __future__ import annotations
 
 import math
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 
 from .. import kernel as _kernel
 from . import normalise
-from .base import Algorithm, Execution
+from .base import Algorithm, Execution, Ordered, tolerances
 from .fixed_step import CHUNK
 from .errors import CosimError
 from .gauss_seidel import algebraic_loop_error
 from .io import SavedStates
-from .layout import REAL
 from .step_control import StepController
 
 # communication points a fixed-delay transmission line keeps (HL_LINE_HIST, components/common/hl_line.h)
@@ -57,7 +57,7 @@ def line_delays(sim, max_step: float) -> dict[str, float]:
     ends = {e for c in sim.system.connections if c.delay_line for e in (c.start_element, c.end_element)}
     out = {}
     for name in sorted(ends):
-        u = sim._by_name[name]
+        u = sim.unit(name)
         if "T_line" not in u.vars or not sim.parameter_values[name].get("tlm", False):
             continue
         T = float(sim.parameter_values[name].get("T_line", u.vars["T_line"].start or 0.0))
@@ -65,10 +65,42 @@ def line_delays(sim, max_step: float) -> dict[str, float]:
     return out
 
 
+def step_bounds(min_step, max_step) -> tuple[float | None, float | None]:
+    """The options min_step, max_step as floats (None: the default, set by the run's step);
+    ValueError unless each given one is positive and finite and min_step <= max_step."""
+    lo, hi = (None if v is None else float(v) for v in (min_step, max_step))
+    for v in (lo, hi):
+        if v is not None and not (0 < v and math.isfinite(v)):
+            raise ValueError(f"need 0 < min_step <= max_step, got {lo!r}, {hi!r}")
+    if lo is not None and hi is not None and lo > hi:
+        raise ValueError(f"need 0 < min_step <= max_step, got {lo!r}, {hi!r}")
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class AdaptiveOptions(Ordered):
+    """rtol, atol: the error's tolerance atol + rtol max(|y|, peak); min_step, max_step: the
+    macro steps' bounds (default step_size / 1000 and step_size; with transmission lines
+    T_line / 16); coupling: the passes, "gauss-seidel" (default) or "jacobi"; ``order``: the
+    Gauss-Seidel passes' (default Simulation.topological_order)."""
+    rtol: float = 1e-3
+    atol: float = 1e-6
+    min_step: float | None = None
+    max_step: float | None = None
+    coupling: str | None = None
+
+    def __post_init__(self):
+        super().__post_init__()
+        for k, v in zip(("rtol", "atol", "min_step", "max_step"),
+                        tolerances(self.rtol, self.atol) + step_bounds(self.min_step, self.max_step)):
+            object.__setattr__(self, k, v)
+        if self.coupling is not None and normalise(self.coupling) not in COUPLINGS:
+            raise ValueError(f"coupling must be one of {', '.join(COUPLINGS)}, got {self.coupling!r}")
+
+
 class Adaptive(Algorithm):
     name = "adaptive"
-    OPTIONS = ("rtol", "atol", "min_step", "max_step", "coupling")
-    TOLERANCES = (1e-3, 1e-6)
+    Options = AdaptiveOptions
     NEEDS_STATES = True
     ROWS_ARE_STEPS = False   # macro steps between the rows
     C_STEP = True            # the whole interval in C where the passes run in C (False: the
@@ -85,10 +117,14 @@ class Adaptive(Algorithm):
     def HOLDS_DELAY_LINES(self) -> bool:   # noqa: N802
         return self.coupling == "gauss-seidel"
 
-    def check(self) -> None:
-        o, step_size = self.options, self.grid.h
+    def check(self, sim, grid) -> None:
+        """The run's step bounds (from the options and the step, the transmission lines' delays)
+        and coupling; refused: bounds that do not fit the step or the lines, an explicit
+        Gauss-Seidel coupling on a system with an algebraic loop."""
+        super().check(sim, grid)
+        o, step_size = self.options, grid.h
         max_step = float(step_size if o.max_step is None else o.max_step)
-        self.line_delay = line_delays(self.sim, max_step)
+        self.line_delay = line_delays(sim, max_step)
         T_min = min(self.line_delay.values()) if self.line_delay else None
         min_step = o.min_step
         if min_step is None:   # with transmission lines: T_line / 16 (their history, below)
@@ -109,18 +145,15 @@ class Adaptive(Algorithm):
                              f"{T_min / LINE_MIN_STEP_DIV!r}: a transmission line keeps the waves of "
                              f"{LINE_HISTORY - 1} FMU steps (half steps of the adaptive master) within its delay")
         self.min_step, self.max_step = min_step, max_step
-        super().check()
         self.coupling = self._coupling()
 
     def _coupling(self) -> str:
         """The passes, from the option ``coupling`` (default DEFAULT_COUPLING; Jacobi where an
         algebraic loop leaves no Gauss-Seidel order, which an explicit "gauss-seidel" refuses)."""
-        c = self.options.coupling
+        c = getattr(self.options, "coupling", None)   # ECCO has none: Jacobi
         if c is None:
             return "jacobi" if self.DEFAULT_COUPLING == "jacobi" or self.sim.algebraic_loops() else "gauss-seidel"
-        name = normalise(c)
-        if name not in COUPLINGS:
-            raise ValueError(f"{self.name} master: coupling must be one of {', '.join(COUPLINGS)}, got {c!r}")
+        name = normalise(c)   # one of COUPLINGS (the options' check)
         err = name == "gauss-seidel" and algebraic_loop_error(self.sim, f"{self.name} master, coupling gauss-seidel",
                                                               "coupling 'jacobi' (or --master iterative)")
         if err:
@@ -132,10 +165,8 @@ class Adaptive(Algorithm):
 
     def setup(self, ex: Execution) -> None:
         super().setup(ex)
-        sim, layout = ex.sim, ex.layout
-        self.err_slots = sorted({layout.slot[(c.start_element, c.start_connector)] for c in sim.system.connections
-                                 if sim._by_name[c.start_element].comp.connector(c.start_connector).kind == "output"
-                                 and sim._by_name[c.start_element].conn_types[c.start_connector] == REAL})
+        layout = ex.layout
+        self.err_slots = layout.coupling_outputs()
         self.err_idx = np.asarray(self.err_slots, dtype=np.intp)
         self.real_out = np.asarray([s for u in ex.units for s in range(u.ports.out_start,
                                                                          u.ports.out_start + u.ports.n_real_out)],

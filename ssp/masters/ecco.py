@@ -18,28 +18,44 @@ Deterministic: the same step sequence bit for bit on every run (Result.stats["st
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from . import energy
-from .adaptive import Adaptive
+from .adaptive import Adaptive, step_bounds
+from .base import tolerances
 from .errors import CosimError
 from .step_control import EccoController
 
 
+@dataclass(frozen=True)
+class EccoOptions:
+    """rtol of the energy level per step, atol [J]; min_step, max_step as the adaptive
+    master's.  No ``coupling`` (Jacobi steps, as libcosim's) and no ``order``."""
+    rtol: float = 1e-2
+    atol: float = 1e-6
+    min_step: float | None = None
+    max_step: float | None = None
+
+    def __post_init__(self):
+        for k, v in zip(("rtol", "atol", "min_step", "max_step"),
+                        tolerances(self.rtol, self.atol) + step_bounds(self.min_step, self.max_step)):
+            object.__setattr__(self, k, v)
+
+
 class Ecco(Adaptive):
     name = "ecco"
-    TOLERANCES = (1e-2, 1e-6)   # rtol of the energy level per step, atol [J]
+    Options = EccoOptions
     NEEDS_STATES = False
     C_STEP = False              # its own macro step (below), over the Jacobi passes in C
-    OPTIONS = ("rtol", "atol", "min_step", "max_step")   # no ``coupling``: Jacobi steps, as libcosim's
     DEFAULT_COUPLING = "jacobi"
 
-    def check(self) -> None:
-        super().check()
-        system = self.sim.system
+    def check(self, sim, grid) -> None:
+        super().check(sim, grid)
+        system = sim.system
         self.bonds = [b for b in system.power_bonds
-                      if energy.line_params(system, b, self.sim.parameter_values) is None]
+                      if energy.line_params(system, b, sim.parameter_values) is None]
         if not self.bonds:
             raise ValueError(f"ecco master: system {system.name!r} declares no power bond outside a "
                              "transmission line (org.hydroleg.power-bonds, docs/energy.md)")

@@ -9,6 +9,7 @@ the outputs at t.  See docs/masters.md.
 """
 from __future__ import annotations
 
+from .base import Ordered
 from .errors import AlgebraicLoopError
 from .fixed_step import FixedStep
 
@@ -28,12 +29,13 @@ def algebraic_loop_error(sim, who: str = "gauss-seidel", instead: str = "--maste
 
 class GaussSeidel(FixedStep):
     name = "gauss-seidel"
+    Options = Ordered            # ``order``: default Simulation.topological_order
     TOPOLOGICAL_ORDER = True
     HOLDS_DELAY_LINES = True
 
-    def check(self) -> None:
-        super().check()
-        err = algebraic_loop_error(self.sim)
+    def check(self, sim, grid) -> None:
+        super().check(sim, grid)
+        err = algebraic_loop_error(sim)
         if err is not None:
             raise err
 

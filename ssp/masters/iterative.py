@@ -27,25 +27,34 @@ import numpy as np
 
 from .. import kernel as _kernel
 from ..reader import SSPError
-from .base import Algorithm, Execution
+from .base import Algorithm, Execution, Ordered, tolerances
 from .fixed_step import run_in_c
 from .errors import CosimError
 from . import iqn_ils
 from .io import SavedStates
 from .iqn_ils import IQNILS
-from .layout import REAL
 
 # a stalled step is accepted: the change has not halved for STALL_ITERS iterations and each
 # iterated signal agrees with its input to STALL_REL of its magnitude (its largest so far)
 STALL_REL, STALL_ITERS = 1e-3, 5
 
 
-def _is_real(sim, c) -> bool:
-    return sim._by_name[c.start_element].conn_types[c.start_connector] == REAL
+@dataclass(frozen=True)
+class IterativeOptions(Ordered):
+    """rtol, atol: the fixed point's tolerance atol + rtol |y|; max_iterations per step;
+    ``order``: its passes' (default Simulation.topological_order)."""
+    rtol: float = 1e-8
+    atol: float = 1e-10
+    max_iterations: int = 30
 
-
-def _from_output(sim, c) -> bool:
-    return sim._by_name[c.start_element].comp.connector(c.start_connector).kind == "output"
+    def __post_init__(self):
+        super().__post_init__()
+        rtol, atol = tolerances(self.rtol, self.atol)
+        object.__setattr__(self, "rtol", rtol)
+        object.__setattr__(self, "atol", atol)
+        m = self.max_iterations
+        if not (isinstance(m, int) and m >= 1):
+            raise ValueError(f"max_iterations must be an integer >= 1, got {m!r}")
 
 
 @dataclass
@@ -57,36 +66,36 @@ class _Progress:
 
 class Iterative(Algorithm):
     name = "iterative"
-    OPTIONS = ("rtol", "atol")
+    Options = IterativeOptions
     NEEDS_STATES = True
     TOPOLOGICAL_ORDER = True
-
-    def check(self) -> None:
-        super().check()
-        m = self.options.max_iterations
-        if not (isinstance(m, int) and m >= 1):
-            raise ValueError(f"max_iterations must be an integer >= 1, got {m!r}")
 
     def setup(self, ex: Execution) -> None:
         super().setup(ex)
         sim, layout, conns = ex.sim, ex.layout, ex.sim.system.connections
         slot, n_o = layout.slot, layout.n_out_region
         pos = {u.name: i for i, u in enumerate(ex.units)}
+
+        def real(c) -> bool:        # the connection carries a Real value
+            return layout.is_real(c.start_element, c.start_connector)
+
+        def from_output(c) -> bool:  # its source is an output (not a parameter)
+            return layout.is_output(c.start_element, c.start_connector)
         sampled_held = {id(c) for c in conns
-                        if _from_output(sim, c) and _is_real(sim, c) and not c.delay_line
-                        and sim._by_name[c.end_element].comp.sampled and pos[c.end_element] <= pos[c.start_element]}
+                        if from_output(c) and real(c) and not c.delay_line
+                        and sim.unit(c.end_element).comp.sampled and pos[c.end_element] <= pos[c.start_element]}
         # inputs the FMU takes as their value at the start of the step (it extrapolates them over
         # the step itself, e.g. the cylinder's rod position with its velocity): held at t too
-        start_held = {id(c) for c in conns if c.end_connector in sim._by_name[c.end_element].start_of_step}
+        start_held = {id(c) for c in conns if c.end_connector in sim.unit(c.end_element).start_of_step}
         held = sampled_held | start_held
-        it_conns = [c for c in conns if not c.delay_line and _from_output(sim, c) and id(c) not in held]
+        it_conns = [c for c in conns if not c.delay_line and from_output(c) and id(c) not in held]
         self.x_slots = np.asarray(sorted({slot[(c.start_element, c.start_connector)] for c in it_conns
-                                          if _is_real(sim, c) and pos[c.end_element] <= pos[c.start_element]}),
+                                          if real(c) and pos[c.end_element] <= pos[c.start_element]}),
                                   dtype=np.intp)
         self.o_slots = np.asarray(sorted({slot[(c.start_element, c.start_connector)] for c in it_conns
-                                          if not _is_real(sim, c)}), dtype=np.intp)
+                                          if not real(c)}), dtype=np.intp)
         for c in conns:
-            if c.delay_line and not _is_real(sim, c):
+            if c.delay_line and not real(c):
                 raise SSPError(f"connection {c}: a delay line (org.hydroleg.delay-line) must be Real")
         # the Python pass reads feed = [this iteration's values | the outputs at t]
         self.held_in = {(c.end_element, c.end_connector) for c in conns if c.delay_line or id(c) in held}

@@ -78,10 +78,25 @@ class SignalLayout:
     n_hold: int
     columns: list[str]                             # recorded connectors, "component.connector"
     perm: np.ndarray                               # their slots
+    real: frozenset = frozenset()                  # the (component, connector)s of type Real
+    outputs: frozenset = frozenset()               # the (component, connector)s that are outputs
 
     @property
     def out_region(self) -> np.ndarray:
         return self.signals[:max(self.n_out_region, 1)]
+
+    def is_real(self, component: str, connector: str) -> bool:
+        """Whether the connector is Real (else Integer / Boolean)."""
+        return (component, connector) in self.real
+
+    def is_output(self, component: str, connector: str) -> bool:
+        """Whether the connector is an output (a connection's source may be a parameter too: a
+        constant source)."""
+        return (component, connector) in self.outputs
+
+    def coupling_outputs(self) -> list[int]:
+        """The slots of the connected Real outputs (the coupling signals), ascending."""
+        return sorted({self.slot[src] for src in self.feeds.values() if src in self.real and src in self.outputs})
 
     @cached_property
     def slot_names(self) -> dict[int, str]:
@@ -122,8 +137,10 @@ class SignalLayout:
                 if c.kind in _RECORDED_KINDS and u.conn_types[c.name] != "String":
                     columns.append(f"{u.name}.{c.name}")
                     perm.append(slot[(u.name, c.name)])
+        real = frozenset((u.name, c.name) for u in units for c in u.comp.connectors if u.conn_types[c.name] == REAL)
+        outputs = frozenset((u.name, c.name) for u in units for c in u.comp.connectors if c.kind == "output")
         layout = cls(signals, slot, feeds, n_out_region, n_signals, hold_off, n_hold, columns,
-                     np.asarray(perm, dtype=np.intp))
+                     np.asarray(perm, dtype=np.intp), real, outputs)
         for u in units:
             u.ports = layout._ports(u, start[(u.name, "out")], start[(u.name, "in")], const_src[u.name],
                                     held_in)

@@ -4,7 +4,7 @@ initialised and when each communication point is reached.
 :class:`RecordingObserver` feeds a :class:`~hydroleg.ssp.recorder.Recorder`: row k of its
 buffer is [time, recorded signals...] of communication point k * every.  The C loop
 (ssp/kernel) writes those rows itself, into the same buffer (``rows``, ``perm``, ``every``),
-and reports how many it wrote (:meth:`RecordingObserver.rows_written`).
+and reports how many it wrote (:meth:`RecordingObserver.rows_recorded`, ``rows_written``).
 """
 from __future__ import annotations
 
@@ -49,9 +49,14 @@ class RecordingObserver(Observer):
         if self.on_row is not None:
             self.on_row(t, row)
 
+    def rows_recorded(self, n_rows: int) -> None:
+        """The C loop has recorded rows up to ``n_rows`` (what ``result`` holds from now on, e.g.
+        the rows a CosimError carries when the chunk stopped at a failure)."""
+        self.n_rows = n_rows
+
     def rows_written(self, n_rows: int, k: int) -> None:
         """The C loop recorded rows up to ``n_rows`` and reached point ``k``."""
-        self.n_rows = n_rows
+        self.rows_recorded(n_rows)
         if self.on_row is not None and k % self.every == 0:
             row = self.rows[k // self.every]
             self.on_row(float(row[0]), row)

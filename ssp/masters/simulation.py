@@ -1,15 +1,13 @@
-"""A co-simulation run: the system's FMUs, checked against their model descriptions, and
-``Simulation.run``, which drives one master (base.Algorithm) through the shared life cycle;
+"""A co-simulation run: the system's FMUs, checked against their model descriptions;
+``Simulation.prepare``, which wires one run of a master (base.Algorithm) into a
+prepared.PreparedRun, and ``Simulation.run``, which drives it through the shared life cycle;
 ``simulate_ssp`` runs an .ssp archive.  What each master does: docs/masters.md."""
 from __future__ import annotations
 
-import math
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-import numpy as np
 from fmpy import read_model_description
 
 from hydroleg.fmus.model_description import start_of_step_inputs
@@ -18,14 +16,14 @@ from ..archive import open_ssp
 from ..names import closest, listing, unknown
 from ..reader import SSPError, System, component_path, read_ssd
 from ..recorder import Recorder, Result
-from . import algorithm_class, canonical, energy, graph, lifecycle, plausibility, verdict
-from .adaptive import line_delays
-from .base import Algorithm, Execution, Grid, Options
+from . import algorithm_class, canonical, create, energy, graph, lifecycle, plausibility
+from .base import Algorithm, Execution, Grid
 from .failures import Failures
 from .io import UnitIO
 from .layout import SignalLayout
 from .lifecycle import Unit
 from .observer import RecordingObserver
+from .prepared import PreparedRun
 
 _INT_TYPES = ("Integer", "Enumeration")
 
@@ -231,10 +229,6 @@ class Simulation:
             if not isinstance(value, str):
                 raise SSPError(f"component {u.name!r}: variable {vname!r} is String, got {value!r}")
 
-    def feedthrough(self, u: Unit) -> dict[str, set[str] | None]:
-        """Output name -> the input names it depends on directly (graph.feedthrough)."""
-        return graph.feedthrough(u)
-
     def algebraic_loops(self) -> list[list[str]]:
         """The algebraic loops of the connection graph, each its component names in SSD order
         (graph.algebraic_loops)."""
@@ -245,96 +239,76 @@ class Simulation:
         first, cycles broken by SSD order where no direct feedthrough waits."""
         return graph.topological_order(self.system, self.units)
 
-    def _line_delays(self, max_step: float) -> dict[str, float]:
-        """The adaptive master's fixed delays of the transmission lines (adaptive.line_delays)."""
-        return line_delays(self, max_step)
-
     # ---------------------------------------------------------------------- run
-    def run(self, stop_time: float | None = None, step_size: float | None = None, master: str | None = None,
-            start_time: float | None = None,
-            recorder: Recorder | None = None, order: list[str] | None = None,
-            multipliers: dict[str, int] | None = None, rtol: float | None = None,
-            atol: float | None = None, max_iterations: int = 30, min_step: float | None = None,
-            max_step: float | None = None, keep: bool = False,
-            energy_tol: float = energy.DEFAULT_TOL, strict: bool = False,
-            coupling: str | None = None) -> Result:
+    def run(self, stop_time: float | None = None, step_size: float | None = None,
+            master: str | Algorithm | None = None, *, start_time: float | None = None,
+            recorder: Recorder | None = None, keep: bool = False, energy_tol: float = energy.DEFAULT_TOL,
+            strict: bool = False, **options) -> Result:
         """Co-simulation from ``start_time`` to ``stop_time``, recorded every ``step_size`` (the
-        communication step; the adaptive master's output interval and grid), by ``master``, one
-        of MASTERS; each None: the system's default (``settings``; its master's options too,
-        unless another master is asked for).  ``order``: the order of the FMUs (Gauss-Seidel, iterative, adaptive with
-        Gauss-Seidel passes: default topological_order); ``multipliers``: multirate's per-component factors (default their
-        org.hydroleg.multirate annotation); rtol, atol (iterative, adaptive), max_iterations
-        (iterative), min_step, max_step, coupling (adaptive: its passes, "gauss-seidel", the
-        default, or "jacobi").  What each master does, its options, its
+        communication step; the adaptive master's output interval and grid), by ``master``: a
+        master object (``Adaptive(rtol=1e-4)``) or the name of one (MASTERS, MODES), built with
+        ``options`` (``create(master, **options)``: ``order`` of Gauss-Seidel, iterative and
+        adaptive, ``multipliers`` of multirate, rtol, atol, max_iterations of iterative, rtol,
+        atol, min_step, max_step, coupling of adaptive, ...; an option the master does not take
+        is a ValueError).  Each None: the system's default (``settings``; its master's options
+        too, unless another master is asked for).  What each master does, its options, its
         defaults and its statistics (Result.stats): docs/masters.md.  ``keep``: after a run that
         succeeded, reset the instances (fmi2Reset) and keep them, libraries loaded, for the next
         run of this Simulation (same results, bit for bit; a failed run frees them; ``close``
         frees them).  ``energy_tol``: the power bonds' residual above which a run warns
         (Result.energy, ssp/masters/energy.py); the components' plausibility warnings are in
         Result.plausibility (ssp/masters/plausibility.py); ``strict``: a plausibility warning
-        stops the run (CosimError at the next recorded row)."""
-        run = self.settings(stop_time, step_size, master, start_time,
-                            {"rtol": rtol, "atol": atol, "min_step": min_step, "max_step": max_step,
-                             "coupling": coupling})
-        o = run.options
-        alg = self._algorithm(run.master, run.start, run.stop, run.step, multipliers,
-                              Options(o.get("rtol"), o.get("atol"), max_iterations, o.get("min_step"),
-                                      o.get("max_step"), coupling=o.get("coupling")))
-        grid = alg.grid
-        units = self._run_units(alg, order)
+        stops the run (CosimError at the next recorded row).  The run's phases one by one:
+        ``prepare``."""
+        run = self.prepare(stop_time, step_size, master, start_time=start_time, recorder=recorder,
+                           strict=strict, **options)
+        try:
+            run.start()
+            run.advance()
+            return run.finish(energy_tol)
+        finally:
+            run.close(keep=keep)
+
+    def prepare(self, stop_time: float | None = None, step_size: float | None = None,
+                master: str | Algorithm | None = None, *, start_time: float | None = None,
+                recorder: Recorder | None = None, strict: bool = False, **options) -> PreparedRun:
+        """One run, wired and not started (``run``'s arguments): the master built and checked
+        against the system, its units in its order, the signal layout, the observer, the
+        failures, the master set up over them; no FMU loaded yet.  Its phases: start(),
+        advance(), finish() -> Result, close() (prepared.PreparedRun)."""
+        settings = self.settings(stop_time, step_size, master, start_time, options)
+        alg = master if isinstance(master, Algorithm) else create(settings.master, **settings.options)
+        grid = Grid.of(settings.start, settings.stop, settings.step)
+        alg.check(self, grid)
+        self.order = alg.unit_order(self)
+        units = [self._by_name[n] for n in self.order]
         layout = SignalLayout.build(self, held_delay_lines=alg.HOLDS_DELAY_LINES)
         recorder = recorder or Recorder()
         if strict:
             recorder.on_row = plausibility.strict_guard(units, lambda: observer.result(), recorder.on_row)
         observer = RecordingObserver(recorder, layout, grid.n_steps)
         failures = Failures(observer.result, layout.signals)
-        alg.setup(Execution(self, units, layout, UnitIO(layout, failures), failures, observer, grid))
-        np_err = np.seterr(invalid="ignore")   # inf * 0 in the finiteness probe is meant to give nan
-        done = False
-        try:
-            lifecycle.instantiate(self.units, self.logger, failures, grid.t0)
-            lifecycle.initialize(alg.ex, self.parameter_values, alg.parameter_overrides())
-            observer.simulation_initialized(grid.t0)
-            alg.initialize(grid.t0)
-            t_loop = time.perf_counter()
-            alg.advance(0, grid.n_steps)
-            t_loop = time.perf_counter() - t_loop
-            stats = alg.finish()
-            res = observer.result()
-            res.loop_time_s = t_loop
-            res.stats = dict(stats, master=alg.name)
-            res.meta.update(run.meta(self.fmu_build))
-            res.plausibility = plausibility.collect(units)
-            plausibility.warn(res.plausibility)
-            if observer.every == 1 and self.system.power_bonds and alg.ROWS_ARE_STEPS:
-                res.energy = energy.assess(self.system, res, energy_tol, self.parameter_values)
-            outs = [n for n in self.recorded(kinds=("output",)) if n in res]
-            free = {u.name for u in self.units if not any(c.kind == "input" for c in u.comp.connectors)}
-            res.verdict = verdict.assess(res, outs, [n for n in outs if n.split(".", 1)[0] in free])
-            done = True
-            return res
-        finally:
-            np.seterr(**np_err)
-            alg.release()
-            if not (keep and done and lifecycle.reset_all(self.units)):
-                lifecycle.free_all(self.units)
+        ex = Execution(self, units, layout, UnitIO(layout, failures), failures, observer, grid)
+        alg.setup(ex)
+        return PreparedRun(alg, settings, ex)
 
-    def settings(self, stop: float | None = None, step: float | None = None, master: str | None = None,
-                 start: float | None = None, options: dict | None = None) -> RunSettings:
+    def settings(self, stop: float | None = None, step: float | None = None,
+                 master: str | Algorithm | None = None, start: float | None = None,
+                 options: dict | None = None) -> RunSettings:
         """The run's start, stop, step, master and options: those given, else the system's
         defaults (reader.RunDefaults: our SSD annotation, else the documented fallback); the
         system's master options only when its master runs (options given for a master that
-        does not take them are the master's to refuse, base.Algorithm).  ValueError for an
-        unknown master or a stop / step given nowhere."""
+        does not take them are the master's to refuse, base.Algorithm).  ``master`` may be a
+        master object: then its name and the options it was built with (no ``options`` then).
+        ValueError for an unknown master or a stop / step given nowhere."""
         d = self.system.defaults
-        name = canonical(master if master is not None else d.master)
-        cls = algorithm_class(name)
-        opts = dict(d.options) if name == canonical(d.master) else {}
-        unused = sorted(k for k in opts if k not in cls.OPTIONS)
-        if unused:
-            raise SSPError(f"the system's default experiment gives master {name!r} the option(s) "
-                           f"{', '.join(unused)}, which it does not take (it takes {', '.join(cls.OPTIONS) or 'none'})")
-        opts.update({k: v for k, v in (options or {}).items() if v is not None})
+        if isinstance(master, Algorithm):
+            if any(v is not None for v in (options or {}).values()):
+                raise ValueError(f"options {', '.join(k for k, v in options.items() if v is not None)} with the "
+                                 f"master object {master!r}: give them to its constructor")
+            name, opts = master.name, dict(master.given)
+        else:
+            name, opts = self._default_options(master, options)
         given = frozenset(k for k, v in (("stop", stop), ("step", step), ("master", master)) if v is not None)
         stop = d.stop if stop is None else stop
         step = d.step if step is None else step
@@ -345,6 +319,24 @@ class Simulation:
         return RunSettings(float(d.start if start is None else start), float(stop), float(step), name, opts,
                            d.annotated, given)
 
+    def _default_options(self, master: str | None, options: dict | None) -> tuple[str, dict]:
+        """The master's name (the system's without one) and its options: the system's where its
+        master runs, then ``options`` (those not None)."""
+        d = self.system.defaults
+        name = canonical(master if master is not None else d.master)
+        cls = algorithm_class(name)
+        opts = dict(d.options) if name == canonical(d.master) else {}
+        unused = sorted(k for k in opts if k not in cls.OPTIONS)
+        if unused:
+            raise SSPError(f"the system's default experiment gives master {name!r} the option(s) "
+                           f"{', '.join(unused)}, which it does not take (it takes {', '.join(cls.OPTIONS) or 'none'})")
+        opts.update({k: v for k, v in (options or {}).items() if v is not None})
+        return name, opts
+
+    def unit(self, name: str) -> Unit:
+        """The FMU instance (Unit) of component ``name``."""
+        return self._by_name[name]
+
     @property
     def fmu_build(self) -> str:
         """Which build the system's FMUs are: 'pythonfmu', 'native', or 'mixed' / 'other'."""
@@ -353,61 +345,22 @@ class Simulation:
                  for u in self.units}
         return kinds.pop() if len(kinds) == 1 else "mixed"
 
-    def _algorithm(self, master: str, start_time, stop_time, step_size, multipliers,
-                   options: Options) -> Algorithm:
-        """The master, its options checked and completed with their defaults."""
-        name = canonical(master)
-        mult = {c.name: c.step_multiplier for c in self.system.components}
-        for cname, m in (multipliers or {}).items():
-            if cname not in mult:
-                raise ValueError(f"multiplier for unknown component {cname!r}")
-            if not (isinstance(m, int) and m >= 1):
-                raise ValueError(f"multiplier of {cname!r} must be an integer >= 1, got {m!r}")
-            mult[cname] = m
-        options.multipliers = mult
-        grid = Grid.of(start_time, stop_time, step_size)
-        cls = algorithm_class(name)
-        rtol_d, atol_d = cls.TOLERANCES
-        rtol = options.rtol = rtol_d if options.rtol is None else float(options.rtol)
-        atol = options.atol = atol_d if options.atol is None else float(options.atol)
-        if not (rtol >= 0 and atol >= 0 and rtol + atol > 0 and math.isfinite(rtol + atol)):
-            raise ValueError(f"rtol, atol must be finite, >= 0 and not both 0, got {rtol!r}, {atol!r}")
-        return cls(self, options, grid)
-
-    def _run_units(self, alg: Algorithm, order: list[str] | None) -> list[Unit]:
-        """The units in the order the master steps them (also ``self.order``)."""
-        names = [u.name for u in self.units]
-        if order is not None:
-            run_order = list(order)
-        else:
-            run_order = self.topological_order() if alg.TOPOLOGICAL_ORDER else list(names)
-        if sorted(run_order) != sorted(names) or len(set(run_order)) != len(names):
-            raise ValueError(f"order must be a permutation of the component names {names}, got {run_order}")
-        self.order = run_order
-        return [self._by_name[n] for n in run_order]
-
-
 def simulate_ssp(path, stop_time: float | None = None, step_size: float | None = None,
-                 master: str | None = None, parameters: dict[str, float] | None = None,
+                 master: str | Algorithm | None = None, *, parameters: dict[str, float] | None = None,
                  out_csv=None, start_time: float | None = None, logger=None,
-                 multipliers: dict[str, int] | None = None, rtol: float | None = None,
-                 atol: float | None = None, min_step: float | None = None,
-                 max_step: float | None = None, energy_tol: float = energy.DEFAULT_TOL,
-                 strict: bool = False, coupling: str | None = None, on_start=None) -> Result:
+                 energy_tol: float = energy.DEFAULT_TOL, strict: bool = False, on_start=None,
+                 **options) -> Result:
     """Extract ``path`` (.ssp), read the SSD, run the co-simulation, optionally write CSV.
     stop_time, step_size, master, start_time: None is the system's default (Simulation.settings);
-    rtol, atol (iterative, adaptive), min_step, max_step, coupling (adaptive): see Simulation.run.
+    ``master`` a name or a master object, ``options`` the master's (as Simulation.run).
     ``on_start(settings, fmus)``: called with the RunSettings and the FMU build before the run.
     The CSV is written to a temporary file and renamed: a failed run leaves an earlier one."""
     with open_ssp(path) as folder:
         sim = Simulation(read_ssd(folder), parameters=parameters, logger=logger)
         if on_start is not None:
-            on_start(sim.settings(stop_time, step_size, master, start_time,
-                                  {"rtol": rtol, "atol": atol, "min_step": min_step, "max_step": max_step,
-                                   "coupling": coupling}), sim.fmu_build)
-        result = sim.run(stop_time, step_size, master=master, start_time=start_time, multipliers=multipliers,
-                         rtol=rtol, atol=atol, min_step=min_step, max_step=max_step,
-                         energy_tol=energy_tol, strict=strict, coupling=coupling)
+            on_start(sim.settings(stop_time, step_size, master, start_time, options), sim.fmu_build)
+        result = sim.run(stop_time, step_size, master, start_time=start_time, energy_tol=energy_tol,
+                         strict=strict, **options)
     if out_csv is not None:
         result.to_csv(out_csv)
     return result
