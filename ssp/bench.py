@@ -55,7 +55,7 @@ from .reader import read_ssd
 
 SIM_S = 10.0
 STEP = 1e-3
-HDU_MASTER = "gauss-seidel"   # hdu-step's default master (ssp/experiments/hdu.py)
+HDU_MASTER = "gauss-seidel"   # hdu-step's default master (its SSD's default experiment)
 
 
 def _core(model: str, params: dict) -> tuple[CCore, table.Table]:
@@ -252,9 +252,9 @@ def leg_large_step(step: float = LARGE_STEP, sim_s: float = 1.0, master: str = "
     set for it, as the accuracy studies do): its realtime factor (loop alone, best of REPEAT)
     and its NRMSE against the monolithic reference (cosim-accuracy's run_one), so the figure
     states the accuracy it was bought at."""
-    from .experiments import cosim_accuracy as ca
+    from .experiments import RunContext, cosim_accuracy as ca
     from .experiments.leg_accuracy import tlm_overrides
-    nrmse = ca.run_one("leg", master, step, ca.reference("leg")).nrmse
+    nrmse = ca.run_one(RunContext(), "leg", master, step, ca.reference("leg")).nrmse
 
     def once():
         with open_ssp(packing.ssp_path("leg-position")) as folder:
@@ -292,29 +292,18 @@ def default_systems() -> list[tuple[str, str, float]]:
     return [(study(n).system, *system_defaults(n)) for n in (*STUDIES, *CHECKS)]
 
 
-def _replay_once(sim: Simulation, r, step: float) -> dict:
-    """Seconds per step of each FMU of ``sim`` alone: instantiated and initialised as the
-    master does it, then setReal + doStep + getReal from C (kernel.time_unit) with the inputs
-    it received in the run ``r`` (row k + 1 holds what was set for step k)."""
+def _replay_once(sim: Simulation, r, master: str, step: float) -> dict:
+    """Seconds per step of each FMU of ``sim`` alone: instantiated and initialised as
+    ``master`` does it (Simulation.prepare, PreparedRun.start), then setReal + doStep + getReal
+    from C (kernel.time_unit) with the inputs it received in the run ``r`` (row k + 1 holds
+    what was set for step k)."""
     import ctypes
-    from .masters import lifecycle
-    from .masters.base import Execution, Grid
-    from .masters.failures import Failures
-    from .masters.io import UnitIO
-    from .masters.layout import SignalLayout
-    from .masters.observer import RecordingObserver
-    from .recorder import Recorder
     n = len(r.time) - 1
-    grid = Grid.of(0.0, n * step, step)
-    layout = SignalLayout.build(sim)
-    observer = RecordingObserver(Recorder(), layout, n)
-    failures = Failures(observer.result, layout.signals)
-    ex = Execution(sim, sim.units, layout, UnitIO(layout, failures), failures, observer, grid)
+    run = sim.prepare(n * step, step, master)
     per = {}
     try:
-        lifecycle.instantiate(sim.units, None, failures, 0.0)
-        lifecycle.initialize(ex, sim.parameter_values, {})
-        for u in sim.units:
+        run.start()
+        for u in run.units:
             p = u.ports
             series = (np.column_stack([r[f"{u.name}.{c}"][1:] for c in p.real_in]) if p.n_real_in
                       else np.zeros((0, 0)))
@@ -322,7 +311,7 @@ def _replay_once(sim: Simulation, r, step: float) -> dict:
             out_buf = (ctypes.c_double * p.n_real_out)()
             per[u.name] = kernel.time_unit(u.fmu, p.in_vr, in_buf, p.out_vr, out_buf, series, n, step)
     finally:
-        lifecycle.free_all(sim.units)
+        run.close()
     return per
 
 
@@ -341,7 +330,7 @@ def system_limit(system: str, master: str, step: float, master_keys: bool = True
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
                 runs.append(sim.run(n * step, step, master=master))
-            for name, dt in _replay_once(sim, runs[-1], step).items():
+            for name, dt in _replay_once(sim, runs[-1], master, step).items():
                 per[name] = min(dt, per.get(name, dt))
         r = min(runs, key=lambda x: x.loop_time_s)
     loop_s = r.loop_time_s / n
@@ -419,7 +408,7 @@ def sweep_rates(n_cases: int = 200, stop: float = 0.05, repeat: int = 3) -> dict
     case on 1 worker over the same cases run in this process by the worker's own code (cached
     Simulation)."""
     from .sweeps import open_client, sweep
-    from .sweeps.worker import run_case
+    from .sweeps.worker import CaseRunner
     path = str(packing.ssp_path("hdu-step", "pythonfmu"))
     vary = {"controller.Kp": [0.4 + 1e-3 * i for i in range(n_cases)]}
     clients = {n: open_client(workers=n) for n in (1, 2)}
@@ -436,11 +425,15 @@ def sweep_rates(n_cases: int = 200, stop: float = 0.05, repeat: int = 3) -> dict
     finally:
         for _, cleanup, _ in clients.values():
             cleanup()
-    run_case(path, {"controller.Kp": 0.5}, stop, STEP, "jacobi", ["hdu.F_out"])
-    t0 = time.perf_counter()
-    for kp in vary["controller.Kp"]:
-        run_case(path, {"controller.Kp": kp}, stop, STEP, "jacobi", ["hdu.F_out"])
-    local = (time.perf_counter() - t0) / n_cases
+    runner = CaseRunner()
+    try:
+        runner.run_case(path, {"controller.Kp": 0.5}, stop, STEP, "jacobi", ["hdu.F_out"])
+        t0 = time.perf_counter()
+        for kp in vary["controller.Kp"]:
+            runner.run_case(path, {"controller.Kp": kp}, stop, STEP, "jacobi", ["hdu.F_out"])
+        local = (time.perf_counter() - t0) / n_cases
+    finally:
+        runner.close()
     return {"sweep_cases_per_s_1_worker": 1.0 / best[1], "sweep_cases_per_s_2_workers": 1.0 / best[2],
             "sweep_speedup_2_over_1_workers": best[1] / best[2],
             "sweep_case_in_process_ms": local * 1e3, "sweep_per_case_overhead_ms": (best[1] - local) * 1e3}

@@ -94,23 +94,23 @@ def _warning_lines(caught) -> list[str]:
     return seen
 
 
-def _run_experiment(exp, out: Path, args):
-    """One experiment with its warnings recorded into its notes (summary.json, the report)
-    instead of printed with their source lines; into a fresh temporary folder that replaces
-    OUT/NAME only when it succeeded (a failed run leaves the earlier results)."""
+def _run_experiment(exp, out: Path, args, opts: dict):
+    """One experiment in a context of its own (common.RunContext: --fmus, the master options
+    ``opts``, --full / --scheduler, a fresh trust collector), its warnings recorded into its
+    notes (summary.json, the report) instead of printed with their source lines; into a fresh
+    temporary folder that replaces OUT/NAME only when it succeeded (a failed run leaves the
+    earlier results)."""
     import shutil
     import warnings
-    from .experiments import common
-    common.TRUST.clear()
-    common.STUDIED.clear()
-    master, step = args.master or exp.master, args.step or exp.step
+    from .experiments import RunContext, Sweeps
     tmp = out / f".{exp.name}.running-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
+    ctx = RunContext(tmp, build=args.fmus, master_options=opts, sweeps=Sweeps(args.full, args.scheduler))
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            o = exp.run(tmp, master=master, step=step)
-        o.energy, o.plausibility = common.trust_summary()
+            o = exp(ctx, master=args.master, step=args.step)
+        o.energy, o.plausibility = ctx.trust.summary()
         o.fmus = args.fmus
         found = _warning_lines(caught)
         if found:
@@ -165,7 +165,6 @@ def _master_options(args, master: str | None) -> dict | None:
 
 
 def cmd_run(args) -> int:
-    from .experiments import common
     opts = _master_options(args, args.master)
     if opts is None:
         return 2
@@ -176,19 +175,10 @@ def cmd_run(args) -> int:
             from .names import unknown
             print(f"hydroleg: {unknown('experiment', n, exps)}; `hydroleg list` shows them", file=sys.stderr)
             return 2
-    common.MASTER_OPTIONS.clear()
-    common.MASTER_OPTIONS.update(opts)
-    common.FMU_BUILD["build"] = args.fmus
-    common.SWEEPS.update(full=args.full, scheduler=args.scheduler)
-    try:
-        return _run_named(exps, names, args)
-    finally:      # the run's settings do not outlive it (a later run in this process starts clean)
-        common.MASTER_OPTIONS.clear()
-        common.FMU_BUILD["build"] = "pythonfmu"
-        common.SWEEPS.update(full=False, scheduler=None)
+    return _run_named(exps, names, args, opts)
 
 
-def _run_named(exps, names: list[str], args) -> int:
+def _run_named(exps, names: list[str], args, opts: dict) -> int:
     from .master import CosimError
     _ensure_built()
     out = Path(args.out)
@@ -200,7 +190,7 @@ def _run_named(exps, names: list[str], args) -> int:
     for n in bar:
         bar.set_description(n)
         try:
-            o, found = _run_experiment(exps[n], out, args)
+            o, found = _run_experiment(exps[n], out, args, opts)
         except CosimError as e:
             bar.close()
             print(f"hydroleg: {n}: {e}", file=sys.stderr)
@@ -403,10 +393,10 @@ def cmd_sweep(args) -> int:
         args.system = _system_archive(args.system, args.fmus)
         with warnings.catch_warnings(record=True):     # counted in summary.json, one line below
             warnings.simplefilter("always")
-            r = sweep(args.system, args.stop, args.step, master=args.master, vary=vary, sample=sample,
+            r = sweep(args.system, args.stop, args.step, args.master, vary=vary, sample=sample,
                       samples=args.samples, seed=args.seed, outputs=args.output, workers=args.workers,
-                      scheduler=args.scheduler, out=Path(args.out), resume=args.resume, options=opts, oat=oat,
-                      reference=reference, chunk=args.chunk, on_start=_announce(f"sweep {label}", args))
+                      scheduler=args.scheduler, out=Path(args.out), resume=args.resume, oat=oat,
+                      reference=reference, chunk=args.chunk, on_start=_announce(f"sweep {label}", args), **opts)
     except (ValueError, FileNotFoundError, OSError) as e:
         print(f"hydroleg: {e}", file=sys.stderr)
         return 2

@@ -1,10 +1,11 @@
 """Shared pieces of the experiments: running a packed system, metrics, the output contract.
 
-Every experiment writes DIR/NAME/results.csv, DIR/NAME/*.png and
-DIR/NAME/summary.json = {"experiment", "metrics", "paper", "tolerance",
-"master", "step_s", "wall_time_s", "simulated_time_s", "notes", "energy",
-"plausibility"} (tolerance: the band each metric is checked against, or null;
-energy, plausibility: trust_summary(), docs/energy.md).
+Every experiment is a function ``(ctx: RunContext, master=..., step=...) -> Outcome``: it
+runs with what its context says (FMU build, master options, sweep size and cluster; its runs'
+trust checks go to ``ctx.trust``) and writes into ``ctx.out_dir`` results.csv, *.png; `hydroleg
+run` writes summary.json = {"experiment", "metrics", "paper", "tolerance", "master", "step_s",
+"wall_time_s", "simulated_time_s", "notes", "energy", "plausibility"} (tolerance: the band
+each metric is checked against, or null; energy, plausibility: Trust.summary(), docs/energy.md).
 """
 from __future__ import annotations
 
@@ -15,6 +16,8 @@ import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
+from typing import Mapping
 
 import numpy as np
 
@@ -22,17 +25,6 @@ from ..archive import open_ssp
 from ..master import Simulation, options_for
 from ..reader import read_ssd
 from .. import packing
-
-
-# Options of the tolerance-driven masters (rtol, atol, min_step, max_step) for every
-# run of the experiments; `hydroleg run --rtol ...` sets them.  Each run gets the
-# ones its master uses (ssp.master.options_for).
-MASTER_OPTIONS: dict = {}
-# Which build of the FMUs the experiments' systems use (packing.BUILDS); `hydroleg run --fmus`.
-FMU_BUILD: dict = {"build": "pythonfmu"}
-# The sweep studies' size and cluster: `hydroleg run --full` (the size for a cluster) and
-# `--scheduler tcp://HOST:PORT` (an existing dask cluster; default a LocalCluster, one worker per core).
-SWEEPS: dict = {"full": False, "scheduler": None}
 
 
 @dataclass
@@ -47,31 +39,98 @@ class Run:
     wall_time_s: float = 0.0
 
 
-# The trust checks of the current experiment's runs (ssp/masters/energy.py, plausibility.py):
-# (system, Result.energy, Result.plausibility) of every run it checks; `hydroleg run` clears it
-# before an experiment and writes trust_summary() into summary.json ("energy", "plausibility").
-TRUST: list = []
-STUDIED: list = []   # the same of the runs a study made at a step or master it varies on purpose
-_STUDY = [0]         # > 0 inside studied()
+@dataclass(frozen=True)
+class Sweeps:
+    """The sweep studies' size and cluster: `hydroleg run --full` (the size for a cluster) and
+    `--scheduler tcp://HOST:PORT` (an existing dask cluster; None: a LocalCluster, one worker per core)."""
+    full: bool = False
+    scheduler: str | None = None
 
 
-@contextlib.contextmanager
-def studied():
-    """Runs a study makes on purpose at steps / masters that break the coupling (the accuracy
-    studies): their energy and plausibility warnings are results there, not warnings; they go
-    to STUDIED instead of TRUST."""
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="(energy residual|plausibility)")
-        _STUDY[0] += 1
-        try:
-            yield
-        finally:
-            _STUDY[0] -= 1
+class Trust:
+    """The trust checks of one experiment's runs (ssp/masters/energy.py, plausibility.py):
+    (system, Result.energy, Result.plausibility) of every run it checks (``checked``), and of
+    the runs a study makes on purpose at steps, masters or parameters off the design
+    (``studied``: inside ``studying()``); ``summary()`` gives summary.json's "energy" and
+    "plausibility"."""
+
+    def __init__(self):
+        self.checked: list = []
+        self.studied: list = []
+        self._depth = 0   # > 0 inside studying()
+
+    @contextlib.contextmanager
+    def studying(self):
+        """Runs a study makes on purpose at steps / masters that break the coupling (the accuracy
+        studies): their energy and plausibility warnings are results there, not warnings; they
+        are recorded as studied."""
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="(energy residual|plausibility)")
+            self._depth += 1
+            try:
+                yield
+            finally:
+                self._depth -= 1
+
+    def record(self, system: str, result) -> None:
+        (self.studied if self._depth else self.checked).append((system, result.energy, result.plausibility))
+
+    def summary(self) -> tuple[dict, list]:
+        """summary.json's "energy" (per '<system>: <bond>' its worst checked run: residual_rel,
+        residual_rel_system, residual_J, energy_transferred_J, line_energy_J, runs; the tolerance,
+        the bonds above it; "studied": the same counts of the studies' deliberate runs) and
+        "plausibility" (the distinct component warnings with their system; the studies' marked
+        "studied": true)."""
+        bonds, tol = _bond_table(self.checked)
+        sbonds, stol = _bond_table(self.studied)
+        tol = tol if tol is not None else stol
+
+        def above(table):
+            return sorted(k for k, b in table.items() if tol is not None and b["residual_rel_system"] > tol)
+
+        def worst(table):
+            return max((b["residual_rel_system"] for b in table.values()), default=0.0)
+
+        energy = {"tolerance": tol, "runs": len(self.checked), "bonds": bonds, "worst_rel_system": worst(bonds),
+                  "above_tolerance": above(bonds),
+                  "studied": {"runs": len(self.studied), "worst_rel_system": worst(sbonds),
+                              "above_tolerance": above(sbonds)}}
+        return energy, _plausibility(self.checked, False) + _plausibility(self.studied, True)
 
 
+@dataclass(frozen=True)
+class RunContext:
+    """What one experiment runs with (`hydroleg run` makes one per experiment): its output
+    folder, the FMU build of its systems (packing.BUILDS; `--fmus`), the options of the
+    tolerance-driven masters (`--rtol`, `--atol`, `--min-step`, `--max-step`, `--coupling`;
+    each run gets those its master takes, ssp.master.options_for), the sweep studies' size
+    and cluster, and the collector of its runs' trust checks."""
+    out_dir: Path = Path("out")
+    build: str = "pythonfmu"
+    master_options: Mapping = field(default_factory=dict)
+    sweeps: Sweeps = Sweeps()
+    trust: Trust = field(default_factory=Trust)
 
-def record_trust(system: str, result) -> None:
-    (STUDIED if _STUDY[0] else TRUST).append((system, result.energy, result.plausibility))
+    def __post_init__(self):
+        object.__setattr__(self, "out_dir", Path(self.out_dir))
+        object.__setattr__(self, "master_options", MappingProxyType(dict(self.master_options)))
+
+    def options_for(self, master: str) -> dict:
+        """The master options that ``master`` takes."""
+        return options_for(master, dict(self.master_options))
+
+    def ssp_path(self, system: str) -> Path:
+        """The archive of ``system`` in this context's FMU build."""
+        return packing.ssp_path(system, self.build)
+
+    def simulate(self, system: str, overrides: dict, stop: float, step: float, master: str) -> Run:
+        """One run of a packed system (``simulate``) in this context, its trust checks recorded."""
+        return simulate(system, overrides, stop, step, master, build=self.build,
+                        options=self.options_for(master), trust=self.trust)
+
+    def studied(self):
+        """The runs inside are a study's deliberate ones (Trust.studying)."""
+        return self.trust.studying()
 
 
 def _bond_table(runs: list) -> tuple[dict, float | None]:
@@ -102,38 +161,20 @@ def _plausibility(runs: list, studied: bool) -> list:
     return out
 
 
-def trust_summary() -> tuple[dict, list]:
-    """summary.json's "energy" (per '<system>: <bond>' its worst checked run: residual_rel,
-    residual_rel_system, residual_J, energy_transferred_J, line_energy_J, runs; the tolerance,
-    the bonds above it; "studied": the same counts of the studies' deliberate runs) and
-    "plausibility" (the distinct component warnings with their system; the studies' marked
-    "studied": true)."""
-    bonds, tol = _bond_table(TRUST)
-    sbonds, stol = _bond_table(STUDIED)
-    tol = tol if tol is not None else stol
-
-    def above(table):
-        return sorted(k for k, b in table.items() if tol is not None and b["residual_rel_system"] > tol)
-
-    def worst(table):
-        return max((b["residual_rel_system"] for b in table.values()), default=0.0)
-
-    energy = {"tolerance": tol, "runs": len(TRUST), "bonds": bonds, "worst_rel_system": worst(bonds),
-              "above_tolerance": above(bonds),
-              "studied": {"runs": len(STUDIED), "worst_rel_system": worst(sbonds), "above_tolerance": above(sbonds)}}
-    return energy, _plausibility(TRUST, False) + _plausibility(STUDIED, True)
-
-
-def simulate(system: str, overrides: dict, stop: float, step: float, master: str):
-    path = packing.ssp_path(system, FMU_BUILD["build"])
+def simulate(system: str, overrides: dict, stop: float, step: float, master: str, *, build: str = "pythonfmu",
+             options: dict | None = None, trust: Trust | None = None) -> Run:
+    """One run of the packed ``system`` (its archive of ``build``) with ``overrides``, by
+    ``master`` with ``options``; its trust checks recorded into ``trust`` when given
+    (RunContext.simulate: the context's)."""
+    path = packing.ssp_path(system, build)
     if not path.exists():
         raise FileNotFoundError(f"{path} is not built: run `make build` (or `hydroleg build`)")
     t0 = time.perf_counter()
     with open_ssp(path) as folder:
         sim = Simulation(read_ssd(folder), parameters=overrides)
-        opts = options_for(master, MASTER_OPTIONS)
-        result = sim.run(stop, step, master=master, **opts)
-    record_trust(system, result)
+        result = sim.run(stop, step, master, **(options or {}))
+    if trust is not None:
+        trust.record(system, result)
     return Run(system, overrides, stop, step, master, result, time.perf_counter() - t0)
 
 
@@ -178,8 +219,8 @@ class Outcome:
     wall_time_s: float
     simulated_time_s: float
     notes: dict = field(default_factory=dict)
-    energy: dict = field(default_factory=dict)        # trust_summary(): the power bonds' residuals
-    plausibility: list = field(default_factory=list)  # trust_summary(): the components' warnings
+    energy: dict = field(default_factory=dict)        # Trust.summary(): the power bonds' residuals
+    plausibility: list = field(default_factory=list)  # Trust.summary(): the components' warnings
     fmus: str = "pythonfmu"                           # the FMU build the systems ran with
 
     def failures(self) -> list[str]:

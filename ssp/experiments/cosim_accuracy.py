@@ -26,9 +26,9 @@ when the budget is spent is stopped ("timeout") and the rest are "skipped".  <sy
 largest swept step h such that the runs at h and at every smaller swept step
 are stable (null if the smallest is not).
 
-The default master and step of each system are those of its experiments
-(hdu-step; leg-step), read from hydroleg.ssp.experiments at run time; --master and
---step override both systems' (the step is then added to both sweeps).
+The default master and step of each system are its own, from its SSD's default experiment
+(packing.defaults, the same defaults its experiments run at); --master and --step override
+both systems' (the step is then added to both sweeps).
 """
 from __future__ import annotations
 
@@ -43,11 +43,10 @@ import numpy as np
 
 from .. import packing
 from ..archive import open_ssp
-from ..master import Simulation
+from ..master import MASTERS, Simulation
 from ..reader import read_ssd
 from ..recorder import Recorder
-from . import common
-from .common import Outcome, nrmse_pct, write_columns_csv
+from .common import Outcome, RunContext, nrmse_pct, write_columns_csv
 from . import ecco_compare
 from .leg_accuracy import tlm_overrides
 
@@ -130,13 +129,12 @@ def reference(name: str, **kw) -> dict:
 
 
 def masters() -> tuple:
-    from .. import master
-    return tuple(master.MASTERS)
+    """The masters the study sweeps: every one of ssp.master.MASTERS."""
+    return tuple(MASTERS)
 
 
 def system_defaults(name: str) -> tuple[str, float]:
     """The master and step of the study's system: its SSD's default experiment (packing.defaults)."""
-    from .. import packing
     d = packing.defaults(study(name).system)
     return d.master, d.step
 
@@ -184,29 +182,32 @@ class _OverBudget(Exception):
     pass
 
 
-def _simulate(system: str, overrides: dict, stop: float, h: float, master: str, deadline: float):
-    """One co-simulation (as common.simulate), stopped at the first recorded row after `deadline`."""
+def _simulate(ctx: RunContext, system: str, overrides: dict, stop: float, h: float, master: str, deadline: float):
+    """One co-simulation (as RunContext.simulate, at the masters' defaults), stopped at the
+    first recorded row after `deadline`."""
     def guard(t, row):
         if time.perf_counter() > deadline:
             raise _OverBudget(f"wall-time budget spent at t = {t:g} s")
-    path = packing.ssp_path(system, common.FMU_BUILD["build"])
+    path = ctx.ssp_path(system)
     if not path.exists():
         raise FileNotFoundError(f"{path} is not built: run `make build` (or `hydroleg build`)")
-    with open_ssp(path) as folder, common.studied():   # the steps that break the coupling are the study
+    with open_ssp(path) as folder, ctx.studied():   # the steps that break the coupling are the study
         sim = Simulation(read_ssd(folder), parameters=overrides)
-        result = sim.run(stop, h, master=master, recorder=Recorder(on_row=guard))
-        common.record_trust(system, result)
+        result = sim.run(stop, h, master, recorder=Recorder(on_row=guard))
+        ctx.trust.record(system, result)
         return result
 
 
-def run_one(name: str, master: str, h: float, ref: dict, deadline: float = math.inf) -> RunRecord:
+def run_one(ctx: RunContext, name: str, master: str, h: float, ref: dict, deadline: float = math.inf) -> RunRecord:
+    """One run of study (or check) ``name`` by ``master`` at step ``h`` against ``ref``, in
+    ``ctx`` (its FMU build; its trust checks, as studied runs)."""
     st = study(name)
     t0 = time.perf_counter()
     if t0 > deadline:
         return RunRecord(name, master, h, "skipped", math.nan, {}, {}, False, 0.0,
                          f"the master's {RUN_BUDGET_S:g} s wall-time budget on this system was spent")
     try:
-        result = _simulate(st.system, st.overrides(h), st.stop, h, master, deadline)
+        result = _simulate(ctx, st.system, st.overrides(h), st.stop, h, master, deadline)
         series, interp = {}, False
         for c in st.outputs:
             series[c], i = sample(result, c, ref["time"])
@@ -241,6 +242,7 @@ def _none_if_nan(v):
 @dataclass
 class _Sweep:
     """What the study gathers: per-system references and defaults, every run, the metrics."""
+    ctx: RunContext
     master: str | None
     step: float | None
     masters: tuple
@@ -273,7 +275,7 @@ def _sweep_study(sw: _Sweep, name: str, st) -> None:
     for m in dict.fromkeys(sw.masters + (m_def,)):
         deadline = time.perf_counter() + RUN_BUDGET_S
         for h in sorted(steps, reverse=True):          # cheapest first
-            r = run_one(name, m, h, ref, deadline)
+            r = run_one(sw.ctx, name, m, h, ref, deadline)
             sw.records[(name, m, h)] = r
             sw.sim_s += st.stop if r.series else 0.0
     for m in dict.fromkeys(sw.masters + (m_def,)):
@@ -296,7 +298,7 @@ def _delay_diagnostic(sw: _Sweep, name: str, st) -> None:
         d_m, d_h, what = "jacobi", system_defaults(name)[1], \
             "leg_jacobi_default_step_nrmse_pct_vs_reference_with_filter_to_pid_delay"
     sw.sim_s += st.stop
-    dr = sw.records.get((name, d_m, d_h)) or run_one(name, d_m, d_h, dref)
+    dr = sw.records.get((name, d_m, d_h)) or run_one(sw.ctx, name, d_m, d_h, dref)
     sw.metrics[what] = max(nrmse_pct(dr.series[c], dref[c]) for c in st.outputs) if dr.series else None
 
 
@@ -306,7 +308,7 @@ def _check_system(sw: _Sweep, name: str, st) -> None:
     ref = sw.reference(name)
     sw.sim_s += st.stop
     for m in dict.fromkeys(sw.masters + (m_def,)):
-        r = sw.checks[(name, m, h_def)] = run_one(name, m, h_def, ref, time.perf_counter() + RUN_BUDGET_S)
+        r = sw.checks[(name, m, h_def)] = run_one(sw.ctx, name, m, h_def, ref, time.perf_counter() + RUN_BUDGET_S)
         sw.sim_s += st.stop if r.series else 0.0
         sw.metrics[f"{name}_{mkey(m)}_nrmse_pct"] = _none_if_nan(r.nrmse)
     sw.metrics[f"{name}_default_nrmse_pct"] = _none_if_nan(sw.checks[(name, m_def, h_def)].nrmse)
@@ -340,10 +342,11 @@ def _study_notes(sw: _Sweep) -> dict:
         "docs": "docs/cosim-accuracy.md"}
 
 
-def cosim_accuracy(out: Path, master: str | None = PER_SYSTEM, step: float | None = None) -> Outcome:
+def cosim_accuracy(ctx: RunContext, master: str | None = PER_SYSTEM, step: float | None = None) -> Outcome:
     """Error vs communication step of every master against the monolithic references (HDU and leg)."""
+    out = ctx.out_dir
     wall0 = time.perf_counter()
-    sw = _Sweep(None if master in (None, PER_SYSTEM) else master, step, masters())
+    sw = _Sweep(ctx, None if master in (None, PER_SYSTEM) else master, step, masters())
     for name, st in STUDIES.items():
         _sweep_study(sw, name, st)
     for name, st in CHECKS.items():     # the other systems: every master at the default step
@@ -354,7 +357,7 @@ def cosim_accuracy(out: Path, master: str | None = PER_SYSTEM, step: float | Non
     _plot_error_vs_step(out / "cosim_accuracy.png", sw.records, sw.defaults)
     _plot_timeseries(out, sw.refs, sw.records, sw.defaults)
     # ours against libcosim's ECCO, on the leg and on the split HDU
-    ecco, ecco_tol, ecco_notes = ecco_compare.compare({"leg": sw.refs["leg"], "hdu": reference("hdu_step_split")})
+    ecco, ecco_tol, ecco_notes = ecco_compare.compare(ctx, {"leg": sw.refs["leg"], "hdu": reference("hdu_step_split")})
     (out / "table.md").write_text(markdown_tables(sw.records, sw.defaults) + "\n" + checks_table(sw.checks, sw.defaults)
                                   + "\n" + ecco_table(ecco, ecco_notes))
     tolerance = {f"{n}_default_nrmse_pct": (0.0, TARGET_NRMSE_PCT) for n in (*STUDIES, *CHECKS)}

@@ -81,9 +81,10 @@ def _nrmse(case: Case, t, cols: dict, ref: dict) -> float:
     return max(common.nrmse_pct(np.interp(ref["time"], t, cols[o]), ref[o]) for o in case.outputs)
 
 
-def _ours(case: Case, ref: dict, **tolerances) -> dict:
-    with open_ssp(packing.ssp_path(case.system, common.FMU_BUILD["build"])) as folder:
-        r = Simulation(read_ssd(folder), parameters=case.overrides()).run(case.stop, STEP, master="ecco", **tolerances)
+def _ours(ctx, case: Case, ref: dict, **tolerances) -> dict:
+    """Our ECCO mode on the case (in ``ctx``'s FMU build) with ``tolerances``."""
+    with open_ssp(ctx.ssp_path(case.system)) as folder:
+        r = Simulation(read_ssd(folder), parameters=case.overrides()).run(case.stop, STEP, "ecco", **tolerances)
     return {"nrmse_pct": _nrmse(case, r.time, {o: r[o] for o in case.outputs}, ref),
             "steps": len(r.stats["step_sizes"]), "wall_s": r.loop_time_s}
 
@@ -109,11 +110,12 @@ def _libcosim(case: Case, ref: dict, params: dict) -> dict:
                 "wall_s": info["wall_time_s"]}
 
 
-def compare_case(case: Case, ref: dict) -> tuple[dict, dict, dict]:
-    """(metrics, tolerances, notes) of one case; ``ref``: its monolithic reference.  A missing
-    libcosimpy or a failing libcosim run is a note, not an error of cosim-accuracy."""
+def compare_case(ctx, case: Case, ref: dict) -> tuple[dict, dict, dict]:
+    """(metrics, tolerances, notes) of one case in ``ctx`` (a common.RunContext: its FMU build);
+    ``ref``: its monolithic reference.  A missing libcosimpy or a failing libcosim run is a
+    note, not an error of cosim-accuracy."""
     k = case.key
-    runs = {"ours": _ours(case, ref), "ours_libcosim_tolerances": _ours(case, ref, **LIBCOSIM_TOLERANCES)}
+    runs = {"ours": _ours(ctx, case, ref), "ours_libcosim_tolerances": _ours(ctx, case, ref, **LIBCOSIM_TOLERANCES)}
     notes = {f"{k}_ecco": f"{case.label}: our ECCO mode (rtol 1e-2, atol 1e-6 J) and libcosim's (libcosimpy "
                           f"EccoParams defaults; and our settings: rel 1e-2, abs 1e-6, smallest step "
                           f"{case.min_step * 1e6:g} us, change 0.2 .. 1.5, first step {STEP * ECCO_FIRST * 1e3:g} ms)"}
@@ -144,11 +146,12 @@ def compare_case(case: Case, ref: dict) -> tuple[dict, dict, dict]:
     return m, tol, notes
 
 
-def compare(refs: dict) -> tuple[dict, dict, dict]:
-    """(metrics, tolerances, notes) of every case; ``refs``: case key -> its monolithic reference."""
+def compare(ctx, refs: dict) -> tuple[dict, dict, dict]:
+    """(metrics, tolerances, notes) of every case in ``ctx`` (compare_case); ``refs``: case key
+    -> its monolithic reference."""
     m, tol, notes = {}, {}, {}
     for case in CASES:
-        cm, ct, cn = compare_case(case, refs[case.key])
+        cm, ct, cn = compare_case(ctx, case, refs[case.key])
         m.update(cm)
         tol.update(ct)
         notes.update(cn)

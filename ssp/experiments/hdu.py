@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import brentq
 
-from .common import Outcome, nrmse_pct, plot, simulate, step_metrics, write_columns_csv
+from .common import Outcome, RunContext, nrmse_pct, plot, step_metrics, write_columns_csv
 
 STEP_TIME = 0.01          # s: the force step starts here (the plots show the rest state first)
 DESIRED = (1.0e6, 5.0e4)  # K_D [N/m], B_pD [N s/m] (paper 002, section 7)
@@ -29,11 +29,11 @@ HDU_STEP_TOLERANCE = {"rise_time_ms": (9.63 * 0.85, 9.63 * 1.15), "overshoot_pct
 HDU_STEP_CONTROLLER = "Kp = 0.8 V/V, Ki = 1.2 1/s, T_out = 0.05 s (see components/force_controller/README.md)"
 
 
-def _force_step(out: Path, system: str, names: dict, master: str, step: float):
+def _force_step(ctx: RunContext, system: str, names: dict, master: str, step: float):
     """The 1000 N step of hdu-step on ``system``; ``names``: F_out, xv, p1, p2 -> its connectors.
     Returns (run, step metrics) and writes results.csv and force_step.png."""
-    stop = 0.3
-    run = simulate(system, {}, stop, step, master)
+    stop, out = 0.3, ctx.out_dir
+    run = ctx.simulate(system, {}, stop, step, master)
     r = run.result
     t, F, ref = r.time, r[names["F_out"]], r["reference.y"]
     out.mkdir(parents=True, exist_ok=True)
@@ -46,16 +46,16 @@ def _force_step(out: Path, system: str, names: dict, master: str, step: float):
     return run, step_metrics(t, F, STEP_TIME, 1000.0)
 
 
-def hdu_step(out: Path, master: str = "gauss-seidel", step: float = 1e-3) -> Outcome:
+def hdu_step(ctx: RunContext, master: str = "gauss-seidel", step: float = 1e-3) -> Outcome:
     """1000 N force step against the desired load (paper: rise 9.63 ms, overshoot 4.4 %)."""
     names = {k: f"hdu.{k}" for k in ("F_out", "xv", "p1", "p2")}
-    run, m = _force_step(out, "hdu-step", names, master, step)
+    run, m = _force_step(ctx, "hdu-step", names, master, step)
     return Outcome("hdu-step", m, paper=dict(HDU_STEP_PAPER), tolerance=dict(HDU_STEP_TOLERANCE),
                    master=master, step_s=step, wall_time_s=run.wall_time_s, simulated_time_s=run.stop,
                    notes={"controller": HDU_STEP_CONTROLLER})
 
 
-def hdu_step_split(out: Path, master: str = "gauss-seidel", step: float = 2.5e-4) -> Outcome:
+def hdu_step_split(ctx: RunContext, master: str = "gauss-seidel", step: float = 2.5e-4) -> Outcome:
     """hdu-step with the HDU split at its power bonds (ServoValve, AsymmetricCylinder,
     VariableLoad; components/variable_load/README.md): the same paper figures, and the output
     force against the monolithic reference of the unsplit equations (within 1 %: the split
@@ -63,7 +63,7 @@ def hdu_step_split(out: Path, master: str = "gauss-seidel", step: float = 2.5e-4
     Its three power bonds (port A, port B: p q; rod: F v) are judged as every system's."""
     from hydroleg.ssp.references.hdu_system import simulate_monolithic
     names = {"F_out": "load.F_out", "xv": "valve.xv", "p1": "cyl.pA", "p2": "cyl.pB"}
-    run, m = _force_step(out, "hdu-step-split", names, master, step)
+    run, m = _force_step(ctx, "hdu-step-split", names, master, step)
     ref = simulate_monolithic(run.stop, system="hdu-step-split")
     r = run.result
     m["nrmse_vs_monolithic_pct"] = nrmse_pct(np.interp(ref["time"], r.time, r["load.F_out"]), ref["load.F_out"])
@@ -76,7 +76,7 @@ def hdu_step_split(out: Path, master: str = "gauss-seidel", step: float = 2.5e-4
                                    "(p q) and rod (F v); reference: the monolithic hdu-step equations"})
 
 
-def hdu_compensation(out: Path, master: str = "gauss-seidel", step: float = 1e-3) -> Outcome:
+def hdu_compensation(ctx: RunContext, master: str = "gauss-seidel", step: float = 1e-3) -> Outcome:
     """Soft / stiff loads, step and 1-5 Hz sines, with and without the load compensator.
 
     Default master: Gauss-Seidel.  controller -> compensator -> valve is a
@@ -97,7 +97,7 @@ def hdu_compensation(out: Path, master: str = "gauss-seidel", step: float = 1e-3
                    "compensator.K": K, "compensator.Bp": B,
                    "compensator.K_D": DESIRED[0], "compensator.B_pD": DESIRED[1],
                    "compensator.enabled": comp_on, "compensator.full_form": full_form})
-        run = simulate("hdu-compensation", ov, stop, step, master)
+        run = ctx.simulate("hdu-compensation", ov, stop, step, master)
         wall += run.wall_time_s
         t = run.result.time
         columns[f"{name}.F_out"] = run.result["hdu.F_out"]
@@ -119,6 +119,7 @@ def hdu_compensation(out: Path, master: str = "gauss-seidel", step: float = 1e-3
             metrics[f"{load}_{kind}_compensated_simplified_over_uncompensated"] = metrics[ms] / metrics[mu]
             paper[mu] = paper[mc] = paper[ms] = None
             tol[f"{load}_{kind}_compensated_over_uncompensated"] = (0.0, 0.30)
+    out = ctx.out_dir
     out.mkdir(parents=True, exist_ok=True)
     write_columns_csv(out / "results.csv", t, columns)
     for kind in INPUTS:
@@ -155,10 +156,10 @@ _PAPER_VARIABLE_LOAD = {
     "sine1hz_valley_difference_mm": 0.47, "sine3hz_valley_difference_mm": 0.37, "sine5hz_valley_difference_mm": 0.16}
 
 
-def _ramp_step_case(c, ov, rig, rig_ov, x_col, step, master, metrics, cols):
+def _ramp_step_case(ctx, c, ov, rig, rig_ov, x_col, step, master, metrics, cols):
     """Ramp + step load force (the SSP's own parameter set), then release: steady displacement,
     settling time (and on the rig the force ripple). Returns (time, wall seconds)."""
-    run = simulate("hdu-variable-load", {**ov, **rig_ov}, _STOP_RAMP_STEP, step, master)
+    run = ctx.simulate("hdu-variable-load", {**ov, **rig_ov}, _STOP_RAMP_STEP, step, master)
     r = run.result
     t_rs, x = r.time, r[x_col]
     xname = x_col.split(".", 1)[1]
@@ -177,7 +178,7 @@ def _ramp_step_case(c, ov, rig, rig_ov, x_col, step, master, metrics, cols):
     return t_rs, run.wall_time_s
 
 
-def _sine_cases(f, rig, rig_ov, x_col, step, master, metrics, sines):
+def _sine_cases(ctx, f, rig, rig_ov, x_col, step, master, metrics, sines):
     """1000 +/- 500 N sine at f Hz: mean, peak and valley displacement over the last 2 s (integer
     periods), and the constant - variable differences. Returns (time, wall seconds)."""
     wall = 0.0
@@ -185,7 +186,7 @@ def _sine_cases(f, rig, rig_ov, x_col, step, master, metrics, sines):
         ovs = {**ov, **rig_ov, "reference.ramp_height": 0.0, "reference.step_height": 1000.0,
                "reference.step_time": 0.0, "reference.end_time": 0.0, "reference.sine_amplitude": 500.0,
                "reference.sine_freq": float(f), "reference.sine_start": 0.0}
-        run = simulate("hdu-variable-load", ovs, _STOP_SINE, step, master)
+        run = ctx.simulate("hdu-variable-load", ovs, _STOP_SINE, step, master)
         wall += run.wall_time_s
         t_s, x = run.result.time, run.result[x_col]
         sines[f"sine{f}hz_{c}{rig}.{x_col.split('.', 1)[1]}"] = x
@@ -293,7 +294,7 @@ def _variable_load_plots(out: Path, t_rs, cols, t_s, sines) -> None:
         "hdu-variable-load: 1000 +/- 500 N sines")
 
 
-def hdu_variable_load(out: Path, master: str = "gauss-seidel", step: float = 1e-3) -> Outcome:
+def hdu_variable_load(ctx: RunContext, master: str = "gauss-seidel", step: float = 1e-3) -> Outcome:
     """Variable vs constant load characteristics under ramp + step and sine load forces.
 
     Each case runs twice: with the ideal load impedance of eq. 3-6
@@ -309,13 +310,14 @@ def hdu_variable_load(out: Path, master: str = "gauss-seidel", step: float = 1e-
     sines: dict[str, np.ndarray] = {}
     for rig, (rig_ov, x_col) in _RIGS.items():
         for c, ov in _CHAR.items():
-            t_rs, w = _ramp_step_case(c, ov, rig, rig_ov, x_col, step, master, metrics, cols)
+            t_rs, w = _ramp_step_case(ctx, c, ov, rig, rig_ov, x_col, step, master, metrics, cols)
             wall += w
         for f in (1, 3, 5):
-            t_s, w = _sine_cases(f, rig, rig_ov, x_col, step, master, metrics, sines)
+            t_s, w = _sine_cases(ctx, f, rig, rig_ov, x_col, step, master, metrics, sines)
             wall += w
     metrics["steady_displacement_variable_static_root_mm"] = static_displacement(1000.0) * 1e3
     paper, tol = _variable_load_checks(metrics)
+    out = ctx.out_dir
     out.mkdir(parents=True, exist_ok=True)
     write_columns_csv(out / "results.csv", t_rs, cols)
     write_columns_csv(out / "results_sine.csv", t_s, sines)

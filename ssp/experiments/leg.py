@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import Outcome, plot, simulate, studied, write_columns_csv
+from .common import Outcome, RunContext, plot, write_columns_csv
 
 STEP_TIME = 0.1      # s: both references step here (ssp/systems/leg-position/ref_*.ssv)
 DEG = math.pi / 180.0
@@ -31,10 +31,11 @@ def step_specs(t, q, t0, q_start, q_end) -> dict:
     return {"rise_time_s": rise, "settling_time_s": settle, "overshoot_pct": max(0.0, float(yy.max() - 1.0) * 100)}
 
 
-def leg_step(out: Path, master: str = "gauss-seidel", step: float = 2.5e-4) -> Outcome:
+def leg_step(ctx: RunContext, master: str = "gauss-seidel", step: float = 2.5e-4) -> Outcome:
     """PID (and LQR, FL) step response of hip (+20 deg) and knee (-20 deg) (specs: rise 0.3 s, settling 0.5 s, overshoot <= 10 %)."""
+    out = ctx.out_dir
     stop = 1.5
-    run = simulate("leg-position", {}, stop, step, master)
+    run = ctx.simulate("leg-position", {}, stop, step, master)
     r = run.result
     t = r.time
     metrics, paper, tol = {}, {}, {}
@@ -48,7 +49,7 @@ def leg_step(out: Path, master: str = "gauss-seidel", step: float = 2.5e-4) -> O
     # the LQR and FL loops on the same steps, held to the same specs
     others = {}
     for ctrl in ("lqr", "fl"):
-        others[ctrl] = simulate(CONTROLLERS[ctrl], {}, stop, step, master)
+        others[ctrl] = ctx.simulate(CONTROLLERS[ctrl], {}, stop, step, master)
         ro = others[ctrl].result
         for j in ("hip", "knee"):
             ref = ro[f"ref_{j}.y"]
@@ -61,8 +62,8 @@ def leg_step(out: Path, master: str = "gauss-seidel", step: float = 2.5e-4) -> O
     rl = others["lqr"].result
     # the same run with Table I's gains read per degree (the PID FMU's defaults): reported, not checked
     ov = {f"pid_{j}.{n}": g for j, gains in TABLE_I.items() for n, g in zip(("Kp", "Ki", "Kd"), gains)}
-    with studied():   # off the design on purpose: its pressure peaks are a result, not a warning
-        run_t1 = simulate("leg-position", ov, stop, step, master)
+    with ctx.studied():   # off the design on purpose: its pressure peaks are a result, not a warning
+        run_t1 = ctx.simulate("leg-position", ov, stop, step, master)
     r1 = run_t1.result
     for j in ("hip", "knee"):
         ref = r1[f"ref_{j}.y"]
@@ -113,14 +114,14 @@ def sine_fit(t, y, f) -> tuple[float, float]:
     return float(math.hypot(a, b)), float(math.atan2(b, a))
 
 
-def _sine_run(system, f, master, step, periods=2, settle=1.0, amplitude=AMPLITUDE, extra=None):
+def _sine_run(ctx: RunContext, system, f, master, step, periods=2, settle=1.0, amplitude=AMPLITUDE, extra=None):
     ov = dict(extra or {})
     for j in ("hip", "knee"):
         ov.update({f"ref_{j}.step_height": 0.0, f"ref_{j}.sine_amplitude": amplitude,
                    f"ref_{j}.sine_freq": f, f"ref_{j}.sine_start": STEP_TIME})
     stop = STEP_TIME + settle + periods / f
     stop = round(stop / step) * step
-    run = simulate(system, ov, stop, step, master)
+    run = ctx.simulate(system, ov, stop, step, master)
     r = run.result
     win = r.time >= stop - periods / f - 1e-12
     res = {}
@@ -133,12 +134,13 @@ def _sine_run(system, f, master, step, periods=2, settle=1.0, amplitude=AMPLITUD
     return res, run, r
 
 
-def leg_sine(out: Path, master: str = "gauss-seidel", step: float = 2.5e-4) -> Outcome:
+def leg_sine(ctx: RunContext, master: str = "gauss-seidel", step: float = 2.5e-4) -> Outcome:
     """1 Hz, 20 deg sines on both joints: RMS tracking error and phase delay of each controller."""
+    out = ctx.out_dir
     metrics, paper, tol, wall, sim_s = {}, {}, {}, 0.0, 0.0
     cols, t_plot = {}, None
     for ctrl, system in CONTROLLERS.items():
-        res, run, r = _sine_run(system, 1.0, master, step)
+        res, run, r = _sine_run(ctx, system, 1.0, master, step)
         wall += run.wall_time_s
         sim_s += r.time[-1]
         t_plot = r.time
@@ -149,7 +151,7 @@ def leg_sine(out: Path, master: str = "gauss-seidel", step: float = 2.5e-4) -> O
             cols[f"{ctrl}.{j}.q"] = r[f"leg.q_{j}"]
             cols.setdefault(f"ref.{j}", r[f"ref_{j}.y"])
     # the LQR's full-state design (the paper's state-feedback structure), reported, not checked
-    res, run, r = _sine_run(CONTROLLERS["lqr"], 1.0, master, step, extra=lqr_full_state())
+    res, run, r = _sine_run(ctx, CONTROLLERS["lqr"], 1.0, master, step, extra=lqr_full_state())
     wall += run.wall_time_s
     sim_s += r.time[-1]
     for j, m in res.items():
@@ -187,15 +189,16 @@ PHASE_FREQS = (0.5, 1.0, 2.0, 3.0, 4.0)
 PHASE_AMPLITUDE = 10.0 * DEG
 
 
-def leg_phase(out: Path, master: str = "gauss-seidel", step: float = 2.5e-4) -> Outcome:
+def leg_phase(ctx: RunContext, master: str = "gauss-seidel", step: float = 2.5e-4) -> Outcome:
     """Phase delay of joint angle behind the reference, 0.5 to 4 Hz, for each controller (Bode-style plot)."""
+    out = ctx.out_dir
     metrics, wall, sim_s = {}, 0.0, 0.0
     table = {}
     runs = {**{c: (s_, None) for c, s_ in CONTROLLERS.items()},
             "lqr_full_state": (CONTROLLERS["lqr"], lqr_full_state())}
     for ctrl, (system, extra) in runs.items():
         for f in PHASE_FREQS:
-            res, run, r = _sine_run(system, f, master, step, periods=2, settle=0.6, amplitude=PHASE_AMPLITUDE,
+            res, run, r = _sine_run(ctx, system, f, master, step, periods=2, settle=0.6, amplitude=PHASE_AMPLITUDE,
                                     extra=extra)
             wall += run.wall_time_s
             sim_s += r.time[-1]
@@ -259,8 +262,9 @@ def _fl_model_defaults() -> dict:
     return table.defaults("FeedbackLinearisation")
 
 
-def leg_fl_robustness(out: Path, master: str = "gauss-seidel", step: float = 2.5e-4) -> Outcome:
+def leg_fl_robustness(ctx: RunContext, master: str = "gauss-seidel", step: float = 2.5e-4) -> Outcome:
     """FL with its model's bulk modulus, flow gain and masses off by +-20 %: 1 Hz sine RMS error, modified vs theoretical."""
+    out = ctx.out_dir
     defaults = _fl_model_defaults()
     forms = {"modified": {},
              # eq. 13 with Table II's theoretical gains (components/feedback_linearisation/fl_theoretical.ssv)
@@ -282,8 +286,8 @@ def leg_fl_robustness(out: Path, master: str = "gauss-seidel", step: float = 2.5
                            f"ref_{j}.sine_freq": 1.0, f"ref_{j}.sine_start": STEP_TIME})
             stop = round((STEP_TIME + 1.0 + 2.0) / step) * step
             # the model errors and the theoretical laws are off the design on purpose (studied)
-            with studied() if (form, case) != ("modified", "nominal") else contextlib.nullcontext():
-                run = simulate("leg-position-fl", ov, stop, step, master)
+            with ctx.studied() if (form, case) != ("modified", "nominal") else contextlib.nullcontext():
+                run = ctx.simulate("leg-position-fl", ov, stop, step, master)
             wall += run.wall_time_s
             sim_s += stop
             r = run.result

@@ -15,13 +15,12 @@ at the reference's samples, the worse of hip and knee.
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import numpy as np
 
 from hydroleg.ssp.references.leg_system import JOINTS, simulate_monolithic
 
-from .common import Outcome, nrmse_pct, plot, simulate, studied, write_columns_csv
+from .common import Outcome, RunContext, nrmse_pct, plot, write_columns_csv
 
 STOP = 1.0
 STEPS = (2.5e-4, 1.25e-4)
@@ -57,8 +56,9 @@ def joint_nrmse(result, ref: dict) -> dict:
     return {j: nrmse_pct(np.asarray(result[f"leg.q_{j}"])[idx], ref[f"leg.q_{j}"]) for j in JOINTS}
 
 
-def leg_cosim_accuracy(out: Path, master: str = "jacobi", step: float = 2.5e-4) -> Outcome:
+def leg_cosim_accuracy(ctx: RunContext, master: str = "jacobi", step: float = 2.5e-4) -> Outcome:
     """NRMSE of the co-simulated joint angles against the monolithic reference (leg-step, 1 s)."""
+    out = ctx.out_dir
     t0 = time.perf_counter()
     ref = simulate_monolithic(STOP)
     wall_ref = time.perf_counter() - t0
@@ -67,8 +67,8 @@ def leg_cosim_accuracy(out: Path, master: str = "jacobi", step: float = 2.5e-4) 
     metrics, runs, wall, sim_s = {}, {}, wall_ref, STOP
     for m in masters:
         for h in steps:
-            with studied():   # the steps and masters that break the coupling are the study
-                run = simulate("leg-position", tlm_overrides(h), STOP, h, m)
+            with ctx.studied():   # the steps and masters that break the coupling are the study
+                run = ctx.simulate("leg-position", tlm_overrides(h), STOP, h, m)
             wall += run.wall_time_s
             sim_s += STOP
             e = joint_nrmse(run.result, ref)

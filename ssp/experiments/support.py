@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import Outcome, plot, simulate, write_columns_csv
+from .common import Outcome, RunContext, plot, write_columns_csv
 
 ROOT = Path(__file__).resolve().parents[2]
 SYSTEMS = {"pid": "leg-support-pid", "imc": "leg-support-imc", "improved_imc": "leg-support-improved-imc"}
@@ -61,14 +61,14 @@ def fundamental(t, x, f) -> complex:
     return complex(x @ np.sin(2 * math.pi * f * t), x @ np.cos(2 * math.pi * f * t))
 
 
-def sine_run(ctrl: str, f: float, master: str, step: float, overrides: dict | None = None,
+def sine_run(ctx: RunContext, ctrl: str, f: float, master: str, step: float, overrides: dict | None = None,
              periods: int | None = None):
     """Lag [deg], amplitude error [%], RMS error [N] and the run of one sine test."""
     n = periods or max(3, int(round(f * 0.5)))
     stop = round((SETTLE + (n + 1) / f) / step) * step
     ov = {"ref_force.offset": F0, "ref_force.sine_amplitude": AMPLITUDE, "ref_force.sine_freq": f,
           "ref_force.sine_start": SETTLE, **(overrides or {})}
-    run = simulate(SYSTEMS[ctrl], ov, stop, step, master)
+    run = ctx.simulate(SYSTEMS[ctrl], ov, stop, step, master)
     r = run.result
     w = r.time >= stop - n / f - 1e-12
     t = r.time[w] - SETTLE
@@ -80,7 +80,7 @@ def sine_run(ctrl: str, f: float, master: str, step: float, overrides: dict | No
 
 
 # ------------------------------------------------------------------ imc-identify
-def imc_identify(out: Path, master: str = "gauss-seidel", step: float = STEP) -> Outcome:
+def imc_identify(ctx: RunContext, master: str = "gauss-seidel", step: float = STEP) -> Outcome:
     """Least-squares model of the flow- and velocity-compensated hip force loop (paper 000, sec. 3.2).
 
     Data: the leg-support-imc system closed by a deliberately slow IMC (model 5e5 N/V,
@@ -89,12 +89,13 @@ def imc_identify(out: Path, master: str = "gauss-seidel", step: float = STEP) ->
     ARX of identify.py, and its tau -> inf limit (an integrator, y_{k+1} - y_k = b u_{k-d}),
     d = 0..4 samples of delay, the best kept.  The stored IMC models
     (ssp/systems/leg-support-*imc/force_ctrl.ssv) must be this identification."""
+    out = ctx.out_dir
     from hydroleg.ssp.tools.identify_imc import as_first_order, fit_first_order, fit_integrator, parameter_set
     stop = 1.5
     ov = {"force_ctrl.K_m": 5e5, "force_ctrl.tau_m": 0.5, "force_ctrl.lambda": 0.02,
           "ref_force.offset": F0, "ref_force.step_height": 200.0, "ref_force.step_time": 0.3,
           "ref_force.sine_amplitude": 150.0, "ref_force.sine_freq": 7.0, "ref_force.sine_start": 0.5}
-    run = simulate(SYSTEMS["imc"], ov, stop, step, master)
+    run = ctx.simulate(SYSTEMS["imc"], ov, stop, step, master)
     r = run.result
     idx = np.searchsorted(r.time, np.arange(0.2, stop, 1e-3) - 1e-12)
     u, y = r["force_ctrl.u"][idx], r["cyl_hip.F_hydraulic"][idx]
@@ -131,15 +132,16 @@ def imc_identify(out: Path, master: str = "gauss-seidel", step: float = STEP) ->
 
 
 # --------------------------------------------------------------------- imc-force
-def imc_force(out: Path, master: str = "gauss-seidel", step: float = STEP) -> Outcome:
+def imc_force(ctx: RunContext, master: str = "gauss-seidel", step: float = STEP) -> Outcome:
     """Sinusoidal hip force tracking on rigid and elastic support: PID vs IMC vs improved IMC."""
+    out = ctx.out_dir
     metrics: dict[str, float] = {"test_frequency_hz": TEST_FREQUENCY_HZ}
     paper, tol = {"test_frequency_hz": None}, {}
     wall = sim = 0.0
     cols, t_plot = {}, None
     for ctrl in SYSTEMS:
         for sup, ov in supports().items():
-            lag, amp, rms, run = sine_run(ctrl, TEST_FREQUENCY_HZ, master, step, ov)
+            lag, amp, rms, run = sine_run(ctx, ctrl, TEST_FREQUENCY_HZ, master, step, ov)
             wall += run.wall_time_s
             sim += run.stop
             metrics[f"{ctrl}_{sup}_phase_lag_deg"] = lag
@@ -165,7 +167,7 @@ def imc_force(out: Path, master: str = "gauss-seidel", step: float = STEP) -> Ou
     sweep = {}
     for ctrl in SYSTEMS:
         for f in SWEEP_HZ:
-            lag, amp, _, run = sine_run(ctrl, f, master, step)
+            lag, amp, _, run = sine_run(ctx, ctrl, f, master, step)
             wall += run.wall_time_s
             sim += run.stop
             k = f"{ctrl}_rigid_phase_lag_deg_{f:g}hz".replace(".", "p")
@@ -201,9 +203,10 @@ def imc_force(out: Path, master: str = "gauss-seidel", step: float = STEP) -> Ou
 
 
 # ------------------------------------------------------------------- imc-epsilon
-def imc_epsilon(out: Path, master: str = "gauss-seidel", step: float = STEP) -> Outcome:
+def imc_epsilon(ctx: RunContext, master: str = "gauss-seidel", step: float = STEP) -> Outcome:
     """Improved IMC's coefficient epsilon: tracking error at the test frequency, with the
     exact (identified) model and with its gain off by x1.5 and x0.67 (robustness)."""
+    out = ctx.out_dir
     stored = _ssv(ROOT / "ssp" / "systems" / "leg-support-improved-imc" / "force_ctrl.ssv")
     metrics, wall, sim = {}, 0.0, 0.0
     rows = []
@@ -211,7 +214,7 @@ def imc_epsilon(out: Path, master: str = "gauss-seidel", step: float = STEP) -> 
         row = [eps]
         for name, g in MODEL_ERRORS.items():
             ov = {"force_ctrl.epsilon": eps, "force_ctrl.K_m": stored["K_m"] * g}
-            lag, amp, rms, run = sine_run("improved_imc", TEST_FREQUENCY_HZ, master, step, ov)
+            lag, amp, rms, run = sine_run(ctx, "improved_imc", TEST_FREQUENCY_HZ, master, step, ov)
             wall += run.wall_time_s
             sim += run.stop
             key = f"eps{eps:g}_{name}".replace(".", "p")
@@ -359,7 +362,7 @@ def _drop_checks(runs: dict, leg: dict, W: float) -> tuple[dict, dict]:
     return metrics, tol
 
 
-def support_phases(out: Path, master: str = "gauss-seidel", step: float = PHASES_STEP) -> Outcome:
+def support_phases(ctx: RunContext, master: str = "gauss-seidel", step: float = PHASES_STEP) -> Outcome:
     """Swing -> touch-down -> support -> lift-off -> swing (ssp/systems/leg-support-phases).
 
     The body hangs on a hoist with 0.9 W and falls 10, 20 (the system's own) and 40 mm onto rigid
@@ -372,15 +375,16 @@ def support_phases(out: Path, master: str = "gauss-seidel", step: float = PHASES
     recorded penetration and its rate within 3 %; the hip force rings less than 10 % of the
     weight 50 ms after the body reaches the stop.  Also: the contact never pulls, the first
     peak converges with the step (0.125 vs 0.0625 ms within 5 %), lift-off, the swing pose held."""
+    out = ctx.out_dir
     stop = 2.5
     leg = phases_leg()
     W = (leg["m_body"] + leg["m_femur"] + leg["m_tibia"]) * leg["g"]
     runs, wall = {}, 0.0
     for h in DROPS_MM:
         ov = {} if h == 20.0 else {"leg.y_ground": drop_ground(leg, h)}
-        run = simulate("leg-support-phases", ov, stop, step, master)
+        run = ctx.simulate("leg-support-phases", ov, stop, step, master)
         runs[h], wall = run.result, wall + run.wall_time_s
-    fine = simulate("leg-support-phases", {}, stop, step / 2, master)
+    fine = ctx.simulate("leg-support-phases", {}, stop, step / 2, master)
     wall += fine.wall_time_s
     r = runs[20.0]
     t, F, c = r.time, r["leg.F_ground"], r["leg.contact"]

@@ -15,10 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import packing
 from ..master import CosimError
-from . import common
-from .common import Outcome
+from .common import Outcome, RunContext
 from .hdu import DESIRED, _reference
 
 SYSTEM = "hdu-compensation"
@@ -41,19 +39,19 @@ def _fixed(freq: float, variable: bool = True) -> dict:
             "compensator.B_pD": DESIRED[1], "compensator.full_form": True}
 
 
-def _desired(freq: float, master: str, step: float) -> dict:
+def _desired(ctx: RunContext, freq: float, master: str, step: float) -> dict:
     """The reference: the HDU against the desired load (K_D, B_pD), no compensator."""
     ov = {**_reference(freq), "hdu.K0": DESIRED[0], "hdu.Bp0": DESIRED[1], "hdu.variable_load": False,
           "compensator.enabled": False}
-    r = common.simulate(SYSTEM, ov, STOP, step, master).result
+    r = ctx.simulate(SYSTEM, ov, STOP, step, master).result
     return {"time": r.time, OUTPUT: r[OUTPUT]}
 
 
-def _run(client, out: Path, master: str, step: float, vary: dict, fixed: dict, reference: dict):
+def _run(ctx: RunContext, client, out: Path, master: str, step: float, vary: dict, fixed: dict, reference: dict):
     from ..sweeps import sweep
-    r = sweep(packing.ssp_path(SYSTEM, common.FMU_BUILD["build"]), STOP, step, master=master,
+    r = sweep(ctx.ssp_path(SYSTEM), STOP, step, master,
               vary={"compensator.enabled": [False, True], **vary}, fixed=fixed, outputs=[OUTPUT],
-              reference=reference, client=client, out=out, progress=False, plots=False)
+              reference=reference, client=client, out=out, progress=False, plots=False, **ctx.options_for(master))
     bad = [row for row in r.rows if row["status"] == "failed"]   # diverged / warning: recorded, counted
     if bad:
         raise CosimError(f"sweep-hdu-compensation: case {bad[0]['case']}: {bad[0]['error']}")
@@ -69,10 +67,10 @@ def _ratio(compensated: float, uncompensated: float) -> float:
     return compensated / uncompensated if uncompensated >= NOTHING_TO_COMPENSATE_PCT else float("nan")
 
 
-def _grid_study(client, out: Path, master: str, step: float) -> tuple[list[dict], dict]:
-    grid = GRID_FULL if common.SWEEPS["full"] else GRID
-    off, on, summary = _run(client, out / "load_grid", master, step, {k: list(v) for k, v in grid.items()},
-                            _fixed(GRID_FREQ), _desired(GRID_FREQ, master, step))
+def _grid_study(ctx: RunContext, client, master: str, step: float) -> tuple[list[dict], dict]:
+    grid = GRID_FULL if ctx.sweeps.full else GRID
+    off, on, summary = _run(ctx, client, ctx.out_dir / "load_grid", master, step,
+                            {k: list(v) for k, v in grid.items()}, _fixed(GRID_FREQ), _desired(ctx, GRID_FREQ, master, step))
     points = [{**{k: a[k] for k in grid}, "uncompensated_nrmse_pct": a[COL], "compensated_nrmse_pct": b[COL],
                "ratio": _ratio(b[COL], a[COL]), "benefit_pct": a[COL] - b[COL],
                "compensated_diverged": float(b["status"] == "diverged"),
@@ -80,16 +78,16 @@ def _grid_study(client, out: Path, master: str, step: float) -> tuple[list[dict]
     return points, summary
 
 
-def _freq_study(client, out: Path, master: str, step: float) -> dict:
+def _freq_study(ctx: RunContext, client, master: str, step: float) -> dict:
     """Per load (soft, stiff: K0 and Bp0 of hdu-compensation) and sine frequency: (f, NRMSE
     uncompensated, NRMSE compensated, ratio).  One small sweep per frequency and load: each
     frequency has its own reference run."""
-    freqs = FREQS_FULL if common.SWEEPS["full"] else FREQS
+    freqs = FREQS_FULL if ctx.sweeps.full else FREQS
     lines = {load: [] for load in FREQ_LOADS}
     for f in freqs:
-        ref = _desired(f, master, step)
+        ref = _desired(ctx, f, master, step)
         for load, (k, b) in FREQ_LOADS.items():
-            (off,), (on,), _ = _run(client, out / "frequency" / f"{load}_{f:g}hz", master, step, {},
+            (off,), (on,), _ = _run(ctx, client, ctx.out_dir / "frequency" / f"{load}_{f:g}hz", master, step, {},
                                     {**_fixed(f, variable=False), K0: k, BP0: b}, ref)
             lines[load].append((float(f), off[COL], on[COL], on[COL] / off[COL]))
     return lines
@@ -135,14 +133,15 @@ def _freq_metrics(lines: dict) -> dict:
     return m
 
 
-def sweep_hdu_compensation(out: Path, master: str = "gauss-seidel", step: float = 1e-3) -> Outcome:
+def sweep_hdu_compensation(ctx: RunContext, master: str = "gauss-seidel", step: float = 1e-3) -> Outcome:
     """The load compensator's benefit over K0 x M x Bp0 x N around Table 2 and over the sine frequency (dask sweeps)."""
+    out = ctx.out_dir
     from ..sweeps import open_client
     out.mkdir(parents=True, exist_ok=True)
-    client, cleanup, cluster = open_client(scheduler=common.SWEEPS["scheduler"])
+    client, cleanup, cluster = open_client(scheduler=ctx.sweeps.scheduler)
     try:
-        points, summary = _grid_study(client, out, master, step)
-        lines = _freq_study(client, out, master, step)
+        points, summary = _grid_study(ctx, client, master, step)
+        lines = _freq_study(ctx, client, master, step)
     finally:
         cleanup()
     metrics, notes = _grid_metrics(points)

@@ -22,9 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import packing
-from . import common, cosim_accuracy as ca
-from .common import Outcome
+from . import cosim_accuracy as ca
+from .common import Outcome, RunContext
 
 SYSTEMS = ("hdu", "leg")
 TARGET_NRMSE_PCT = ca.TARGET_NRMSE_PCT
@@ -36,16 +35,17 @@ def _reference(name: str) -> dict:
     return {"time": np.asarray(ref["time"], float), **{o: np.asarray(ref[o], float) for o in ca.study(name).outputs}}
 
 
-def _system_rows(client, out: Path, name: str, masters: tuple) -> list[dict]:
-    """One row per (master, step): status, error, worst NRMSE over the outputs, per output."""
+def _system_rows(ctx: RunContext, client, name: str, masters: tuple) -> list[dict]:
+    """One row per (master, step): status, error, worst NRMSE over the outputs, per output
+    (the context's master options: each master those it takes)."""
     from ..sweeps import sweep
     st, ref = ca.study(name), _reference(name)
-    path = packing.ssp_path(st.system, common.FMU_BUILD["build"])
+    path, out = ctx.ssp_path(st.system), ctx.out_dir
     rows = []
     for h in st.steps:
         r = sweep(path, st.stop, h, vary={"master": list(masters)}, fixed=st.overrides(h),
                   outputs=list(st.outputs), reference=ref, client=client, out=out / name / ca.step_key(h),
-                  progress=False, plots=False, options=common.MASTER_OPTIONS)
+                  progress=False, plots=False, **ctx.master_options)
         for row in r.rows:
             per = {o: row.get(f"{o}.nrmse_pct", math.nan) for o in st.outputs}
             worst = max(per.values()) if row["status"] in ("ok", "warning") else math.nan
@@ -65,25 +65,26 @@ def max_step_within(rows: list[dict], target: float = TARGET_NRMSE_PCT):
     return best
 
 
-def _crosscheck(name: str, rows: list[dict]) -> tuple[str, float, float]:
+def _crosscheck(ctx: RunContext, name: str, rows: list[dict]) -> tuple[str, float, float]:
     """(master, step, |sweep - run_one| / run_one) at the system's default master and step."""
     master, h = ca.system_defaults(name)
     mine = [r for r in rows if r["master"] == master and r["step_s"] == h]
     if not mine:
         return master, h, math.nan
-    own = ca.run_one(name, master, h, ca.reference(name))
+    own = ca.run_one(ctx, name, master, h, ca.reference(name))
     return master, h, abs(mine[0]["nrmse_pct"] - own.nrmse) / own.nrmse
 
 
-def sweep_cosim_step(out: Path, master: str | None = None, step: float | None = None) -> Outcome:
+def sweep_cosim_step(ctx: RunContext, master: str | None = None, step: float | None = None) -> Outcome:
     """NRMSE over step x master on dask for the HDU and the leg; each master's largest step within 1 %."""
+    out = ctx.out_dir
     from ..sweeps import open_client
     wall0 = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     masters = ca.masters()
-    client, cleanup, cluster = open_client(scheduler=common.SWEEPS["scheduler"])
+    client, cleanup, cluster = open_client(scheduler=ctx.sweeps.scheduler)
     try:
-        rows = {name: _system_rows(client, out, name, masters) for name in SYSTEMS}
+        rows = {name: _system_rows(ctx, client, name, masters) for name in SYSTEMS}
     finally:
         cleanup()
     metrics, notes, tol = {}, {}, {}
@@ -91,7 +92,7 @@ def sweep_cosim_step(out: Path, master: str | None = None, step: float | None = 
         for m in masters:
             best = max_step_within([r for r in rows[name] if r["master"] == m])
             metrics[f"{name}_{ca.mkey(m)}_max_step_within_1pct_s"] = best
-        dm, dh, rel = _crosscheck(name, rows[name])
+        dm, dh, rel = _crosscheck(ctx, name, rows[name])
         tol[f"{name}_{ca.mkey(dm)}_max_step_within_1pct_s"] = (dh, 1.0)   # the default step is within
         metrics[f"{name}_default_crosscheck_rel"] = rel
         tol[f"{name}_default_crosscheck_rel"] = (0.0, CROSSCHECK_REL)

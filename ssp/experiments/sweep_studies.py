@@ -9,10 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import packing
-from ..master import CosimError, options_for
-from . import common
-from .common import Outcome
+from ..master import CosimError
+from .common import Outcome, RunContext
 from .leg import AMPLITUDE, DEG, ROBUSTNESS, STEP_TIME, _fl_model_defaults, _triple_pole_gains
 
 FL_SAMPLES = 20       # Latin hypercube points per law (the same points for both laws: paired)
@@ -26,8 +24,8 @@ FL_LAWS = {"modified": {},
            "theoretical": {"fl.modified": False, **_triple_pole_gains(130.0, 180.0), "fl.k_jerk_ref": 0.0}}
 
 
-def _fl_samples() -> int:
-    return FL_SAMPLES_FULL if common.SWEEPS["full"] else FL_SAMPLES
+def _fl_samples(ctx: RunContext) -> int:
+    return FL_SAMPLES_FULL if ctx.sweeps.full else FL_SAMPLES
 
 
 def _sine_reference() -> dict:
@@ -38,8 +36,9 @@ def _sine_reference() -> dict:
     return ov
 
 
-def _fl_errors(out: Path, master: str, step: float, client) -> tuple[dict, dict, list]:
+def _fl_errors(ctx: RunContext, master: str, step: float, client) -> tuple[dict, dict, list]:
     """Per law: the worse-joint RMS error [deg] of every Monte Carlo case, in case order."""
+    out = ctx.out_dir
     from ..sweeps import sweep
     defaults = _fl_model_defaults()
     sample = {f"fl.{n}": (0.8 * defaults[n], 1.2 * defaults[n]) for n in ROBUSTNESS}
@@ -47,10 +46,9 @@ def _fl_errors(out: Path, master: str, step: float, client) -> tuple[dict, dict,
     stop = round(FL_STOP / step) * step
     errors, summaries, params = {}, {}, []
     for law, fixed in FL_LAWS.items():
-        r = sweep(packing.ssp_path("leg-position-fl", common.FMU_BUILD["build"]), stop, step,
-                  master=master, sample=sample, samples=_fl_samples(), seed=FL_SEED, outputs=outputs,
-                  fixed={**_sine_reference(), **fixed}, client=client, out=out / law, progress=False,
-                  window=FL_WINDOW, options=options_for(master, common.MASTER_OPTIONS))
+        r = sweep(ctx.ssp_path("leg-position-fl"), stop, step, master, sample=sample, samples=_fl_samples(ctx),
+                  seed=FL_SEED, outputs=outputs, fixed={**_sine_reference(), **fixed}, client=client,
+                  out=out / law, progress=False, window=FL_WINDOW, **ctx.options_for(master))
         bad = [row for row in r.rows if row["status"] == "failed"]   # diverged / warning: recorded
         if bad:
             raise CosimError(f"sweep-fl-robustness: {law} case {bad[0]['case']}: {bad[0]['error']}")
@@ -60,13 +58,14 @@ def _fl_errors(out: Path, master: str, step: float, client) -> tuple[dict, dict,
     return errors, summaries, params
 
 
-def sweep_fl_robustness(out: Path, master: str = "gauss-seidel", step: float = 2.5e-4) -> Outcome:
+def sweep_fl_robustness(ctx: RunContext, master: str = "gauss-seidel", step: float = 2.5e-4) -> Outcome:
     """Monte Carlo (dask sweep) of the FL model's beta_eff, Kd and masses within +-20 %: RMS error of the modified and theoretical laws."""
+    out = ctx.out_dir
     from ..sweeps import open_client
     out.mkdir(parents=True, exist_ok=True)
-    client, cleanup, cluster = open_client(scheduler=common.SWEEPS["scheduler"])
+    client, cleanup, cluster = open_client(scheduler=ctx.sweeps.scheduler)
     try:
-        errors, summaries, params = _fl_errors(out, master, step, client)
+        errors, summaries, params = _fl_errors(ctx, master, step, client)
     finally:
         cleanup()
     metrics = {}
@@ -87,8 +86,8 @@ def sweep_fl_robustness(out: Path, master: str = "gauss-seidel", step: float = 2
     (out / "cluster.json").write_text(json.dumps({"cluster": cluster, "costs": costs}, indent=2) + "\n")
     tol = {"p_theoretical_worse": (0.5, 1.0), "modified_median_rms_error_deg": (0.0, 2.0)}
     return Outcome("sweep-fl-robustness", metrics, {k: None for k in metrics}, tol, master, step, wall,
-                   FL_STOP * _fl_samples() * len(FL_LAWS),
-                   notes={"cases": f"{_fl_samples()} Latin hypercube points (seed {FL_SEED}) of the FL model's "
+                   FL_STOP * _fl_samples(ctx) * len(FL_LAWS),
+                   notes={"cases": f"{_fl_samples(ctx)} Latin hypercube points (seed {FL_SEED}) of the FL model's "
                                    f"{', '.join(ROBUSTNESS)} in [0.8, 1.2] x nominal, the same for both laws; "
                                    "plant unchanged; worse of hip and knee; RMS over the last "
                                    f"{FL_WINDOW:g} s of a 1 Hz sine",

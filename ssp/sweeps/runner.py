@@ -12,6 +12,7 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..masters import options_for
 from .design import Case, Design
 from .store import Store, columns
 from .worker import run_cases
@@ -192,11 +193,12 @@ def resolve_system(system: str, fmus: str = "pythonfmu") -> str:
     return str(path)
 
 
-def checked_run(path: str, stop: float | None, step: float | None, master: str | None, options: dict,
+def checked_run(path: str, stop: float | None, step: float | None, master, options: dict,
                 cases: list[Case], outputs: list[str]):
     """Before any case runs: every parameter name of the cases and every output checked against
-    the system (SSPError with the closest names), and the run's stop, step, master and options
-    resolved from the system's defaults where None: (Simulation.settings' RunSettings, the FMU build)."""
+    the system (SSPError with the closest names), the run's stop, step, master and options
+    resolved from the system's defaults where None: (Simulation.settings' RunSettings, the FMU
+    build)."""
     from ..archive import open_ssp
     from ..masters.simulation import Simulation
     from ..reader import read_ssd
@@ -215,17 +217,29 @@ def checked_run(path: str, stop: float | None, step: float | None, master: str |
     return run, sim.fmu_build
 
 
-def sweep(system: str, stop: float | None = None, step: float | None = None, *, master: str | None = None, vary: dict | None = None,
-          sample: dict | None = None, samples: int = 0, seed: int | None = 0, outputs=(),
+def check_masters(run, cases: list[Case]) -> None:
+    """The run's options checked against the masters that run (ValueError before any case):
+    the master's own; with ``master`` varied by the design, each of those takes its own."""
+    from ..masters import create
+    varied = {str(c.params["master"]) for c in cases if "master" in c.params}
+    if varied:
+        for m in sorted(varied):
+            create(m, **options_for(m, run.options))
+    else:
+        create(run.master, **run.options)
+
+
+def sweep(system: str, stop: float | None = None, step: float | None = None, master=None, *,
+          vary: dict | None = None, sample: dict | None = None, samples: int = 0, seed: int | None = 0, outputs=(),
           fixed: dict | None = None, workers: int | None = None, scheduler: str | None = None,
           client=None, out=None, resume: bool = False, progress: bool = True, on_row=None,
-          options: dict | None = None, fmus: str = "pythonfmu", plots: bool = True,
-          window: float | None = None, chunk: int | None = None, oat: dict | None = None,
-          reference: dict | None = None, on_start=None) -> SweepResult:
+          fmus: str = "pythonfmu", plots: bool = True, window: float | None = None, chunk: int | None = None,
+          oat: dict | None = None, reference: dict | None = None, on_start=None, **options) -> SweepResult:
     """Run ``system`` (an .ssp path or one of our systems' names) once per case of the grid
     ``vary`` (name -> values; their product) times the Latin hypercube ``sample`` (name ->
     (lo, hi); ``samples`` points, ``seed``), each with ``fixed`` too, from 0 to ``stop`` by
-    ``step`` with ``master`` (``options``: rtol, atol, ...).  ``outputs``: connectors whose
+    ``step`` with ``master`` (a name, or a master object: its name and options go to the
+    workers) and its ``options`` (rtol, atol, ...; as Simulation.run).  ``outputs``: connectors whose
     final, min, max, mean and rms each row gets ('A-B': the difference of two connectors;
     ``window``: min .. rms over the last ``window`` seconds only).  On ``client`` (a distributed.Client), else the
     cluster at ``scheduler``, else a LocalCluster of ``workers`` processes (default one per
@@ -235,9 +249,10 @@ def sweep(system: str, stop: float | None = None, step: float | None = None, *, 
     ``oat``: name -> (lo, base, hi), one at a time instead of a grid (a tornado chart).
     ``reference``: {'time': t, output: y, ...}, e.g. a monolithic reference; each output it
     holds gets ``<output>.nrmse_pct`` against it.  Design names ``step`` and ``master`` vary
-    the communication step and the master.  ``stop``, ``step``, ``master``: None is the
-    system's default; every name is checked before the first case (checked_run);
-    ``on_start(settings, fmus)`` is called with them before the cases run."""
+    the communication step and the master (each varied master then takes the options it
+    has).  ``stop``, ``step``, ``master``: None is the system's default; every name is checked
+    before the first case (checked_run), the options against the masters after
+    ``on_start(settings, fmus)``, which is called with them before the cases run."""
     t0 = time.perf_counter()
     path = resolve_system(system, fmus)
     if not Path(path).exists():
@@ -250,6 +265,7 @@ def sweep(system: str, stop: float | None = None, step: float | None = None, *, 
     stop, step, master, options = run.stop, run.step, run.master, run.options
     if on_start is not None:
         on_start(run, built)
+    check_masters(run, [Case(-1, design.fixed)] + cases)
     spec = {"system": os.path.abspath(path), "stop": stop, "step": step, "master": master,
             "design": design.to_json(), "outputs": outputs, "options": dict(options or {}), "window": window,
             **({"reference": _digest(reference)} if reference is not None else {})}

@@ -370,8 +370,9 @@ def test_closed_loop_step_meets_the_specs(fl_step):
 
 
 def test_closed_loop_sine_beats_the_pid():
+    from hydroleg.ssp.experiments import RunContext
     from hydroleg.ssp.experiments.leg import _sine_run
-    res, _, _ = _sine_run("leg-position-fl", 1.0, "jacobi", 2.5e-4)
+    res, _, _ = _sine_run(RunContext(), "leg-position-fl", 1.0, "jacobi", 2.5e-4)
     # measured: RMS 1.074 / 1.100 deg, phase -3.20 / -3.32 deg (the angle leads the reference by ~3 deg);
     # the tuned PID (leg-position): 3.63 / 2.74 deg RMS, 14.6 / 11.0 deg phase delay
     for j, pid_rms, pid_phase in (("hip", 3.63, 14.6), ("knee", 2.74, 11.0)):

@@ -3,14 +3,14 @@ import json
 
 import pytest
 
-from hydroleg.ssp.experiments import DEFAULT_MASTER, DEFAULT_STEP, EXPERIMENTS, common
+from hydroleg.ssp.experiments import DEFAULT_MASTER, EXPERIMENTS, REGISTRY, RunContext
 
 KEYS = {"experiment", "metrics", "paper", "master", "step_s", "wall_time_s", "simulated_time_s"}
 
 
 @pytest.mark.parametrize("name", list(EXPERIMENTS))
 def test_experiment_metrics_within_tolerance(tmp_path, name):
-    o = EXPERIMENTS[name](tmp_path / name, master=DEFAULT_MASTER[name], step=DEFAULT_STEP[name])
+    o = REGISTRY[name](RunContext(tmp_path / name))     # at its defaults
     path = o.write(tmp_path / name)
     assert o.failures() == []
     summary = json.loads(path.read_text())
@@ -22,11 +22,7 @@ def test_experiment_metrics_within_tolerance(tmp_path, name):
     assert list((tmp_path / name).glob("*.png"))
     assert all(v == v for v in summary["metrics"].values())   # no NaN metric
     # `hydroleg run NAME --fmus native`: the native FMUs give the same metrics, bit for bit
-    common.FMU_BUILD["build"] = "native"
-    try:
-        n = EXPERIMENTS[name](tmp_path / "native" / name, master=DEFAULT_MASTER[name], step=DEFAULT_STEP[name])
-    finally:
-        common.FMU_BUILD["build"] = "pythonfmu"
+    n = REGISTRY[name](RunContext(tmp_path / "native" / name, build="native"))
     native = json.loads(n.write(tmp_path / "native" / name).read_text())
     assert native["metrics"] == summary["metrics"]
 
@@ -52,15 +48,16 @@ def test_cosim_accuracy_pieces():
     from hydroleg.ssp.experiments import cosim_accuracy as ca
 
     ref = {"time": np.arange(0.0, 0.3005, 1e-3)}
-    r = ca.run_one("hdu", "no-such-master", 1e-3, ref)
+    ctx = RunContext()
+    r = ca.run_one(ctx, "hdu", "no-such-master", 1e-3, ref)
     assert r.status == "error" and not r.stable and math.isnan(r.nrmse) and "no-such-master" in r.message
 
     import time
     # a budget shorter than the setup: stopped at the first recorded row (the C hot loop
     # runs the whole leg study step in well under the former 0.3 s budget)
-    r = ca.run_one("leg", "jacobi", 6.25e-5, ref, deadline=time.perf_counter() + 2e-3)
+    r = ca.run_one(ctx, "leg", "jacobi", 6.25e-5, ref, deadline=time.perf_counter() + 2e-3)
     assert r.status == "timeout" and "budget" in r.message and r.wall_time_s < 1.5
-    r = ca.run_one("hdu", "jacobi", 1e-3, ref, deadline=time.perf_counter() - 1.0)
+    r = ca.run_one(ctx, "hdu", "jacobi", 1e-3, ref, deadline=time.perf_counter() - 1.0)
     assert r.status == "skipped"
 
     def rec(h, status):

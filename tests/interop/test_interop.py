@@ -210,8 +210,8 @@ def test_our_ecco_is_at_least_as_accurate_as_libcosims_in_no_more_steps():
     steps and no less accurate at equal work (NRMSE x steps); all within 1 % of the monolithic
     reference."""
     pytest.importorskip("libcosimpy")
-    from hydroleg.ssp.experiments import cosim_accuracy as ca, ecco_compare
-    m, tol, notes = ecco_compare.compare({"leg": ca.reference("leg"), "hdu": ca.reference("hdu_step_split")})
+    from hydroleg.ssp.experiments import RunContext, cosim_accuracy as ca, ecco_compare
+    m, tol, notes = ecco_compare.compare(RunContext(), {"leg": ca.reference("leg"), "hdu": ca.reference("hdu_step_split")})
     assert "leg_ecco_libcosim" not in notes and "hdu_ecco_libcosim" not in notes, notes
     assert len(tol) == 8 and all(f"{c}_ecco_ours_libcosim_tolerances_over_libcosim_defaults_nrmse_x_steps" in tol
                                  for c in ("leg", "hdu"))

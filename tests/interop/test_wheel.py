@@ -120,9 +120,8 @@ def test_an_installed_hydroleg_runs_from_any_folder_with_the_repo_metrics(wheel_
     assert any(built.glob("*/fmus/ServoValve.fmu")) and any(built.glob("*/ssp/hdu-step.ssp"))
     assert _files(site / "hydroleg") == before, "hydroleg wrote into site-packages"
     ours = json.loads((work / "out" / EXPERIMENT / "summary.json").read_text())
-    from hydroleg.ssp.experiments import DEFAULT_MASTER, DEFAULT_STEP, EXPERIMENTS
-    repo = EXPERIMENTS[EXPERIMENT](tmp_path / "repo", master=DEFAULT_MASTER.get(EXPERIMENT, "jacobi"),
-                                   step=DEFAULT_STEP[EXPERIMENT])
+    from hydroleg.ssp.experiments import REGISTRY, RunContext
+    repo = REGISTRY[EXPERIMENT](RunContext(tmp_path / "repo"))
     theirs = json.loads(repo.write(tmp_path / "repo").read_text())
     # the same sources, compiler, flags and locked libraries: the same numbers, bit for bit
     assert ours["metrics"] == theirs["metrics"]

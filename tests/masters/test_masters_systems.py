@@ -16,7 +16,7 @@ Transmission lines and the adaptive master: a line whose delay is the
 communication step would change its delay with every step (and no longer match
 its Zc; measured on leg-position, 50 ms: 54759 steps down to 7e-8 s, 14 s wall).
 The adaptive master therefore gives every line the fixed delay T_line = max_step
-(ssp.master.Simulation._line_delays; the components keep the waves they received,
+(ssp.masters.adaptive.line_delays; the components keep the waves they received,
 components/common/hl_line.h) and adapts the step in [T_line / 16, T_line].  Checked
 here: it adapts on every leg system and stays within the same tolerance of Jacobi;
 and with min_step = max_step = step it is, on the ten-FMU systems, the master of its

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from hydroleg.ssp import cli
-from hydroleg.ssp.experiments import common, cosim_accuracy, sweep_compensation, sweep_cosim_step, sweep_studies
+from hydroleg.ssp.experiments import RunContext, common, cosim_accuracy, sweep_compensation, sweep_cosim_step, sweep_studies
 from hydroleg.ssp.experiments.hdu import DESIRED
 from hydroleg.ssp.recorder import read_csv
 from hydroleg.ssp.sweeps import sweep
@@ -44,7 +44,7 @@ def _nrmse(y, ref):
 
 
 def test_compensation_grid_agrees_with_serial_runs_and_the_compensator_helps_linear_loads(tmp_path):
-    o = sweep_compensation.sweep_hdu_compensation(tmp_path)
+    o = sweep_compensation.sweep_hdu_compensation(RunContext(tmp_path))
     assert not o.failures(), o.failures()
     # the stiff linear point of the grid, recomputed serially here (as hdu-compensation does it)
     f, (k, b) = sweep_compensation.GRID_FREQ, sweep_compensation.FREQ_LOADS["stiff"]
@@ -82,7 +82,7 @@ def test_cosim_step_sweep_agrees_with_cosim_accuracy(tmp_path, monkeypatch):
     monkeypatch.setattr(cosim_accuracy, "masters", lambda: ("jacobi", "gauss-seidel"))
     monkeypatch.setitem(cosim_accuracy.STUDIES, "leg", dataclasses.replace(cosim_accuracy.STUDIES["leg"],
                                                                           steps=(2.5e-4, 1e-3)))
-    o = sweep_cosim_step.sweep_cosim_step(tmp_path)
+    o = sweep_cosim_step.sweep_cosim_step(RunContext(tmp_path))
     assert not o.failures(), o.failures()
     m = o.metrics
     assert m["hdu_default_crosscheck_rel"] <= 1e-6 and m["leg_default_crosscheck_rel"] <= 1e-6
@@ -95,7 +95,7 @@ def test_cosim_step_sweep_agrees_with_cosim_accuracy(tmp_path, monkeypatch):
     lines = (tmp_path / "results.csv").read_text().splitlines()
     assert len(lines) == 1 + 2 * (len(cosim_accuracy.STUDIES["hdu"].steps) + 2)
     ref = cosim_accuracy.reference("leg")
-    own = cosim_accuracy.run_one("leg", "gauss-seidel", 1e-3, ref)
+    own = cosim_accuracy.run_one(RunContext(), "leg", "gauss-seidel", 1e-3, ref)
     mine = [line.split(",", 1)[1] for line in lines[1:] if line.split(",")[1:4] == ["leg", "gauss-seidel", "0.001"]]
     assert float(mine[0].split(",")[4]) == pytest.approx(own.nrmse, rel=1e-6)
 
@@ -104,7 +104,6 @@ def test_run_full_and_scheduler_reach_the_sweep_studies(tmp_path, monkeypatch):
     """`hydroleg run sweep-fl-robustness --full --scheduler ADDR`: the full sample count, on that cluster."""
     from distributed import LocalCluster
     monkeypatch.setattr(sweep_studies, "FL_SAMPLES_FULL", 3)
-    monkeypatch.setattr(common, "SWEEPS", {"full": False, "scheduler": None})
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster:
         code = cli.main(["run", "sweep-fl-robustness", "--out", str(tmp_path), "--full",
                          "--scheduler", cluster.scheduler_address])

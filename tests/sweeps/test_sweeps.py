@@ -12,7 +12,7 @@ import pytest
 from hydroleg.ssp import cli, packing
 from hydroleg.ssp.recorder import read_csv
 from hydroleg.ssp.sweeps import sweep
-from hydroleg.ssp.sweeps.worker import run_case
+from hydroleg.ssp.sweeps.worker import CaseRunner
 
 SYSTEM = "hdu-step"
 STOP, STEP = 0.2, 1e-3
@@ -78,10 +78,15 @@ def test_independent_of_worker_count_and_order(reference, tmp_path):
     assert (tmp_path / "one" / "cases.csv").read_text() == (reference.out / "cases.csv").read_text()
     # in this process, one cached Simulation, the cases in reverse order
     path = str(packing.ssp_path(SYSTEM, "pythonfmu"))
-    for row in reversed(reference.rows):
-        r = run_case(path, {k: row[k] for k in VARY}, STOP, STEP, reference.summary["master"], OUTPUTS)
-        assert r["status"] == row["status"] and r["error"] == row["error"]
-        assert all(r["metrics"][k] == row[k] for k in r["metrics"])
+    runner = CaseRunner()
+    try:
+        for row in reversed(reference.rows):
+            r = runner.run_case(path, {k: row[k] for k in VARY}, STOP, STEP, reference.summary["master"], OUTPUTS)
+            assert r["status"] == row["status"] and r["error"] == row["error"]
+            assert all(r["metrics"][k] == row[k] for k in r["metrics"])
+    finally:
+        runner.close()
+    assert r["done"] == len(reference.rows) and not r["first"]    # one cached Simulation
 
 
 def test_resume_after_an_interruption_equals_an_uninterrupted_sweep(client, reference, tmp_path):

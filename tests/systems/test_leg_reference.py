@@ -95,8 +95,9 @@ def test_reference_at_rest_stays_at_rest():
 
 
 def test_cosim_jacobi_within_one_percent_of_reference(tmp_path):
+    from hydroleg.ssp.experiments import RunContext
     from hydroleg.ssp.experiments.leg_accuracy import leg_cosim_accuracy
-    o = leg_cosim_accuracy(tmp_path)
+    o = leg_cosim_accuracy(RunContext(tmp_path))
     assert o.failures() == []
     m = o.metrics
     # measured: Jacobi 0.41 % (0.25 ms), 0.38 % (0.125 ms); Gauss-Seidel 0.16 %, 0.12 %
