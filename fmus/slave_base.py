@@ -119,9 +119,6 @@ class CCore:
         ptr = inputs.ctypes.data_as(_c_double_p) if inputs.size else self._u_ptr
         return self.lib.hl_step_series(self.handle, t0, h, n, ptr, self._y_ptr)
 
-    def refresh_outputs(self) -> None:
-        self.lib.hl_outputs(self.handle, self._u_ptr, self._y_ptr)
-
     def last_error(self) -> str:
         return self.lib.hl_last_error(self.handle).decode()
 

@@ -438,21 +438,6 @@ class Plant:
         return ds
 
 
-CONTROLLERS = {("PID", "PID"): "pid", ("LQR",): "lqr", ("FeedbackLinearisation",): "fl"}
-
-
-def controller_kind(system_dir: Path) -> tuple[str, list[str]]:
-    """Which of the leg-position controllers the system has: ("pid" | "lqr" | "fl", names)."""
-    comps = system_components(system_dir)
-    ctrl = sorted((n for n, m in comps.items() if m in ("PID", "LQR", "FeedbackLinearisation")))
-    kind = CONTROLLERS.get(tuple(sorted(comps[n] for n in ctrl)))
-    expected = {"SignalSource", "ButterworthFilter", "ServoValve", "AsymmetricCylinder", "LegMechanics"}
-    if kind is None or set(comps.values()) - expected - {"PID", "LQR", "FeedbackLinearisation"}:
-        raise ValueError(f"{system_dir.name}: the reference models leg-position with two PIDs, one LQR or "
-                         f"one FeedbackLinearisation; the system has {sorted(set(comps.values()))}")
-    return kind, ctrl
-
-
 # ---------------------------------------------------------------- the network of the SSD
 
 PLANT_MODELS = ("ServoValve", "AsymmetricCylinder", "LegMechanics")
