@@ -105,7 +105,8 @@ def foreign_options(master: str, foreign: list[str], takes: tuple[str, ...]) -> 
     for k in foreign:
         owners = takers(k)
         if owners:
-            hints.append(f"{k} applies to the {' and '.join(owners)} master{'s' if len(owners) > 1 else ''}")
+            who = owners[0] if len(owners) == 1 else f"{', '.join(owners[:-1])} and {owners[-1]}"
+            hints.append(f"{k} applies to the {who} master{'s' if len(owners) > 1 else ''}")
     return (f"{master} master: {', '.join(foreign)} {'is not an option' if len(foreign) == 1 else 'are not options'} "
             f"of it (its options: {', '.join(takes) or 'none'})" + (f"; {'; '.join(hints)}" if hints else ""))
 
