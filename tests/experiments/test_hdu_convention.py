@@ -3,7 +3,7 @@ one at the largest compression, where the stiffening load (eq. 4-5) differs most
 constant one."""
 import pytest
 
-from hydroleg.ssp.experiments import hdu as H
+from hydroleg.ssp.experiments import RunContext, hdu as H
 
 P = H._PAPER_VARIABLE_LOAD
 
@@ -26,7 +26,7 @@ def test_trend_count_recognises_the_papers_figures_and_their_swap():
 def sines():
     m, s = {}, {}
     for f in (1, 3, 5):
-        H._sine_cases(f, "", {"hdu.emulated_load": False}, "hdu.x_piston", 1e-3, "gauss-seidel", m, s)
+        H._sine_cases(RunContext(), f, "", {"hdu.emulated_load": False}, "hdu.x_piston", 1e-3, "gauss-seidel", m, s)
     return m
 
 
