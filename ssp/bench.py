@@ -19,10 +19,11 @@ its default master Gauss-Seidel, 1 kHz communication step, 10 s simulated):
   per macro step: total, spent in the C cores, in the FMI calls (made as
   the hot loop makes them: from C through the shim's C fast path; their
   glue = FMI calls - C cores), in the master (the rest: loop, exchange,
-  NaN checks, recording); hdu_c_share_pct; the same run with the hot loop
-  in Python (HYDROLEG_PY_MASTER=1) and with every FMI call through pythonfmu
-  as well (+ HYDROLEG_NO_FASTPATH=1), as macro_step_* and
-  hdu_realtime_factor_* keys;
+  NaN checks, recording); hdu_c_share_pct; the same steps made by a plain
+  Python Gauss-Seidel loop over the same FMI calls (python_loop_baseline: what a
+  master written in Python costs; the masters themselves step in C only), and
+  with every FMI call through pythonfmu as well (HYDROLEG_NO_FASTPATH=1), as
+  macro_step_* and hdu_realtime_factor_* keys;
   c_hdu_explicit_us_per_step and hdu_core_explicit_over_stiff: the HDU core
   under its explicit scheme (solver_stiff = false, h_max 50 us) against its
   default Rosenbrock-W one, same recorded inputs, same run;
@@ -55,7 +56,7 @@ from .reader import read_ssd
 
 SIM_S = 10.0
 STEP = 1e-3
-HDU_MASTER = "gauss-seidel"   # hdu-step's default master (ssp/experiments/hdu.py)
+HDU_MASTER = "gauss-seidel"   # hdu-step's default master (its SSD's default experiment)
 
 
 def _core(model: str, params: dict) -> tuple[CCore, table.Table]:
@@ -68,20 +69,49 @@ def _ssv_params(system: str, component: str) -> dict:
         return dict(next(c for c in s.components if c.name == component).parameter_values)
 
 
-def measure_cosim(**env) -> tuple[dict, object]:
-    """Best of REPEAT runs of the whole co-simulation (loop alone, and with setup).
-
-    env: environment switches for these runs, e.g. HYDROLEG_PY_MASTER="1"."""
+def with_env(fn, **env):
+    """fn() with the environment switches ``env`` set (e.g. HYDROLEG_NO_FASTPATH="1")."""
     saved = {k: os.environ.get(k) for k in env}
     os.environ.update(env)
     try:
-        return _measure_cosim()
+        return fn()
     finally:
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+def measure_cosim(**env) -> tuple[dict, object]:
+    """Best of REPEAT runs of the whole co-simulation (loop alone, and with setup), with the
+    environment switches ``env``."""
+    return with_env(_measure_cosim, **env)
+
+
+def _python_loop_once() -> float:
+    with open_ssp(packing.ssp_path("hdu-step")) as folder:
+        sim = Simulation(read_ssd(folder))
+        with sim.prepare(SIM_S, STEP, master=HDU_MASTER) as run:
+            run.start()
+            io, units, grid, observer = run.ex.io, run.units, run.grid, run.observer
+            t0 = time.perf_counter()
+            for k in range(grid.n_steps):
+                t = grid.point(k)
+                for u in units:
+                    io.set_inputs(u, t)
+                    io.do_step(u, t, grid.h)
+                    io.get_outputs(u, t + grid.h)
+                observer.step_complete(k + 1, grid.point(k + 1))
+            return time.perf_counter() - t0
+
+
+def python_loop_baseline(**env) -> dict:
+    """hdu-step's steps made by a plain Python Gauss-Seidel loop over the masters' FMI calls
+    (ssp/masters/io.py; rows recorded as the observer records them): the loop seconds, best of
+    REPEAT, with the environment switches ``env``.  A baseline for what a master written in
+    Python costs; the product's masters step in C only (ssp/kernel)."""
+    return {"loop_s": with_env(lambda: best_of(_python_loop_once), **env)}
 
 
 def _measure_cosim() -> tuple[dict, object]:
@@ -251,9 +281,9 @@ def leg_large_step(step: float = LARGE_STEP, sim_s: float = 1.0, master: str = "
     set for it, as the accuracy studies do): its realtime factor (loop alone, best of REPEAT)
     and its NRMSE against the monolithic reference (cosim-accuracy's run_one), so the figure
     states the accuracy it was bought at."""
-    from .experiments import cosim_accuracy as ca
+    from .experiments import RunContext, cosim_accuracy as ca
     from .experiments.leg_accuracy import tlm_overrides
-    nrmse = ca.run_one("leg", master, step, ca.reference("leg")).nrmse
+    nrmse = ca.run_one(RunContext(), "leg", master, step, ca.reference("leg")).nrmse
 
     def once():
         with open_ssp(packing.ssp_path("leg-position")) as folder:
@@ -291,29 +321,18 @@ def default_systems() -> list[tuple[str, str, float]]:
     return [(study(n).system, *system_defaults(n)) for n in (*STUDIES, *CHECKS)]
 
 
-def _replay_once(sim: Simulation, r, step: float) -> dict:
-    """Seconds per step of each FMU of ``sim`` alone: instantiated and initialised as the
-    master does it, then setReal + doStep + getReal from C (kernel.time_unit) with the inputs
-    it received in the run ``r`` (row k + 1 holds what was set for step k)."""
+def _replay_once(sim: Simulation, r, master: str, step: float) -> dict:
+    """Seconds per step of each FMU of ``sim`` alone: instantiated and initialised as
+    ``master`` does it (Simulation.prepare, PreparedRun.start), then setReal + doStep + getReal
+    from C (kernel.time_unit) with the inputs it received in the run ``r`` (row k + 1 holds
+    what was set for step k)."""
     import ctypes
-    from .masters import lifecycle
-    from .masters.base import Execution, Grid
-    from .masters.failures import Failures
-    from .masters.io import UnitIO
-    from .masters.layout import SignalLayout
-    from .masters.observer import RecordingObserver
-    from .recorder import Recorder
     n = len(r.time) - 1
-    grid = Grid.of(0.0, n * step, step)
-    layout = SignalLayout.build(sim)
-    observer = RecordingObserver(Recorder(), layout, n)
-    failures = Failures(observer.result, layout.signals)
-    ex = Execution(sim, sim.units, layout, UnitIO(layout, failures), failures, observer, grid)
+    run = sim.prepare(n * step, step, master)
     per = {}
     try:
-        lifecycle.instantiate(sim.units, None, failures, 0.0)
-        lifecycle.initialize(ex, sim.parameter_values, {})
-        for u in sim.units:
+        run.start()
+        for u in run.units:
             p = u.ports
             series = (np.column_stack([r[f"{u.name}.{c}"][1:] for c in p.real_in]) if p.n_real_in
                       else np.zeros((0, 0)))
@@ -321,7 +340,7 @@ def _replay_once(sim: Simulation, r, step: float) -> dict:
             out_buf = (ctypes.c_double * p.n_real_out)()
             per[u.name] = kernel.time_unit(kernel.fmi_of(u), p.in_vr, in_buf, p.out_vr, out_buf, series, n, step)
     finally:
-        lifecycle.free_all(sim.units)
+        run.close()
     return per
 
 
@@ -340,7 +359,7 @@ def system_limit(system: str, master: str, step: float, master_keys: bool = True
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
                 runs.append(sim.run(n * step, step, master=master))
-            for name, dt in _replay_once(sim, runs[-1], step).items():
+            for name, dt in _replay_once(sim, runs[-1], master, step).items():
                 per[name] = min(dt, per.get(name, dt))
         r = min(runs, key=lambda x: x.loop_time_s)
     loop_s = r.loop_time_s / n
@@ -416,7 +435,7 @@ def sweep_rates(n_cases: int = 200, stop: float = 0.05, repeat: int = 3) -> dict
     case on 1 worker over the same cases run in this process by the worker's own code (cached
     Simulation)."""
     from .sweeps import open_client, sweep
-    from .sweeps.worker import run_case
+    from .sweeps.worker import CaseRunner
     path = str(packing.ssp_path("hdu-step", "pythonfmu"))
     vary = {"controller.Kp": [0.4 + 1e-3 * i for i in range(n_cases)]}
     clients = {n: open_client(workers=n) for n in (1, 2)}
@@ -433,11 +452,15 @@ def sweep_rates(n_cases: int = 200, stop: float = 0.05, repeat: int = 3) -> dict
     finally:
         for _, cleanup, _ in clients.values():
             cleanup()
-    run_case(path, {"controller.Kp": 0.5}, stop, STEP, "jacobi", ["hdu.F_out"])
-    t0 = time.perf_counter()
-    for kp in vary["controller.Kp"]:
-        run_case(path, {"controller.Kp": kp}, stop, STEP, "jacobi", ["hdu.F_out"])
-    local = (time.perf_counter() - t0) / n_cases
+    runner = CaseRunner()
+    try:
+        runner.run_case(path, {"controller.Kp": 0.5}, stop, STEP, "jacobi", ["hdu.F_out"])
+        t0 = time.perf_counter()
+        for kp in vary["controller.Kp"]:
+            runner.run_case(path, {"controller.Kp": kp}, stop, STEP, "jacobi", ["hdu.F_out"])
+        local = (time.perf_counter() - t0) / n_cases
+    finally:
+        runner.close()
     return {"sweep_cases_per_s_1_worker": 1.0 / best[1], "sweep_cases_per_s_2_workers": 1.0 / best[2],
             "sweep_speedup_2_over_1_workers": best[1] / best[2],
             "sweep_case_in_process_ms": local * 1e3, "sweep_per_case_overhead_ms": (best[1] - local) * 1e3}
@@ -466,8 +489,8 @@ def main(out: Path) -> int:
     fmi = time_fmi_calls(r, from_c=from_c)
     fmi_total = sum(fmi.values())
     # the same run with the hot loop in Python, and with every FMI call in Python as well
-    py_loop, _ = measure_cosim(HYDROLEG_PY_MASTER="1")
-    py_all, _ = measure_cosim(HYDROLEG_PY_MASTER="1", HYDROLEG_NO_FASTPATH="1")
+    py_loop = python_loop_baseline()
+    py_all = python_loop_baseline(HYDROLEG_NO_FASTPATH="1")
     engines = other_engines()
     leg_engines = leg_engine_ratios()
     rtf = realtime_factors()
@@ -482,7 +505,7 @@ def main(out: Path) -> int:
         "hdu_realtime_factor": SIM_S / cos["loop_s"],
         "hdu_realtime_factor_with_setup": SIM_S / cos["with_setup_s"],
         "macro_step_us": per_step * 1e6,
-        "hot_loop": "C (ssp/kernel)" if from_c else "Python",
+        "hot_loop": "C (ssp/kernel)",
         "macro_step_python_loop_us": py_loop["loop_s"] / n * 1e6,
         "macro_step_all_python_us": py_all["loop_s"] / n * 1e6,
         "hdu_realtime_factor_python_loop": SIM_S / py_loop["loop_s"],

@@ -41,7 +41,7 @@ def run_in_c(kernel, grid, ex, k0: int, k1: int, after_chunk=None) -> None:
     while k < k1:
         k_end = min(k1, k + chunk)
         n_rows, fail = kernel.run(grid.t0, grid.h, k, k_end, observer.n_rows)
-        observer.n_rows = n_rows
+        observer.rows_recorded(n_rows)
         if after_chunk is not None:
             after_chunk()
         if fail.unit >= 0:

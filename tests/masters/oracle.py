@@ -424,11 +424,11 @@ ORACLES = {"jacobi": PyJacobi, "multirate": PyMultirate, "gauss-seidel": PyGauss
 
 
 def python_masters(monkeypatch) -> None:
-    """Simulation.run builds the oracle's class for the masters it has (ECCO has one
-    implementation, its control in Python over C passes: it stays)."""
-    real = _simulation.algorithm_class
+    """Simulation.run and prepare build the oracle's class for the master names it has (ECCO has
+    one implementation, its control in Python over C passes: it stays)."""
+    from hydroleg.ssp import masters
 
-    def oracle(name):
-        cls = real(name)
-        return ORACLES.get(cls.name, cls)
-    monkeypatch.setattr(_simulation, "algorithm_class", oracle)
+    def create(name, **options):
+        cls = masters.algorithm_class(name)
+        return ORACLES.get(cls.name, cls)(**options)
+    monkeypatch.setattr(_simulation, "create", create)
