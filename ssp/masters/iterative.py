@@ -20,6 +20,7 @@ tests/masters/oracle.py.
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 

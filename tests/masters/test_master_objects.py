@@ -70,7 +70,7 @@ def test_prepare_wires_the_run_and_its_phases_give_runs_result(sim):
     whole = sim.run(0.05, 1e-3, "jacobi")
     run = sim.prepare(0.05, 1e-3, "jacobi")
     assert [u.name for u in run.units] == [u.name for u in sim.units] and run.grid.n_steps == 50
-    assert all(u.fmu is None for u in sim.units)              # nothing loaded before start
+    assert all(u.instance is None for u in sim.units)         # nothing loaded before start
     try:
         run.start()
         run.advance(20)
@@ -80,7 +80,7 @@ def test_prepare_wires_the_run_and_its_phases_give_runs_result(sim):
     finally:
         run.close()
     run.close()                                               # once
-    assert all(u.fmu is None for u in sim.units)
+    assert all(u.instance is None for u in sim.units)
     assert np.array_equal(res.data, whole.data) and res.stats == whole.stats
     with pytest.raises(RuntimeError):
         run.start()
