@@ -26,7 +26,6 @@ from .lifecycle import Unit
 from .observer import RecordingObserver
 from .prepared import PreparedRun
 
-_INT_TYPES = ("Integer", "Enumeration")
 
 
 def _split_override(key: str, names: list[str], system: list[str] = ()) -> tuple[str, str]:
@@ -217,16 +216,17 @@ class Simulation:
             raise SSPError(_not_a_parameter(u, vname, origin, feeds))
         if v.variability == "constant":
             raise SSPError(f"component {u.name!r}: variable {vname!r} is a constant and cannot be set")
-        if v.type == "Real":
+        vkind = kind(v.type)   # FMI 2.0 and 3.0 types alike (Float64 is Real, Int32 Integer)
+        if vkind == "Real":
             if isinstance(value, str):
-                raise SSPError(f"component {u.name!r}: variable {vname!r} is Real, got {value!r}")
-        elif v.type in _INT_TYPES:
+                raise SSPError(f"component {u.name!r}: variable {vname!r} is {v.type}, got {value!r}")
+        elif vkind == "Integer":
             if isinstance(value, str) or (isinstance(value, float) and not value.is_integer()):
                 raise SSPError(f"component {u.name!r}: variable {vname!r} is {v.type}, got {value!r}")
-        elif v.type == "Boolean":
+        elif vkind == "Boolean":
             if not isinstance(value, (bool, int)) or value not in (0, 1, True, False):
                 raise SSPError(f"component {u.name!r}: variable {vname!r} is Boolean, got {value!r}")
-        elif v.type == "String":
+        elif vkind == "String":
             if not isinstance(value, str):
                 raise SSPError(f"component {u.name!r}: variable {vname!r} is String, got {value!r}")
 
@@ -340,10 +340,15 @@ class Simulation:
 
     @property
     def fmu_build(self) -> str:
-        """Which build the system's FMUs are: 'pythonfmu', 'native', or 'mixed' / 'other'."""
-        kinds = {"pythonfmu" if (u.md.generationTool or "").startswith("PythonFMU") else
-                 "native" if (u.md.generationTool or "") == "hydroleg.fmus.native" else "other"
-                 for u in self.units}
+        """Which build the system's FMUs are: 'pythonfmu', 'native', 'native-fmi3', or 'mixed' /
+        'other' (packing.BUILDS' names)."""
+        def build(md) -> str:
+            if (md.generationTool or "").startswith("PythonFMU"):
+                return "pythonfmu"
+            if (md.generationTool or "") == "hydroleg.fmus.native":
+                return "native-fmi3" if md.fmiVersion.startswith("3") else "native"
+            return "other"
+        kinds = {build(u.md) for u in self.units}
         return kinds.pop() if len(kinds) == 1 else "mixed"
 
 def simulate_ssp(path, stop_time: float | None = None, step_size: float | None = None,

@@ -201,3 +201,17 @@ def test_a_system_of_native_fmi3_fmus_gives_the_csv_of_its_fmi2_build(tmp_path, 
     fmi3 = _csv(tmp_path, name, "native-fmi3", master, stop)
     assert fmi3 == fmi2
     assert fmi3.count(b"\n") > 10
+
+
+def test_a_run_of_fmi3_fmus_says_so_and_checks_float64_parameters():
+    """Result.meta names the FMI 3.0 build; a Float64 parameter takes a number only, and its
+    range is the FMU's (the FMU refuses, naming it)."""
+    from hydroleg.ssp.master import CosimError
+    from hydroleg.ssp.reader import SSPError
+    path = str(packing.ssp_path("hdu-step", "native-fmi3"))
+    r = simulate_ssp(path, 0.01)
+    assert r.meta["fmus"] == "native-fmi3", r.meta
+    with pytest.raises(SSPError, match="variable 'K0' is Float64, got 'stiff'"):
+        simulate_ssp(path, 0.01, parameters={"hdu.K0": "stiff"})
+    with pytest.raises(CosimError, match="K0"):
+        simulate_ssp(path, 0.01, parameters={"hdu.K0": -1.0})
