@@ -38,23 +38,26 @@ def compile_core(component_dir: Path, out_dir: Path) -> tuple[Path, tbl.Table]:
     return lib, table
 
 
-def compile_cached(source: Path, out_dir: Path, extra_flags: tuple[str, ...] = (), libs: tuple[str, ...] = ()) -> Path:
-    """``source`` as a shared library ``<stem>_<hash>.so`` in ``out_dir`` (or, when that is not
-    writable, in a temporary folder), compiled on first use: the hash is of the source and the
-    flags, so a changed file or flag builds anew; written under a temporary name and renamed
-    (atomic: concurrent first uses never load half a file).  RuntimeError when it cannot."""
-    source = Path(source)
+def compile_cached(source: Path | list[Path], out_dir: Path, extra_flags: tuple[str, ...] = (),
+                   libs: tuple[str, ...] = (), depends: tuple[Path, ...] = (), stem: str | None = None) -> Path:
+    """``source`` (one C file or several) as a shared library ``<stem>_<hash>.so`` in ``out_dir``
+    (or, when that is not writable, in a temporary folder), compiled on first use: the hash is of
+    the sources, the files they ``depends`` on (headers) and the flags, so a changed file or flag
+    builds anew; written under a temporary name and renamed (atomic: concurrent first uses never
+    load half a file).  ``stem``: default the first source's.  RuntimeError when it cannot."""
+    sources = [Path(f) for f in (source if isinstance(source, (list, tuple)) else [source])]
     flags = [*CFLAGS, *extra_flags]
-    digest = hashlib.sha256(source.read_bytes() + " ".join(flags).encode()).hexdigest()[:12]
+    blob = b"".join(Path(f).read_bytes() for f in (*depends, *sources)) + " ".join(flags).encode()
+    digest = hashlib.sha256(blob).hexdigest()[:12]
     errors = []
     for d in (Path(out_dir), Path(tempfile.gettempdir()) / f"hydroleg_{Path(out_dir).name}"):
-        lib = d / f"{source.stem}_{digest}.so"
+        lib = d / f"{stem or sources[0].stem}_{digest}.so"
         if lib.exists():
             return lib
         try:
             d.mkdir(parents=True, exist_ok=True)
             tmp = d / f".{lib.name}.{os.getpid()}"
-            subprocess.run([compiler(), *flags, str(source), "-o", str(tmp), *libs], check=True,
+            subprocess.run([compiler(), *flags, *map(str, sources), "-o", str(tmp), *libs], check=True,
                            capture_output=True, text=True)
             os.replace(tmp, lib)
             return lib
@@ -62,7 +65,7 @@ def compile_cached(source: Path, out_dir: Path, extra_flags: tuple[str, ...] = (
             errors.append(e.stderr.strip())
         except (OSError, RuntimeError) as e:
             errors.append(str(e))
-    raise RuntimeError(f"cannot compile {source.name}: {'; '.join(errors)}")
+    raise RuntimeError(f"cannot compile {', '.join(f.name for f in sources)}: {'; '.join(errors)}")
 
 
 _BUILT: dict[str, tuple[Path, tbl.Table]] = {}

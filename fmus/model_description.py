@@ -122,24 +122,17 @@ def log_categories() -> ET.Element:
 VENDOR = "org.hydroleg"
 
 
-def vendor_annotations(table: tbl.Table) -> ET.Element | None:
-    """The FMI 2.0 <VendorAnnotations> of a table (its start-of-step inputs), or None."""
+def vendor_annotations(table: tbl.Table, version: int = 2) -> ET.Element | None:
+    """Our annotations of a table (its start-of-step inputs), or None: FMI 2.0 <VendorAnnotations>
+    <Tool>, FMI 3.0 <Annotations><Annotation type=...>."""
     names = table.start_of_step_inputs
     if not names:
         return None
-    va = ET.Element("VendorAnnotations")
-    ET.SubElement(ET.SubElement(va, "Tool", name=VENDOR), "StartOfStepInputs", names=" ".join(names))
-    return va
-
-
-def fmi3_annotations(table: tbl.Table) -> ET.Element | None:
-    """The FMI 3.0 <Annotations> of a table (its start-of-step inputs, as vendor_annotations), or None."""
-    names = table.start_of_step_inputs
-    if not names:
-        return None
-    an = ET.Element("Annotations")
-    ET.SubElement(ET.SubElement(an, "Annotation", type=VENDOR), "StartOfStepInputs", names=" ".join(names))
-    return an
+    outer, inner = ("VendorAnnotations", "Tool") if version == 2 else ("Annotations", "Annotation")
+    el = ET.Element(outer)
+    ET.SubElement(ET.SubElement(el, inner, **({"name": VENDOR} if version == 2 else {"type": VENDOR})),
+                  "StartOfStepInputs", names=" ".join(names))
+    return el
 
 
 def start_of_step_inputs(fmu: str | Path) -> frozenset[str]:

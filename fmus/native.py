@@ -336,7 +336,7 @@ def model_description_fmi3(table: tbl.Table, tok: str) -> bytes:
     for v in variables:
         if v.causality in ("output", "calculatedParameter"):
             ET.SubElement(ms, "InitialUnknown", valueReference=str(v.vr))
-    an = md.fmi3_annotations(table)   # after ModelStructure (FMI 3.0 order)
+    an = md.vendor_annotations(table, 3)   # after ModelStructure (FMI 3.0 order)
     if an is not None:
         root.append(an)
     return md.to_bytes(root)

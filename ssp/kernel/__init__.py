@@ -13,11 +13,7 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import hashlib
 import math
-import os
-import subprocess
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -60,28 +56,9 @@ def function_name(code: int, version: int) -> str:
 
 def _compile(stem: str, sources: list[Path]) -> Path:
     from hydroleg.fmus import paths
-    from hydroleg.fmus.toolchain import CFLAGS, compiler
-    flags = [*CFLAGS, *EXTRA_CFLAGS, f"-I{HERE}"]
-    blob = b"".join(f.read_bytes() for f in (HEADER_FILE, *sources)) + " ".join(flags).encode()
-    digest = hashlib.sha256(blob).hexdigest()[:12]
-    errors = []
-    for d in (paths.KERNEL_DIR, Path(tempfile.gettempdir()) / "hydroleg_kernel"):
-        lib = d / f"{stem}_{digest}.so"
-        if lib.exists():
-            return lib
-        try:
-            d.mkdir(parents=True, exist_ok=True)
-            tmp = d / f".{lib.name}.{os.getpid()}"
-            subprocess.run([compiler(), *flags, *map(str, sources), "-o", str(tmp), "-lm"], check=True,
-                           capture_output=True, text=True)
-            os.replace(tmp, lib)     # atomic: concurrent first uses do not see half a file
-            return lib
-        except subprocess.CalledProcessError as e:
-            errors.append(e.stderr.strip())
-        except OSError as e:
-            errors.append(str(e))
-    raise RuntimeError(f"cannot compile the masters' C kernel ({', '.join(s.name for s in sources)}): "
-                       + "; ".join(errors))
+    from hydroleg.fmus.ccompile import compile_cached
+    return compile_cached(sources, paths.KERNEL_DIR, (*EXTRA_CFLAGS, f"-I{HERE}"), ("-lm",),
+                          depends=(HEADER_FILE,), stem=stem)
 
 
 def _declare(lib) -> None:
