@@ -322,6 +322,8 @@ def cmd_simulate(args) -> int:
         label = args.system
         args.system = _system_archive(args.system, args.fmus)
         params, mults = _parse_params(args.param), _parse_multipliers(args.multiplier)
+        from .metrics import parse
+        specs = [parse(m) for m in args.metric or ()]
     except ValueError as e:
         print(f"hydroleg: {e}", file=sys.stderr)
         return 2
@@ -335,9 +337,10 @@ def cmd_simulate(args) -> int:
             result = simulate_ssp(args.system, stop_time=args.stop, step_size=args.step, master=args.master,
                                   parameters=params, multipliers=mults or None, energy_tol=args.energy_tol,
                                   strict=args.strict, on_start=_announce(label, args), **opts)
+        values = _study_metrics(result, specs)
         if args.out:
             result.to_csv(args.out)
-            _write_run_summary(Path(args.out), label, result, params)
+            _write_run_summary(Path(args.out), label, result, params, values)
     except CosimError as e:
         print(f"hydroleg: {e}", file=sys.stderr)
         for line in _warning_lines(caught):
@@ -350,6 +353,8 @@ def cmd_simulate(args) -> int:
     print(f"simulated {result.time[-1] - result.time[0]:g} s in {result.wall_time_s:.3f} s wall; "
           f"{len(result.columns)} connectors{' -> ' + args.out if args.out else ''}")
     _print_master_stats(result)
+    for name, value in values.items():
+        print(f"{name} = {value:.6g}")
     return _report_trust(result, _warning_lines(caught), args)
 
 
@@ -362,12 +367,29 @@ def _write_partial(partial, out) -> None:
     print(f"hydroleg: wrote the {len(partial.time)} rows recorded before the error to {path}", file=sys.stderr)
 
 
-def _write_run_summary(csv_path: Path, label: str, result, params: dict) -> None:
-    """--out X.csv: X.json with what the run used and its verdict (docs/cli.md)."""
+def _study_metrics(result, specs) -> dict:
+    """--metric: each study metric's values from the run (ssp/metrics.py); ValueError naming an
+    unknown signal with the recorded ones."""
+    import numpy as np
+    from .names import unknown
+
+    def series(name):
+        if name not in result:
+            raise ValueError(unknown("signal", name, result.columns, "(in --metric)"))
+        return np.asarray(result[name], dtype=float)
+    out = {}
+    for m in specs:
+        out.update(m.compute(np.asarray(result.time, dtype=float), series))
+    return out
+
+
+def _write_run_summary(csv_path: Path, label: str, result, params: dict, metrics: dict | None = None) -> None:
+    """--out X.csv: X.json with what the run used, its verdict and its --metric values (docs/cli.md)."""
     import json
     v = result.verdict
     doc = {"system": label, **result.meta, "parameters": params, "wall_time_s": result.wall_time_s,
-           "status": v.status if v else "ok", "reasons": list(v.reasons) if v else []}
+           "status": v.status if v else "ok", "reasons": list(v.reasons) if v else [],
+           "metrics": dict(metrics or {})}
     path = csv_path.with_suffix(".json")
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     tmp.write_text(json.dumps(doc, indent=1, default=str) + "\n")
@@ -530,6 +552,8 @@ def main(argv=None) -> int:
                    help="with a system name: which build's archive (default pythonfmu)")
     s.add_argument("--multiplier", action="append",
                    help="component=N for --master multirate (overrides the SSD's org.hydroleg.multirate annotation)")
+    s.add_argument("--metric", action="append", help="a study metric, printed and in X.json (repeatable): "
+                   "step:SIGNAL@T_STEP=REF[,band=B][,from=Y0], track:SIGNAL~REFERENCE, sine:SIGNAL~REFERENCE@FREQ_HZ")
     _add_tolerance_options(s)
     _add_trust_options(s)
     s.set_defaults(fn=cmd_simulate)
@@ -545,7 +569,9 @@ def main(argv=None) -> int:
     w.add_argument("--oat", action="append", help="component.variable=lo:hi or lo:base:hi (repeatable): one at a "
                    "time around the bases, a tornado chart; not with --vary / --sample")
     w.add_argument("--seed", type=int, default=0, help="seed of the Latin hypercube (default 0)")
-    w.add_argument("--output", nargs="+", required=True, help="connectors: final, min, max, mean, rms per case")
+    w.add_argument("--output", nargs="+", required=True, help="connectors (final, min, max, mean, rms per case) or "
+                   "study metrics: step:SIGNAL@T_STEP=REF[,band=B][,from=Y0], track:SIGNAL~REFERENCE, "
+                   "sine:SIGNAL~REFERENCE@FREQ_HZ (docs/sweeps.md)")
     w.add_argument("--reference", default=None, help="a CSV (time, connectors...; as `hydroleg simulate` writes): "
                    "each output it holds gets <output>.nrmse_pct against it")
     w.add_argument("--chunk", type=int, default=None, help="cases per dask task (default: about 8 tasks per worker)")

@@ -23,6 +23,7 @@ import numpy as np
 
 from ..archive import open_ssp
 from ..master import Simulation, options_for
+from ..metrics import step_response
 from ..reader import read_ssd
 from .. import packing
 
@@ -178,28 +179,12 @@ def simulate(system: str, overrides: dict, stop: float, step: float, master: str
     return Run(system, overrides, stop, step, master, result, time.perf_counter() - t0)
 
 
-def crossing_time(t: np.ndarray, y: np.ndarray, level: float, start: int = 0) -> float:
-    """First time y reaches level (linear interpolation between samples)."""
-    above = np.nonzero(y[start:] >= level)[0]
-    if len(above) == 0:
-        return math.nan
-    i = start + above[0]
-    if i == 0:
-        return float(t[0])
-    return float(t[i - 1] + (level - y[i - 1]) / (y[i] - y[i - 1]) * (t[i] - t[i - 1]))
-
-
 def step_metrics(t, y, t_step: float, ref: float, tail_s: float = 0.05) -> dict:
-    """Rise time 10-90 % [ms], overshoot [%] and steady-state error [%] of a step to ref."""
-    i0 = int(np.searchsorted(t, t_step - 1e-12))
-    t10 = crossing_time(t, y, 0.1 * ref, i0)
-    t90 = crossing_time(t, y, 0.9 * ref, i0)
-    tail = y[t >= t[-1] - tail_s]
-    return {
-        "rise_time_ms": (t90 - t10) * 1e3,
-        "overshoot_pct": max(0.0, (float(np.max(y[i0:])) - ref) / ref * 100.0),
-        "steady_state_error_pct": (float(np.mean(tail)) - ref) / ref * 100.0,
-    }
+    """Rise time 10-90 % [ms], overshoot [%] and steady-state error [%] of a step to ref
+    (ssp/metrics.py step_response, the one implementation)."""
+    m = step_response(t, y, t_step, ref, tail_s=tail_s)
+    return {"rise_time_ms": m["rise_time_s"] * 1e3, "overshoot_pct": m["overshoot_pct"],
+            "steady_state_error_pct": m["steady_state_error_pct"]}
 
 
 def nrmse_pct(y, y_ref) -> float:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..metrics import sine_fit, step_response
 from .common import Outcome, RunContext, plot, write_columns_csv
 
 STEP_TIME = 0.1      # s: both references step here (ssp/systems/leg-position/ref_*.ssv)
@@ -16,19 +17,11 @@ TABLE_I = {"hip": (0.2 / DEG, 0.1 / DEG, 0.001 / DEG), "knee": (0.16 / DEG, 0.08
 
 
 def step_specs(t, q, t0, q_start, q_end) -> dict:
-    """Paper 001's step specs: rise time to 80 %, settling into +/-5 %, overshoot [%] (of the step)."""
-    y = (q - q_start) / (q_end - q_start)
-    i0 = int(np.searchsorted(t, t0 - 1e-12))
-    yy, tt = y[i0:], t[i0:]
-    rise = float(tt[np.argmax(yy >= 0.8)] - t0) if yy.max() >= 0.8 else math.inf
-    outside = np.nonzero(np.abs(yy - 1.0) > 0.05)[0]
-    if len(outside) == 0:
-        settle = 0.0
-    elif outside[-1] + 1 < len(tt):
-        settle = float(tt[outside[-1] + 1] - t0)
-    else:
-        settle = math.inf          # still outside the band at the end of the run
-    return {"rise_time_s": rise, "settling_time_s": settle, "overshoot_pct": max(0.0, float(yy.max() - 1.0) * 100)}
+    """Paper 001's step specs: rise time to 80 % (from the step), settling into +/-5 %, overshoot
+    [%] (of the step); ssp/metrics.py step_response."""
+    m = step_response(t, q, t0, q_end, start=q_start, band=0.05, rise=(None, 0.8))
+    rise = m["rise_time_s"] if math.isfinite(m["rise_time_s"]) else math.inf
+    return {"rise_time_s": rise, "settling_time_s": m["settling_time_s"], "overshoot_pct": m["overshoot_pct"]}
 
 
 def leg_step(ctx: RunContext, master: str = "gauss-seidel", step: float = 2.5e-4) -> Outcome:
@@ -105,13 +98,6 @@ def lqr_full_state() -> dict:
     path = Path(__file__).resolve().parents[2] / "components" / "lqr" / "lqr_full_state.ssv"
     return {f"lqr.{k}": v for k, v in read_ssv(path).items()}
 
-
-def sine_fit(t, y, f) -> tuple[float, float]:
-    """Amplitude and phase [rad] of the f-component of y (least squares on sin, cos, 1)."""
-    w = 2 * math.pi * f
-    A = np.column_stack([np.sin(w * t), np.cos(w * t), np.ones_like(t)])
-    (a, b, _), *_ = np.linalg.lstsq(A, y, rcond=None)
-    return float(math.hypot(a, b)), float(math.atan2(b, a))
 
 
 def _sine_run(ctx: RunContext, system, f, master, step, periods=2, settle=1.0, amplitude=AMPLITUDE, extra=None):

@@ -10,7 +10,7 @@ force F = Ap pA - alpha Ap pB by
   improved_imc  ImprovedIMC -> VelocityCompensator -> FlowCompensator
 
 Force reference: F0 + A sin(2 pi f (t - t_s)), F0 = 300 N, A = 200 N, from t_s = 0.5 s;
-lag and amplitude error from the fundamental over the last whole periods.
+lag and amplitude error from the fundamental over the last whole periods (ssp/metrics.py sine_response).
 Default master: Gauss-Seidel at 0.25 ms (the controller chain is computed in one
 controller task: the sampled controller first, then the compensators and the valve in
 the same step; the lines' delay stays the step, as in leg-position).
@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..metrics import sine_response, tracking
 from .common import Outcome, RunContext, plot, write_columns_csv
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -57,10 +58,6 @@ def supports() -> dict:
                         "leg.y_ground": foot_y + W / pad["k_ground"]}}
 
 
-def fundamental(t, x, f) -> complex:
-    return complex(x @ np.sin(2 * math.pi * f * t), x @ np.cos(2 * math.pi * f * t))
-
-
 def sine_run(ctx: RunContext, ctrl: str, f: float, master: str, step: float, overrides: dict | None = None,
              periods: int | None = None):
     """Lag [deg], amplitude error [%], RMS error [N] and the run of one sine test."""
@@ -73,10 +70,8 @@ def sine_run(ctx: RunContext, ctrl: str, f: float, master: str, step: float, ove
     w = r.time >= stop - n / f - 1e-12
     t = r.time[w] - SETTLE
     ref, F = r["ref_force.y"][w], r["cyl_hip.F_hydraulic"][w]
-    R, Y = fundamental(t, ref - ref.mean(), f), fundamental(t, F - F.mean(), f)
-    lag = math.degrees(np.angle(R) - np.angle(Y))
-    lag = (lag + 180.0) % 360.0 - 180.0
-    return lag, (abs(Y) / abs(R) - 1.0) * 100.0, float(np.sqrt(np.mean((F - ref) ** 2))), run
+    sine = sine_response(t, F, ref, f)                       # ssp/metrics.py, the one implementation
+    return (sine["phase_lag_deg"], (sine["amplitude_ratio"] - 1.0) * 100.0, tracking(F, ref)["rms_error"], run)
 
 
 # ------------------------------------------------------------------ imc-identify

@@ -176,6 +176,13 @@ class Simulation:
             raise SSPError(unknown("output", bad, recorded, f"(in {name!r}: a recorded connector of "
                                    f"system {self.system.name!r}, or A-B of two)"))
 
+    def units_by_name(self) -> dict[str, str]:
+        """The unit of every variable ('component.variable') and system parameter that declares
+        one (for labels: the sweep plots)."""
+        out = {c.name: c.unit for c in self.system.parameter_connectors if c.unit}
+        out.update({f"{u.name}.{v.name}": v.unit for u in self.units for v in u.md.modelVariables if v.unit})
+        return out
+
     def recorded(self, kinds=("input", "output")) -> list[str]:
         """The names of the recorded signals ('component.connector', as Result.columns) of the
         connector ``kinds``."""

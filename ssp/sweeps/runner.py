@@ -196,11 +196,12 @@ def resolve_system(system: str, fmus: str = "pythonfmu") -> str:
 def checked_run(path: str, stop: float | None, step: float | None, master, options: dict,
                 cases: list[Case], outputs: list[str]):
     """Before any case runs: every parameter name of the cases and every output checked against
-    the system (SSPError with the closest names), the run's stop, step, master and options
-    resolved from the system's defaults where None: (Simulation.settings' RunSettings, the FMU
-    build)."""
+    the system (SSPError with the closest names; a study metric: ValueError naming its forms),
+    the run's stop, step, master and options resolved from the system's defaults where None:
+    (Simulation.settings' RunSettings, the FMU build, the units of its signals and parameters)."""
     from ..archive import open_ssp
     from ..masters.simulation import Simulation
+    from ..metrics import signals_of
     from ..reader import read_ssd
     from .design import SETTINGS
     from .worker import linked
@@ -212,9 +213,10 @@ def checked_run(path: str, stop: float | None, step: float | None, master, optio
                 if k not in SETTINGS and k not in seen:
                     seen[k] = v
         sim.set_parameters(seen)
-        sim.check_outputs(outputs)
+        sim.check_outputs(signals_of(outputs))
         run = sim.settings(stop, step, master, options=options)
-    return run, sim.fmu_build
+        units = sim.units_by_name()
+    return run, sim.fmu_build, units
 
 
 def check_masters(run, cases: list[Case]) -> None:
@@ -260,8 +262,8 @@ def sweep(system: str, stop: float | None = None, step: float | None = None, mas
     design = Design(dict(vary or {}), dict(sample or {}), samples, seed, dict(fixed or {}), dict(oat or {}))
     cases, outputs = design.cases(), list(outputs)
     reference = _checked_reference(reference, outputs)
-    run, built = checked_run(path, stop, step, master, dict(options or {}), [Case(-1, design.fixed)] + cases,
-                             outputs)
+    run, built, units = checked_run(path, stop, step, master, dict(options or {}),
+                                    [Case(-1, design.fixed)] + cases, outputs)
     stop, step, master, options = run.stop, run.step, run.master, run.options
     if on_start is not None:
         on_start(run, built)
@@ -297,5 +299,5 @@ def sweep(system: str, stop: float | None = None, step: float | None = None, mas
             warnings.warn(f"sweep case {t['case']}: {w}", RuntimeWarning, stacklevel=2)
     if out is not None and plots and rows:
         from .plots import plot_sweep
-        plot_sweep(Path(out), rows, design, outputs)
+        plot_sweep(Path(out), rows, design, outputs, units=units)
     return SweepResult(rows, summary, None if out is None else Path(out))

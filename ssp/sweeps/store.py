@@ -10,14 +10,21 @@ import json
 import math
 from pathlib import Path
 
+from ..metrics import is_metric, parse
 from .design import METRICS, REFERENCE_METRIC
 
 
+def output_columns(output: str, referenced: tuple = ()) -> list[str]:
+    """An --output's columns: a signal's statistics (and its nrmse_pct when it is one of the
+    ``referenced`` outputs), or a study metric's keys (ssp/metrics.py)."""
+    if is_metric(output):
+        return parse(output).keys
+    return [f"{output}.{m}" for m in (*METRICS, *((REFERENCE_METRIC,) if output in referenced else ()))]
+
+
 def columns(names: list[str], outputs: list[str], referenced: tuple = ()) -> list[str]:
-    """case, the design's names, status, error, each output's metrics (and its nrmse_pct when
-    it is one of the ``referenced`` outputs)."""
-    return ["case", *names, "status", "error",
-            *[f"{o}.{m}" for o in outputs for m in (*METRICS, *((REFERENCE_METRIC,) if o in referenced else ()))]]
+    """case, the design's names, status, error, each output's columns (output_columns)."""
+    return ["case", *names, "status", "error", *[c for o in outputs for c in output_columns(o, referenced)]]
 
 
 def _cell(v) -> str:

@@ -20,6 +20,7 @@ import numpy as np
 from ..archive import open_ssp
 from ..master import Simulation, options_for
 from ..reader import read_ssd
+from ..metrics import is_metric, parse
 from .design import METRICS, REFERENCE_METRIC
 
 class CaseRunner:
@@ -126,15 +127,18 @@ def nrmse_pct(result, name: str, reference: dict) -> float:
 
 
 def metrics(result, outputs: list[str], window: float | None = None, reference: dict | None = None) -> dict:
-    """Per output: final, min, max, mean and rms of its recorded samples (of the last
-    ``window`` seconds only, if given; final is the last row either way); and its nrmse_pct
-    against ``reference`` ({'time': t, output: y, ...}) where that has the output."""
+    """Per output: a signal's final, min, max, mean and rms of its recorded samples (of the last
+    ``window`` seconds only, if given; final is the last row either way) and its nrmse_pct
+    against ``reference`` ({'time': t, output: y, ...}) where that has the output; a study
+    metric's values (step:..., track:..., sine:..., ssp/metrics.py) over the whole run."""
     out = {}
     for name in outputs:
-        if reference is not None and name in reference:
+        if is_metric(name):
+            out.update(parse(name).compute(np.asarray(result.time, float), lambda s: _series(result, s)))
+        elif reference is not None and name in reference:
             out[f"{name}.{REFERENCE_METRIC}"] = nrmse_pct(result, name, reference)
     keep = None if window is None else np.asarray(result.time) >= result.time[-1] - window - 1e-12
-    for name in outputs:
+    for name in (o for o in outputs if not is_metric(o)):
         y = _series(result, name)
         if keep is not None:
             y = y[keep]
