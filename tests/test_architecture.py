@@ -12,7 +12,8 @@ TREES = {"fmus": "hydroleg.fmus", "ssp": "hydroleg.ssp", "components": "hydroleg
 LAYERS = [
     (0, ("hydroleg.fmus.paths", "hydroleg.fmus.toolchain")),
     (1, ("hydroleg.fmus", "hydroleg.components")),
-    (2, ("hydroleg.ssp.archive", "hydroleg.ssp.reader", "hydroleg.ssp.packing", "hydroleg.ssp.names")),
+    (2, ("hydroleg.ssp.archive", "hydroleg.ssp.reader", "hydroleg.ssp.packing", "hydroleg.ssp.names",
+         "hydroleg.ssp.builder", "hydroleg.ssp.systems")),   # systems: ssp/systems/<name>/build_system.py
     (3, ("hydroleg.ssp.masters", "hydroleg.ssp.master", "hydroleg.ssp.kernel", "hydroleg.ssp.recorder")),
     (4, ("hydroleg.ssp.references", "hydroleg.ssp.experiments", "hydroleg.ssp.tools", "hydroleg.ssp.bench",
          "hydroleg.ssp.soak", "hydroleg.ssp.interop", "hydroleg.ssp.interop_ecco", "hydroleg.ssp.sweeps",
