@@ -80,6 +80,23 @@ def test_the_scripted_systems_are_hdu_step_and_hdu_step_split():
     assert sorted(builder.scripts()) == ["hdu-step", "hdu-step-split"]
 
 
+def test_the_scripted_sources_are_in_sync():
+    assert builder.out_of_sync() == {}, "run python -m hydroleg.ssp.builder regenerate"
+    p = subprocess.run([sys.executable, "-m", "hydroleg.ssp.builder", "regenerate", "--check"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stdout + p.stderr
+
+
+def test_regenerate_writes_into_a_folder_and_reports_what_changed(tmp_path):
+    assert builder.regenerate(["hdu-step"], into=tmp_path) == {"hdu-step": ["SystemStructure.ssd", "controller.ssv",
+                                                                          "hdu.ssv", "reference.ssv", "system.ssv"]}
+    (tmp_path / "hdu-step" / "stale.ssv").write_text("x")
+    assert builder.regenerate(["hdu-step"], into=tmp_path) == {"hdu-step": ["stale.ssv"]}   # removed
+    assert not (tmp_path / "hdu-step" / "stale.ssv").exists()
+    for f in (tmp_path / "hdu-step").iterdir():
+        assert f.read_bytes() == (packing.SOURCES / "hdu-step" / f.name).read_bytes()
+
+
 # -- what the builder knows of the FMUs -------------------------------------------------------------
 @pytest.mark.parametrize("model", builder.library_models())
 def test_a_library_models_variables_are_its_fmus(model):
