@@ -81,12 +81,12 @@ class Port:
 
     def value(self, v, what: str):
         """``v`` as this variable's type, checked against its range; SSPError naming ``what``."""
-        kinds = {"Real": numbers.Real, "Integer": numbers.Integral, "Enumeration": numbers.Integral,
-                 "Boolean": (bool,), "String": (str,)}
-        ok = isinstance(v, kinds.get(self.type, object)) and not (self.type not in ("Boolean",) and isinstance(v, bool))
         if self.type == "Boolean" and type(v).__name__ == "bool_":      # numpy's
-            v, ok = bool(v), True
-        if not ok:
+            v = bool(v)
+        kinds = {"Real": numbers.Real, "Integer": numbers.Integral, "Enumeration": numbers.Integral,
+                 "Boolean": bool, "String": str}
+        # a bool is an int to Python, not a number here
+        if not isinstance(v, kinds.get(self.type, object)) or (self.type != "Boolean" and isinstance(v, bool)):
             raise SSPError(f"{what} is {self.type}, got {type(v).__name__} {v!r}")
         if self.type in ("Boolean", "String"):
             return v
@@ -327,7 +327,10 @@ class SystemBuilder:
         for ref in binds:
             cname, var = self._split(ref, f"system parameter {name!r} binds")
             comp = self._comp(cname, f"(system parameter {name!r} binds {ref})")
-            port = self._parameter(comp, var)
+            try:
+                port = self._parameter(comp, var)
+            except SSPError as e:
+                raise SSPError(f"system parameter {name!r} binds {ref}: {e}") from None
             if var in comp.bound:
                 raise SSPError(f"{comp.what(var)} is bound twice: to {comp.bound[var]!r} and to {name!r}")
             if var in comp.parameters:
@@ -457,7 +460,10 @@ class SystemBuilder:
             _validate(src)
             fmu_dir.mkdir()
             for name, fmu in fmus.items():
-                (fmu_dir / name).symlink_to(fmu.resolve())
+                try:
+                    (fmu_dir / name).symlink_to(fmu.resolve())
+                except OSError:         # no symbolic links here: a copy
+                    shutil.copyfile(fmu, fmu_dir / name)
             archive = packing.pack("system", fmu_dir, Path(td) / "out", src.parent)
             with open_ssp(archive) as folder:
                 _validate(folder)

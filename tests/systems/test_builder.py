@@ -42,6 +42,34 @@ def _has_libcosim() -> bool:
     return True
 
 
+def test_the_walk_through_builds_validates_and_runs(tmp_path, monkeypatch):
+    """Every python block of docs/build-a-system.md in one namespace, every command of its sh
+    blocks, in order, in a fresh folder; the blocks' own asserts check the physics (tracking,
+    the held knee, the energy residual) and libcosim against our master."""
+    monkeypatch.chdir(tmp_path)
+    blocks = BLOCK.findall(DOC.read_text())
+    assert len(blocks) >= 8
+    scope: dict = {"__name__": "walk_through"}
+    for kind, code in blocks:
+        if "libcosim" in code and not _has_libcosim():
+            pytest.skip("libcosimpy is not installed: the walk-through ran up to its libcosim part")
+        if kind == "python":
+            exec(compile(code, str(DOC), "exec"), scope)
+            continue
+        for line in code.splitlines():
+            if line.strip() and not line.startswith("#"):
+                p = subprocess.run(_command(line), capture_output=True, text=True, timeout=300)
+                assert p.returncode == 0, (line, p.stdout[-2000:], p.stderr[-2000:])
+    archive = tmp_path / "my-joint.ssp"
+    _assert_valid(archive)
+    system = read_ssd(_extracted(archive, tmp_path / "x"))
+    assert [b.name for b in system.power_bonds] == ["line A", "line B", "rod"]
+    assert system.parameters == {"ps": 16e6, "p0": 1e5}
+    assert dict(system.component("cyl").system_bound) == {"ps": "ps", "p0": "p0"}
+    assert system.component("pid").sampled and system.defaults.annotated
+    assert (tmp_path / "my-joint.csv").exists() and (tmp_path / "libcosim.csv").exists()
+
+
 def _extracted(archive: Path, folder: Path) -> Path:
     folder.mkdir()
     with zipfile.ZipFile(archive) as z:
@@ -182,6 +210,10 @@ def test_every_annotation_and_type_reads_back(tmp_path):
     assert sorted(p.name for p in (tmp_path / "src").iterdir()) == \
         ["SystemStructure.ssd", "leg.ssv", "pid.ssv", "ref.ssv", "system.ssv"]
     assert b"<ssv:Parameters>\n  </ssv:Parameters>" in (tmp_path / "src" / "leg.ssv").read_bytes()  # own set first
+    native = b.write_ssp(tmp_path / "all.ssp", build="native")
+    with zipfile.ZipFile(native) as z:
+        assert z.read("resources/PID.fmu") == (packing.fmu_dir("native") / "PID.fmu").read_bytes()
+        assert b'name="g"><ssv:Real value="9.0"/>' in z.read("resources/leg.ssv")   # for libcosim (packing.pack)
 
 
 # -- what it refuses ---------------------------------------------------------------------------------
@@ -221,7 +253,7 @@ REFUSED = [
      r"input pid.q_ref is connected twice: from ref.y and from leg.q_hip"),
     ("types differ", lambda b: b.connect("valve.tlm", "pid.q_ref"), r"the types differ \(valve.tlm is Boolean, pid.q_ref is Real\)"),
     ("binding a missing parameter", lambda b: b.system_parameter("ps", 16e6, "Pa", binds=["valve.pss"]),
-     r"unknown parameter 'pss' of component 'valve' \(ServoValve\); did you mean ps\?"),
+     r"^system parameter 'ps' binds valve.pss: unknown parameter 'pss' of component 'valve' \(ServoValve\); did you mean ps\?"),
     ("binding a missing component", lambda b: b.system_parameter("ps", 16e6, "Pa", binds=["valv.ps"]),
      r"unknown component 'valv'"),
     ("system value out of range", lambda b: b.system_parameter("ps", -1.0, "Pa", binds=["valve.ps", "cyl.ps"]),
@@ -262,3 +294,11 @@ def test_an_empty_system_is_refused(tmp_path):
     with pytest.raises(SSPError, match="has no component"):
         SystemBuilder("empty").write_ssp(tmp_path / "e.ssp")
     assert not (tmp_path / "e.ssp").exists()
+
+
+def test_the_doc_lists_the_builders_refusals():
+    text = DOC.read_text()
+    for example in ("unknown model 'ServoValv'", "unknown parameter 'Kpp'", "is outside its range (0, 1] m",
+                    "is connected twice", "unknown connector 'pA_prt'", "unknown master 'gauss-sidel'"):
+        assert example in text, example
+    assert math.isfinite(float(re.search(r"largest NRMSE ([0-9.e+-]+) %", text).group(1)))
