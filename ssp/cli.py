@@ -338,9 +338,9 @@ def cmd_simulate(args) -> int:
                                   parameters=params, multipliers=mults or None, energy_tol=args.energy_tol,
                                   strict=args.strict, on_start=_announce(label, args), **opts)
         values = _study_metrics(result, specs)
-        if args.out:
-            result.to_csv(args.out)
-            _write_run_summary(Path(args.out), label, result, params, values)
+        if args.out:   # X.csv and X.json (docs/cli.md): what ran, the units, the verdict, the metrics
+            result.to_csv(args.out, extra={"system": label, "parameters": params,
+                                           "wall_time_s": result.wall_time_s, "metrics": values})
     except CosimError as e:
         print(f"hydroleg: {e}", file=sys.stderr)
         for line in _warning_lines(caught):
@@ -381,19 +381,6 @@ def _study_metrics(result, specs) -> dict:
     for m in specs:
         out.update(m.compute(np.asarray(result.time, dtype=float), series))
     return out
-
-
-def _write_run_summary(csv_path: Path, label: str, result, params: dict, metrics: dict | None = None) -> None:
-    """--out X.csv: X.json with what the run used, its verdict and its --metric values (docs/cli.md)."""
-    import json
-    v = result.verdict
-    doc = {"system": label, **result.meta, "parameters": params, "wall_time_s": result.wall_time_s,
-           "status": v.status if v else "ok", "reasons": list(v.reasons) if v else [],
-           "metrics": dict(metrics or {})}
-    path = csv_path.with_suffix(".json")
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(doc, indent=1, default=str) + "\n")
-    os.replace(tmp, path)
 
 
 def _print_master_stats(result) -> None:

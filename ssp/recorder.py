@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import os
 from pathlib import Path
 
@@ -33,6 +33,7 @@ class Result:
     energy: dict = field(default_factory=dict)     # power bonds' residuals (ssp/masters/energy.py)
     plausibility: list = field(default_factory=list)   # the components' plausibility warnings
     verdict: object = None     # masters.verdict.Verdict: ok / warning / diverged and why
+    units: dict = field(default_factory=dict)      # column -> its unit ("" where it declares none)
 
     def __post_init__(self):
         self._index = {c: i for i, c in enumerate(self.columns)}
@@ -51,8 +52,41 @@ class Result:
     def __len__(self) -> int:
         return len(self.time)
 
-    def to_csv(self, path) -> Path:
-        return write_csv(path, self.time, self.columns, self.data)
+    def select(self, names: list[str]) -> Result:
+        """The same result with only the columns ``names`` (in that order)."""
+        missing = [n for n in names if n not in self._index]
+        if missing:
+            raise KeyError(f"no column {missing[0]!r} in result")
+        idx = [self._index[n] for n in names]
+        return replace(self, columns=list(names), data=self.data[:, idx],
+                       units={n: self.units.get(n, "") for n in names})
+
+    def sidecar(self) -> dict:
+        """What the CSV's JSON sidecar holds: the columns with their units, what ran (meta) and
+        the verdict."""
+        v = self.verdict
+        return {"columns": ["time", *self.columns], "units": {"time": "s", **self.units}, **self.meta,
+                "status": v.status if v is not None else "ok", "reasons": list(v.reasons) if v is not None else []}
+
+    def to_csv(self, path, sidecar: bool = True, extra: dict | None = None) -> Path:
+        """X.csv (``time,<columns>``, floats as repr: read back bit for bit) and, with ``sidecar``,
+        X.json next to it: ``sidecar()`` and ``extra`` (the units live there, the column names
+        stay as they are; docs/api.md).  Both written whole or not at all."""
+        out = write_csv(path, self.time, self.columns, self.data)
+        if sidecar:
+            write_json(Path(path).with_suffix(".json"), {**self.sidecar(), **(extra or {})})
+        return out
+
+    def to_dataframe(self):
+        """A pandas DataFrame: the columns by name, indexed by time [s]; ``df.attrs`` holds
+        ``units`` and ``meta``.  pandas is an optional dependency: pip install hydroleg[pandas]."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("Result.to_dataframe needs pandas: pip install hydroleg[pandas]") from None
+        df = pd.DataFrame(self.data, columns=self.columns, index=pd.Index(self.time, name="time"))
+        df.attrs.update(units=dict(self.units), meta=dict(self.meta))
+        return df
 
 
 def write_csv(path, time: np.ndarray, columns: list[str], data: np.ndarray) -> Path:
@@ -72,6 +106,19 @@ def write_csv(path, time: np.ndarray, columns: list[str], data: np.ndarray) -> P
             f.write(",".join(["time", *columns]) + "\n")
             for row in table.tolist():
                 f.write(",".join(map(repr, row)) + "\n")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def write_json(path, doc: dict) -> Path:
+    """``doc`` as JSON, to a temporary file renamed onto ``path`` when complete."""
+    import json
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(json.dumps(doc, indent=1, default=str) + "\n")
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)

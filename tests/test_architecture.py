@@ -19,8 +19,8 @@ LAYERS = [
          "hydroleg.ssp.metrics")),
     (5, ("hydroleg.ssp.references", "hydroleg.ssp.experiments", "hydroleg.ssp.tools", "hydroleg.ssp.bench",
          "hydroleg.ssp.soak", "hydroleg.ssp.interop", "hydroleg.ssp.interop_ecco", "hydroleg.ssp.sweeps",
-         "hydroleg.ssp.report", "hydroleg.ssp.discovery")),
-    (6, ("hydroleg.ssp.cli",)),
+         "hydroleg.ssp.report", "hydroleg.ssp.discovery", "hydroleg.ssp.api")),
+    (6, ("hydroleg.ssp.cli", "hydroleg.ssp.public")),   # public: the package hydroleg itself (pyproject)
 ]
 PACKAGE_INITS = {"hydroleg.fmus": 0, "hydroleg.ssp": 2}   # the packages' own __init__ modules
 MAX_FUNCTION_LINES = 80

@@ -37,7 +37,7 @@ def _force_step(ctx: RunContext, system: str, names: dict, master: str, step: fl
     r = run.result
     t, F, ref = r.time, r[names["F_out"]], r["reference.y"]
     out.mkdir(parents=True, exist_ok=True)
-    r.to_csv(out / "results.csv")
+    r.to_csv(out / "results.csv", sidecar=False)   # the experiment writes summary.json
     plot(out / "force_step.png", t, [
         ("force [N]", {"F_ref": ref, "F_out": F}, ""),
         ("spool [mm]", {"xv": r[names["xv"]] * 1e3}, ""),

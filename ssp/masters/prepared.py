@@ -92,6 +92,8 @@ class PreparedRun:
         res.loop_time_s = self.loop_time_s
         res.stats = dict(stats, master=alg.name)
         res.meta.update(self.settings.meta(sim.fmu_build))
+        units = sim.units_by_name()
+        res.units = {c: units.get(c, "") for c in res.columns}
         res.plausibility = plausibility.collect(self.ex.units)
         plausibility.warn(res.plausibility)
         if observer.every == 1 and sim.system.power_bonds and alg.ROWS_ARE_STEPS:

@@ -30,6 +30,22 @@ class SweepResult:
     def column(self, name: str) -> list:
         return [r.get(name, math.nan) for r in self.rows]
 
+    def to_dataframe(self):
+        """The cases as a pandas DataFrame, one row per case (pip install hydroleg[pandas])."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("SweepResult.to_dataframe needs pandas: pip install hydroleg[pandas]") from None
+        return pd.DataFrame(self.rows).set_index("case")
+
+    @property
+    def cases(self):
+        """The cases: a DataFrame when pandas is installed, else the rows (dicts)."""
+        try:
+            return self.to_dataframe()
+        except ImportError:
+            return self.rows
+
 
 def default_workers() -> int:
     """One worker process per core this process may run on."""

@@ -27,7 +27,7 @@ def _shipped_dirs() -> set[str]:
             if f.is_file() and f.suffix in keep and "__pycache__" not in f.parts:
                 rel = f.parent.relative_to(ROOT / top).parts
                 if not any("-" in p for p in rel):          # hdu-step/ etc.: data of hydroleg.ssp.systems
-                    found.add(".".join((name, *rel)))
+                    found.add("hydroleg" if (top, *rel) == ("ssp", "public") else ".".join((name, *rel)))
     return found
 
 
