@@ -505,6 +505,15 @@ def _add_trust_options(p) -> None:
                         "--energy-tol fails it after the run: exit code 3 either way")
 
 
+def _add_system_options(p) -> None:
+    """What simulate and sweep share: the system and its run settings (None: the system's)."""
+    p.add_argument("system", help="an SSP archive, or the name of one of our systems (its built archive)")
+    p.add_argument("--stop", type=float, default=None, help="stop time [s] (default: the system's)")
+    p.add_argument("--step", type=float, default=None, help="communication step [s] (default: the system's)")
+    p.add_argument("--master", choices=MASTERS + MODES, default=None,
+                   help="co-simulation master (default: the system's, printed in the first line)")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="hydroleg", description="hydroleg: FMI co-simulation of hydraulic legged-robot actuators")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -528,11 +537,7 @@ def main(argv=None) -> int:
     _add_tolerance_options(r)
     r.set_defaults(fn=cmd_run)
     s = sub.add_parser("simulate", help="run any SSP archive")
-    s.add_argument("system", help="an SSP archive, or the name of one of our systems (its built archive)")
-    s.add_argument("--stop", type=float, default=None, help="stop time [s] (default: the system's)")
-    s.add_argument("--step", type=float, default=None, help="communication step [s] (default: the system's)")
-    s.add_argument("--master", choices=MASTERS + MODES, default=None,
-                   help="co-simulation master (default: the system's, printed in the first line)")
+    _add_system_options(s)
     s.add_argument("--out", default=None, help="CSV file for the recorded connectors")
     s.add_argument("--param", action="append", help="component.variable=value (after the SSP's bindings)")
     s.add_argument("--fmus", choices=BUILDS, default="pythonfmu",
@@ -545,11 +550,7 @@ def main(argv=None) -> int:
     _add_trust_options(s)
     s.set_defaults(fn=cmd_simulate)
     w = sub.add_parser("sweep", help="parameter sweep / Monte Carlo of an SSP archive on dask (docs/sweeps.md)")
-    w.add_argument("system", help="an SSP archive, or the name of one of our systems (its built archive)")
-    w.add_argument("--stop", type=float, default=None, help="stop time [s] (default: the system's)")
-    w.add_argument("--step", type=float, default=None, help="communication step [s] (default: the system's)")
-    w.add_argument("--master", choices=MASTERS + MODES, default=None,
-                   help="co-simulation master (default: the system's, printed in the first line)")
+    _add_system_options(w)
     w.add_argument("--vary", action="append", help="component.variable=v1,v2,... (repeatable: the grid is the product)")
     w.add_argument("--sample", action="append", help="component.variable=lo:hi (Latin hypercube; with --samples)")
     w.add_argument("--samples", type=int, default=0, help="number of Latin hypercube points")
