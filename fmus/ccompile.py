@@ -2,6 +2,8 @@
 of the product compiled once into the build tree."""
 from __future__ import annotations
 
+import functools
+
 import hashlib
 import os
 import subprocess
@@ -68,7 +70,10 @@ def compile_cached(source: Path | list[Path], out_dir: Path, extra_flags: tuple[
     raise RuntimeError(f"cannot compile {', '.join(f.name for f in sources)}: {'; '.join(errors)}")
 
 
-_BUILT: dict[str, tuple[Path, tbl.Table]] = {}
+@functools.cache
+def _built(model: str, build_dir: Path | None) -> tuple[Path, tbl.Table]:
+    """The core of ``model`` compiled once per process (a pure function of the sources, memoised)."""
+    return compile_core(component_dir(model), build_dir or paths.CORES_DIR / model)
 
 
 def component_dir(model: str) -> Path:
@@ -84,10 +89,7 @@ def load_core(model: str, params: dict | None = None, build_dir: Path | None = N
     for benchmarks, references and tests.  Compiled once per process into
     build_dir (default paths.CORES_DIR/<model>); parameters = table defaults + params."""
     from .slave_base import CCore
-    if model not in _BUILT:
-        out = build_dir or paths.CORES_DIR / model
-        _BUILT[model] = compile_core(component_dir(model), out)
-    lib, table = _BUILT[model]
+    lib, table = _built(model, build_dir)
     core = CCore(str(lib))
     for v in table.parameters:
         core.p[v.index] = (params or {}).get(v.name, v.start)

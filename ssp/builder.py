@@ -25,6 +25,8 @@ the builder).
 """
 from __future__ import annotations
 
+import functools
+
 import math
 import numbers
 import re
@@ -487,13 +489,10 @@ def _write(folder: Path, files: dict[str, bytes]) -> None:
         (folder / name).write_bytes(data)
 
 
-_SCHEMAS: dict[str, etree.XMLSchema] = {}
-
-
+@functools.cache
 def _schema(name: str) -> etree.XMLSchema:
-    if name not in _SCHEMAS:
-        _SCHEMAS[name] = etree.XMLSchema(etree.parse(str(_SCHEMA / f"{name}.xsd")))
-    return _SCHEMAS[name]
+    """An SSP 1.0 schema of fmpy's, parsed once per process (a pure function, memoised)."""
+    return etree.XMLSchema(etree.parse(str(_SCHEMA / f"{name}.xsd")))
 
 
 def _validate(folder: Path) -> None:
