@@ -240,9 +240,10 @@ int hl_master_run(hl_unit *units, long n_units, double *signals, int mode,
 }
 
 /* ------------------------------------------------------------------------------------------
- * The iterative master's macro step (ssp/masters/iterative.py, Iterative._iterate, and its
- * accelerator ssp/masters/iqn_ils.py): the same scalar operations in the same order as the
- * Python reference, so that both give the same bits (built with -ffp-contract=off).
+ * The iterative master's macro step (set up by ssp/masters/iterative.py): the same scalar
+ * operations in the same order as its Python reference, the test oracle tests/masters/oracle.py
+ * (PyIterative._iterate and its accelerator IQNILS), so that both give the same bits (built with
+ * -ffp-contract=off).  The names below (IQNILS.update, Iterative._stalled) are the oracle's.
  */
 /* IQN-ILS of one step: the newest max_columns secant pairs in rings V (residuals), W (H(x)). */
 typedef struct {
@@ -434,8 +435,9 @@ long hl_iterate_free(hl_unit *units, long n_units, void **states)
 }
 
 /* ------------------------------------------------------------------------------------------
- * The adaptive master's communication interval (ssp/masters/adaptive.py, Adaptive.do_step,
- * _macro_step, _estimate, and its controller ssp/masters/step_control.py, StepController):
+ * The adaptive master's communication interval (set up by ssp/masters/adaptive.py), and its
+ * step controller: the Python reference is the test oracle tests/masters/oracle.py (PyAdaptive's
+ * do_step, _macro_step, _estimate, and StepController, whose method names the comments below use):
  * the same scalar operations in the same order as the Python reference (pow(err, -0.5) is
  * Python's err ** -0.5, sqrt is math.sqrt; min / max as Python's built-ins: the first
  * argument unless the second is strictly smaller / larger).
