@@ -104,9 +104,10 @@ def test_a_script_writes_what_its_shipped_system_reads_as(tmp_path, name):
     assert _summary(read_ssd(tmp_path, source_tree=True)) == _summary(read_ssd(packing.SOURCES / name, source_tree=True))
 
 
-def test_the_scripted_systems_are_hdu_step_hdu_step_split_and_the_leg_position_systems():
+def test_the_scripted_systems_are_hdu_step_hdu_step_split_and_the_leg_systems():
     assert sorted(builder.scripts()) == ["hdu-step", "hdu-step-split", "leg-position", "leg-position-fl",
-                                         "leg-position-lqr"]
+                                         "leg-position-lqr", "leg-support", "leg-support-imc",
+                                         "leg-support-improved-imc", "leg-support-phases", "leg-support-pid"]
 
 
 def test_the_scripted_sources_are_in_sync():
