@@ -104,10 +104,21 @@ def test_a_script_writes_what_its_shipped_system_reads_as(tmp_path, name):
     assert _summary(read_ssd(tmp_path, source_tree=True)) == _summary(read_ssd(packing.SOURCES / name, source_tree=True))
 
 
-def test_the_scripted_systems_are_hdu_step_hdu_step_split_and_the_leg_systems():
-    assert sorted(builder.scripts()) == ["hdu-step", "hdu-step-split", "leg-position", "leg-position-fl",
-                                         "leg-position-lqr", "leg-support", "leg-support-imc",
-                                         "leg-support-improved-imc", "leg-support-phases", "leg-support-pid"]
+def test_every_shipped_system_is_made_by_a_script():
+    assert sorted(builder.scripts()) == packing.names()
+    assert len(packing.names()) == 12
+
+
+def test_the_leg_systems_share_their_parts():
+    """The eight leg systems take valves, cylinders, lines, leg and bonds from one module."""
+    legs = [n for n in builder.scripts() if n.startswith("leg-")]
+    assert len(legs) == 8
+    for name in legs:
+        assert "from hydroleg.ssp.systems import leg_parts" in builder.scripts()[name].read_text(), name
+        system = read_ssd(packing.SOURCES / name, source_tree=True)
+        assert [b.name for b in system.power_bonds] == ["hip line A", "hip line B", "hip rod",
+                                                       "knee line A", "knee line B", "knee rod"], name
+        assert system.parameters == {"ps": 16e6, "p0": 1e5, "beta_eff": 8e8}, name
 
 
 def test_the_scripted_sources_are_in_sync():
