@@ -11,8 +11,18 @@ The public Python API (docs/api.md); everything else is reached through its modu
 """
 from __future__ import annotations
 
-from hydroleg.ssp.api import (CosimError, Result, SSPError, SweepResult, SystemBuilder, master_names, parameters,
-                              signals, simulate, sweep, systems)
-
 __all__ = ["CosimError", "Result", "SSPError", "SweepResult", "SystemBuilder", "master_names", "parameters",
            "signals", "simulate", "sweep", "systems"]
+
+
+def __getattr__(name: str):
+    """The API's names, imported on first use (PEP 562): importing any hydroleg.ssp or
+    hydroleg.fmus module, or running the command line, does not load numpy, fmpy and dask."""
+    if name in __all__:
+        from hydroleg.ssp import api
+        return getattr(api, name)
+    raise AttributeError(f"module 'hydroleg' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *__all__])
