@@ -470,9 +470,16 @@ def _reference_columns(path: str) -> dict:
 
 
 def cmd_bench(args) -> int:
+    """The benchmarks into OUT/bench.json; a folder that holds a run's experiments gets its
+    report written again, now with the speed section (whichever ran first)."""
     from .bench import main
     _ensure_built()
-    return main(Path(args.out))
+    rc = main(Path(args.out))
+    if rc == 0 and any(Path(args.out).glob("*/summary.json")):
+        from .report import write_all
+        for path in write_all(Path(args.out)):
+            print(f"rewrote {path}")
+    return rc
 
 
 def cmd_soak(args) -> int:

@@ -27,18 +27,67 @@ def fmt(v) -> str:
     return str(v)
 
 
+BIG = 1e8   # a band edge beyond this is no limit (a one-sided band: "at least ...")
+
+
+def kind_of(value, paper, band) -> str:
+    """What a metric's paper value is: "check" (a pass / fail: paper 1, band [1, 1]), "spec" (a
+    limit the paper specifies: the band's upper edge is the paper value and its lower edge 0 or
+    below, or its lower edge is the paper value and it has no upper one), "paper" (a value to
+    reproduce, with a ratio), or "band" / "reported" (no paper value: a band of ours, or none)."""
+    if not isinstance(paper, (int, float)) or isinstance(paper, bool):
+        return "reported" if band is None else "band"
+    if band is not None and paper == 1 and list(band) == [1, 1]:
+        return "check"
+    if band is not None and ((band[1] == paper and band[0] <= 0) or (band[0] == paper and band[1] >= BIG)):
+        return "spec"
+    return "paper"
+
+
+def _reference(kind: str, paper, band, value) -> tuple[str, str]:
+    """(the paper column, the ratio column) of a metric of ``kind``."""
+    numeric = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if kind == "paper":
+        ratio = value / paper if numeric and paper != 0 else None
+        return f"{paper:g}", "-" if ratio is None else f"{ratio:.3f}"
+    if kind == "spec":
+        upper = band[1] == paper
+        margin = ((paper - value) if upper else (value - paper)) / abs(paper) * 100 if numeric and paper else None
+        return (f"\u2264 {paper:g} (spec)" if upper else f"\u2265 {paper:g} (spec)",
+                "-" if margin is None else f"margin {margin:.0f} %")
+    if kind == "check":
+        return "pass / fail", "-"
+    return "-", "-"
+
+
 def metric_rows(summary: dict) -> list[dict]:
-    """One row per metric: paper, ours, ratio, band, check ('ok', 'FAIL' or None: not checked)."""
+    """One row per metric: its kind (kind_of), paper (a value, a specification or a pass / fail),
+    ours, ratio (to a paper value) or margin (to a specification), band, check ('ok', 'FAIL' or
+    None: not checked)."""
     rows = []
     paper, tol = summary.get("paper") or {}, summary.get("tolerance") or {}
     for k, v in (summary.get("metrics") or {}).items():
         p, band = paper.get(k), tol.get(k)
-        ratio = v / p if isinstance(p, (int, float)) and p != 0 and isinstance(v, (int, float)) else None
+        kind = kind_of(v, p, band)
+        ref, ratio = _reference(kind, p, band, v)
         check = None if band is None else ("ok" if v is not None and band[0] <= v <= band[1] else "FAIL")
-        rows.append({"experiment": summary["experiment"], "metric": k, "value": v, "ours": fmt(v),
-                     "paper": "-" if p is None else f"{p:g}", "ratio": "-" if ratio is None else f"{ratio:.3f}",
+        ours = ("pass" if v == 1 else "fail") if kind == "check" else fmt(v)
+        rows.append({"experiment": summary["experiment"], "metric": k, "value": v, "ours": ours, "kind": kind,
+                     "paper": ref, "ratio": ratio,
                      "band": "-" if band is None else f"[{band[0]:.4g}, {band[1]:.4g}]", "check": check})
     return rows
+
+
+def note_text(v) -> str:
+    """A note as the page shows it: text as it is, numbers to 4 significant digits, a mapping as
+    "key: value; ...", a list comma-separated (never a JSON dump)."""
+    if isinstance(v, str):
+        return v
+    if isinstance(v, dict):
+        return "; ".join(f"{k}: {note_text(x)}" for k, x in v.items())
+    if isinstance(v, (list, tuple)):
+        return ", ".join(note_text(x) for x in v)
+    return fmt(v)
 
 
 def _experiment(folder: Path) -> dict:
@@ -47,13 +96,13 @@ def _experiment(folder: Path) -> dict:
     checked = [r for r in rows if r["check"]]
     notes = dict(s.get("notes") or {})
     warns = notes.pop("warnings", [])
-    notes = {k: v if isinstance(v, str) else json.dumps(v) for k, v in notes.items()}
+    notes = {k: note_text(v) for k, v in notes.items()}
     return {"name": s["experiment"], "summary": s, "rows": rows, "checked": checked,
             "passed": sum(r["check"] == "ok" for r in checked), "notes": notes, "warnings": warns,
             "plots": [f"{folder.name}/{p.name}" for p in sorted(folder.glob("*.png"))],
             "files": [f"{folder.name}/{f}" for f in ("results.csv", "summary.json") if (folder / f).exists()],
             "step": _step_text(s.get("step_s")), "wall": s.get("wall_time_s"),
-            "simulated": s.get("simulated_time_s")}
+            "simulated": None if s.get("simulated_time_s") is None else fmt(s["simulated_time_s"])}
 
 
 def _step_text(step) -> str:
@@ -63,7 +112,12 @@ def _step_text(step) -> str:
 
 
 def experiments(out: Path) -> list[dict]:
-    return [_experiment(p.parent) for p in sorted(Path(out).glob("*/summary.json"))]
+    """The experiments of an output folder in the registry's order (each paper's in the paper's
+    order, as `hydroleg list` lists them), others after them by name."""
+    from ..experiments import REGISTRY
+    order = {n: i for i, n in enumerate(REGISTRY)}
+    found = [_experiment(p.parent) for p in Path(out).glob("*/summary.json")]
+    return sorted(found, key=lambda e: (order.get(e["name"], len(order)), e["name"]))
 
 
 def papers() -> list[dict]:

@@ -70,6 +70,9 @@ def test_the_page_holds_every_checked_metric_with_its_value(runs):
             rows = page.xpath(f'//table[@class="checked"]//tr[@data-experiment="{s["experiment"]}"][@data-metric="{k}"]')
             assert len(rows) == 1, (s["experiment"], k)
             shown = rows[0].xpath('td[contains(@class, "ours")]')[0].text_content().strip()
+            if rows[0].get("data-kind") == "check":     # a pass / fail statement, as such
+                assert shown == ("pass" if v == 1 else "fail"), (s["experiment"], k, shown, v)
+                continue
             assert shown == "never" if v is None else math.isclose(float(shown), v, rel_tol=1e-3, abs_tol=1e-12), \
                 (s["experiment"], k, shown, v)
         assert page.get_element_by_id(f"exp-{s['experiment']}") is not None
@@ -77,6 +80,28 @@ def test_the_page_holds_every_checked_metric_with_its_value(runs):
         assert title in page.text_content()
     md = (out / "summary.md").read_text()
     assert all(f"| {s['experiment']} | {k} |" in md for s in _summaries(out) for k in s["metrics"])
+
+
+def test_paper_values_specifications_and_pass_fail_checks_are_told_apart(runs):
+    """A specification (leg-step's rise time <= 0.3 s) gets its limit and a margin, not a ratio; a
+    value to reproduce (hdu-step's 9.63 ms) its ratio; the experiments come in the registry's order;
+    the checked table scrolls rather than clips."""
+    from hydroleg.ssp.report import kind_of, note_text
+    assert kind_of(0.058, 0.3, [0.0, 0.3]) == "spec" and kind_of(9.7, 9.63, [8.0, 11.0]) == "paper"
+    assert kind_of(1, 1, [1, 1]) == "check" and kind_of(2.0, 1.5, [1.5, 1e9]) == "spec"
+    assert kind_of(0.5, None, [0, 1]) == "band" and kind_of(0.5, None, None) == "reported"
+    assert note_text({"a": 1.23456789, "b": [1, "x"]}) == "a: 1.235; b: 1, x"
+    out, _ = runs
+    page = lxml.html.parse(str(out / "index.html")).getroot()
+    row = page.xpath('//table[@class="checked"]//tr[@data-experiment="leg-step"][@data-metric="pid_hip_rise_time_s"]')[0]
+    cells = [td.text_content().strip() for td in row.xpath("td")]
+    assert cells[2] == "\u2264 0.3 (spec)" and cells[4].startswith("margin ") and row.get("data-kind") == "spec"
+    row = page.xpath('//table[@class="checked"]//tr[@data-experiment="hdu-step"][@data-metric="rise_time_ms"]')[0]
+    assert row.get("data-kind") == "paper" and float(row.xpath("td")[4].text_content()) > 0.5
+    order = [h.get("id") for h in page.xpath('//div[@class="exp"]')]
+    assert order.index("exp-hdu-step") < order.index("exp-hdu-compensation")      # the registry's order
+    assert page.xpath('//div[@class="scroll"]//table[@class="checked"]')
+    assert "{" not in " ".join(li.text_content() for li in page.xpath('//div[@class="exp"]//ul[@class="small"]/li'))
 
 
 def test_the_page_references_nothing_on_the_network_and_every_local_file_exists(runs):
@@ -130,3 +155,22 @@ def test_report_command_rewrites_the_page_from_an_output_folder(runs, tmp_path):
     empty.mkdir()
     p = subprocess.run([EXE, "report", str(empty)], capture_output=True, text=True, timeout=120)
     assert p.returncode == 2 and "summary.json" in p.stderr
+
+
+def test_bench_after_run_rewrites_the_page_with_the_speed_section(runs, tmp_path, monkeypatch):
+    """`make run` then `make bench` (bench.json written after the page): the page holds the speed
+    section without a `hydroleg report` by hand."""
+    from hydroleg.ssp import bench, cli
+    out, _ = runs
+    work = tmp_path / "out"
+    shutil.copytree(out, work)
+    assert "No <code>bench.json</code>" in (work / "index.html").read_text()
+
+    def fake_bench(folder):
+        (folder / "bench.json").write_text(json.dumps({"hdu_realtime_factor": 512.0}))
+        return 0
+    monkeypatch.setattr(bench, "main", fake_bench)
+    monkeypatch.setattr(cli, "_ensure_built", lambda: None)
+    assert cli.main(["bench", "--out", str(work)]) == 0
+    page = (work / "index.html").read_text()
+    assert "No <code>bench.json</code>" not in page and "hdu_realtime_factor" in page and "512" in page
