@@ -59,6 +59,17 @@ def _run(ctx: RunContext, client, out: Path, master: str, step: float, vary: dic
     return r.rows[:half], r.rows[half:], r.summary
 
 
+# What the grid's worst corner is (issue 27; measured with hydroleg.simulate on hdu-compensation
+# at K0 = 5e5 N/m, M = 0, Bp0 = 2.5e4 N.s/m, N = 5e10 N.s/m^3, the 3 Hz sine, compensator on)
+WORST_POINTS = ("the corner where the compensator is 30-40 times worse than none (soft K0, low Bp0, N > 0) is a "
+                "limit cycle of the compensated loop, not a co-simulation artefact: at K0 = 5e5, Bp0 = 2.5e4, "
+                "N = 5e10 the force oscillates at about 20 Hz with 4.3 kN peak to peak, the same with Gauss-Seidel "
+                "at 1 ms and 0.25 ms and with the iterative master. The load's damping there is dominated by the "
+                "term the compensator is not told: N x^2 is about 2e5 N.s/m at the 2 mm stroke, 8 times Bp0, and "
+                "the compensator inverts its model of the load (K0, Bp0) in the loop. Told the damping at the "
+                "amplitude (Bp = Bp0 + N x^2 / 2) the same point tracks the sine (1.0 kN peak to peak, no "
+                "oscillation). A rig whose compensator misses a damping of that size would oscillate the same "
+                "way. The run's verdict stays ok: a constant-amplitude oscillation is not flagged (docs/status.md)")
 NOTHING_TO_COMPENSATE_PCT = 0.01    # uncompensated NRMSE below this: the load is the desired one
 
 
@@ -158,7 +169,7 @@ def sweep_hdu_compensation(ctx: RunContext, master: str = "gauss-seidel", step: 
                                             "run (below 1: the compensator helps)",
                           "grid": f"{GRID_FREQ:g} Hz sine, variable load (eq. 6); the compensator is told K0 and "
                                   "Bp0, not M and N", "frequency": "constant soft / stiff loads of hdu-compensation",
-                          "cases": f"{n_cases} co-simulations"})
+                          "cases": f"{n_cases} co-simulations", "worst_points": WORST_POINTS})
 
 
 def _write(out: Path, points, lines, cluster, summary) -> None:
