@@ -333,8 +333,23 @@ def ringing_after_stop(r, leg: dict) -> dict:
     mean = np.convolve(F, np.ones(n) / n, mode="same")
     w = (t >= ts + RINGING_DELAY_S) & (t <= ts + RINGING_DELAY_S + RINGING_WINDOW_S) & (t <= t[-1] - RINGING_MEAN_S)
     shock = (t >= ts) & (t < ts + RINGING_DELAY_S)
+    K = np.asarray(r["cyl_knee.F_hydraulic"])
+    k_mean = np.convolve(K, np.ones(n) / n, mode="same")
     return {"hoist_stop_time_s": ts, "hip_force_swing_at_stop_N": float(np.ptp(F[shock])) / 2.0,
-            "hip_ringing_after_stop_N": float(np.max(np.abs(F[w] - mean[w])))}
+            "hip_ringing_after_stop_N": float(np.max(np.abs(F[w] - mean[w]))),
+            "knee_force_swing_at_stop_N": float(np.ptp(K[shock])) / 2.0,
+            "knee_ringing_frequency_hz": _dominant_hz(t[shock], K[shock]),
+            "knee_ringing_after_stop_N": float(np.max(np.abs(K[w] - k_mean[w])))}
+
+
+def _dominant_hz(t, y) -> float:
+    """The frequency of the largest component of y (mean removed; zero-padded FFT, about 1 Hz)."""
+    if len(y) < 4:
+        return math.nan
+    dt = float(t[1] - t[0])
+    n = max(len(y), int(round(1.0 / dt)))
+    spec = np.abs(np.fft.rfft(y - np.mean(y), n))
+    return float(np.fft.rfftfreq(n, dt)[1 + int(np.argmax(spec[1:]))])
 
 
 def _first_peak(res) -> float:
@@ -424,6 +439,13 @@ PHASES_NOTES = {
                "before the hoist pulls (1.5 s); 0 = lands and stays down",
     "ringing": "dropNmm_hip_ringing_after_stop_N: max |F_hip - its 25 ms moving mean| from 50 to 350 ms "
                "after the body reaches the slider's upper stop; checked below 10 % of body_weight_N",
+    "knee_at_stop": "the knee force's swing of about +-1500 N at t = 1.8 s is the body hitting the slider's "
+                    "upper stop (the hoist pulls it there after lift-off): the shock excites the knee's oil "
+                    "column against the shank (dropNmm_knee_ringing_frequency_hz, about 130 Hz, the same at half "
+                    "the step), which its pressure feedback damps within 50 ms (dropNmm_knee_force_swing_at_stop_N "
+                    "in the first 50 ms, dropNmm_knee_ringing_after_stop_N after them, reported, not checked). A "
+                    "rig whose body hits a stop at that speed rings the same way; the shock absorber "
+                    "(d_slider_stop) sets its size",
     "bouncing_cause": "before this change the foot bounced 7 times (contact_changes 16): the knee, held by "
                       "paper 001's proportional valve (0.1 mm overlap, 37 Hz, 1.6 ms solenoid lag) whose "
                       "spool stays inside the overlap during the 25 ms contact, is a locked hydraulic "
