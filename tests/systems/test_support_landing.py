@@ -62,6 +62,10 @@ def test_hip_force_stops_ringing_after_the_hoist_stops_the_body(drops, h):
     m = S.ringing_after_stop(drops[h], LEG)
     assert m["hip_force_swing_at_stop_N"] > 300.0        # the stop is a real shock
     assert m["hip_ringing_after_stop_N"] < 0.1 * W
+    # the knee: the stop's shock on its oil column rings at ~130 Hz (a hydraulic mode, not the
+    # 8 kHz communication step) and is damped to under a tenth of its swing after 50 ms
+    assert m["knee_force_swing_at_stop_N"] > 500.0 and 80.0 < m["knee_ringing_frequency_hz"] < 200.0
+    assert m["knee_ringing_after_stop_N"] < 0.1 * m["knee_force_swing_at_stop_N"]
 
 
 def test_hunt_crossley_copy_is_zero_outside_the_ground_and_never_pulls():
