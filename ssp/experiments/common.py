@@ -246,8 +246,57 @@ def write_columns_csv(path: Path, time_s: np.ndarray, columns: dict[str, np.ndar
     np.savetxt(path, data, delimiter=",", header=header, comments="", fmt="%.17g")
 
 
-def plot(path: Path, time_s, series: list[tuple[str, dict[str, np.ndarray], str]], title: str) -> None:
-    """series: (axis label, {legend: y}, unit scale label) per subplot."""
+# One colour per controller and per master across every figure (issue 27, item 4): a series
+# whose name is one of these (or starts with one, e.g. "PID (tuned)") gets its colour.
+COLORS = {
+    "pid": "#1f77b4", "tuned pid": "#1f77b4", "pid, table i gains": "#a0a0a0", "lqr": "#d62728", "lqr_full_state": "#ff9896", "fl": "#2ca02c",
+    "imc": "#ff7f0e", "improved_imc": "#9467bd", "improved imc": "#9467bd",
+    "jacobi": "#8c564b", "gauss-seidel": "#e377c2", "multirate": "#7f7f7f", "iterative": "#bcbd22",
+    "adaptive": "#17becf", "ecco": "#393b79"}
+REFERENCE_COLOR = "k"         # the reference / desired curve
+PAPER_COLOR = "#b00000"       # a paper value or a specification drawn on a figure
+
+
+def color(name: str) -> str | None:
+    """The colour of a controller or a master (COLORS), of a reference ("reference", "F_ref", ...)
+    or None (matplotlib's cycle)."""
+    key = name.strip().lower()
+    if key.startswith(("reference", "f_ref", "q_ref", "desired")):
+        return REFERENCE_COLOR
+    for k in sorted(COLORS, key=len, reverse=True):   # the longest name it starts with, as a word
+        if key == k or (key.startswith(k) and not key[len(k)].isalnum() and key[len(k)] not in "_-"):
+            return COLORS[k]
+    return None
+
+
+def describe(drawn: Mapping | None) -> str:
+    """A figure's PNG Description: the paper values and specifications it draws, as
+    "paper: rise_time_ms=9.63; overshoot_pct=4.4" (the report puts it into the image's alt text)."""
+    if not drawn:
+        return "paper: none drawn"
+    return "paper: " + "; ".join(f"{k}={v:g}" if isinstance(v, (int, float)) else f"{k}={v}"
+                                 for k, v in drawn.items())
+
+
+def save_figure(fig, path: Path, drawn: Mapping | None = None, dpi: int = 110) -> None:
+    """The one way an experiment saves a figure: PNG with a Description (tEXt) listing the
+    paper values / specifications drawn on it ({metric: value}); closes the figure."""
+    import matplotlib.pyplot as plt
+    fig.savefig(path, dpi=dpi, metadata={"Description": describe(drawn)})
+    plt.close(fig)
+
+
+def figure_description(path: Path) -> str:
+    """The Description a figure was saved with (save_figure), or ''."""
+    from PIL import Image
+    with Image.open(path) as im:
+        return str(getattr(im, "text", {}).get("Description", ""))
+
+
+def plot(path: Path, time_s, series: list[tuple[str, dict[str, np.ndarray], str]], title: str,
+         decorate=None, drawn: Mapping | None = None) -> None:
+    """series: (axis label, {legend: y}, unit scale label) per subplot; ``decorate(axes)`` draws
+    the paper values / specifications ``drawn`` ({metric: value}, save_figure) on the axes."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -255,12 +304,15 @@ def plot(path: Path, time_s, series: list[tuple[str, dict[str, np.ndarray], str]
     fig, axes = plt.subplots(len(series), 1, figsize=(8, 2.6 * len(series)), sharex=True, squeeze=False)
     for ax, (label, lines, _) in zip(axes[:, 0], series):
         for name, y in lines.items():
-            ax.plot(time_s, y, label=name, lw=1.2)
+            ax.plot(time_s, y, label=name, lw=1.2, color=color(name))
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
+    if decorate is not None:
+        decorate(axes[:, 0])
+    for ax in axes[:, 0]:
+        if ax.get_legend() is None:    # decorate may have placed it
+            ax.legend(fontsize=7, loc="best")
     axes[-1, 0].set_xlabel("time [s]")
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, drawn)

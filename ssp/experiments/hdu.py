@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import brentq
 
-from .common import Outcome, RunContext, nrmse_pct, plot, step_metrics, write_columns_csv
+from .common import PAPER_COLOR, Outcome, RunContext, nrmse_pct, plot, step_metrics, write_columns_csv
 
 STEP_TIME = 0.01          # s: the force step starts here (the plots show the rest state first)
 DESIRED = (1.0e6, 5.0e4)  # K_D [N/m], B_pD [N s/m] (paper 002, section 7)
@@ -39,11 +39,40 @@ def _force_step(ctx: RunContext, system: str, names: dict, master: str, step: fl
     out.mkdir(parents=True, exist_ok=True)
     r.to_csv(out / "results.csv", sidecar=False)   # the experiment writes summary.json
     plot(out / "force_step.png", t, [
-        ("force [N]", {"F_ref": ref, "F_out": F}, ""),
-        ("spool [mm]", {"xv": r[names["xv"]] * 1e3}, ""),
-        ("pressure [MPa]", {"p1": r[names["p1"]] / 1e6, "p2": r[names["p2"]] / 1e6}, ""),
-    ], f"{system}: 1000 N step, desired load K = 1e6 N/m, Bp = 5e4 N s/m")
+        ("force [N]", {"F_ref [N]": ref, "F_out [N]": F}, ""),
+        ("spool [mm]", {"xv [mm]": r[names["xv"]] * 1e3}, ""),
+        ("pressure [MPa]", {"p1 [MPa]": r[names["p1"]] / 1e6, "p2 [MPa]": r[names["p2"]] / 1e6}, ""),
+    ], f"{system}: 1000 N step, desired load K = 1e6 N/m, Bp = 5e4 N s/m",
+        decorate=lambda axes: _draw_step_paper(axes[0], t, F), drawn=_STEP_DRAWN)
     return run, step_metrics(t, F, STEP_TIME, 1000.0)
+
+
+_STEP_DRAWN = {k: v for k, v in HDU_STEP_PAPER.items() if v is not None}
+
+
+def _draw_step_paper(ax, t, F, ref: float = 1000.0) -> None:
+    """Paper 002's step figures on the force axis: its overshoot (a line at ref x 1.044) and its
+    10-90 % rise time (a band of 9.63 ms from our 10 % crossing, between the 10 % and 90 % levels),
+    in the main axes and in an inset zoomed on the first 40 ms after the step."""
+    paper_peak = ref * (1 + HDU_STEP_PAPER["overshoot_pct"] / 100)
+    rise_s = HDU_STEP_PAPER["rise_time_ms"] * 1e-3
+    after = t >= STEP_TIME
+    t10 = float(np.interp(0.1 * ref, np.maximum.accumulate(F[after]), t[after]))
+    zoom = ax.inset_axes([0.55, 0.1, 0.43, 0.55])
+    zoom.plot(t, F, lw=1.2, color=ax.get_lines()[1].get_color())
+    zoom.set_xlim(STEP_TIME - 0.002, STEP_TIME + 0.04)
+    zoom.set_ylim(-50, 1150)
+    zoom.tick_params(labelsize=6)
+    zoom.set_title("first 40 ms [s, N]", fontsize=6)
+    for a, lab in ((ax, True), (zoom, False)):
+        a.axhline(paper_peak, color=PAPER_COLOR, ls="--", lw=0.9,
+                  label=f"paper overshoot {HDU_STEP_PAPER['overshoot_pct']:g} % ({paper_peak:g} N)" if lab else None)
+        a.axvspan(t10, t10 + rise_s, color=PAPER_COLOR, alpha=0.15,
+                  label=f"paper rise 10-90 % {HDU_STEP_PAPER['rise_time_ms']:g} ms (from our 10 % crossing)"
+                  if lab else None)
+        for lvl in (0.1, 0.9):
+            a.axhline(lvl * ref, color=PAPER_COLOR, ls=":", lw=0.7)
+    ax.legend(fontsize=7, loc="lower left", bbox_to_anchor=(0.1, 0.08))
 
 
 def hdu_step(ctx: RunContext, master: str = "gauss-seidel", step: float = 1e-3) -> Outcome:

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..metrics import sine_fit, step_response
-from .common import Outcome, RunContext, plot, write_columns_csv
+from .common import PAPER_COLOR, Outcome, RunContext, plot, save_figure, write_columns_csv
 
 STEP_TIME = 0.1      # s: both references step here (ssp/systems/leg-position/ref_*.ssv)
 DEG = math.pi / 180.0
@@ -71,16 +71,39 @@ def leg_step(ctx: RunContext, master: str = "gauss-seidel", step: float = 2.5e-4
         **{f"table1_gains.{j}.q": r1[f"leg.q_{j}"] for j in ("hip", "knee")},
         **{f"{c}.{j}.q": others[c].result[f"leg.q_{j}"] for c in others for j in ("hip", "knee")}})
     plot(out / "leg_step.png", t, [
-        (f"{j} [deg]", {"reference": r[f"ref_{j}.y"] / DEG, "tuned PID": r[f"leg.q_{j}"] / DEG,
-                         "LQR": rl[f"leg.q_{j}"] / DEG, "FL": others["fl"].result[f"leg.q_{j}"] / DEG,
-                         "Table I gains (per degree)": r1[f"leg.q_{j}"] / DEG}, "") for j in ("hip", "knee")] + [
-        ("valve command [V]", {f"{j}": r[f"pid_{j}.u"] for j in ("hip", "knee")}, "")],
-        "leg-step: PID, LQR, FL; 20 deg steps at 0.1 s")
+        (f"{j} [deg]", {"reference [deg]": r[f"ref_{j}.y"] / DEG, "PID (tuned) [deg]": r[f"leg.q_{j}"] / DEG,
+                         "LQR [deg]": rl[f"leg.q_{j}"] / DEG, "FL [deg]": others["fl"].result[f"leg.q_{j}"] / DEG,
+                         "PID, Table I gains (per degree) [deg]": r1[f"leg.q_{j}"] / DEG}, "") for j in ("hip", "knee")] + [
+        ("valve command [V]", {f"{j} (PID) [V]": r[f"pid_{j}.u"] for j in ("hip", "knee")}, "")],
+        "leg-step: PID, LQR, FL; 20 deg steps at 0.1 s; paper 001's specifications in red",
+        decorate=lambda axes: [_draw_step_specs(a, r[f"ref_{j}.y"] / DEG) for a, j in zip(axes, ("hip", "knee"))],
+        drawn={k: v for k, v in paper.items() if tol.get(k) is not None})
     return Outcome("leg-step", metrics, paper, tol, master, step,
                    run.wall_time_s + run_t1.wall_time_s + sum(o.wall_time_s for o in others.values()), 4 * stop,
                    notes={"gains": "tuned set in ssp/systems/leg-position/pid_*.ssv (components/joint_pid/README.md); "
                                    "table1_gains_*: Table I read as V/deg (the PID FMU's defaults)",
                           "coupling": "valve-cylinder transmission lines sized for the 0.25 ms Jacobi step (0.5 ms chatters)"})
+
+
+SPEC_RISE_S, SPEC_SETTLING_S, SPEC_OVERSHOOT_PCT, SPEC_BAND = 0.3, 0.5, 10.0, 0.05
+
+
+def _draw_step_specs(ax, ref_deg) -> None:
+    """Paper 001's step specifications on a joint's axis (a step from ref_deg[0] to ref_deg[-1] at
+    STEP_TIME): 80 % of the step by 0.3 s (a marker), inside +-5 % from 0.5 s on (a band), at most
+    10 % overshoot (a line)."""
+    q0, q1 = float(ref_deg[0]), float(ref_deg[-1])
+    d = q1 - q0
+    ax.plot([STEP_TIME + SPEC_RISE_S], [q0 + 0.8 * d], marker="|", ms=14, mew=2, color=PAPER_COLOR, ls="none",
+            label=f"spec: 80 % of the step by {SPEC_RISE_S:g} s (rise)")
+    ax.plot([STEP_TIME, STEP_TIME + SPEC_RISE_S], [q0 + 0.8 * d] * 2, color=PAPER_COLOR, lw=0.8, ls=":")
+    lo, hi = ax.get_xlim()
+    x0 = (STEP_TIME + SPEC_SETTLING_S - lo) / (hi - lo)
+    ax.axhspan(q1 - SPEC_BAND * abs(d), q1 + SPEC_BAND * abs(d), xmin=x0, xmax=1, color=PAPER_COLOR, alpha=0.15,
+               label=f"spec: inside +-{SPEC_BAND * 100:g} % from {SPEC_SETTLING_S:g} s after the step (settling)")
+    ax.axhline(q1 + SPEC_OVERSHOOT_PCT / 100 * d, color=PAPER_COLOR, ls="--", lw=0.9,
+               label=f"spec: overshoot <= {SPEC_OVERSHOOT_PCT:g} % ({q1 + SPEC_OVERSHOOT_PCT / 100 * d:.1f} deg)")
+    ax.set_xlim(lo, hi)
 
 
 # controller -> SSP system with that controller in the loop (same plant, same wiring of the plant)

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..metrics import sine_response, tracking
-from .common import Outcome, RunContext, plot, write_columns_csv
+from .common import PAPER_COLOR, Outcome, RunContext, color, plot, save_figure, write_columns_csv
 
 ROOT = Path(__file__).resolve().parents[2]
 SYSTEMS = {"pid": "leg-support-pid", "imc": "leg-support-imc", "improved_imc": "leg-support-improved-imc"}
@@ -142,7 +142,7 @@ def imc_force(ctx: RunContext, master: str = "gauss-seidel", step: float = STEP)
             metrics[f"{ctrl}_{sup}_phase_lag_deg"] = lag
             metrics[f"{ctrl}_{sup}_amplitude_error_pct"] = amp
             metrics[f"{ctrl}_{sup}_rms_error_N"] = rms
-            paper[f"{ctrl}_{sup}_phase_lag_deg"] = {"pid": 36.0, "imc": 18.0, "improved_imc": 7.0}[ctrl]
+            paper[f"{ctrl}_{sup}_phase_lag_deg"] = PAPER_LAG_DEG[ctrl]
             paper[f"{ctrl}_{sup}_amplitude_error_pct"] = None
             tol[f"{ctrl}_{sup}_amplitude_error_pct"] = (-5.0, 5.0)
             paper[f"{ctrl}_{sup}_rms_error_N"] = None
@@ -173,28 +173,45 @@ def imc_force(ctx: RunContext, master: str = "gauss-seidel", step: float = STEP)
     out.mkdir(parents=True, exist_ok=True)
     write_columns_csv(out / "results.csv", t_plot, cols)
     plot(out / "force_tracking.png", t_plot, [
-        (f"{sup}: hip force [N]", {"F_ref": cols["F_ref"], **{c: cols[f"{c}_{sup}.F_hip"] for c in SYSTEMS
-                                                                 if f"{c}_{sup}.F_hip" in cols}}, "")
+        (f"{sup}: hip force [N]", {"F_ref [N]": cols["F_ref"], **{f"{LABELS[c]} [N]": cols[f"{c}_{sup}.F_hip"]
+                                                                  for c in SYSTEMS if f"{c}_{sup}.F_hip" in cols}}, "")
         for sup in supports()], f"imc-force: {F0:g} + {AMPLITUDE:g} sin(2 pi {TEST_FREQUENCY_HZ:g} Hz t) N")
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    for ctrl in SYSTEMS:
-        ax.plot(SWEEP_HZ, [sweep[(ctrl, f)] for f in SWEEP_HZ], "o-", label=ctrl)
-    ax.axvline(TEST_FREQUENCY_HZ, color="k", lw=0.8, ls=":")
-    ax.set_xlabel("frequency [Hz]")
-    ax.set_ylabel("phase lag [deg]")
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(out / "phase_lag_vs_frequency.png", dpi=110)
-    plt.close(fig)
+    _lag_plot(out / "phase_lag_vs_frequency.png", sweep, metrics,
+              {k: v for k, v in paper.items() if k.endswith("_phase_lag_deg") and v is not None})
     return Outcome("imc-force", metrics, paper, tol, master, step, wall, sim,
                    notes={"reference": f"{F0:g} N + {AMPLITUDE:g} N sine from {SETTLE:g} s",
                           "force": "cyl_hip.F_hydraulic (Ap pA - alpha Ap pB)",
                           "test_frequency": "where the PID baseline lags about 36 deg (the paper gives no frequency)",
                           "supports": {k: v for k, v in supports().items()}})
+
+
+LABELS = {"pid": "PID", "imc": "IMC", "improved_imc": "improved IMC"}
+PAPER_LAG_DEG = {"pid": 36.0, "imc": 18.0, "improved_imc": 7.0}   # paper 000, Fig. 9-11
+
+
+def _lag_plot(path: Path, sweep: dict, metrics: dict, drawn: dict) -> None:
+    """Phase lag vs frequency (rigid support) per controller, the paper's lags (36 / 18 / 7 deg)
+    as labelled stars at the test frequency beside ours there (rigid: on the curve; elastic: x)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.axvline(TEST_FREQUENCY_HZ, color="k", lw=0.8, ls=":", label=f"test frequency {TEST_FREQUENCY_HZ:g} Hz")
+    for ctrl in SYSTEMS:
+        c = color(ctrl)
+        ax.plot(SWEEP_HZ, [sweep[(ctrl, f)] for f in SWEEP_HZ], "o-", color=c, label=f"{LABELS[ctrl]}, rigid [deg]")
+        ax.plot([TEST_FREQUENCY_HZ + 0.25], [metrics[f"{ctrl}_elastic_phase_lag_deg"]], "x", color=c, ms=7,
+                label=f"{LABELS[ctrl]}, elastic at {TEST_FREQUENCY_HZ:g} Hz [deg]")
+        ax.plot([TEST_FREQUENCY_HZ - 0.25], [PAPER_LAG_DEG[ctrl]], "*", ms=13, color=c, mec=PAPER_COLOR,
+                label=f"paper {LABELS[ctrl]}: {PAPER_LAG_DEG[ctrl]:g} deg")
+        ax.annotate(f"paper {PAPER_LAG_DEG[ctrl]:g} deg", (TEST_FREQUENCY_HZ - 0.25, PAPER_LAG_DEG[ctrl]),
+                    xytext=(-8, 0), textcoords="offset points", ha="right", va="center", fontsize=7, color=c)
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("phase lag [deg]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    save_figure(fig, path, drawn)
 
 
 # ------------------------------------------------------------------- imc-epsilon

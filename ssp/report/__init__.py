@@ -100,9 +100,18 @@ def _experiment(folder: Path) -> dict:
     return {"name": s["experiment"], "summary": s, "rows": rows, "checked": checked,
             "passed": sum(r["check"] == "ok" for r in checked), "notes": notes, "warnings": warns,
             "plots": [f"{folder.name}/{p.name}" for p in sorted(folder.glob("*.png"))],
+            "alts": {f"{folder.name}/{p.name}": _alt(s["experiment"], p) for p in sorted(folder.glob("*.png"))},
             "files": [f"{folder.name}/{f}" for f in ("results.csv", "summary.json") if (folder / f).exists()],
             "step": _step_text(s.get("step_s")), "wall": s.get("wall_time_s"),
             "simulated": None if s.get("simulated_time_s") is None else fmt(s["simulated_time_s"])}
+
+
+def _alt(name: str, png: Path) -> str:
+    """An image's alt text: the experiment, the file and the paper values / specifications the
+    figure draws (its PNG Description, experiments/common.py save_figure)."""
+    from ..experiments.common import figure_description
+    text = figure_description(png)
+    return f"{name}: {png.name}" + (f"; {text}" if text else "")
 
 
 def _step_text(step) -> str:

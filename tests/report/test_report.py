@@ -174,3 +174,27 @@ def test_bench_after_run_rewrites_the_page_with_the_speed_section(runs, tmp_path
     assert cli.main(["bench", "--out", str(work)]) == 0
     page = (work / "index.html").read_text()
     assert "No <code>bench.json</code>" not in page and "hdu_realtime_factor" in page and "512" in page
+
+
+def test_every_paper_value_and_specification_is_drawn_on_a_figure_of_its_experiment(runs):
+    """Issue 27, item 1: each checked metric with a paper value to reproduce or a specification
+    (report.kind_of "paper" / "spec") is listed in the PNG Description (experiments/common.py
+    save_figure) of at least one of its experiment's figures, and the page's alt text carries it."""
+    from hydroleg.ssp.experiments.common import figure_description
+    from hydroleg.ssp.report import kind_of
+    out, _ = runs
+    page = lxml.html.parse(str(out / "index.html")).getroot()
+    alts = {img.get("src"): img.get("alt") for img in page.xpath("//img")}
+    drawn = set()
+    for s in _summaries(out):
+        name = s["experiment"]
+        texts = [figure_description(p) for p in sorted((out / name).glob("*.png"))]
+        assert all(t.startswith("paper: ") for t in texts), (name, texts)
+        for p in sorted((out / name).glob("*.png")):
+            assert figure_description(p) in alts[f"{name}/{p.name}"], (name, p.name)
+        items = {kv.strip() for t in texts for kv in t[len("paper: "):].split(";")}
+        for k, _v in _checked(s):
+            if kind_of(s["metrics"][k], s["paper"].get(k), s["tolerance"][k]) in ("paper", "spec"):
+                assert f"{k}={s['paper'][k]:g}" in items, (name, k, texts)
+                drawn.add((name, k))
+    assert ("hdu-step", "overshoot_pct") in drawn and ("leg-step", "fl_knee_settling_time_s") in drawn
