@@ -46,7 +46,7 @@ from ..archive import open_ssp
 from ..master import MASTERS, Simulation
 from ..reader import read_ssd
 from ..recorder import Recorder
-from .common import Outcome, RunContext, nrmse_pct, write_columns_csv
+from .common import Outcome, RunContext, color, nrmse_pct, save_figure, write_columns_csv
 from . import ecco_compare
 from .leg_accuracy import tlm_overrides
 
@@ -413,7 +413,7 @@ def _plot_error_vs_step(path: Path, records: dict, defaults: dict) -> None:
             h = np.array([r.step for r in rr])
             e = np.array([r.nrmse for r in rr])
             line, = ax.loglog(h * 1e3, np.where(np.isfinite(e), e, np.nan), marker="os^vDP*"[i % 7],
-                              lw=1.3, ms=5, label=m)
+                              lw=1.3, ms=5, label=m, color=color(m))
             bad = ~np.isfinite(e)
             if bad.any():
                 ax.scatter(h[bad] * 1e3, np.full(bad.sum(), top), marker="x", s=60, color=line.get_color(),
@@ -432,8 +432,7 @@ def _plot_error_vs_step(path: Path, records: dict, defaults: dict) -> None:
     fig.suptitle(f"cosim-accuracy: error vs step (dashed 1 % target, dotted {STABLE_NRMSE_PCT:g} % stability bound)",
                  fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def _plot_timeseries(out: Path, refs: dict, records: dict, defaults: dict) -> None:

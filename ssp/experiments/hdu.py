@@ -58,7 +58,7 @@ def _draw_step_paper(ax, t, F, ref: float = 1000.0) -> None:
     rise_s = HDU_STEP_PAPER["rise_time_ms"] * 1e-3
     after = t >= STEP_TIME
     t10 = float(np.interp(0.1 * ref, np.maximum.accumulate(F[after]), t[after]))
-    zoom = ax.inset_axes([0.55, 0.1, 0.43, 0.55])
+    zoom = ax.inset_axes([0.62, 0.1, 0.36, 0.55])
     zoom.plot(t, F, lw=1.2, color=ax.get_lines()[1].get_color())
     zoom.set_xlim(STEP_TIME - 0.002, STEP_TIME + 0.04)
     zoom.set_ylim(-50, 1150)
@@ -72,7 +72,7 @@ def _draw_step_paper(ax, t, F, ref: float = 1000.0) -> None:
                   if lab else None)
         for lvl in (0.1, 0.9):
             a.axhline(lvl * ref, color=PAPER_COLOR, ls=":", lw=0.7)
-    ax.legend(fontsize=7, loc="lower left", bbox_to_anchor=(0.1, 0.08))
+    ax.legend(fontsize=7, loc="lower left", bbox_to_anchor=(0.08, 0.04))
 
 
 def hdu_step(ctx: RunContext, master: str = "gauss-seidel", step: float = 1e-3) -> Outcome:

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..metrics import sine_fit, step_response
-from .common import PAPER_COLOR, Outcome, RunContext, plot, save_figure, write_columns_csv
+from .common import PAPER_COLOR, Outcome, RunContext, color, plot, save_figure, write_columns_csv
 
 STEP_TIME = 0.1      # s: both references step here (ssp/systems/leg-position/ref_*.ssv)
 DEG = math.pi / 180.0
@@ -178,8 +178,8 @@ def leg_sine(ctx: RunContext, master: str = "gauss-seidel", step: float = 2.5e-4
     out.mkdir(parents=True, exist_ok=True)
     write_columns_csv(out / "results.csv", t_plot, cols)
     plot(out / "leg_sine.png", t_plot, [
-        (f"{j} [deg]", {"reference": cols[f"ref.{j}"] / DEG,
-                        **{c: cols[f"{c}.{j}.q"] / DEG for c in CONTROLLERS}}, "") for j in ("hip", "knee")],
+        (f"{j} [deg]", {"reference [deg]": cols[f"ref.{j}"] / DEG,
+                        **{f"{c} [deg]": cols[f"{c}.{j}.q"] / DEG for c in CONTROLLERS}}, "") for j in ("hip", "knee")],
         "leg-sine: 1 Hz, 20 deg")
     return Outcome("leg-sine", metrics, paper, tol, master, step, wall, sim_s,
                    notes={"phase_deg": "phase delay of the joint angle behind the reference at the reference "
@@ -219,18 +219,21 @@ def leg_phase(ctx: RunContext, master: str = "gauss-seidel", step: float = 2.5e-
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.5), sharey=True)
     for a, j in zip(ax, ("hip", "knee")):
         for ctrl in runs:
-            a.semilogx(PHASE_FREQS, [table[(ctrl, j, f)] for f in PHASE_FREQS], "o-", label=ctrl)
+            a.semilogx(PHASE_FREQS, [table[(ctrl, j, f)] for f in PHASE_FREQS], "o-", label=f"{ctrl} [deg]",
+                       color=color(ctrl))
+        a.set_xticks(PHASE_FREQS, [f"{f:g}" for f in PHASE_FREQS])   # plain labels, no 3x10^0
+        a.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         a.set_title(j)
         a.set_xlabel("frequency [Hz]")
         a.grid(True, which="both", alpha=0.3)
     ax[0].set_ylabel("phase delay [deg]")
     ax[0].legend()
     fig.tight_layout()
-    fig.savefig(out / "leg_phase.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, out / "leg_phase.png")
     rows = np.array([[f] + [table[(c, j, f)] for c in runs for j in ("hip", "knee")] for f in PHASE_FREQS])
     header = ",".join(["frequency_hz"] + [f"{c}.{j}.phase_deg" for c in runs for j in ("hip", "knee")])
     np.savetxt(out / "results.csv", rows, delimiter=",", header=header, comments="", fmt="%.17g")
@@ -329,8 +332,7 @@ def leg_fl_robustness(ctx: RunContext, master: str = "gauss-seidel", step: float
     ax.set_yscale("log")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(out / "fl_robustness.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, out / "fl_robustness.png")
     # the finding is checked, not a nominal accuracy of eq. 13: it tracks only at gains where it
     # chatters between the +-10 V limits (components/feedback_linearisation/README.md)
     tol = {"theoretical_over_modified_degradation": (1.0, 1e9), "modified_nominal_rms_error_deg": (0.0, 2.0)}

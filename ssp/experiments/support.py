@@ -243,19 +243,20 @@ def imc_epsilon(ctx: RunContext, master: str = "gauss-seidel", step: float = STE
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(1, 2, figsize=(9, 3.5))
+    fig, ax = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
     for j, name in enumerate(MODEL_ERRORS):
-        ax[0].plot(EPSILONS, [r[1 + 3 * j] for r in rows], "o-", label=name)
-        ax[1].plot(EPSILONS, [r[3 + 3 * j] for r in rows], "o-", label=name)
+        label = f"improved IMC, model gain {name.replace('model_gain_', '').replace('p', '.')}"
+        ax[0].plot(EPSILONS, [r[1 + 3 * j] for r in rows], "o-", label=f"{label} [N]")
+        ax[1].plot(EPSILONS, [r[3 + 3 * j] for r in rows], "o-", label=f"{label} [%]")
     ax[0].set_ylabel("RMS tracking error [N]")
     ax[1].set_ylabel("amplitude error [%]")
     for a in ax:
-        a.set_xlabel("epsilon")
         a.grid(True, alpha=0.3)
-        a.legend(fontsize=7)
+        a.legend(fontsize=8)
+    ax[1].set_xlabel("epsilon [-]")
+    fig.suptitle(f"imc-epsilon: improved IMC at {TEST_FREQUENCY_HZ:g} Hz, rigid support")
     fig.tight_layout()
-    fig.savefig(out / "epsilon.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, out / "epsilon.png")
     return Outcome("imc-epsilon", metrics, {k: None for k in metrics}, {}, master, step, wall, sim,
                    notes={"test_frequency_hz": TEST_FREQUENCY_HZ,
                           "model_errors": "the IMC model's gain K_m x 1/1.5 and x 1.5, plant unchanged"})

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..master import CosimError
-from .common import Outcome, RunContext
+from .common import Outcome, RunContext, save_figure
 from .hdu import DESIRED, _reference
 
 SYSTEM = "hdu-compensation"
@@ -198,8 +198,7 @@ def _plot_grid(path: Path, points: list[dict]) -> None:
         fig.colorbar(im, ax=ax, label="compensated / uncompensated NRMSE")
     fig.suptitle(f"sweep-hdu-compensation: {GRID_FREQ:g} Hz sine, variable load")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save_figure(fig, path, dpi=100)
 
 
 def _plot_freq(path: Path, lines: dict) -> None:
@@ -215,8 +214,7 @@ def _plot_freq(path: Path, lines: dict) -> None:
     ax.grid(True, alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save_figure(fig, path, dpi=100)
 
 
 EXPERIMENTS = {"sweep-hdu-compensation": sweep_hdu_compensation}

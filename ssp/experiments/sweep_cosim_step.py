@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from . import cosim_accuracy as ca
-from .common import Outcome, RunContext
+from .common import Outcome, RunContext, color, save_figure
 
 SYSTEMS = ("hdu", "leg")
 TARGET_NRMSE_PCT = ca.TARGET_NRMSE_PCT
@@ -128,7 +128,7 @@ def _plot(path: Path, rows: dict, masters: tuple) -> None:
         for i, m in enumerate(masters):      # markers and sizes differ: equal masters (jacobi = multirate on the HDU) show
             pts = sorted((r["step_s"], r["nrmse_pct"]) for r in rows[name] if r["master"] == m)
             ax.plot([p[0] * 1e3 for p in pts], [p[1] for p in pts], marker="os^vD"[i % 5], ms=9 - 1.3 * (i % 5),
-                    ls=("-", "--", ":", "-.")[i % 4], label=m)
+                    ls=("-", "--", ":", "-.")[i % 4], label=m, color=color(m))
         ax.axhline(TARGET_NRMSE_PCT, color="k", lw=0.8, ls="--")
         ax.set_xscale("log")
         ax.set_yscale("log")
@@ -138,8 +138,7 @@ def _plot(path: Path, rows: dict, masters: tuple) -> None:
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save_figure(fig, path, dpi=100)
 
 
 EXPERIMENTS = {"sweep-cosim-step": sweep_cosim_step}

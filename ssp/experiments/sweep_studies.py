@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ..master import CosimError
-from .common import Outcome, RunContext
+from .common import Outcome, RunContext, save_figure
 from .leg import AMPLITUDE, DEG, ROBUSTNESS, STEP_TIME, _fl_model_defaults, _triple_pole_gains
 
 FL_SAMPLES = 20       # Latin hypercube points per law (the same points for both laws: paired)
@@ -111,8 +111,7 @@ def _plot(path: Path, errors: dict) -> None:
     ax.grid(True, alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 EXPERIMENTS = {"sweep-fl-robustness": sweep_fl_robustness}
