@@ -257,3 +257,35 @@ def finish(b: SystemBuilder, stop: float, step: float, also_ps_p0: tuple = ()) -
         b.power_bond(f"{j} rod", a=(cyl, "F_piston", "v_piston"), b=("leg", f"F_{j}", f"v_{j}"), power="F v")
     b.default_experiment(stop=stop, step=step, master="gauss-seidel")
     return b
+
+
+# -- paper 000's force-controlled rig (leg-support-pid, -imc, -improved-imc) ----------------------
+SUPPORT_F0 = 300.0               # hip force reference F0 [N] (sine added by the experiments)
+# components/leg_mechanics/support_rigid.ssv (rigid ground, 20 kg body on the slider) with the pose
+# of leg-position (hip 30 deg, knee -60 deg: the foot straight below the hip, 0.5196 m) and the
+# foot on the ground at its static penetration W / k_ground (y_ground from the hip's start height)
+SUPPORT_RIG = {**SUPPORT_RIGID, "y_ground": GROUND_AT_REST}
+
+
+def force_controlled_rig(name: str, description: str, hip_controller, compensated: bool,
+                         also_ps_p0: tuple = ()) -> SystemBuilder:
+    """The rig with the hip's force controlled by ``hip_controller(b)`` (it adds the controller's
+    components; ``compensated``: through the flow and velocity compensators) and the knee holding
+    its angle by PID through the Butterworth filter."""
+    b = builder(name, description)
+    force_reference(b, SUPPORT_F0)
+    joint_reference(b, "knee")                # hold the start pose
+    feedback_filter(b)
+    # the knee PID [V/rad, V/(rad s), V s/rad] with the dead-band inverse of its valve's overlap;
+    # steady start (issue 25): the integrator at the command valve_knee.u_hold
+    joint_pid(b, "knee", Kp=3.3, Ki=2.0, Kd=0.0)
+    hip_controller(b)
+    # the hip's servo valve starts centred; the knee's proportional valve at its holding opening
+    actuators(b, PA_START_RIG, hip={"spool": SERVO_VALVE, "steady": False})
+    leg(b, rig=SUPPORT_RIG)
+    measure(b)
+    pid_inputs(b, "knee")
+    joint(b, "hip")
+    joint(b, "knee", command="pid_knee.u", steady="pid_knee")
+    force_loop(b, compensated=compensated)
+    return finish(b, stop=3.0, step=0.00025, also_ps_p0=also_ps_p0)

@@ -6,6 +6,7 @@ and HDU making the loop see the desired load.  The source of this folder's Syste
 hdu-compensation` rewrites them.
 """
 from hydroleg.ssp.builder import SystemBuilder
+from hydroleg.ssp.systems import hdu_parts
 
 NOTE = "Generated from ssp/systems/hdu-compensation/build_system.py by hydroleg.ssp.builder: edit that, not this file."
 HDU = ["u", "F_out", "x_piston", "v_piston", "p1", "p2", "pL", "Q1", "Q2", "xv", "K_load", "B_load"]
@@ -19,7 +20,7 @@ def system() -> SystemBuilder:
     b = SystemBuilder("hdu-compensation", "PI force control with the load characteristics compensator (paper 002, "
                       "sections 3 and 7.2)", note=NOTE)
     b.component("reference", "SignalSource", {"step_height": 1000.0, "step_time": 0.01})
-    b.component("controller", "ForceController", {"Kp": 0.8, "Ki": 1.2, "T_out": 0.05, "Ts": 0.001}, sampled=True,
+    b.component("controller", "ForceController", dict(hdu_parts.PI_FORCE), sampled=True,
                 connectors=["F_ref", "F_meas", "u", "e_V", "u_int"])
     b.component("compensator", "LoadCompensator", {**PRACTICAL, **DESIRED, "enabled": True, "Ts": 0.001},
                 sampled=True, connectors=["u_in", "F_meas", "u_out", "u_c", "q_c", "Kq"])
@@ -30,11 +31,7 @@ def system() -> SystemBuilder:
     b.connect("controller.u", "compensator.u_in")
     b.connect("hdu.F_out", "compensator.F_meas")
     b.connect("compensator.u_out", "hdu.u")
-    b.system_parameter("ps", 7e6, "Pa", "Supply pressure of the hydraulic power unit (absolute)",
-                       binds=["compensator.ps", "hdu.ps"])
-    b.system_parameter("p0", 5e5, "Pa", "Return (tank) pressure (absolute)", binds=["compensator.p0", "hdu.p0"])
-    b.system_parameter("beta_eff", 8e8, "Pa", "Effective bulk modulus of the oil in the cylinder chambers and hoses",
-                       binds=["hdu.beta_e"])
+    hdu_parts.supply(b, ["compensator", "hdu"], ["hdu.beta_e"])
     # no power bonds: the HDU and its load are one FMU (docs/energy.md)
     b.default_experiment(stop=0.3, step=0.001, master="gauss-seidel")
     return b

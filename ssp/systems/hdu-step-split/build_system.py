@@ -8,19 +8,20 @@ this folder's SystemStructure.ssd and .ssv files (hydroleg.ssp.builder); after a
 import math
 
 from hydroleg.ssp.builder import SystemBuilder
+from hydroleg.ssp.systems import hdu_parts
 
 NOTE = "Generated from ssp/systems/hdu-step-split/build_system.py by hydroleg.ssp.builder: edit that, not this file."
 DESCRIPTION = ("hdu-step (PI force control of the HDU against the desired load, paper 002, section 7.1) with the HDU "
                "split at its power bonds: ServoValve, AsymmetricCylinder (symmetric: no rod, Table 1's area) and "
                "VariableLoad (piston mass, seal friction, load)")
-PS, P0 = 7e6, 5e5          # the supply and return pressures of hdu-step
+PS, P0 = hdu_parts.PS, hdu_parts.P0   # the supply and return pressures of hdu-step
 AP = 3.368e-4              # VariableLoadHDU's effective piston area A_p (paper 002, Table 1) [m2]
 
 
 def _components(b: SystemBuilder) -> None:
     b.component("reference", "SignalSource", {"step_height": 1000.0, "step_time": 0.01})
     b.component("controller", "ForceController", {
-        "Kp": 0.8, "Ki": 1.2, "T_out": 0.05, "Ts": 0.001,
+        **hdu_parts.PI_FORCE,
         # steady start (issue 25): the integrator at the command valve.u_hold
         "init_steady": True,
     }, sampled=True, connectors=["F_ref", "F_meas", "u", "e_V", "u_int", "u_hold"])
@@ -66,11 +67,7 @@ def system() -> SystemBuilder:
     b = SystemBuilder("hdu-step-split", DESCRIPTION, note=NOTE)
     _components(b)
     _wiring(b)
-    b.system_parameter("ps", PS, "Pa", "Supply pressure of the hydraulic power unit (absolute)",
-                       binds=["valve.ps", "cyl.ps"])
-    b.system_parameter("p0", P0, "Pa", "Return (tank) pressure (absolute)", binds=["valve.p0", "cyl.p0"])
-    b.system_parameter("beta_eff", 8e8, "Pa", "Effective bulk modulus of the oil in the cylinder chambers and hoses",
-                       binds=["cyl.beta_eff"])
+    hdu_parts.supply(b, ["valve", "cyl"], ["cyl.beta_eff"])
     b.power_bond("port A", a=("valve", "pA", "qA"), b=("cyl", "pA", "qA"), power="p q")
     b.power_bond("port B", a=("valve", "pB", "qB"), b=("cyl", "pB", "qB"), power="p q")
     b.power_bond("rod", a=("cyl", "F_piston", "v_piston"), b=("load", "F_piston", "v_piston"), power="F v")

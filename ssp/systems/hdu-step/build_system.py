@@ -4,6 +4,7 @@ The source of this folder's SystemStructure.ssd and .ssv files (hydroleg.ssp.bui
 edit, `python -m hydroleg.ssp.builder regenerate hdu-step` rewrites them.
 """
 from hydroleg.ssp.builder import SystemBuilder
+from hydroleg.ssp.systems import hdu_parts
 
 NOTE = "Generated from ssp/systems/hdu-step/build_system.py by hydroleg.ssp.builder: edit that, not this file."
 
@@ -13,7 +14,7 @@ def system() -> SystemBuilder:
                       note=NOTE)
     b.component("reference", "SignalSource", {"step_height": 1000.0, "step_time": 0.01})
     b.component("controller", "ForceController", {
-        "Kp": 0.8, "Ki": 1.2, "T_out": 0.05, "Ts": 0.001,
+        **hdu_parts.PI_FORCE,
         # steady start (issue 25): the integrator at the command hdu.u_hold
         "init_steady": True,
     }, sampled=True, connectors=["F_ref", "F_meas", "u", "e_V", "u_int", "u_hold"])
@@ -27,10 +28,7 @@ def system() -> SystemBuilder:
     b.connect("hdu.F_out", "controller.F_meas")
     b.connect("controller.u", "hdu.u")
     b.connect("hdu.u_hold", "controller.u_hold")
-    b.system_parameter("ps", 7e6, "Pa", "Supply pressure of the hydraulic power unit (absolute)", binds=["hdu.ps"])
-    b.system_parameter("p0", 5e5, "Pa", "Return (tank) pressure (absolute)", binds=["hdu.p0"])
-    b.system_parameter("beta_eff", 8e8, "Pa", "Effective bulk modulus of the oil in the cylinder chambers and hoses",
-                       binds=["hdu.beta_e"])
+    hdu_parts.supply(b, ["hdu"], ["hdu.beta_e"])
     # no power bonds: the HDU and its load are one FMU (docs/energy.md)
     b.default_experiment(stop=0.3, step=0.001, master="gauss-seidel")
     return b

@@ -6,6 +6,7 @@ B = Bp0 + N x^2 (Table 2).  The source of this folder's SystemStructure.ssd and 
 hdu-variable-load` rewrites them.
 """
 from hydroleg.ssp.builder import SystemBuilder
+from hydroleg.ssp.systems import hdu_parts
 
 NOTE = "Generated from ssp/systems/hdu-variable-load/build_system.py by hydroleg.ssp.builder: edit that, not this file."
 HDU = ["u", "F_out", "x_piston", "v_piston", "p1", "p2", "pL", "Q1", "Q2", "xv", "K_load", "B_load",
@@ -21,7 +22,7 @@ def system() -> SystemBuilder:
         "step_height": 500.0, "step_time": 1.5,
         "end_time": 3.0, "end_value": 0.0,
     })
-    b.component("controller", "ForceController", {"Kp": 0.8, "Ki": 1.2, "T_out": 0.05, "Ts": 0.001}, sampled=True,
+    b.component("controller", "ForceController", dict(hdu_parts.PI_FORCE), sampled=True,
                 connectors=["F_ref", "F_meas", "u", "e_V", "u_int"])
     # the variable load of Table 2: K0 [N/m], M [N/m4], Bp0 [N s/m], N [N s/m3]
     b.component("hdu", "VariableLoadHDU", {"variable_load": True, "K0": 1e6, "M": 1e15, "Bp0": 5e4, "N": 5e10},
@@ -29,10 +30,7 @@ def system() -> SystemBuilder:
     b.connect("reference.y", "controller.F_ref")
     b.connect("hdu.F_out", "controller.F_meas")
     b.connect("controller.u", "hdu.u")
-    b.system_parameter("ps", 7e6, "Pa", "Supply pressure of the hydraulic power unit (absolute)", binds=["hdu.ps"])
-    b.system_parameter("p0", 5e5, "Pa", "Return (tank) pressure (absolute)", binds=["hdu.p0"])
-    b.system_parameter("beta_eff", 8e8, "Pa", "Effective bulk modulus of the oil in the cylinder chambers and hoses",
-                       binds=["hdu.beta_e"])
+    hdu_parts.supply(b, ["hdu"], ["hdu.beta_e"])
     # no power bonds: the HDU and its load are one FMU (docs/energy.md)
     b.default_experiment(stop=4.0, step=0.001, master="gauss-seidel")
     return b
