@@ -289,3 +289,23 @@ def force_controlled_rig(name: str, description: str, hip_controller, compensate
     joint(b, "knee", command="pid_knee.u", steady="pid_knee")
     force_loop(b, compensated=compensated)
     return finish(b, stop=3.0, step=0.00025, also_ps_p0=also_ps_p0)
+
+
+def multivariable_loop(b: SystemBuilder, ctrl: str) -> None:
+    """The fixed-hip leg under one controller ``ctrl`` for both joints (LQR, feedback
+    linearisation): the valves centred (no steady start), the leg, and the wiring of the
+    references, the filtered angles and rates to ``ctrl`` and of its commands to the valves (its
+    pressure or force feedback is the caller's)."""
+    actuators(b, PA_START_FIXED_HIP, hip={"steady": False}, knee={"steady": False})
+    leg(b)
+    measure(b)
+    for j in JOINTS:
+        joint(b, j)
+    for j in JOINTS:
+        b.connect(f"ref_{j}.y", f"{ctrl}.q_ref_{j}")
+    for i, j in enumerate(JOINTS, 1):
+        b.connect(f"filter.y{i}", f"{ctrl}.q_{j}")
+    for i, j in enumerate(JOINTS, 1):
+        b.connect(f"filter.dy{i}", f"{ctrl}.dq_{j}")
+    for j in JOINTS:
+        b.connect(f"{ctrl}.u_{j}", f"valve_{j}.u")

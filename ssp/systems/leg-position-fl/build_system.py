@@ -32,20 +32,7 @@ def system() -> SystemBuilder:
         "k2a": 0.0, "k2d": 0.2, "k2p": 3.0,
         "k_jerk_ref": 0.0,
     }, sampled=True, multiplier=parts.MULTIRATE, connectors=FL)
-    # the valves start centred (no steady start in this system)
-    parts.actuators(b, parts.PA_START_FIXED_HIP, hip={"steady": False}, knee={"steady": False})
-    parts.leg(b)
-    parts.measure(b)
-    for j in parts.JOINTS:
-        parts.joint(b, j)
-    for j in parts.JOINTS:
-        b.connect(f"ref_{j}.y", f"fl.q_ref_{j}")
-    for i, j in enumerate(parts.JOINTS, 1):
-        b.connect(f"filter.y{i}", f"fl.q_{j}")
-    for i, j in enumerate(parts.JOINTS, 1):
-        b.connect(f"filter.dy{i}", f"fl.dq_{j}")
-    for j in parts.JOINTS:
-        b.connect(f"fl.u_{j}", f"valve_{j}.u")
+    parts.multivariable_loop(b, "fl")    # the valves start centred (no steady start)
     for j in parts.JOINTS:
         b.connect(f"cyl_{j}.pA", f"fl.pA_{j}")
         b.connect(f"cyl_{j}.pB", f"fl.pB_{j}")

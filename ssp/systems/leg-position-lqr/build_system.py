@@ -24,20 +24,7 @@ def system() -> SystemBuilder:
     # the gains are the component's; the dead-band inverse of the valves' overlap
     b.component("lqr", "LQR", {"Ts": parts.TS, **parts.DEAD_BAND}, sampled=True, multiplier=parts.MULTIRATE,
                 connectors=LQR)
-    # the valves start centred (no steady start)
-    parts.actuators(b, parts.PA_START_FIXED_HIP, hip={"steady": False}, knee={"steady": False})
-    parts.leg(b)
-    parts.measure(b)
-    for j in parts.JOINTS:
-        parts.joint(b, j)
-    for j in parts.JOINTS:
-        b.connect(f"ref_{j}.y", f"lqr.q_ref_{j}")
-    for i, j in enumerate(parts.JOINTS, 1):
-        b.connect(f"filter.y{i}", f"lqr.q_{j}")
-    for i, j in enumerate(parts.JOINTS, 1):
-        b.connect(f"filter.dy{i}", f"lqr.dq_{j}")
-    for j in parts.JOINTS:
-        b.connect(f"lqr.u_{j}", f"valve_{j}.u")
+    parts.multivariable_loop(b, "lqr")    # the valves start centred (no steady start)
     for j in parts.JOINTS:
         b.connect(f"cyl_{j}.F_hydraulic", f"lqr.F_{j}")
     return parts.finish(b, stop=1.5, step=0.00025)
