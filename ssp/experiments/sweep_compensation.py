@@ -59,7 +59,7 @@ def _run(ctx: RunContext, client, out: Path, master: str, step: float, vary: dic
     return r.rows[:half], r.rows[half:], r.summary
 
 
-# What the grid's worst corner is (issue 27; measured with hydroleg.simulate on hdu-compensation
+# What the grid's worst corner is (issue 27; measured by tests/systems/test_compensation_limit_cycle.py on hdu-compensation
 # at K0 = 5e5 N/m, M = 0, Bp0 = 2.5e4 N.s/m, N = 5e10 N.s/m^3, the 3 Hz sine, compensator on)
 WORST_POINTS = ("the corner where the compensator is 30-40 times worse than none (soft K0, low Bp0, N > 0) is a "
                 "limit cycle of the compensated loop, not a co-simulation artefact: at K0 = 5e5, Bp0 = 2.5e4, "
